@@ -1,0 +1,114 @@
+//! Every Zenoh key expression of the system is built here; no key string literal appears
+//! anywhere else.
+//!
+//! | key | publisher | payload |
+//! |---|---|---|
+//! | `sfco/robot/{robot}/task` | operator / simulator | [`crate::msg::Task`] |
+//! | `sfco/robot/{robot}/detections` | detector / simulator | [`crate::msg::Detections`] |
+//! | `sfco/robot/{robot}/candidates` | waypoint generator / simulator | [`crate::msg::Candidates`] |
+//! | `sfco/robot/{robot}/action` | edge | [`crate::msg::Action`] |
+//! | `sfco/robot/{robot}/telemetry` | edge | [`crate::msg::Telemetry`] |
+//! | `sfco/planner/{replica}/plan` | cloud (queryable) | [`crate::msg::PlanRequest`] -> [`crate::msg::PlanReply`] |
+//! | `sfco/alive/planner/{replica}` | cloud (liveliness token) | - |
+//! | `sfco/alive/edge/{robot}` | edge (liveliness token) | - |
+
+use thiserror::Error;
+
+/// Root of every key.
+const ROOT: &str = "sfco";
+
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum KeyError {
+    #[error("id {0:?} is empty or longer than 64 characters")]
+    Length(String),
+    #[error("id {0:?} may only hold ASCII letters, digits, '-', '_' and '.'")]
+    Chars(String),
+}
+
+/// Checks a robot or replica id: 1..=64 characters of `[A-Za-z0-9_.-]`, so it can never
+/// inject a `/`, `*`, `$` or `?` into a key expression.
+pub fn validate_id(id: &str) -> Result<(), KeyError> {
+    if id.is_empty() || id.len() > 64 {
+        return Err(KeyError::Length(id.to_owned()));
+    }
+    if !id
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
+    {
+        return Err(KeyError::Chars(id.to_owned()));
+    }
+    Ok(())
+}
+
+fn robot_key(robot: &str, leaf: &str) -> Result<String, KeyError> {
+    validate_id(robot)?;
+    Ok(format!("{ROOT}/robot/{robot}/{leaf}"))
+}
+
+pub fn task(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "task")
+}
+pub fn detections(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "detections")
+}
+pub fn candidates(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "candidates")
+}
+pub fn action(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "action")
+}
+pub fn telemetry(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "telemetry")
+}
+
+/// The queryable of one planner replica.
+pub fn planner(replica: &str) -> Result<String, KeyError> {
+    validate_id(replica)?;
+    Ok(format!("{ROOT}/planner/{replica}/plan"))
+}
+
+/// Liveliness token of one planner replica.
+pub fn planner_alive(replica: &str) -> Result<String, KeyError> {
+    validate_id(replica)?;
+    Ok(format!("{ROOT}/alive/planner/{replica}"))
+}
+
+/// Matches the liveliness tokens of every planner replica.
+pub fn planner_alive_any() -> String {
+    format!("{ROOT}/alive/planner/*")
+}
+
+/// The replica id of a planner liveliness key, if `key` is one.
+pub fn replica_of_alive(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix("/alive/planner/")?;
+    validate_id(rest).ok().map(|_| rest)
+}
+
+/// Liveliness token of one edge.
+pub fn edge_alive(robot: &str) -> Result<String, KeyError> {
+    validate_id(robot)?;
+    Ok(format!("{ROOT}/alive/edge/{robot}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_built_from_valid_ids_only() {
+        assert_eq!(action("r1").unwrap(), "sfco/robot/r1/action");
+        assert_eq!(planner("a").unwrap(), "sfco/planner/a/plan");
+        assert!(matches!(detections(""), Err(KeyError::Length(_))));
+        assert!(matches!(detections("a/b"), Err(KeyError::Chars(_))));
+        assert!(matches!(planner("**"), Err(KeyError::Chars(_))));
+        assert!(validate_id(&"x".repeat(65)).is_err());
+    }
+
+    #[test]
+    fn replica_round_trips_through_its_alive_key() {
+        let key = planner_alive("cloud-2").unwrap();
+        assert_eq!(replica_of_alive(&key), Some("cloud-2"));
+        assert_eq!(replica_of_alive("sfco/alive/edge/r1"), None);
+        assert_eq!(replica_of_alive("sfco/alive/planner/a/b"), None);
+    }
+}

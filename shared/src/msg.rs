@@ -1,0 +1,352 @@
+//! The messages of every link, named by direction.
+//!
+//! Frames: the agent frame follows ROS REP-103: `x` forward, `y` left, `z` up, metres.
+//! Bearings are measured in that frame, counter-clockwise positive (left is positive),
+//! `bearing_rad = atan2(y, x)`; elevation is positive upwards. (The Matterport simulator's
+//! heading grows clockwise; `sfco-sim` converts at its boundary.)
+//!
+//! Every message travels inside a versioned frame written by [`crate::wire`], so a peer
+//! speaking another [`PROTOCOL_VERSION`] is rejected with a typed error.
+
+use serde::{Deserialize, Serialize};
+
+/// Version of the wire protocol; bumped on any change to a message below.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Marker for the types that may cross the wire.
+pub trait Message: Serialize + serde::de::DeserializeOwned {
+    /// Human-readable name, used in errors.
+    const NAME: &'static str;
+}
+
+macro_rules! message {
+    ($($t:ty => $name:literal),* $(,)?) => {
+        $(impl Message for $t { const NAME: &'static str = $name; })*
+    };
+}
+
+message! {
+    Task => "Task",
+    Detections => "Detections",
+    Candidates => "Candidates",
+    Action => "Action",
+    PlanRequest => "PlanRequest",
+    PlanReply => "PlanReply",
+    Telemetry => "Telemetry",
+}
+
+// ---------------------------------------------------------------------------------------
+// operator_to_edge
+
+/// What kind of instruction a task carries (it decides how success is judged, not how the
+/// edge behaves).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskKind {
+    #[default]
+    R2r,
+    Reverie,
+}
+
+/// Starts an episode on a robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Task {
+    pub robot: String,
+    pub episode: String,
+    pub instruction: String,
+    #[serde(default)]
+    pub kind: TaskKind,
+}
+
+// ---------------------------------------------------------------------------------------
+// robot_to_edge
+
+/// One detected object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Raw detector label; the edge normalises it with [`crate::labels::normalize`].
+    pub label: String,
+    /// Detector score in `[0, 1]`.
+    pub score: f32,
+    /// Position relative to the agent (REP-103 agent frame), metres.
+    pub position_m: [f32; 3],
+    /// Distance from the agent, metres.
+    pub dist_m: f32,
+    /// Bearing in the agent frame, radians, left positive.
+    pub bearing_rad: f32,
+    /// Elevation, radians, up positive.
+    #[serde(default)]
+    pub elevation_rad: f32,
+    /// A detector-side track id, when the detector has one.
+    #[serde(default)]
+    pub track_id: Option<String>,
+}
+
+/// The objects a robot detected at one control step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detections {
+    pub robot: String,
+    /// Control step this observation belongs to; the edge pairs it with the
+    /// [`Candidates`] of the same step.
+    pub step: u32,
+    /// Capture time, nanoseconds since the Unix epoch.
+    pub stamp_ns: u64,
+    pub objects: Vec<Detection>,
+    /// Wall time the detector spent on this observation, seconds (V-Time).
+    #[serde(default)]
+    pub detect_s: f64,
+    /// Image tokens sent to a VLM for this observation (V-Tok; 0 with a detector).
+    #[serde(default)]
+    pub vision_tokens: u32,
+}
+
+/// One navigable waypoint the robot could move to next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Stable id (a viewpoint id in the simulator, a waypoint id on a robot).
+    pub id: String,
+    /// Position relative to the agent (REP-103 agent frame), metres.
+    pub position_m: [f32; 3],
+    pub dist_m: f32,
+    /// Bearing, radians, left positive.
+    pub bearing_rad: f32,
+    /// Elevation, radians, up positive (stairs show here).
+    #[serde(default)]
+    pub elevation_rad: f32,
+    /// Labels (normalised or raw) of objects visible in the direction of this candidate,
+    /// if the robot knows them; the edge also derives them from the detections.
+    #[serde(default)]
+    pub view_labels: Vec<String>,
+}
+
+/// The navigable candidates at one control step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidates {
+    pub robot: String,
+    pub step: u32,
+    pub stamp_ns: u64,
+    /// Where the agent is (a viewpoint or waypoint id).
+    pub at: String,
+    pub candidates: Vec<Candidate>,
+}
+
+// ---------------------------------------------------------------------------------------
+// edge_to_robot
+
+/// What the robot should do next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ActionKind {
+    /// Move to a candidate, given by id and by its pose relative to the agent.
+    MoveTo {
+        candidate: String,
+        position_m: [f32; 3],
+        bearing_rad: f32,
+    },
+    /// The episode is over.
+    Stop,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Action {
+    pub robot: String,
+    pub episode: String,
+    /// The step this action answers.
+    pub step: u32,
+    pub kind: ActionKind,
+}
+
+// ---------------------------------------------------------------------------------------
+// plan types (shared by requests, replies and planners)
+
+/// The navigator's skills.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum Skill {
+    Approach,
+    Through,
+    Up,
+    Down,
+    TurnLeft,
+    TurnRight,
+    Forward,
+    Stop,
+}
+
+impl Skill {
+    pub const ALL: [Skill; 8] = [
+        Skill::Approach,
+        Skill::Through,
+        Skill::Up,
+        Skill::Down,
+        Skill::TurnLeft,
+        Skill::TurnRight,
+        Skill::Forward,
+        Skill::Stop,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Skill::Approach => "approach",
+            Skill::Through => "through",
+            Skill::Up => "up",
+            Skill::Down => "down",
+            Skill::TurnLeft => "turn_left",
+            Skill::TurnRight => "turn_right",
+            Skill::Forward => "forward",
+            Skill::Stop => "stop",
+        }
+    }
+}
+
+impl std::fmt::Display for Skill {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Skill {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let s = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
+        Skill::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown skill {s:?}; expected one of {}",
+                    Skill::ALL.map(Skill::as_str).join(", ")
+                )
+            })
+    }
+}
+
+/// The planner's semantic prior for the scene around a subgoal: a small object graph.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct ImaginedGraph {
+    /// Normalised object labels; node 0 is the subgoal object itself when present.
+    pub nodes: Vec<String>,
+    /// Undirected "near" relations between nodes, by index.
+    #[serde(default)]
+    pub edges: Vec<[u16; 2]>,
+}
+
+/// One element of the subgoal chain: `(object, skill, imagined graph)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Subgoal {
+    pub object: String,
+    pub skill: Skill,
+    pub imagined: ImaginedGraph,
+}
+
+/// Planner cost of one plan.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Usage {
+    pub prompt_tokens: u32,
+    pub completion_tokens: u32,
+    /// Wall time of the planner call(s), milliseconds.
+    pub latency_ms: f64,
+    /// Number of LLM calls (retries and repairs included).
+    #[serde(default)]
+    pub calls: u32,
+}
+
+/// The output of the three stages of the slow planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Final Object Identifier: `o_goal`.
+    pub goal: String,
+    /// Policy Analyzer: reasoning trace `R_t`.
+    pub reasoning: String,
+    /// Subgoal Chain Generator: `[(o, sk, G^i)]`, immediate subgoal first.
+    pub chain: Vec<Subgoal>,
+    pub usage: Usage,
+    /// Which planner produced it (`rules`, `openai:<model>`, `replay`, ...).
+    pub planner: String,
+}
+
+// ---------------------------------------------------------------------------------------
+// edge_to_cloud
+
+/// Why the edge asks for a plan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Trigger {
+    /// Start of an episode (Algorithm 2, line 3).
+    Initial,
+    /// `C_t <= tau`.
+    LowConfidence { confidence: f64 },
+    /// The chain ran out before the goal was reached.
+    ChainExhausted,
+}
+
+/// A perceived object, as summarised for the planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeenObject {
+    pub label: String,
+    pub dist_m: f32,
+    pub bearing_rad: f32,
+}
+
+/// Options that change what the planner returns (the paper's ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct PlanOptions {
+    /// Return only the immediate subgoal (`no-chain`).
+    #[serde(default)]
+    pub no_chain: bool,
+    /// Every subgoal's skill is `approach` (`no-object-skill`).
+    #[serde(default)]
+    pub no_object_skill: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanRequest {
+    pub robot: String,
+    pub episode: String,
+    /// Unique per robot; the reply echoes it.
+    pub request_id: u64,
+    pub step: u32,
+    pub trigger: Trigger,
+    pub instruction: String,
+    /// `H_{t-1}`: subgoal objects reached so far, oldest first.
+    pub history: Vec<String>,
+    /// `G^p_t`, summarised.
+    pub perceived: Vec<SeenObject>,
+    #[serde(default)]
+    pub options: PlanOptions,
+}
+
+// ---------------------------------------------------------------------------------------
+// cloud_to_edge
+
+/// Why a plan could not be made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanFailure {
+    pub message: String,
+    /// True when asking again later may work (timeouts, rate limits).
+    pub retryable: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanReply {
+    pub request_id: u64,
+    /// Replica that answered.
+    pub replica: String,
+    pub result: Result<Plan, PlanFailure>,
+}
+
+// ---------------------------------------------------------------------------------------
+// edge_to_operator
+
+/// One record per control step, for dashboards and recordings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry {
+    pub robot: String,
+    pub episode: String,
+    pub step: u32,
+    pub at: String,
+    pub bridge: crate::align::BridgeReport,
+    pub triggered: bool,
+    /// The subgoal being executed, as `skill object`.
+    pub subgoal: Option<String>,
+    /// Microseconds from the observation's arrival to the action's publication.
+    pub step_us: u32,
+}
