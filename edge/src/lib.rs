@@ -1,1 +1,27 @@
+//! `sfco-edge`: the robot side of SFCo-Nav.
+//!
+//! - [`navigator`]: the fast reactive navigator (pure);
+//! - [`core`]: one episode's bridge + navigator + trigger rule (pure state machine);
+//! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
+//! - [`app`]: the async event loop of one robot;
+//! - [`config`]: the edge's configuration;
+//! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
 
+pub mod app;
+pub mod cli;
+pub mod client;
+pub mod confidence;
+pub mod config;
+pub mod core;
+pub mod navigator;
+
+use std::path::Path;
+use std::sync::Arc;
+
+/// The in-process `rules` planner the edge falls back to when the cloud cannot answer.
+pub fn fallback_planner(
+    data: Option<&Path>,
+) -> anyhow::Result<Arc<dyn sfco_cloud::planner::Planner>> {
+    let dir = sfco_shared::data::resolve_data_dir(data)?;
+    Ok(Arc::new(sfco_cloud::rules::RulesPlanner::from_data_dir(&dir)?))
+}

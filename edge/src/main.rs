@@ -1,1 +1,32 @@
-fn main() {}
+use clap::Parser;
+use sfco_edge::cli::{Cli, Command};
+use std::process::ExitCode;
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    sfco_shared::net::init_tracing();
+    let cli = Cli::parse();
+    match cli.command {
+        Some(Command::Confidence { input, bound }) => {
+            match sfco_edge::confidence::from_file(&input, bound) {
+                Ok(report) => match serde_json::to_string(&report) {
+                    Ok(json) => {
+                        println!("{json}");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(&e.to_string()),
+                },
+                Err(e) => fail(&e),
+            }
+        }
+        None => match sfco_edge::cli::run(cli.run).await {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(&format!("{e:#}")),
+        },
+    }
+}
+
+fn fail(msg: &str) -> ExitCode {
+    eprintln!("sfco-edge: {msg}");
+    ExitCode::from(2)
+}

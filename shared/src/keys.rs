@@ -8,6 +8,7 @@
 //! | `sfco/robot/{robot}/candidates` | waypoint generator / simulator | [`crate::msg::Candidates`] |
 //! | `sfco/robot/{robot}/action` | edge | [`crate::msg::Action`] |
 //! | `sfco/robot/{robot}/telemetry` | edge | [`crate::msg::Telemetry`] |
+//! | `sfco/robot/{robot}/report` | edge | [`crate::msg::EpisodeReport`] |
 //! | `sfco/planner/{replica}/plan` | cloud (queryable) | [`crate::msg::PlanRequest`] -> [`crate::msg::PlanReply`] |
 //! | `sfco/alive/planner/{replica}` | cloud (liveliness token) | - |
 //! | `sfco/alive/edge/{robot}` | edge (liveliness token) | - |
@@ -59,6 +60,9 @@ pub fn action(robot: &str) -> Result<String, KeyError> {
 }
 pub fn telemetry(robot: &str) -> Result<String, KeyError> {
     robot_key(robot, "telemetry")
+}
+pub fn report(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "report")
 }
 
 /// The queryable of one planner replica.

@@ -14,6 +14,8 @@ pub mod graph;
 pub mod keys;
 pub mod labels;
 pub mod msg;
+#[cfg(feature = "net")]
+pub mod net;
 pub mod wire;
 
 pub use align::{BoundKind, Bridge, BridgeReport};

@@ -33,6 +33,7 @@ message! {
     PlanRequest => "PlanRequest",
     PlanReply => "PlanReply",
     Telemetry => "Telemetry",
+    EpisodeReport => "EpisodeReport",
 }
 
 // ---------------------------------------------------------------------------------------
@@ -349,4 +350,47 @@ pub struct Telemetry {
     pub subgoal: Option<String>,
     /// Microseconds from the observation's arrival to the action's publication.
     pub step_us: u32,
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The goal was reached and the chain is done.
+    GoalReached,
+    /// The chain ran out.
+    ChainDone,
+    /// The step cap was hit.
+    StepCap,
+    /// The planner said stop.
+    Planned,
+    /// The operator cancelled (a new task arrived or the edge shut down).
+    Cancelled,
+}
+
+/// Published by the edge once per episode, after its final action.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeReport {
+    pub robot: String,
+    pub episode: String,
+    pub steps: u32,
+    pub stop: Option<StopReason>,
+    /// Plans received (from the cloud or the local fallback).
+    pub planner_calls: u32,
+    /// Plans that came from the in-process fallback planner.
+    pub fallbacks: u32,
+    /// L-Tok: prompt plus completion tokens of every plan.
+    pub l_tok: u64,
+    /// V-Tok: image tokens reported by the detector.
+    pub v_tok: u64,
+    /// L-Time: planner wall time seen by the edge (request to reply), seconds.
+    pub l_time_s: f64,
+    /// V-Time: detector wall time reported by the detector, seconds.
+    pub v_time_s: f64,
+    /// Edge step latency, observation complete to action published, microseconds.
+    pub step_us: Vec<u32>,
+    /// Trigger round trips edge -> cloud -> edge, milliseconds.
+    pub trigger_rtt_ms: Vec<f32>,
+    /// Detections dropped as invalid.
+    pub rejected_detections: u32,
 }

@@ -1,0 +1,218 @@
+//! The edge's async shell: one robot's inputs (task, detections, candidates, plan
+//! replies, shutdown) merged into one event loop that drives [`EpisodeCore`].
+
+use crate::client::{Outcome, PlanClient};
+use crate::core::{CoreConfig, Effects, EpisodeCore};
+use anyhow::{anyhow, Context};
+use serde::{Deserialize, Serialize};
+use sfco_shared::msg::{Candidates, Detections, EpisodeReport, Message, Task};
+use sfco_shared::{keys, wire};
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Instant;
+use tokio::sync::mpsc;
+use zenoh::bytes::Encoding;
+use zenoh::sample::Sample;
+use zenoh::Session;
+
+/// Totals over the edge's lifetime, printed on exit.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EdgeStats {
+    pub episodes: u32,
+    pub steps: u32,
+    pub planner_calls: u32,
+    pub fallbacks: u32,
+    /// Messages that could not be decoded (logged, then dropped).
+    pub bad_messages: u32,
+    pub rejected_detections: u32,
+}
+
+fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
+    let json = sample.encoding() == &Encoding::APPLICATION_JSON;
+    wire::decode_any(&sample.payload().to_bytes(), json)
+}
+
+/// Observations waiting for their other half, by step (bounded).
+#[derive(Default)]
+struct Pairing {
+    det: BTreeMap<u32, (Detections, Instant)>,
+    cands: BTreeMap<u32, Candidates>,
+}
+
+const MAX_UNPAIRED: usize = 8;
+
+impl Pairing {
+    fn trim(&mut self) {
+        while self.det.len() > MAX_UNPAIRED {
+            self.det.pop_first();
+        }
+        while self.cands.len() > MAX_UNPAIRED {
+            self.cands.pop_first();
+        }
+    }
+
+    fn take(&mut self, step: u32) -> Option<(Detections, Candidates, Instant)> {
+        if self.det.contains_key(&step) && self.cands.contains_key(&step) {
+            let (d, t) = self.det.remove(&step)?;
+            let c = self.cands.remove(&step)?;
+            // Anything older can never be used now.
+            self.det.retain(|s, _| *s > step);
+            self.cands.retain(|s, _| *s > step);
+            return Some((d, c, t));
+        }
+        None
+    }
+}
+
+/// Runs one robot's edge until `shutdown` resolves.
+pub async fn run(
+    robot: String,
+    cfg: CoreConfig,
+    session: Session,
+    client: Arc<PlanClient>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<EdgeStats> {
+    cfg.validate().map_err(|e| anyhow!(e))?;
+    let key = |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
+    let z = |e: zenoh::Error| anyhow!(e);
+    let task_sub = session.declare_subscriber(key(keys::task(&robot))?).await.map_err(z)?;
+    let det_sub = session.declare_subscriber(key(keys::detections(&robot))?).await.map_err(z)?;
+    let cand_sub = session.declare_subscriber(key(keys::candidates(&robot))?).await.map_err(z)?;
+    let action_pub = session.declare_publisher(key(keys::action(&robot))?).await.map_err(z)?;
+    let tele_pub = session.declare_publisher(key(keys::telemetry(&robot))?).await.map_err(z)?;
+    let report_pub = session.declare_publisher(key(keys::report(&robot))?).await.map_err(z)?;
+    let _alive = session
+        .liveliness()
+        .declare_token(key(keys::edge_alive(&robot))?)
+        .await
+        .map_err(z)?;
+    tracing::info!(robot, tau = cfg.tau, "edge ready");
+
+    let (plan_tx, mut plan_rx) = mpsc::unbounded_channel::<Outcome>();
+    let mut core: Option<EpisodeCore> = None;
+    let mut pairing = Pairing::default();
+    let mut stats = EdgeStats::default();
+    let mut next_request: u64 = 1;
+    tokio::pin!(shutdown);
+
+    // Carries out what the core asked for.
+    macro_rules! apply {
+        ($fx:expr, $since:expr) => {{
+            let fx: Effects = $fx;
+            if let Some(req) = fx.request {
+                let client = client.clone();
+                let tx = plan_tx.clone();
+                tokio::spawn(async move {
+                    let outcome = client.request(&req).await;
+                    let _ = tx.send(outcome);
+                });
+            }
+            if let Some(action) = &fx.action {
+                action_pub.put(wire::encode(action)?).await.map_err(z)?;
+                let since: Option<Instant> = $since;
+                if let (Some(t), Some(c)) = (since, core.as_mut()) {
+                    c.record_step_latency(t.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+                }
+            }
+            if let Some(tel) = &fx.telemetry {
+                tele_pub.put(wire::encode(tel)?).await.map_err(z)?;
+            }
+            if let Some(report) = fx.report {
+                let report: EpisodeReport = report;
+                stats.episodes += 1;
+                stats.steps += report.steps;
+                stats.planner_calls += report.planner_calls;
+                stats.fallbacks += report.fallbacks;
+                stats.rejected_detections += report.rejected_detections;
+                tracing::info!(episode = report.episode, steps = report.steps, calls = report.planner_calls, stop = ?report.stop, "episode done");
+                report_pub.put(wire::encode(&report)?).await.map_err(z)?;
+            }
+        }};
+    }
+
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            s = task_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                let task: Task = match decode(&s) {
+                    Ok(t) => t,
+                    Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad task"); continue }
+                };
+                if task.robot != robot {
+                    stats.bad_messages += 1;
+                    tracing::warn!(robot = task.robot, "task for another robot ignored");
+                    continue;
+                }
+                if let Some(old) = core.as_mut() {
+                    let fx = old.cancel();
+                    apply!(fx, None);
+                }
+                // The last report goes out before the new episode starts.
+                tracing::info!(episode = task.episode, "episode start");
+                pairing = Pairing::default();
+                let (c, fx) = EpisodeCore::start(cfg.clone(), task, next_request);
+                core = Some(c);
+                apply!(fx, None);
+            }
+            s = det_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                match decode::<Detections>(&s) {
+                    Ok(d) => { pairing.det.insert(d.step, (d, Instant::now())); }
+                    Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad detections"); continue }
+                }
+                pairing.trim();
+            }
+            s = cand_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                match decode::<Candidates>(&s) {
+                    Ok(c) => { pairing.cands.insert(c.step, c); }
+                    Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad candidates"); continue }
+                }
+                pairing.trim();
+            }
+            Some(outcome) = plan_rx.recv() => {
+                let Some(c) = core.as_mut() else { continue };
+                next_request = next_request.max(outcome.request_id + 1);
+                match outcome.result {
+                    Ok(plan) => {
+                        let fx = c.on_plan(outcome.request_id, &plan, outcome.source, outcome.rtt.as_secs_f64());
+                        apply!(fx, None);
+                    }
+                    Err(e) => {
+                        // No cloud and no fallback: the episode cannot go on.
+                        tracing::error!(%e, "no plan");
+                        let fx = c.cancel();
+                        apply!(fx, None);
+                    }
+                }
+                continue;
+            }
+        }
+        // A detection or candidates message arrived: act if its step is complete.
+        let ready = pairing
+            .det
+            .keys()
+            .rev()
+            .copied()
+            .find(|s| pairing.cands.contains_key(s));
+        if let (Some(step), Some(c)) = (ready, core.as_mut()) {
+            if let Some((det, cands, since)) = pairing.take(step) {
+                next_request = next_request.max(c.next_request_id());
+                let fx = c.on_observation(&det, cands);
+                let held = fx.action.is_none();
+                next_request = next_request.max(c.next_request_id());
+                apply!(fx, if held { None } else { Some(since) });
+            }
+        }
+        if let Some(c) = core.as_ref() {
+            next_request = next_request.max(c.next_request_id());
+        }
+    }
+    if let Some(c) = core.as_mut() {
+        let fx = c.cancel();
+        apply!(fx, None);
+    }
+    Ok(stats)
+}

@@ -1,0 +1,287 @@
+//! Plan requests from the edge to the cloud over Zenoh, with replica selection, retries
+//! and the in-process fallback planner.
+//!
+//! Zenoh's `BestMatching` target always picks the nearest queryable, so replicas have keys
+//! of their own (`sfco/planner/{replica}/plan`) and announce themselves with liveliness
+//! tokens; this client tracks the live set and spreads requests over it round-robin,
+//! moving on to the next replica when one times out or disappears. After `retries + 1`
+//! failed attempts (with exponential backoff between them) the request goes to the local
+//! fallback planner, so the robot never stalls.
+
+use crate::core::PlanSource;
+use anyhow::anyhow;
+use serde::{Deserialize, Serialize};
+use sfco_cloud::planner::Planner;
+use sfco_shared::msg::{Plan, PlanReply, PlanRequest};
+use sfco_shared::{keys, wire};
+use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::Notify;
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClientConfig {
+    /// Time allowed for one attempt (query to reply), milliseconds.
+    pub timeout_ms: u64,
+    /// Further attempts after the first.
+    pub retries: u32,
+    /// First backoff, doubled per attempt up to `backoff_max_ms`.
+    pub backoff_ms: u64,
+    pub backoff_max_ms: u64,
+    /// Use the in-process `rules` planner when the cloud cannot answer.
+    pub fallback: bool,
+}
+
+impl Default for ClientConfig {
+    fn default() -> Self {
+        ClientConfig {
+            timeout_ms: 10_000,
+            retries: 2,
+            backoff_ms: 50,
+            backoff_max_ms: 1_000,
+            fallback: true,
+        }
+    }
+}
+
+impl ClientConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.timeout_ms == 0 {
+            return Err("client.timeout_ms must be > 0".into());
+        }
+        if self.backoff_max_ms < self.backoff_ms {
+            return Err("client.backoff_max_ms must be >= client.backoff_ms".into());
+        }
+        Ok(())
+    }
+}
+
+/// The result of one plan request, after retries and fallback.
+#[derive(Debug)]
+pub struct Outcome {
+    pub request_id: u64,
+    pub result: Result<Plan, String>,
+    pub source: PlanSource,
+    /// Replica that answered (None for the fallback).
+    pub replica: Option<String>,
+    pub attempts: u32,
+    pub rtt: Duration,
+}
+
+/// Live planner replicas, kept current by a liveliness subscriber.
+#[derive(Default)]
+struct Replicas {
+    live: Mutex<BTreeSet<String>>,
+    changed: Notify,
+}
+
+impl Replicas {
+    fn snapshot(&self) -> Vec<String> {
+        match self.live.lock() {
+            Ok(g) => g.iter().cloned().collect(),
+            Err(p) => p.into_inner().iter().cloned().collect(),
+        }
+    }
+
+    fn update(&self, replica: &str, alive: bool) {
+        let mut g = match self.live.lock() {
+            Ok(g) => g,
+            Err(p) => p.into_inner(),
+        };
+        if alive {
+            g.insert(replica.to_owned());
+        } else {
+            g.remove(replica);
+        }
+        drop(g);
+        self.changed.notify_waiters();
+    }
+}
+
+pub struct PlanClient {
+    session: Session,
+    cfg: ClientConfig,
+    replicas: Arc<Replicas>,
+    next: AtomicUsize,
+    fallback: Option<Arc<dyn Planner>>,
+    watcher: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for PlanClient {
+    fn drop(&mut self) {
+        self.watcher.abort();
+    }
+}
+
+impl PlanClient {
+    /// Starts tracking planner replicas on `session`.
+    pub async fn new(
+        session: Session,
+        cfg: ClientConfig,
+        fallback: Option<Arc<dyn Planner>>,
+    ) -> anyhow::Result<Self> {
+        cfg.validate().map_err(|e| anyhow!(e))?;
+        let replicas = Arc::new(Replicas::default());
+        let sub = session
+            .liveliness()
+            .declare_subscriber(keys::planner_alive_any())
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("liveliness subscriber: {e}"))?;
+        let r = replicas.clone();
+        let watcher = tokio::spawn(async move {
+            while let Ok(sample) = sub.recv_async().await {
+                if let Some(replica) = keys::replica_of_alive(sample.key_expr().as_str()) {
+                    let alive = sample.kind() == SampleKind::Put;
+                    tracing::info!(replica, alive, "planner replica");
+                    r.update(replica, alive);
+                }
+            }
+        });
+        Ok(PlanClient {
+            session,
+            cfg,
+            replicas,
+            next: AtomicUsize::new(0),
+            fallback,
+            watcher,
+        })
+    }
+
+    /// Replicas currently alive, sorted.
+    pub fn live_replicas(&self) -> Vec<String> {
+        self.replicas.snapshot()
+    }
+
+    /// Waits until at least `n` replicas are alive, or the timeout passes.
+    pub async fn wait_for_replicas(&self, n: usize, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let notified = self.replicas.changed.notified();
+            if self.replicas.snapshot().len() >= n {
+                return true;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() || tokio::time::timeout(left, notified).await.is_err() {
+                return self.replicas.snapshot().len() >= n;
+            }
+        }
+    }
+
+    fn pick(&self, live: &[String]) -> Option<String> {
+        if live.is_empty() {
+            return None;
+        }
+        let i = self.next.fetch_add(1, Ordering::Relaxed) % live.len();
+        Some(live[i].clone())
+    }
+
+    /// One attempt against one replica.
+    async fn attempt(&self, replica: &str, payload: &[u8]) -> Result<Plan, (String, bool)> {
+        let timeout = Duration::from_millis(self.cfg.timeout_ms);
+        let key = keys::planner(replica).map_err(|e| (e.to_string(), false))?;
+        let replies = self
+            .session
+            .get(key)
+            .payload(payload.to_vec())
+            .timeout(timeout)
+            .await
+            .map_err(|e| (format!("query to {replica}: {e}"), true))?;
+        let reply = match tokio::time::timeout(timeout, replies.recv_async()).await {
+            Err(_) | Ok(Err(_)) => {
+                return Err((format!("{replica}: no reply within {timeout:?}"), true))
+            }
+            Ok(Ok(reply)) => reply,
+        };
+        let sample = match reply.result() {
+            Ok(sample) => sample,
+            Err(err) => {
+                let msg = String::from_utf8_lossy(&err.payload().to_bytes()).into_owned();
+                return Err((format!("{replica} refused the request: {msg}"), false));
+            }
+        };
+        let reply: PlanReply = wire::decode(&sample.payload().to_bytes())
+            .map_err(|e| (format!("{replica}: bad reply: {e}"), true))?;
+        reply
+            .result
+            .map_err(|f| (format!("{replica}: {}", f.message), f.retryable))
+    }
+
+    /// Asks the cloud for a plan; falls back to the local planner after the retries.
+    pub async fn request(&self, req: &PlanRequest) -> Outcome {
+        let start = Instant::now();
+        let payload = match wire::encode(req) {
+            Ok(p) => p,
+            Err(e) => return self.fail_over(req, start, 0, e.to_string()).await,
+        };
+        let mut backoff = Duration::from_millis(self.cfg.backoff_ms);
+        let mut last_error = String::from("no planner replica alive");
+        let attempts = self.cfg.retries + 1;
+        for attempt in 0..attempts {
+            if attempt > 0 {
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_millis(self.cfg.backoff_max_ms));
+            }
+            let mut live = self.replicas.snapshot();
+            if live.is_empty() {
+                let wait = Duration::from_millis(self.cfg.timeout_ms.min(1_000));
+                self.wait_for_replicas(1, wait).await;
+                live = self.replicas.snapshot();
+            }
+            let Some(replica) = self.pick(&live) else {
+                continue;
+            };
+            match self.attempt(&replica, &payload).await {
+                Ok(plan) => {
+                    return Outcome {
+                        request_id: req.request_id,
+                        result: Ok(plan),
+                        source: PlanSource::Cloud,
+                        replica: Some(replica),
+                        attempts: attempt + 1,
+                        rtt: start.elapsed(),
+                    }
+                }
+                Err((msg, retryable)) => {
+                    tracing::warn!(request = req.request_id, attempt, %msg, "plan attempt failed");
+                    last_error = msg;
+                    if !retryable {
+                        return self.fail_over(req, start, attempt + 1, last_error).await;
+                    }
+                }
+            }
+        }
+        self.fail_over(req, start, attempts, last_error).await
+    }
+
+    async fn fail_over(
+        &self,
+        req: &PlanRequest,
+        start: Instant,
+        attempts: u32,
+        error: String,
+    ) -> Outcome {
+        let result = match &self.fallback {
+            Some(planner) => {
+                tracing::warn!(request = req.request_id, %error, "cloud unavailable, local fallback planner");
+                planner
+                    .plan(req)
+                    .await
+                    .map_err(|e| format!("{error}; fallback failed too: {e}"))
+            }
+            None => Err(error),
+        };
+        Outcome {
+            request_id: req.request_id,
+            result,
+            source: PlanSource::Fallback,
+            replica: None,
+            attempts,
+            rtt: start.elapsed(),
+        }
+    }
+}

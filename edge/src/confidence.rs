@@ -1,0 +1,70 @@
+//! `sfco-edge confidence --input FILE`: the bridge on a history given as JSON.
+//!
+//! Input: `{"perceived": [[label, ...], ...], "imagined": [[label, ...], ...]}`, one list
+//! per step (step k of "imagined" is the imagined graph active at step k). Output: one
+//! JSON object `{"n", "m", "p", "q", "psi_u", "psi_a", "exponent", "bound",
+//! "confidence"}` as [`sfco_shared::align::BridgeReport`].
+
+use serde::Deserialize;
+use sfco_shared::align::{compute, BoundKind, Bridge, BridgeReport};
+use std::path::Path;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct History {
+    perceived: Vec<Vec<String>>,
+    imagined: Vec<Vec<String>>,
+}
+
+/// Reads a history file and returns the bridge's report at its last step.
+pub fn from_file(path: &Path, kind: BoundKind) -> Result<BridgeReport, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    from_str(&text, kind).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+pub fn from_str(text: &str, kind: BoundKind) -> Result<BridgeReport, String> {
+    let h: History = serde_json::from_str(text).map_err(|e| format!("malformed input: {e}"))?;
+    if h.perceived.len() != h.imagined.len() {
+        return Err(format!(
+            "\"perceived\" has {} steps but \"imagined\" has {}; they must be the same length",
+            h.perceived.len(),
+            h.imagined.len()
+        ));
+    }
+    // The incremental bridge is what the robot runs; check it against Algorithm 1.
+    let mut bridge = Bridge::new(kind);
+    for (p, i) in h.perceived.iter().zip(&h.imagined) {
+        bridge.push(p.iter().map(String::as_str), i.iter().map(String::as_str));
+    }
+    let report = bridge.last();
+    debug_assert_eq!(report, compute(kind, &h.perceived, &h.imagined));
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unequal_lengths_and_bad_json_are_errors() {
+        let e = from_str(r#"{"perceived": [["a"]], "imagined": []}"#, BoundKind::Paper);
+        assert!(e.unwrap_err().contains("same length"));
+        assert!(from_str("{", BoundKind::Paper).unwrap_err().contains("malformed"));
+        assert!(from_str(r#"{"perceived": []}"#, BoundKind::Paper).is_err());
+    }
+
+    #[test]
+    fn matches_the_reference() {
+        let text = r#"{"perceived": [["chair", "table"], ["couch"]],
+                       "imagined": [["chair"], ["chair", "sofa"]]}"#;
+        let r = from_str(text, BoundKind::Paper).unwrap();
+        let reference = compute(
+            BoundKind::Paper,
+            &[vec!["chair", "table"], vec!["couch"]],
+            &[vec!["chair"], vec!["chair", "sofa"]],
+        );
+        assert_eq!(r, reference);
+        assert_eq!((r.n, r.m), (2, 3));
+    }
+}

@@ -1,0 +1,476 @@
+//! One robot's episode: bridge + navigator + the trigger rule, as a pure state machine.
+//!
+//! The async shell ([`crate::app`]) feeds it observations and plan replies and carries
+//! out what it returns; nothing in here blocks, sleeps or reads a clock (the shell passes
+//! durations in), so a plan request never stalls the control loop: it is returned as data
+//! and answered later through [`EpisodeCore::on_plan`].
+//!
+//! Per step (Algorithm 2): build `G^p_t`, push it with the active subgoal's `G^i_t` into
+//! the bridge, and when `C_t <= tau` ask for a plan. While a request is pending the
+//! [`PendingPolicy`] decides: `wait` holds the step's action until the plan arrives (the
+//! paper), `continue` keeps executing the current chain.
+
+use crate::navigator::{Decision, Navigator, NavigatorConfig};
+use serde::{Deserialize, Serialize};
+use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
+use sfco_shared::graph::PerceivedGraph;
+use sfco_shared::msg::{
+    Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanOptions, PlanRequest,
+    SeenObject, StopReason, Task, Telemetry, Trigger,
+};
+
+/// What the edge does while a plan request is outstanding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PendingPolicy {
+    /// Hold the action until the plan arrives (Algorithm 2).
+    #[default]
+    Wait,
+    /// Keep executing the current chain; switch when the plan arrives.
+    Continue,
+}
+
+/// Settings of the pure core.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CoreConfig {
+    /// Confidence threshold `tau`: plan when `C_t <= tau` (1.0: every step).
+    pub tau: f64,
+    pub bound: BoundKind,
+    pub pending: PendingPolicy,
+    pub options: PlanOptions,
+    /// Perceived objects sent to the planner, nearest first.
+    pub max_seen_in_request: usize,
+    pub navigator: NavigatorConfig,
+}
+
+impl Default for CoreConfig {
+    fn default() -> Self {
+        CoreConfig {
+            tau: 0.85,
+            bound: BoundKind::Paper,
+            pending: PendingPolicy::Wait,
+            options: PlanOptions::default(),
+            max_seen_in_request: 24,
+            navigator: NavigatorConfig::default(),
+        }
+    }
+}
+
+impl CoreConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.tau) {
+            return Err(format!("tau must lie in [0, 1], got {}", self.tau));
+        }
+        self.navigator.validate()
+    }
+}
+
+/// Where a plan came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanSource {
+    Cloud,
+    Fallback,
+}
+
+/// What the shell must do after a call into the core.
+#[derive(Debug, Clone, Default)]
+pub struct Effects {
+    /// Send this plan request (without waiting for it).
+    pub request: Option<PlanRequest>,
+    /// Publish this action.
+    pub action: Option<Action>,
+    /// Publish this telemetry record.
+    pub telemetry: Option<Telemetry>,
+    /// The episode ended: publish this report.
+    pub report: Option<EpisodeReport>,
+}
+
+struct Held {
+    graph: PerceivedGraph,
+    cands: Candidates,
+    report: BridgeReport,
+    triggered: bool,
+}
+
+pub struct EpisodeCore {
+    cfg: CoreConfig,
+    task: Task,
+    bridge: Bridge,
+    nav: Navigator,
+    history: Vec<String>,
+    next_request: u64,
+    pending: Option<u64>,
+    held: Option<Held>,
+    last_step: Option<u32>,
+    done: bool,
+    report: EpisodeReport,
+}
+
+impl EpisodeCore {
+    /// Starts an episode; the returned effects hold the initial plan request.
+    pub fn start(cfg: CoreConfig, task: Task, first_request_id: u64) -> (Self, Effects) {
+        let report = EpisodeReport {
+            robot: task.robot.clone(),
+            episode: task.episode.clone(),
+            ..EpisodeReport::default()
+        };
+        let mut core = EpisodeCore {
+            bridge: Bridge::new(cfg.bound),
+            nav: Navigator::new(cfg.navigator.clone()),
+            cfg,
+            task,
+            history: Vec::new(),
+            next_request: first_request_id,
+            pending: None,
+            held: None,
+            last_step: None,
+            done: false,
+            report,
+        };
+        let request = core.request(0, Trigger::Initial, &PerceivedGraph::default());
+        (
+            core,
+            Effects {
+                request: Some(request),
+                ..Effects::default()
+            },
+        )
+    }
+
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    pub fn pending(&self) -> Option<u64> {
+        self.pending
+    }
+
+    /// Id the next plan request will carry.
+    pub fn next_request_id(&self) -> u64 {
+        self.next_request
+    }
+
+    fn request(&mut self, step: u32, trigger: Trigger, g: &PerceivedGraph) -> PlanRequest {
+        let id = self.next_request;
+        self.next_request += 1;
+        self.pending = Some(id);
+        let mut seen: Vec<SeenObject> = g
+            .objects
+            .iter()
+            .map(|o| SeenObject {
+                label: o.label.clone(),
+                dist_m: o.dist_m,
+                bearing_rad: o.bearing_rad,
+            })
+            .collect();
+        seen.sort_by(|a, b| a.dist_m.total_cmp(&b.dist_m).then(a.label.cmp(&b.label)));
+        seen.dedup_by(|a, b| a.label == b.label);
+        seen.truncate(self.cfg.max_seen_in_request);
+        PlanRequest {
+            robot: self.task.robot.clone(),
+            episode: self.task.episode.clone(),
+            request_id: id,
+            step,
+            trigger,
+            instruction: self.task.instruction.clone(),
+            history: self.history.clone(),
+            perceived: seen,
+            options: self.cfg.options,
+        }
+    }
+
+    /// One observation (detections and candidates of the same step).
+    pub fn on_observation(&mut self, det: &Detections, cands: Candidates) -> Effects {
+        let mut fx = Effects::default();
+        if self.done || self.last_step.is_some_and(|s| det.step <= s) {
+            return fx; // late or duplicate
+        }
+        self.last_step = Some(det.step);
+        let (graph, rejected) = PerceivedGraph::from_detections(det);
+        self.report.rejected_detections += rejected.len() as u32;
+        self.report.v_time_s += det.detect_s.max(0.0);
+        self.report.v_tok += u64::from(det.vision_tokens);
+
+        let imagined: Vec<String> = self.nav.imagined().to_vec();
+        let report = self
+            .bridge
+            .push(graph.labels(), imagined.iter().map(String::as_str));
+        let mut triggered = false;
+        if self.pending.is_none() && report.confidence <= self.cfg.tau && self.nav.has_plan() {
+            triggered = true;
+            let confidence = report.confidence;
+            fx.request = Some(self.request(
+                det.step,
+                Trigger::LowConfidence { confidence },
+                &graph,
+            ));
+        }
+        let held = Held {
+            graph,
+            cands,
+            report,
+            triggered,
+        };
+        let wait = self.pending.is_some()
+            && (self.cfg.pending == PendingPolicy::Wait || !self.nav.has_plan());
+        if wait {
+            self.held = Some(held);
+        } else {
+            self.act(held, &mut fx);
+        }
+        fx
+    }
+
+    /// A plan reply (or the fallback's plan) for request `request_id`; `rtt_s` is the
+    /// round trip the shell measured.
+    pub fn on_plan(
+        &mut self,
+        request_id: u64,
+        plan: &Plan,
+        source: PlanSource,
+        rtt_s: f64,
+    ) -> Effects {
+        let mut fx = Effects::default();
+        if self.done || self.pending != Some(request_id) {
+            return fx; // stale reply
+        }
+        self.pending = None;
+        self.report.planner_calls += 1;
+        if source == PlanSource::Fallback {
+            self.report.fallbacks += 1;
+        }
+        self.report.l_tok +=
+            u64::from(plan.usage.prompt_tokens) + u64::from(plan.usage.completion_tokens);
+        self.report.l_time_s += rtt_s;
+        self.report.trigger_rtt_ms.push((rtt_s * 1e3) as f32);
+        self.nav.set_plan(plan);
+        if let Some(held) = self.held.take() {
+            self.act(held, &mut fx);
+        }
+        fx
+    }
+
+    /// Records the shell-measured latency of the step just acted on.
+    pub fn record_step_latency(&mut self, us: u32) {
+        self.report.step_us.push(us);
+    }
+
+    /// Ends the episode early (a new task arrived, or shutdown).
+    pub fn cancel(&mut self) -> Effects {
+        if self.done {
+            return Effects::default();
+        }
+        self.finish(StopReason::Cancelled)
+    }
+
+    fn finish(&mut self, reason: StopReason) -> Effects {
+        self.done = true;
+        self.pending = None;
+        self.report.stop = Some(reason);
+        self.report.steps = self.nav.steps();
+        Effects {
+            report: Some(self.report.clone()),
+            ..Effects::default()
+        }
+    }
+
+    fn act(&mut self, held: Held, fx: &mut Effects) {
+        let step = held.graph.step;
+        let decision = self
+            .nav
+            .decide(&held.cands.at, &held.graph, &held.cands.candidates);
+        self.history.extend(decision.reached.iter().cloned());
+        let subgoal = self
+            .nav
+            .current()
+            .map(|s| format!("{} {}", s.skill, s.object));
+        fx.telemetry = Some(Telemetry {
+            robot: self.task.robot.clone(),
+            episode: self.task.episode.clone(),
+            step,
+            at: held.cands.at.clone(),
+            bridge: held.report,
+            triggered: held.triggered,
+            subgoal,
+            step_us: 0,
+        });
+        let kind = match decision.decision {
+            Decision::Move { index } => {
+                let c = &held.cands.candidates[index];
+                ActionKind::MoveTo {
+                    candidate: c.id.clone(),
+                    position_m: c.position_m,
+                    bearing_rad: c.bearing_rad,
+                }
+            }
+            Decision::Stop(reason) => {
+                let end = self.finish(reason);
+                fx.report = end.report;
+                ActionKind::Stop
+            }
+        };
+        fx.action = Some(Action {
+            robot: self.task.robot.clone(),
+            episode: self.task.episode.clone(),
+            step,
+            kind,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sfco_shared::msg::{Candidate, Detection, ImaginedGraph, Skill, Subgoal, TaskKind, Usage};
+
+    fn task() -> Task {
+        Task {
+            robot: "r1".into(),
+            episode: "e1".into(),
+            instruction: "go to the sofa".into(),
+            kind: TaskKind::R2r,
+        }
+    }
+
+    fn plan() -> Plan {
+        Plan {
+            goal: "sofa".into(),
+            reasoning: "walk to the sofa".into(),
+            chain: vec![Subgoal {
+                object: "sofa".into(),
+                skill: Skill::Approach,
+                imagined: ImaginedGraph {
+                    nodes: vec!["sofa".into(), "table".into()],
+                    edges: vec![[0, 1]],
+                },
+            }],
+            usage: Usage {
+                prompt_tokens: 100,
+                completion_tokens: 20,
+                latency_ms: 1.0,
+                calls: 1,
+            },
+            planner: "test".into(),
+        }
+    }
+
+    fn obs(step: u32, labels: &[&str]) -> (Detections, Candidates) {
+        let det = Detections {
+            robot: "r1".into(),
+            step,
+            stamp_ns: 0,
+            objects: labels
+                .iter()
+                .map(|l| Detection {
+                    label: (*l).into(),
+                    score: 0.9,
+                    position_m: [5.0, 0.0, 0.0],
+                    dist_m: 5.0,
+                    bearing_rad: 0.0,
+                    elevation_rad: 0.0,
+                    track_id: None,
+                })
+                .collect(),
+            detect_s: 0.01,
+            vision_tokens: 0,
+        };
+        let cands = Candidates {
+            robot: "r1".into(),
+            step,
+            stamp_ns: 0,
+            at: format!("vp{step}"),
+            candidates: vec![Candidate {
+                id: format!("vp{}", step + 1),
+                position_m: [2.0, 0.0, 0.0],
+                dist_m: 2.0,
+                bearing_rad: 0.0,
+                elevation_rad: 0.0,
+                view_labels: vec![],
+            }],
+        };
+        (det, cands)
+    }
+
+    #[test]
+    fn waits_for_the_initial_plan_then_acts() {
+        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 7);
+        let req = fx.request.expect("initial request");
+        assert_eq!((req.request_id, req.trigger), (7, Trigger::Initial));
+        let (d, c) = obs(0, &["sofa"]);
+        let fx = core.on_observation(&d, c);
+        assert!(fx.action.is_none() && fx.request.is_none(), "held while pending");
+        // A stale reply is ignored.
+        assert!(core.on_plan(99, &plan(), PlanSource::Cloud, 0.001).action.is_none());
+        let fx = core.on_plan(7, &plan(), PlanSource::Cloud, 0.002);
+        let action = fx.action.expect("action once the plan is in");
+        assert!(matches!(action.kind, ActionKind::MoveTo { .. }));
+        assert!(fx.telemetry.is_some());
+    }
+
+    #[test]
+    fn tau_one_plans_every_step_and_tau_zero_never_replans() {
+        for (tau, expect) in [(1.0, true), (0.0, false)] {
+            let cfg = CoreConfig {
+                tau,
+                ..CoreConfig::default()
+            };
+            let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+            let first = fx.request.unwrap().request_id;
+            let (d, c) = obs(0, &["chair"]);
+            core.on_observation(&d, c);
+            core.on_plan(first, &plan(), PlanSource::Cloud, 0.001);
+            let (d, c) = obs(1, &["chair"]);
+            let fx = core.on_observation(&d, c);
+            assert_eq!(fx.request.is_some(), expect, "tau {tau}");
+        }
+    }
+
+    #[test]
+    fn continue_policy_acts_while_a_request_is_pending() {
+        let cfg = CoreConfig {
+            tau: 1.0,
+            pending: PendingPolicy::Continue,
+            ..CoreConfig::default()
+        };
+        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+        let (d, c) = obs(0, &["chair"]);
+        assert!(core.on_observation(&d, c).action.is_none(), "no plan yet: must wait");
+        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Cloud, 0.0);
+        let (d, c) = obs(1, &["chair"]);
+        let fx = core.on_observation(&d, c);
+        assert!(fx.request.is_some());
+        assert!(fx.action.is_some(), "continue: acts on the current chain");
+    }
+
+    #[test]
+    fn counts_fallbacks_tokens_and_reports_at_the_end() {
+        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 0);
+        let (d, c) = obs(0, &["sofa"]);
+        core.on_observation(&d, c);
+        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Fallback, 0.5);
+        let fx = core.cancel();
+        let report = fx.report.unwrap();
+        assert_eq!(report.planner_calls, 1);
+        assert_eq!(report.fallbacks, 1);
+        assert_eq!(report.l_tok, 120);
+        assert!((report.l_time_s - 0.5).abs() < 1e-9);
+        assert_eq!(report.stop, Some(StopReason::Cancelled));
+        assert!(core.is_done());
+    }
+
+    #[test]
+    fn duplicate_and_late_observations_are_ignored() {
+        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 0);
+        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Cloud, 0.0);
+        let (d, c) = obs(3, &["sofa"]);
+        assert!(core.on_observation(&d, c.clone()).action.is_some());
+        assert!(core.on_observation(&d, c).action.is_none());
+        let (d, c) = obs(2, &["sofa"]);
+        assert!(core.on_observation(&d, c).action.is_none());
+    }
+}

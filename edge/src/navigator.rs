@@ -1,0 +1,502 @@
+//! The fast reactive navigator `pi_fast`: turns the current subgoal `(o_t, sk_t, G^i_t)`
+//! and the perceived graph into a move to one navigable candidate, or a stop.
+//!
+//! Pure and deterministic: no I/O, no clock, no randomness. Ties are broken by candidate
+//! id so the same inputs always give the same action.
+//!
+//! Per skill:
+//! - `approach o` / `through o`: when `o` is perceived, move to the candidate that brings
+//!   the agent nearest to it; the subgoal is reached (and popped) within `reach_m`
+//!   (`through` also takes one more step past it);
+//! - `turn_left` / `turn_right`: take the candidate whose bearing is nearest 90 degrees
+//!   to that side, then pop;
+//! - `forward`: take the candidate nearest straight ahead (past `o` when it is given);
+//! - `up` / `down`: take the steepest candidate upwards / downwards while there is one;
+//! - `stop`: approach `o` if it is perceived beyond `reach_m`, then stop;
+//! - the object unseen: explore towards the candidate whose view (detections within
+//!   `view_half_angle_rad` of its bearing) holds the most imagined objects, avoiding
+//!   revisits.
+//!
+//! The episode stops when the chain is done or at `max_steps`.
+
+use serde::{Deserialize, Serialize};
+use sfco_shared::graph::{wrap_angle, PerceivedGraph};
+use sfco_shared::msg::{Candidate, Plan, Skill, StopReason, Subgoal};
+use std::collections::HashMap;
+use std::f32::consts::FRAC_PI_2;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NavigatorConfig {
+    /// A subgoal object is reached within this distance, metres.
+    pub reach_m: f32,
+    /// Step cap per episode.
+    pub max_steps: u32,
+    /// Half width of a candidate's view sector, radians.
+    pub view_half_angle_rad: f32,
+    /// Score subtracted per earlier visit of a candidate.
+    pub revisit_penalty: f32,
+    /// Elevation beyond which a candidate counts as stairs, radians.
+    pub stairs_elevation_rad: f32,
+    /// Moves after which an unreached subgoal is given up.
+    pub max_moves_per_subgoal: u32,
+}
+
+impl Default for NavigatorConfig {
+    fn default() -> Self {
+        NavigatorConfig {
+            reach_m: 3.0,
+            max_steps: 20,
+            view_half_angle_rad: 0.6,
+            revisit_penalty: 2.0,
+            stairs_elevation_rad: 0.15,
+            max_moves_per_subgoal: 6,
+        }
+    }
+}
+
+impl NavigatorConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("reach_m", self.reach_m),
+            ("view_half_angle_rad", self.view_half_angle_rad),
+            ("stairs_elevation_rad", self.stairs_elevation_rad),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("navigator.{name} must be a positive number, got {v}"));
+            }
+        }
+        if !(self.revisit_penalty.is_finite() && self.revisit_penalty >= 0.0) {
+            return Err("navigator.revisit_penalty must be >= 0".into());
+        }
+        if self.max_steps == 0 || self.max_moves_per_subgoal == 0 {
+            return Err("navigator.max_steps and max_moves_per_subgoal must be >= 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the navigator decided for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// Move to `candidates[index]`.
+    Move { index: usize },
+    Stop(StopReason),
+}
+
+/// The output of one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub decision: Decision,
+    /// Subgoal objects reached (popped) during this step, in order.
+    pub reached: Vec<String>,
+}
+
+/// Navigator state over one episode.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    cfg: NavigatorConfig,
+    goal: String,
+    chain: Vec<Subgoal>,
+    idx: usize,
+    steps: u32,
+    moves_on_subgoal: u32,
+    /// A `through` subgoal whose object was reached: one more step past it.
+    passing: bool,
+    visits: HashMap<String, u32>,
+}
+
+impl Navigator {
+    pub fn new(cfg: NavigatorConfig) -> Self {
+        Navigator {
+            cfg,
+            goal: String::new(),
+            chain: Vec::new(),
+            idx: 0,
+            steps: 0,
+            moves_on_subgoal: 0,
+            passing: false,
+            visits: HashMap::new(),
+        }
+    }
+
+    /// Replaces the chain by a new plan's (Algorithm 2, line 3a).
+    pub fn set_plan(&mut self, plan: &Plan) {
+        self.goal = sfco_shared::labels::normalize(&plan.goal);
+        self.chain = plan.chain.clone();
+        self.idx = 0;
+        self.moves_on_subgoal = 0;
+        self.passing = false;
+    }
+
+    pub fn has_plan(&self) -> bool {
+        !self.chain.is_empty()
+    }
+
+    pub fn current(&self) -> Option<&Subgoal> {
+        self.chain.get(self.idx)
+    }
+
+    /// Labels of the imagined graph active now (empty without a plan).
+    pub fn imagined(&self) -> &[String] {
+        self.current().map_or(&[], |s| s.imagined.nodes.as_slice())
+    }
+
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    fn pop(&mut self, reached: &mut Vec<String>) {
+        if let Some(sg) = self.chain.get(self.idx) {
+            if !sg.object.is_empty() {
+                reached.push(sg.object.clone());
+            }
+        }
+        self.idx += 1;
+        self.moves_on_subgoal = 0;
+        self.passing = false;
+    }
+
+    /// Decides the action for one observation; `at` is where the agent is.
+    pub fn decide(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) -> Step {
+        *self.visits.entry(at.to_owned()).or_default() += 1;
+        let mut reached = Vec::new();
+        if self.steps >= self.cfg.max_steps {
+            return Step {
+                decision: Decision::Stop(StopReason::StepCap),
+                reached,
+            };
+        }
+        // Each iteration either returns or pops one subgoal, so this ends.
+        loop {
+            let Some(sg) = self.chain.get(self.idx).cloned() else {
+                let reason = if self.goal_in_reach(g) || reached.contains(&self.goal) {
+                    StopReason::GoalReached
+                } else {
+                    StopReason::ChainDone
+                };
+                return Step {
+                    decision: Decision::Stop(reason),
+                    reached,
+                };
+            };
+            if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal {
+                self.pop(&mut reached);
+                continue;
+            }
+            let target = sfco_shared::labels::normalize(&sg.object);
+            let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
+            let choice = match sg.skill {
+                Skill::Stop => match seen {
+                    Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
+                    _ => {
+                        self.pop(&mut reached);
+                        return Step {
+                            decision: Decision::Stop(StopReason::Planned),
+                            reached,
+                        };
+                    }
+                },
+                Skill::Approach | Skill::Through => match seen {
+                    Some(o) if o.dist_m <= self.cfg.reach_m => {
+                        if sg.skill == Skill::Through && !self.passing {
+                            self.passing = true;
+                            self.beyond(o.position_m, cands)
+                        } else {
+                            self.pop(&mut reached);
+                            continue;
+                        }
+                    }
+                    Some(o) => self.towards(o.position_m, cands),
+                    None if self.passing => {
+                        self.pop(&mut reached);
+                        continue;
+                    }
+                    None => self.explore(&sg, g, cands),
+                },
+                Skill::TurnLeft | Skill::TurnRight => {
+                    if self.moves_on_subgoal > 0 {
+                        self.pop(&mut reached);
+                        continue;
+                    }
+                    let side = if sg.skill == Skill::TurnLeft { 1.0 } else { -1.0 };
+                    self.best(cands, |c| -(wrap_angle(c.bearing_rad - side * FRAC_PI_2)).abs())
+                }
+                Skill::Forward => match seen {
+                    Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
+                    _ if self.moves_on_subgoal > 0 && seen.is_none() => {
+                        self.pop(&mut reached);
+                        continue;
+                    }
+                    _ => self.best(cands, |c| -c.bearing_rad.abs()),
+                },
+                Skill::Up | Skill::Down => {
+                    let sign = if sg.skill == Skill::Up { 1.0 } else { -1.0 };
+                    let thr = self.cfg.stairs_elevation_rad;
+                    let stairs: Vec<usize> = (0..cands.len())
+                        .filter(|&i| sign * cands[i].elevation_rad > thr)
+                        .collect();
+                    if stairs.is_empty() {
+                        if self.moves_on_subgoal > 0 {
+                            self.pop(&mut reached);
+                            continue;
+                        }
+                        self.explore(&sg, g, cands)
+                    } else {
+                        self.best_of(&stairs, cands, |c| sign * c.elevation_rad)
+                    }
+                }
+            };
+            return match choice {
+                Some(index) => {
+                    self.steps += 1;
+                    self.moves_on_subgoal += 1;
+                    Step {
+                        decision: Decision::Move { index },
+                        reached,
+                    }
+                }
+                // No candidate at all: nowhere to go.
+                None => Step {
+                    decision: Decision::Stop(StopReason::ChainDone),
+                    reached,
+                },
+            };
+        }
+    }
+
+    fn goal_in_reach(&self, g: &PerceivedGraph) -> bool {
+        g.nearest(&self.goal)
+            .is_some_and(|o| o.dist_m <= self.cfg.reach_m)
+    }
+
+    fn visits(&self, c: &Candidate) -> f32 {
+        self.visits.get(&c.id).copied().unwrap_or(0) as f32
+    }
+
+    /// The candidate maximising `score - revisit_penalty * visits`; ties by id.
+    fn best(&self, cands: &[Candidate], score: impl Fn(&Candidate) -> f32) -> Option<usize> {
+        let all: Vec<usize> = (0..cands.len()).collect();
+        self.best_of(&all, cands, score)
+    }
+
+    fn best_of(
+        &self,
+        among: &[usize],
+        cands: &[Candidate],
+        score: impl Fn(&Candidate) -> f32,
+    ) -> Option<usize> {
+        among
+            .iter()
+            .copied()
+            .map(|i| {
+                let c = &cands[i];
+                (score(c) - self.cfg.revisit_penalty * self.visits(c), i)
+            })
+            .filter(|(s, _)| s.is_finite())
+            .max_by(|(sa, ia), (sb, ib)| {
+                sa.total_cmp(sb)
+                    .then_with(|| cands[*ib].id.cmp(&cands[*ia].id))
+            })
+            .map(|(_, i)| i)
+    }
+
+    /// The candidate nearest to a point of the agent frame.
+    fn towards(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
+        self.best(cands, |c| -planar_dist(c.position_m, p))
+    }
+
+    /// The candidate that continues past a point: far from the agent along the point's
+    /// direction.
+    fn beyond(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
+        let bearing = p[1].atan2(p[0]);
+        self.best(cands, |c| -wrap_angle(c.bearing_rad - bearing).abs())
+    }
+
+    /// The candidate whose view holds the most imagined objects.
+    fn explore(&self, sg: &Subgoal, g: &PerceivedGraph, cands: &[Candidate]) -> Option<usize> {
+        let half = self.cfg.view_half_angle_rad;
+        let target = sfco_shared::labels::normalize(&sg.object);
+        let imagined: Vec<String> = sg
+            .imagined
+            .nodes
+            .iter()
+            .map(|n| sfco_shared::labels::normalize(n))
+            .collect();
+        self.best(cands, |c| {
+            let mut score = 0.1 * c.bearing_rad.cos();
+            let in_view = g
+                .objects
+                .iter()
+                .filter(|o| wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= half)
+                .map(|o| o.label.as_str())
+                .chain(c.view_labels.iter().map(String::as_str));
+            for label in in_view {
+                if label == target {
+                    score += 2.0;
+                } else if imagined.iter().any(|i| i == label) {
+                    score += 1.0;
+                }
+            }
+            score
+        })
+    }
+}
+
+fn planar_dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sfco_shared::graph::PerceivedObject;
+    use sfco_shared::msg::{ImaginedGraph, Usage};
+
+    fn cand(id: &str, bearing: f32, dist: f32, elev: f32) -> Candidate {
+        Candidate {
+            id: id.into(),
+            position_m: [dist * bearing.cos(), dist * bearing.sin(), dist * elev.sin()],
+            dist_m: dist,
+            bearing_rad: bearing,
+            elevation_rad: elev,
+            view_labels: vec![],
+        }
+    }
+
+    fn obj(label: &str, bearing: f32, dist: f32) -> PerceivedObject {
+        PerceivedObject {
+            label: label.into(),
+            score: 1.0,
+            position_m: [dist * bearing.cos(), dist * bearing.sin(), 0.0],
+            dist_m: dist,
+            bearing_rad: bearing,
+            elevation_rad: 0.0,
+            last_seen: 0,
+        }
+    }
+
+    fn plan(chain: &[(&str, Skill, &[&str])]) -> Plan {
+        Plan {
+            goal: chain.last().map(|c| c.0).unwrap_or("").into(),
+            reasoning: String::new(),
+            chain: chain
+                .iter()
+                .map(|(o, s, im)| Subgoal {
+                    object: (*o).into(),
+                    skill: *s,
+                    imagined: ImaginedGraph {
+                        nodes: im.iter().map(|x| (*x).into()).collect(),
+                        edges: vec![],
+                    },
+                })
+                .collect(),
+            usage: Usage::default(),
+            planner: "test".into(),
+        }
+    }
+
+    fn graph(objects: Vec<PerceivedObject>) -> PerceivedGraph {
+        PerceivedGraph { step: 0, objects }
+    }
+
+    #[test]
+    fn approaches_a_seen_object_then_stops_when_reached() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("sofa", Skill::Approach, &[]), ("sofa", Skill::Stop, &[])]));
+        let cands = [cand("left", 1.5, 2.0, 0.0), cand("ahead", 0.0, 2.0, 0.0)];
+        let far = graph(vec![obj("sofa", 0.1, 6.0)]);
+        let s = nav.decide("a", &far, &cands);
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        assert!(s.reached.is_empty());
+        let near = graph(vec![obj("sofa", 0.1, 1.0)]);
+        let s = nav.decide("b", &near, &cands);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        assert_eq!(s.reached, ["sofa", "sofa"]);
+    }
+
+    #[test]
+    fn turns_to_the_named_side() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("", Skill::TurnRight, &[]), ("bed", Skill::Stop, &[])]));
+        let cands = [
+            cand("left", 1.4, 2.0, 0.0),
+            cand("ahead", 0.0, 2.0, 0.0),
+            cand("right", -1.6, 2.0, 0.0),
+        ];
+        let s = nav.decide("a", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Move { index: 2 });
+    }
+
+    #[test]
+    fn climbs_stairs_while_there_are_any() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("stairs", Skill::Up, &[]), ("bed", Skill::Stop, &[])]));
+        let up = [cand("flat", 0.0, 2.0, 0.0), cand("up", 2.0, 2.0, 0.5)];
+        assert_eq!(nav.decide("a", &graph(vec![]), &up).decision, Decision::Move { index: 1 });
+        let flat = [cand("flat", 0.0, 2.0, 0.0), cand("down", 2.0, 2.0, -0.5)];
+        // No more stairs up: the subgoal pops and the stop subgoal ends the episode.
+        let s = nav.decide("b", &graph(vec![]), &flat);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        assert_eq!(s.reached, ["stairs", "bed"]);
+    }
+
+    #[test]
+    fn explores_towards_imagined_objects_and_avoids_revisits() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("oven", Skill::Approach, &["oven", "refrigerator", "sink"])]));
+        let cands = [cand("kitchen", 2.5, 2.0, 0.0), cand("hall", 0.0, 2.0, 0.0)];
+        let g = graph(vec![obj("fridge", 2.4, 5.0), obj("sink", 2.6, 5.0), obj("lamp", 0.0, 3.0)]);
+        let g = PerceivedGraph {
+            objects: g
+                .objects
+                .into_iter()
+                .map(|mut o| {
+                    o.label = sfco_shared::labels::normalize(&o.label);
+                    o
+                })
+                .collect(),
+            ..g
+        };
+        assert_eq!(nav.decide("a", &g, &cands).decision, Decision::Move { index: 0 });
+        // Having been at "kitchen" three times, the navigator tries elsewhere.
+        for _ in 0..3 {
+            nav.visits.entry("kitchen".into()).and_modify(|v| *v += 1).or_insert(1);
+        }
+        assert_eq!(nav.decide("a", &g, &cands).decision, Decision::Move { index: 1 });
+    }
+
+    #[test]
+    fn step_cap_and_empty_candidates_stop() {
+        let cfg = NavigatorConfig {
+            max_steps: 2,
+            ..NavigatorConfig::default()
+        };
+        let mut nav = Navigator::new(cfg);
+        nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
+        let cands = [cand("x", 0.0, 2.0, 0.0)];
+        assert!(matches!(nav.decide("a", &graph(vec![]), &cands).decision, Decision::Move { .. }));
+        assert!(matches!(nav.decide("b", &graph(vec![]), &cands).decision, Decision::Move { .. }));
+        assert_eq!(
+            nav.decide("c", &graph(vec![]), &cands).decision,
+            Decision::Stop(StopReason::StepCap)
+        );
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
+        assert_eq!(
+            nav.decide("a", &graph(vec![]), &[]).decision,
+            Decision::Stop(StopReason::ChainDone)
+        );
+    }
+
+    #[test]
+    fn config_validation_names_the_field() {
+        let bad = NavigatorConfig {
+            reach_m: f32::NAN,
+            ..NavigatorConfig::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("reach_m"));
+        assert!(NavigatorConfig::default().validate().is_ok());
+    }
+}

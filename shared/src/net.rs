@@ -1,0 +1,126 @@
+//! Zenoh session configuration shared by every binary (feature `net`).
+//!
+//! Precedence: zenoh's defaults < the json5 file (`--zenoh-config FILE`, else
+//! `ZENOH_CONFIG`) < `--mode`, `--listen`, `--connect` and `--no-multicast` flags.
+
+use std::path::Path;
+
+/// Connection settings every binary accepts on its command line.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct NetArgs {
+    /// Zenoh json5 config file (default: $ZENOH_CONFIG, else zenoh's defaults).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// Zenoh mode: peer or client (a router is zenohd's job).
+    #[arg(long, value_name = "MODE")]
+    pub mode: Option<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Turn multicast scouting off.
+    #[arg(long)]
+    pub no_multicast: bool,
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::to_string(items).unwrap_or_else(|_| "[]".into())
+}
+
+/// Builds the zenoh config for `args`.
+pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, String> {
+    let mut cfg = match &args.zenoh_config {
+        Some(path) => load(path)?,
+        None => match std::env::var_os("ZENOH_CONFIG") {
+            Some(path) => load(Path::new(&path))?,
+            None => zenoh::Config::default(),
+        },
+    };
+    let set = |cfg: &mut zenoh::Config, key: &str, value: String| {
+        cfg.insert_json5(key, &value)
+            .map_err(|e| format!("zenoh config {key} = {value}: {e}"))
+    };
+    if let Some(mode) = &args.mode {
+        if !matches!(mode.as_str(), "peer" | "client") {
+            return Err(format!("--mode must be peer or client, got {mode:?}"));
+        }
+        set(&mut cfg, "mode", format!("{mode:?}"))?;
+    }
+    if !args.listen.is_empty() {
+        set(&mut cfg, "listen/endpoints", json_list(&args.listen))?;
+    }
+    if !args.connect.is_empty() {
+        set(&mut cfg, "connect/endpoints", json_list(&args.connect))?;
+    }
+    if args.no_multicast {
+        set(&mut cfg, "scouting/multicast/enabled", "false".into())?;
+    }
+    Ok(cfg)
+}
+
+fn load(path: &Path) -> Result<zenoh::Config, String> {
+    zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))
+}
+
+/// A loopback-only peer config: listens on `listen` (if any), connects to `connect`,
+/// no multicast, no gossip beyond the given links. For tests and the in-process eval.
+pub fn loopback(listen: Option<u16>, connect: &[u16]) -> Result<zenoh::Config, String> {
+    zenoh_config(&NetArgs {
+        zenoh_config: None,
+        mode: Some("peer".into()),
+        // Port 0: an ephemeral port, still on loopback only.
+        listen: vec![format!("tcp/127.0.0.1:{}", listen.unwrap_or(0))],
+        connect: connect
+            .iter()
+            .map(|p| format!("tcp/127.0.0.1:{p}"))
+            .collect(),
+        no_multicast: true,
+    })
+}
+
+/// A TCP port that was free a moment ago on 127.0.0.1.
+pub fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// Opens a zenoh session for `args`.
+pub async fn open(args: &NetArgs) -> Result<zenoh::Session, String> {
+    let cfg = zenoh_config(args)?;
+    zenoh::open(cfg).await.map_err(|e| format!("cannot open zenoh session: {e}"))
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+}
+
+/// Sets up `tracing` from `RUST_LOG` (default `info,zenoh=warn`), logging to stderr so
+/// stdout stays machine-readable.
+pub fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
