@@ -65,10 +65,21 @@ impl Pairing {
     }
 }
 
-/// Runs one robot's edge until `shutdown` resolves.
+/// Encodes an output message: JSON (`application/json`) for robots without bincode.
+fn encode_out<M: Message>(msg: &M, json: bool) -> Result<(Vec<u8>, Encoding), wire::WireError> {
+    if json {
+        Ok((wire::encode_json(msg)?, Encoding::APPLICATION_JSON))
+    } else {
+        Ok((wire::encode(msg)?, Encoding::ZENOH_BYTES))
+    }
+}
+
+/// Runs one robot's edge until `shutdown` resolves. With `json_outputs`, actions,
+/// telemetry and reports are JSON (`application/json`) instead of bincode.
 pub async fn run(
     robot: String,
     cfg: CoreConfig,
+    json_outputs: bool,
     session: Session,
     client: Arc<PlanClient>,
     shutdown: impl Future<Output = ()>,
@@ -76,12 +87,30 @@ pub async fn run(
     cfg.validate().map_err(|e| anyhow!(e))?;
     let key = |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
     let z = |e: zenoh::Error| anyhow!(e);
-    let task_sub = session.declare_subscriber(key(keys::task(&robot))?).await.map_err(z)?;
-    let det_sub = session.declare_subscriber(key(keys::detections(&robot))?).await.map_err(z)?;
-    let cand_sub = session.declare_subscriber(key(keys::candidates(&robot))?).await.map_err(z)?;
-    let action_pub = session.declare_publisher(key(keys::action(&robot))?).await.map_err(z)?;
-    let tele_pub = session.declare_publisher(key(keys::telemetry(&robot))?).await.map_err(z)?;
-    let report_pub = session.declare_publisher(key(keys::report(&robot))?).await.map_err(z)?;
+    let task_sub = session
+        .declare_subscriber(key(keys::task(&robot))?)
+        .await
+        .map_err(z)?;
+    let det_sub = session
+        .declare_subscriber(key(keys::detections(&robot))?)
+        .await
+        .map_err(z)?;
+    let cand_sub = session
+        .declare_subscriber(key(keys::candidates(&robot))?)
+        .await
+        .map_err(z)?;
+    let action_pub = session
+        .declare_publisher(key(keys::action(&robot))?)
+        .await
+        .map_err(z)?;
+    let tele_pub = session
+        .declare_publisher(key(keys::telemetry(&robot))?)
+        .await
+        .map_err(z)?;
+    let report_pub = session
+        .declare_publisher(key(keys::report(&robot))?)
+        .await
+        .map_err(z)?;
     let _alive = session
         .liveliness()
         .declare_token(key(keys::edge_alive(&robot))?)
@@ -109,14 +138,16 @@ pub async fn run(
                 });
             }
             if let Some(action) = &fx.action {
-                action_pub.put(wire::encode(action)?).await.map_err(z)?;
+                let (bytes, enc) = encode_out(action, json_outputs)?;
+                action_pub.put(bytes).encoding(enc).await.map_err(z)?;
                 let since: Option<Instant> = $since;
                 if let (Some(t), Some(c)) = (since, core.as_mut()) {
                     c.record_step_latency(t.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
                 }
             }
             if let Some(tel) = &fx.telemetry {
-                tele_pub.put(wire::encode(tel)?).await.map_err(z)?;
+                let (bytes, enc) = encode_out(tel, json_outputs)?;
+                tele_pub.put(bytes).encoding(enc).await.map_err(z)?;
             }
             if let Some(report) = fx.report {
                 let report: EpisodeReport = report;
@@ -126,7 +157,8 @@ pub async fn run(
                 stats.fallbacks += report.fallbacks;
                 stats.rejected_detections += report.rejected_detections;
                 tracing::info!(episode = report.episode, steps = report.steps, calls = report.planner_calls, stop = ?report.stop, "episode done");
-                report_pub.put(wire::encode(&report)?).await.map_err(z)?;
+                let (bytes, enc) = encode_out(&report, json_outputs)?;
+                report_pub.put(bytes).encoding(enc).await.map_err(z)?;
             }
         }};
     }

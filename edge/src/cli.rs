@@ -62,6 +62,9 @@ pub struct RunArgs {
     /// No local fallback planner: an episode ends when the cloud cannot answer.
     #[arg(long)]
     pub no_fallback: bool,
+    /// Publish actions, telemetry and reports as JSON (application/json).
+    #[arg(long)]
+    pub json_outputs: bool,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -78,7 +81,9 @@ fn parse_pending(s: &str) -> Result<PendingPolicy, String> {
     match s {
         "wait" => Ok(PendingPolicy::Wait),
         "continue" => Ok(PendingPolicy::Continue),
-        _ => Err(format!("unknown pending policy {s:?}: expected wait or continue")),
+        _ => Err(format!(
+            "unknown pending policy {s:?}: expected wait or continue"
+        )),
     }
 }
 
@@ -107,6 +112,9 @@ impl RunArgs {
         if let Some(t) = self.plan_timeout_ms {
             cfg.client.timeout_ms = t;
         }
+        if self.json_outputs {
+            cfg.json_outputs = true;
+        }
         if self.no_fallback {
             cfg.client.fallback = false;
         }
@@ -118,7 +126,9 @@ impl RunArgs {
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let cfg = args.config()?;
-    let session = sfco_shared::net::open(&args.net).await.map_err(|e| anyhow!(e))?;
+    let session = sfco_shared::net::open(&args.net)
+        .await
+        .map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         Some(crate::fallback_planner(cfg.data.as_deref()).context("fallback planner")?)
     } else {
@@ -128,6 +138,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let stats = app::run(
         cfg.robot.clone(),
         cfg.core.clone(),
+        cfg.json_outputs,
         session.clone(),
         client,
         sfco_shared::net::shutdown_signal(),

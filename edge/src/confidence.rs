@@ -48,9 +48,14 @@ mod tests {
 
     #[test]
     fn unequal_lengths_and_bad_json_are_errors() {
-        let e = from_str(r#"{"perceived": [["a"]], "imagined": []}"#, BoundKind::Paper);
+        let e = from_str(
+            r#"{"perceived": [["a"]], "imagined": []}"#,
+            BoundKind::Paper,
+        );
         assert!(e.unwrap_err().contains("same length"));
-        assert!(from_str("{", BoundKind::Paper).unwrap_err().contains("malformed"));
+        assert!(from_str("{", BoundKind::Paper)
+            .unwrap_err()
+            .contains("malformed"));
         assert!(from_str(r#"{"perceived": []}"#, BoundKind::Paper).is_err());
     }
 

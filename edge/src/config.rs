@@ -16,6 +16,9 @@ pub struct EdgeConfig {
     pub robot: String,
     /// Data folder for the fallback planner's statistics (None: the default lookup).
     pub data: Option<PathBuf>,
+    /// Publish actions, telemetry and reports as JSON (`application/json`) instead of
+    /// bincode, for robots without the Rust types.
+    pub json_outputs: bool,
     pub core: CoreConfig,
     pub client: ClientConfig,
 }
@@ -25,6 +28,7 @@ impl Default for EdgeConfig {
         EdgeConfig {
             robot: "robot1".into(),
             data: None,
+            json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),
         }
@@ -54,7 +58,11 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/edge.toml");
         let cfg = EdgeConfig::load(&path).unwrap();
         cfg.validate().unwrap();
-        assert_eq!(cfg, EdgeConfig::default(), "config/edge.toml documents the defaults");
+        assert_eq!(
+            cfg,
+            EdgeConfig::default(),
+            "config/edge.toml documents the defaults"
+        );
     }
 
     #[test]

@@ -204,11 +204,8 @@ impl EpisodeCore {
         if self.pending.is_none() && report.confidence <= self.cfg.tau && self.nav.has_plan() {
             triggered = true;
             let confidence = report.confidence;
-            fx.request = Some(self.request(
-                det.step,
-                Trigger::LowConfidence { confidence },
-                &graph,
-            ));
+            fx.request =
+                Some(self.request(det.step, Trigger::LowConfidence { confidence }, &graph));
         }
         let held = Held {
             graph,
@@ -403,9 +400,15 @@ mod tests {
         assert_eq!((req.request_id, req.trigger), (7, Trigger::Initial));
         let (d, c) = obs(0, &["sofa"]);
         let fx = core.on_observation(&d, c);
-        assert!(fx.action.is_none() && fx.request.is_none(), "held while pending");
+        assert!(
+            fx.action.is_none() && fx.request.is_none(),
+            "held while pending"
+        );
         // A stale reply is ignored.
-        assert!(core.on_plan(99, &plan(), PlanSource::Cloud, 0.001).action.is_none());
+        assert!(core
+            .on_plan(99, &plan(), PlanSource::Cloud, 0.001)
+            .action
+            .is_none());
         let fx = core.on_plan(7, &plan(), PlanSource::Cloud, 0.002);
         let action = fx.action.expect("action once the plan is in");
         assert!(matches!(action.kind, ActionKind::MoveTo { .. }));
@@ -413,8 +416,8 @@ mod tests {
     }
 
     #[test]
-    fn tau_one_plans_every_step_and_tau_zero_never_replans() {
-        for (tau, expect) in [(1.0, true), (0.0, false)] {
+    fn plans_exactly_when_confidence_is_at_most_tau() {
+        for tau in [1.0, 0.0] {
             let cfg = CoreConfig {
                 tau,
                 ..CoreConfig::default()
@@ -424,9 +427,22 @@ mod tests {
             let (d, c) = obs(0, &["chair"]);
             core.on_observation(&d, c);
             core.on_plan(first, &plan(), PlanSource::Cloud, 0.001);
-            let (d, c) = obs(1, &["chair"]);
-            let fx = core.on_observation(&d, c);
-            assert_eq!(fx.request.is_some(), expect, "tau {tau}");
+            for step in 1..4 {
+                let (d, c) = obs(step, &["sofa", "table"]);
+                let fx = core.on_observation(&d, c);
+                if let Some(req) = &fx.request {
+                    core.on_plan(req.request_id, &plan(), PlanSource::Cloud, 0.001);
+                }
+                let c_t = core.bridge.last().confidence;
+                assert_eq!(
+                    fx.request.is_some(),
+                    c_t <= tau,
+                    "tau {tau} step {step} C {c_t}"
+                );
+                if tau == 1.0 {
+                    assert!(fx.request.is_some(), "tau 1.0 plans every step");
+                }
+            }
         }
     }
 
@@ -439,8 +455,16 @@ mod tests {
         };
         let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
         let (d, c) = obs(0, &["chair"]);
-        assert!(core.on_observation(&d, c).action.is_none(), "no plan yet: must wait");
-        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Cloud, 0.0);
+        assert!(
+            core.on_observation(&d, c).action.is_none(),
+            "no plan yet: must wait"
+        );
+        core.on_plan(
+            fx.request.unwrap().request_id,
+            &plan(),
+            PlanSource::Cloud,
+            0.0,
+        );
         let (d, c) = obs(1, &["chair"]);
         let fx = core.on_observation(&d, c);
         assert!(fx.request.is_some());
@@ -452,7 +476,12 @@ mod tests {
         let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 0);
         let (d, c) = obs(0, &["sofa"]);
         core.on_observation(&d, c);
-        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Fallback, 0.5);
+        core.on_plan(
+            fx.request.unwrap().request_id,
+            &plan(),
+            PlanSource::Fallback,
+            0.5,
+        );
         let fx = core.cancel();
         let report = fx.report.unwrap();
         assert_eq!(report.planner_calls, 1);
@@ -465,8 +494,17 @@ mod tests {
 
     #[test]
     fn duplicate_and_late_observations_are_ignored() {
-        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 0);
-        core.on_plan(fx.request.unwrap().request_id, &plan(), PlanSource::Cloud, 0.0);
+        let cfg = CoreConfig {
+            pending: PendingPolicy::Continue,
+            ..CoreConfig::default()
+        };
+        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+        core.on_plan(
+            fx.request.unwrap().request_id,
+            &plan(),
+            PlanSource::Cloud,
+            0.0,
+        );
         let (d, c) = obs(3, &["sofa"]);
         assert!(core.on_observation(&d, c.clone()).action.is_some());
         assert!(core.on_observation(&d, c).action.is_none());

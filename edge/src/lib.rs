@@ -23,5 +23,8 @@ pub fn fallback_planner(
     data: Option<&Path>,
 ) -> anyhow::Result<Arc<dyn sfco_cloud::planner::Planner>> {
     let dir = sfco_shared::data::resolve_data_dir(data)?;
-    Ok(Arc::new(sfco_cloud::rules::RulesPlanner::from_data_dir(&dir)?))
+    Ok(Arc::new(sfco_cloud::rules::RulesPlanner::from_data_dir(
+        &dir,
+        Default::default(),
+    )?))
 }

@@ -64,7 +64,9 @@ impl NavigatorConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("navigator.{name} must be a positive number, got {v}"));
+                return Err(format!(
+                    "navigator.{name} must be a positive number, got {v}"
+                ));
             }
         }
         if !(self.revisit_penalty.is_finite() && self.revisit_penalty >= 0.0) {
@@ -81,7 +83,9 @@ impl NavigatorConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Decision {
     /// Move to `candidates[index]`.
-    Move { index: usize },
+    Move {
+        index: usize,
+    },
     Stop(StopReason),
 }
 
@@ -220,8 +224,14 @@ impl Navigator {
                         self.pop(&mut reached);
                         continue;
                     }
-                    let side = if sg.skill == Skill::TurnLeft { 1.0 } else { -1.0 };
-                    self.best(cands, |c| -(wrap_angle(c.bearing_rad - side * FRAC_PI_2)).abs())
+                    let side = if sg.skill == Skill::TurnLeft {
+                        1.0
+                    } else {
+                        -1.0
+                    };
+                    self.best(cands, |c| {
+                        -(wrap_angle(c.bearing_rad - side * FRAC_PI_2)).abs()
+                    })
                 }
                 Skill::Forward => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
@@ -357,7 +367,11 @@ mod tests {
     fn cand(id: &str, bearing: f32, dist: f32, elev: f32) -> Candidate {
         Candidate {
             id: id.into(),
-            position_m: [dist * bearing.cos(), dist * bearing.sin(), dist * elev.sin()],
+            position_m: [
+                dist * bearing.cos(),
+                dist * bearing.sin(),
+                dist * elev.sin(),
+            ],
             dist_m: dist,
             bearing_rad: bearing,
             elevation_rad: elev,
@@ -404,7 +418,10 @@ mod tests {
     #[test]
     fn approaches_a_seen_object_then_stops_when_reached() {
         let mut nav = Navigator::new(NavigatorConfig::default());
-        nav.set_plan(&plan(&[("sofa", Skill::Approach, &[]), ("sofa", Skill::Stop, &[])]));
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("sofa", Skill::Stop, &[]),
+        ]));
         let cands = [cand("left", 1.5, 2.0, 0.0), cand("ahead", 0.0, 2.0, 0.0)];
         let far = graph(vec![obj("sofa", 0.1, 6.0)]);
         let s = nav.decide("a", &far, &cands);
@@ -419,7 +436,10 @@ mod tests {
     #[test]
     fn turns_to_the_named_side() {
         let mut nav = Navigator::new(NavigatorConfig::default());
-        nav.set_plan(&plan(&[("", Skill::TurnRight, &[]), ("bed", Skill::Stop, &[])]));
+        nav.set_plan(&plan(&[
+            ("", Skill::TurnRight, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
         let cands = [
             cand("left", 1.4, 2.0, 0.0),
             cand("ahead", 0.0, 2.0, 0.0),
@@ -432,9 +452,15 @@ mod tests {
     #[test]
     fn climbs_stairs_while_there_are_any() {
         let mut nav = Navigator::new(NavigatorConfig::default());
-        nav.set_plan(&plan(&[("stairs", Skill::Up, &[]), ("bed", Skill::Stop, &[])]));
+        nav.set_plan(&plan(&[
+            ("stairs", Skill::Up, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
         let up = [cand("flat", 0.0, 2.0, 0.0), cand("up", 2.0, 2.0, 0.5)];
-        assert_eq!(nav.decide("a", &graph(vec![]), &up).decision, Decision::Move { index: 1 });
+        assert_eq!(
+            nav.decide("a", &graph(vec![]), &up).decision,
+            Decision::Move { index: 1 }
+        );
         let flat = [cand("flat", 0.0, 2.0, 0.0), cand("down", 2.0, 2.0, -0.5)];
         // No more stairs up: the subgoal pops and the stop subgoal ends the episode.
         let s = nav.decide("b", &graph(vec![]), &flat);
@@ -445,9 +471,17 @@ mod tests {
     #[test]
     fn explores_towards_imagined_objects_and_avoids_revisits() {
         let mut nav = Navigator::new(NavigatorConfig::default());
-        nav.set_plan(&plan(&[("oven", Skill::Approach, &["oven", "refrigerator", "sink"])]));
+        nav.set_plan(&plan(&[(
+            "oven",
+            Skill::Approach,
+            &["oven", "refrigerator", "sink"],
+        )]));
         let cands = [cand("kitchen", 2.5, 2.0, 0.0), cand("hall", 0.0, 2.0, 0.0)];
-        let g = graph(vec![obj("fridge", 2.4, 5.0), obj("sink", 2.6, 5.0), obj("lamp", 0.0, 3.0)]);
+        let g = graph(vec![
+            obj("fridge", 2.4, 5.0),
+            obj("sink", 2.6, 5.0),
+            obj("lamp", 0.0, 3.0),
+        ]);
         let g = PerceivedGraph {
             objects: g
                 .objects
@@ -459,12 +493,21 @@ mod tests {
                 .collect(),
             ..g
         };
-        assert_eq!(nav.decide("a", &g, &cands).decision, Decision::Move { index: 0 });
+        assert_eq!(
+            nav.decide("a", &g, &cands).decision,
+            Decision::Move { index: 0 }
+        );
         // Having been at "kitchen" three times, the navigator tries elsewhere.
         for _ in 0..3 {
-            nav.visits.entry("kitchen".into()).and_modify(|v| *v += 1).or_insert(1);
+            nav.visits
+                .entry("kitchen".into())
+                .and_modify(|v| *v += 1)
+                .or_insert(1);
         }
-        assert_eq!(nav.decide("a", &g, &cands).decision, Decision::Move { index: 1 });
+        assert_eq!(
+            nav.decide("a", &g, &cands).decision,
+            Decision::Move { index: 1 }
+        );
     }
 
     #[test]
@@ -476,8 +519,14 @@ mod tests {
         let mut nav = Navigator::new(cfg);
         nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
         let cands = [cand("x", 0.0, 2.0, 0.0)];
-        assert!(matches!(nav.decide("a", &graph(vec![]), &cands).decision, Decision::Move { .. }));
-        assert!(matches!(nav.decide("b", &graph(vec![]), &cands).decision, Decision::Move { .. }));
+        assert!(matches!(
+            nav.decide("a", &graph(vec![]), &cands).decision,
+            Decision::Move { .. }
+        ));
+        assert!(matches!(
+            nav.decide("b", &graph(vec![]), &cands).decision,
+            Decision::Move { .. }
+        ));
         assert_eq!(
             nav.decide("c", &graph(vec![]), &cands).decision,
             Decision::Stop(StopReason::StepCap)

@@ -82,13 +82,17 @@ pub fn loopback(listen: Option<u16>, connect: &[u16]) -> Result<zenoh::Config, S
 
 /// A TCP port that was free a moment ago on 127.0.0.1.
 pub fn free_port() -> std::io::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 /// Opens a zenoh session for `args`.
 pub async fn open(args: &NetArgs) -> Result<zenoh::Session, String> {
     let cfg = zenoh_config(args)?;
-    zenoh::open(cfg).await.map_err(|e| format!("cannot open zenoh session: {e}"))
+    zenoh::open(cfg)
+        .await
+        .map_err(|e| format!("cannot open zenoh session: {e}"))
 }
 
 /// Resolves on SIGINT or SIGTERM.

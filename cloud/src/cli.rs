@@ -1,0 +1,106 @@
+//! Command line of `sfco-cloud`.
+
+use crate::config::{CloudConfig, PlannerKind};
+use crate::service;
+use anyhow::anyhow;
+use clap::Parser;
+use sfco_shared::net::NetArgs;
+use std::path::PathBuf;
+
+/// The slow planner of SFCo-Nav as a Zenoh service: answers plan requests from any number
+/// of robots with the offline rules planner (default) or an OpenAI-compatible LLM.
+/// Prints one JSON line of totals when stopped (SIGINT/SIGTERM).
+#[derive(Debug, Parser)]
+#[command(name = "sfco-cloud", version)]
+pub struct Cli {
+    /// TOML config file (see config/cloud.toml).
+    #[arg(long, value_name = "FILE", env = "SFCO_CLOUD_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Replica id (several replicas need distinct ids).
+    #[arg(long, env = "SFCO_REPLICA")]
+    pub replica: Option<String>,
+    /// Planner: rules (offline) or openai.
+    #[arg(long, env = "SFCO_PLANNER")]
+    pub planner: Option<PlannerKind>,
+    /// OpenAI-compatible base URL, e.g. https://api.openai.com/v1 or http://localhost:11434/v1.
+    #[arg(long)]
+    pub base_url: Option<String>,
+    /// Model name for the openai planner.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Name of the environment variable holding the API key.
+    #[arg(long, value_name = "VAR")]
+    pub api_key_env: Option<String>,
+    /// Append every exchange (prompt, reply, usage, latency) to this JSON-lines file.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Answer from a recorded JSON-lines file instead of a planner.
+    #[arg(long, value_name = "FILE")]
+    pub replay: Option<PathBuf>,
+    /// Requests planned at once.
+    #[arg(long)]
+    pub max_concurrency: Option<usize>,
+    /// Data folder (default: $SFCO_DATA, else ../shared/data).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+    #[command(flatten)]
+    pub net: NetArgs,
+}
+
+impl Cli {
+    /// The effective config: defaults < file < env < flags.
+    pub fn config(&self) -> anyhow::Result<CloudConfig> {
+        let mut cfg = match &self.config {
+            Some(p) => CloudConfig::load(p).map_err(|e| anyhow!(e))?,
+            None => CloudConfig::default(),
+        };
+        if let Some(r) = &self.replica {
+            cfg.service.replica = r.clone();
+        }
+        if let Some(p) = self.planner {
+            cfg.planner = p;
+        }
+        if let Some(u) = &self.base_url {
+            cfg.openai.base_url = u.clone();
+        }
+        if let Some(m) = &self.model {
+            cfg.openai.model = m.clone();
+        }
+        if let Some(k) = &self.api_key_env {
+            cfg.openai.api_key_env = k.clone();
+        }
+        if let Some(r) = &self.record {
+            cfg.record = Some(r.clone());
+        }
+        if let Some(r) = &self.replay {
+            cfg.replay = Some(r.clone());
+        }
+        if let Some(n) = self.max_concurrency {
+            cfg.service.max_concurrency = n;
+        }
+        if let Some(d) = &self.data {
+            cfg.data = Some(d.clone());
+        }
+        cfg.validate().map_err(|e| anyhow!(e))?;
+        Ok(cfg)
+    }
+}
+
+/// Serves until SIGINT/SIGTERM and prints the totals as one JSON line.
+pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    let cfg = cli.config()?;
+    let planner = cfg.planner()?;
+    let session = sfco_shared::net::open(&cli.net)
+        .await
+        .map_err(|e| anyhow!(e))?;
+    let stats = service::serve(
+        session.clone(),
+        cfg.service.clone(),
+        planner,
+        sfco_shared::net::shutdown_signal(),
+    )
+    .await?;
+    println!("{}", serde_json::to_string(&stats)?);
+    session.close().await.map_err(|e| anyhow!(e))?;
+    Ok(())
+}

@@ -1,0 +1,125 @@
+//! Cloud configuration.
+//!
+//! Precedence: built-in defaults < TOML file (`--config FILE`, e.g. `config/cloud.toml`) <
+//! `SFCO_*` environment variables < command-line flags.
+
+use crate::openai::{OpenAiConfig, OpenAiPlanner};
+use crate::planner::Planner;
+use crate::record::{Recording, ReplayPlanner};
+use crate::rules::{RulesConfig, RulesPlanner};
+use crate::service::ServiceConfig;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Which planner answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerKind {
+    /// Offline, deterministic (the default).
+    #[default]
+    Rules,
+    /// An OpenAI-compatible chat-completions endpoint.
+    Openai,
+}
+
+impl std::str::FromStr for PlannerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rules" => Ok(PlannerKind::Rules),
+            "openai" => Ok(PlannerKind::Openai),
+            _ => Err(format!("unknown planner {s:?}: expected rules or openai")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CloudConfig {
+    pub planner: PlannerKind,
+    /// Append every exchange to this JSON-lines file.
+    pub record: Option<PathBuf>,
+    /// Answer from this JSON-lines file instead of a planner.
+    pub replay: Option<PathBuf>,
+    /// Data folder (object statistics of the rules planner).
+    pub data: Option<PathBuf>,
+    pub service: ServiceConfig,
+    pub rules: RulesConfig,
+    pub openai: OpenAiConfig,
+}
+
+impl Default for CloudConfig {
+    fn default() -> Self {
+        CloudConfig {
+            planner: PlannerKind::Rules,
+            record: None,
+            replay: None,
+            data: None,
+            service: ServiceConfig::default(),
+            rules: RulesConfig::default(),
+            openai: OpenAiConfig::default(),
+        }
+    }
+}
+
+impl CloudConfig {
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.service.validate()?;
+        self.rules.validate()?;
+        if self.planner == PlannerKind::Openai {
+            self.openai.validate()?;
+        }
+        if self.record.is_some() && self.replay.is_some() {
+            return Err("record and replay cannot be used together".into());
+        }
+        Ok(())
+    }
+
+    /// Builds the configured planner (wrapped for recording or replaced by a replay).
+    pub fn planner(&self) -> anyhow::Result<Arc<dyn Planner>> {
+        if let Some(path) = &self.replay {
+            return Ok(Arc::new(ReplayPlanner::load(path)?));
+        }
+        let inner: Box<dyn Planner> = match self.planner {
+            PlannerKind::Rules => {
+                let dir = sfco_shared::data::resolve_data_dir(self.data.as_deref())?;
+                Box::new(RulesPlanner::from_data_dir(&dir, self.rules.clone())?)
+            }
+            PlannerKind::Openai => Box::new(OpenAiPlanner::new(self.openai.clone())?),
+        };
+        Ok(match &self.record {
+            Some(path) => Arc::new(Recording::new(inner, path)?),
+            None => Arc::from(inner),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_config_parses_validates_and_documents_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/cloud.toml");
+        let cfg = CloudConfig::load(&path).unwrap();
+        cfg.validate().unwrap();
+        assert_eq!(cfg, CloudConfig::default());
+    }
+
+    #[test]
+    fn bad_configs_are_rejected_with_the_reason() {
+        assert!(toml::from_str::<CloudConfig>("planer = \"rules\"").is_err());
+        assert!(toml::from_str::<CloudConfig>("planner = \"gpt\"").is_err());
+        let cfg: CloudConfig = toml::from_str("record = \"a\"\nreplay = \"b\"").unwrap();
+        assert!(cfg.validate().unwrap_err().contains("record and replay"));
+        let cfg: CloudConfig = toml::from_str("[service]\nmax_concurrency = 0").unwrap();
+        assert!(cfg.validate().unwrap_err().contains("max_concurrency"));
+    }
+}
