@@ -1,1 +1,34 @@
+//! `sfco-sim`: the Matterport3D nav-graph simulator and benchmark harness of SFCo-Nav.
+//!
+//! - [`world::World`]: the data folder and a thread-safe cache of [`scan::Scan`]s (nav
+//!   graph, all-pairs shortest-path distances, object boxes, triangulated objects).
+//! - [`detector`]: the detector model built on the REVERIE boxes.
+//! - [`episodes`]: R2R and REVERIE loaders and named splits.
+//! - [`env::EpisodeSim`]: one episode: `observe` (shared `Detections`/`Candidates`, agent
+//!   frame) and `apply` (shared `ActionKind`), trajectory and V-Time.
+//! - [`eval`]: official-semantics metrics and the result files.
+//! - [`agents`]: baseline agents (`shortest`, `stop`, `random`) and their runner.
+//! - [`cli`]: the `sfco-sim` command line.
+//!
+//! The core is synchronous and pure apart from reading data files; angles follow the
+//! conventions of [`geom`].
 
+pub mod agents;
+pub mod cli;
+pub mod config;
+pub mod detector;
+pub mod env;
+pub mod episodes;
+pub mod error;
+pub mod eval;
+pub mod geom;
+pub mod scan;
+pub mod world;
+
+pub use config::{DetectorConfig, SimConfig, WorldConfig};
+pub use env::EpisodeSim;
+pub use episodes::{load_split, Episode, SplitSpec};
+pub use error::SimError;
+pub use eval::{EpisodeRecord, EpisodeScore, Summary};
+pub use scan::Scan;
+pub use world::World;

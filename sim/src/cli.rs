@@ -1,0 +1,279 @@
+//! The `sfco-sim` command line: subcommands, flags and their wiring to the library.
+//!
+//! `sfco-sim eval` = load split -> run agent -> score -> write and print. New agents are a
+//! new [`AgentChoice`] variant plus an arm in [`run_agent`]; new subcommands a new
+//! [`Command`] variant.
+
+use crate::agents::{self, AgentKind};
+use crate::config::{ReverieInstructions, SimConfig};
+use crate::episodes::{self, SplitSpec};
+use crate::eval::{self, EpisodeRecord};
+use crate::world::World;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use sfco_shared::msg::TaskKind;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "sfco-sim",
+    version,
+    about = "Matterport3D nav-graph simulator and R2R/REVERIE benchmark harness"
+)]
+pub struct Cli {
+    /// Data folder holding mp3d/, r2r/ and reverie/ [default: $SFCO_DATA, else
+    /// ../shared/data next to the workspace]
+    #[arg(long, global = true, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+    /// Settings file [default: config/sim.toml when present]
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run an agent over a benchmark split and score it with the official metrics
+    Eval(EvalArgs),
+}
+
+/// Agents the eval command can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AgentChoice {
+    /// Follow the reference path (SR = SPL = 100)
+    Shortest,
+    /// Stop at the start
+    Stop,
+    /// The R2R paper's random agent
+    Random,
+}
+
+impl AgentChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            AgentChoice::Shortest => "shortest",
+            AgentChoice::Stop => "stop",
+            AgentChoice::Random => "random",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TaskArg {
+    R2r,
+    Reverie,
+}
+
+impl From<TaskArg> for TaskKind {
+    fn from(t: TaskArg) -> TaskKind {
+        match t {
+            TaskArg::R2r => TaskKind::R2r,
+            TaskArg::Reverie => TaskKind::Reverie,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum InstructionsArg {
+    /// `instructions` (official REVERIE)
+    Short,
+    /// `instructions_l` (long, R2R-like)
+    Long,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Named split: r2r_val_seen, r2r_train, reverie_val_seen
+    #[arg(
+        long,
+        required_unless_present = "split_file",
+        conflicts_with = "split_file"
+    )]
+    pub split: Option<String>,
+    /// Any split file in the R2R or REVERIE format (with --task)
+    #[arg(long, value_name = "PATH", requires = "task")]
+    pub split_file: Option<PathBuf>,
+    /// Task of --split-file
+    #[arg(long, value_enum)]
+    pub task: Option<TaskArg>,
+    /// REVERIE instruction list [default: from the config, short]
+    #[arg(long, value_enum)]
+    pub instructions: Option<InstructionsArg>,
+    /// Run only the first N episodes
+    #[arg(long, value_name = "N")]
+    pub limit: Option<usize>,
+    /// Agent to run
+    #[arg(long, value_enum, default_value = "shortest")]
+    pub agent: AgentChoice,
+    /// Seed of the agent and detector [default: from the config]
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Step cap per episode [default: from the config]
+    #[arg(long)]
+    pub max_steps: Option<u32>,
+    /// Detector field of view, degrees (360 = panorama)
+    #[arg(long)]
+    pub fov_deg: Option<f64>,
+    /// Detector range for line-of-sight objects, metres
+    #[arg(long)]
+    pub range_m: Option<f64>,
+    /// Detector dropout probability
+    #[arg(long)]
+    pub dropout: Option<f64>,
+    /// Detector position noise (standard deviation), metres
+    #[arg(long)]
+    pub noise_m: Option<f64>,
+    /// Hide the progress bar
+    #[arg(long)]
+    pub no_progress: bool,
+    /// Output folder for results.json, summary.json and episodes.jsonl
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Runs one parsed command line.
+pub async fn run(cli: Cli) -> Result<()> {
+    let mut cfg = SimConfig::load(cli.config.as_deref())?;
+    if cli.data.is_some() {
+        cfg.data = cli.data.clone();
+    }
+    match cli.command {
+        Command::Eval(args) => tokio::task::spawn_blocking(move || eval_command(cfg, &args))
+            .await
+            .context("eval task")?,
+    }
+}
+
+/// Applies the eval flags on top of the config (CLI wins).
+pub fn apply_overrides(cfg: &mut SimConfig, args: &EvalArgs) -> Result<()> {
+    let d = &mut cfg.detector;
+    d.fov_deg = args.fov_deg.unwrap_or(d.fov_deg);
+    d.range_m = args.range_m.unwrap_or(d.range_m);
+    d.dropout = args.dropout.unwrap_or(d.dropout);
+    d.position_noise_m = args.noise_m.unwrap_or(d.position_noise_m);
+    let e = &mut cfg.eval;
+    if let Some(seed) = args.seed {
+        e.seed = seed;
+        d.seed = seed;
+    }
+    e.max_steps = args.max_steps.unwrap_or(e.max_steps);
+    e.reverie_instructions = match args.instructions {
+        Some(InstructionsArg::Short) => ReverieInstructions::Short,
+        Some(InstructionsArg::Long) => ReverieInstructions::Long,
+        None => e.reverie_instructions,
+    };
+    if args.no_progress {
+        e.progress = false;
+    }
+    cfg.validate()?;
+    Ok(())
+}
+
+/// Runs the chosen agent over the episodes (the place to add agents).
+pub fn run_agent(
+    choice: AgentChoice,
+    world: &World,
+    episodes: &[episodes::Episode],
+    cfg: &SimConfig,
+    on_done: &(dyn Fn(&EpisodeRecord) + Sync),
+) -> Result<Vec<EpisodeRecord>> {
+    let kind = match choice {
+        AgentChoice::Shortest => AgentKind::Shortest,
+        AgentChoice::Stop => AgentKind::Stop,
+        AgentChoice::Random => AgentKind::Random,
+    };
+    Ok(agents::run_baseline(
+        world,
+        episodes,
+        kind,
+        &cfg.detector,
+        &cfg.eval,
+        on_done,
+    )?)
+}
+
+/// `sfco-sim eval`.
+pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
+    apply_overrides(&mut cfg, args)?;
+    let world = World::open(cfg.data.as_deref(), cfg.world.clone())?;
+    let spec = match (&args.split, &args.split_file, args.task) {
+        (Some(name), _, _) => SplitSpec::Named(name.clone()),
+        (None, Some(path), Some(task)) => SplitSpec::File {
+            path: path.clone(),
+            task: task.into(),
+        },
+        _ => anyhow::bail!("give --split NAME, or --split-file PATH with --task r2r|reverie"),
+    };
+    let mut episodes =
+        episodes::load_split(world.data_dir(), &spec, cfg.eval.reverie_instructions)?;
+    if let Some(n) = args.limit {
+        episodes.truncate(n);
+    }
+    let task = episodes.first().map(|e| e.kind).unwrap_or_default();
+    tracing::info!(
+        split = %spec.name(),
+        episodes = episodes.len(),
+        scans = episodes::scans_of(&episodes).len(),
+        agent = args.agent.name(),
+        data = %world.data_dir().display(),
+        "eval"
+    );
+
+    let started = Instant::now();
+    let bar = if cfg.eval.progress {
+        indicatif::ProgressBar::new(episodes.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(args.agent.name());
+    let records = run_agent(args.agent, &world, &episodes, &cfg, &|_| bar.inc(1))?;
+    bar.finish_and_clear();
+    let (scores, summary) = eval::score(&world, &episodes, &records)?;
+    let wall_s = started.elapsed().as_secs_f64();
+
+    let mut extra = serde_json::Map::new();
+    extra.insert("split".into(), spec.name().into());
+    extra.insert(
+        "task".into(),
+        serde_json::to_value(task).context("task name")?,
+    );
+    extra.insert("agent".into(), args.agent.name().into());
+    extra.insert("seed".into(), cfg.eval.seed.into());
+    extra.insert(
+        "instructions".into(),
+        cfg.eval.reverie_instructions.field().into(),
+    );
+    extra.insert("wall_s".into(), wall_s.into());
+    eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
+    println!(
+        "{}",
+        eval::summary_table(
+            &format!("{} / {}", spec.name(), args.agent.name()),
+            &summary
+        )
+    );
+    println!(
+        "wrote {}/{{results.json, summary.json, episodes.jsonl}} in {wall_s:.2} s",
+        args.out.display()
+    );
+    Ok(())
+}

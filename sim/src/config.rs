@@ -1,0 +1,254 @@
+//! Simulator and evaluation settings.
+//!
+//! Precedence: built-in defaults < the TOML file (`--config FILE`, else `config/sim.toml`
+//! of the workspace or of the current folder when it exists) < `SFCO_DATA` (data folder
+//! only) < command-line flags. Every section has `deny_unknown_fields`, so a typo in the
+//! file is an error, not a silently ignored setting.
+
+use crate::error::SimError;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Which REVERIE instruction list to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReverieInstructions {
+    /// `instructions`: the short, object-oriented REVERIE instructions (the official ones).
+    #[default]
+    Short,
+    /// `instructions_l`: the long, R2R-like instructions.
+    Long,
+}
+
+impl ReverieInstructions {
+    /// The JSON field this choice reads.
+    pub fn field(self) -> &'static str {
+        match self {
+            ReverieInstructions::Short => "instructions",
+            ReverieInstructions::Long => "instructions_l",
+        }
+    }
+}
+
+/// The detector model (see [`crate::detector`]). The default is deterministic: full
+/// panorama, no dropout, no noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    /// Horizontal field of view centred on the agent's heading, degrees; 360 = panorama.
+    pub fov_deg: f64,
+    /// Also report objects annotated at line-of-sight (`visible`) viewpoints whose
+    /// triangulated position is within `range_m`.
+    pub line_of_sight: bool,
+    /// Range of the line-of-sight objects, metres.
+    pub range_m: f64,
+    /// Probability that a detection is dropped, in `[0, 1)`.
+    pub dropout: f64,
+    /// Standard deviation of Gaussian noise added to each position, metres.
+    pub position_noise_m: f64,
+    /// Seed of the dropout and noise (mixed with the episode seed).
+    pub seed: u64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            fov_deg: 360.0,
+            line_of_sight: true,
+            range_m: 5.0,
+            dropout: 0.0,
+            position_noise_m: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+impl DetectorConfig {
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
+            return Err(SimError::Config(format!(
+                "detector.fov_deg = {} is not in (0, 360]",
+                self.fov_deg
+            )));
+        }
+        if !(self.range_m.is_finite() && self.range_m >= 0.0) {
+            return Err(SimError::Config(format!(
+                "detector.range_m = {} must be finite and >= 0",
+                self.range_m
+            )));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(SimError::Config(format!(
+                "detector.dropout = {} is not in [0, 1)",
+                self.dropout
+            )));
+        }
+        if !(self.position_noise_m.is_finite() && self.position_noise_m >= 0.0) {
+            return Err(SimError::Config(format!(
+                "detector.position_noise_m = {} must be finite and >= 0",
+                self.position_noise_m
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// How object positions are triangulated once per scan (see [`crate::scan`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldConfig {
+    /// Range along the ray used when an object is seen from one viewpoint only, or when
+    /// the least-squares intersection is not plausible, metres.
+    pub fallback_range_m: f64,
+    /// A least-squares position is accepted only when it lies in front of every ray and
+    /// within this distance of every viewpoint that sees the object (REVERIE annotates
+    /// objects within about 3 m of a viewpoint), metres.
+    pub max_sight_m: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            fallback_range_m: 1.5,
+            max_sight_m: 3.0,
+        }
+    }
+}
+
+impl WorldConfig {
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(self.fallback_range_m.is_finite() && self.fallback_range_m > 0.0) {
+            return Err(SimError::Config(format!(
+                "world.fallback_range_m = {} must be finite and > 0",
+                self.fallback_range_m
+            )));
+        }
+        if !(self.max_sight_m.is_finite() && self.max_sight_m > 0.0) {
+            return Err(SimError::Config(format!(
+                "world.max_sight_m = {} must be finite and > 0",
+                self.max_sight_m
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Settings of `sfco-sim eval`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Step cap per episode (moves; the R2R random agent also counts its turns).
+    pub max_steps: u32,
+    /// Seed of the agents (mixed with each episode's `instr_id`, so results do not depend
+    /// on the order or parallelism of the run).
+    pub seed: u64,
+    /// Which REVERIE instructions to run.
+    pub reverie_instructions: ReverieInstructions,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig {
+            max_steps: 30,
+            seed: 0,
+            reverie_instructions: ReverieInstructions::Short,
+            progress: true,
+        }
+    }
+}
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<(), SimError> {
+        if self.max_steps == 0 {
+            return Err(SimError::Config("eval.max_steps must be > 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The whole `config/sim.toml`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Data folder; `None` resolves through `SFCO_DATA` and `../shared/data`.
+    pub data: Option<PathBuf>,
+    pub world: WorldConfig,
+    pub detector: DetectorConfig,
+    pub eval: EvalConfig,
+}
+
+impl SimConfig {
+    /// Checks every section; pure.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.world.validate()?;
+        self.detector.validate()?;
+        self.eval.validate()
+    }
+
+    /// Parses a TOML text (no validation).
+    pub fn from_toml(text: &str) -> Result<SimConfig, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// Reads `path`, or the default file when `path` is `None` (defaults when there is
+    /// none), and validates the result.
+    pub fn load(path: Option<&Path>) -> Result<SimConfig, SimError> {
+        let file = match path {
+            Some(p) => Some(p.to_path_buf()),
+            None => default_config_file(),
+        };
+        let cfg = match file {
+            None => SimConfig::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(&path).map_err(|e| SimError::ConfigFile {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+                SimConfig::from_toml(&text)
+                    .map_err(|message| SimError::ConfigFile { path, message })?
+            }
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// `config/sim.toml` of the workspace this crate was built in, else of the current folder.
+pub fn default_config_file() -> Option<PathBuf> {
+    [
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim.toml"),
+        PathBuf::from("config/sim.toml"),
+    ]
+    .into_iter()
+    .find(|p| p.is_file())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_file_parses_and_equals_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim.toml");
+        let text = std::fs::read_to_string(&path).expect("config/sim.toml");
+        let cfg = SimConfig::from_toml(&text).expect("parses");
+        assert_eq!(cfg, SimConfig::default());
+        cfg.validate().expect("valid");
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_errors() {
+        let err = SimConfig::from_toml("[detector]\nfov = 90\n").unwrap_err();
+        assert!(err.contains("fov"), "{err}");
+        let cfg = SimConfig::from_toml("[detector]\ndropout = 1.5\n").expect("parses");
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains("dropout"), "{err}");
+        let cfg = SimConfig::from_toml("[eval]\nmax_steps = 0\n").expect("parses");
+        assert!(cfg.validate().is_err());
+        let cfg = SimConfig::from_toml("[detector]\nfov_deg = 90.0\n").expect("parses");
+        assert_eq!(cfg.detector.fov_deg, 90.0);
+        assert_eq!(cfg.detector.range_m, DetectorConfig::default().range_m);
+    }
+}

@@ -1,0 +1,236 @@
+//! One episode in the simulator: observe, act, record the trajectory.
+
+use crate::config::DetectorConfig;
+use crate::detector;
+use crate::episodes::Episode;
+use crate::error::SimError;
+use crate::geom::{self, agent_from_world, bearing_from_heading, heading_of};
+use crate::scan::{NavCandidate, Scan};
+use crate::world::World;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use sfco_shared::msg::{ActionKind, Candidate, Candidates, Detection, Detections};
+use std::sync::Arc;
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// A seed for one episode: `seed` mixed with the episode's `instr_id` (FNV-1a), so a
+/// run's results do not depend on the order or parallelism of its episodes.
+pub fn episode_seed(seed: u64, instr_id: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    for b in instr_id.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// The state of one episode.
+#[derive(Debug)]
+pub struct EpisodeSim {
+    scan: Arc<Scan>,
+    detector: DetectorConfig,
+    rng: ChaCha8Rng,
+    at: usize,
+    heading_rad: f64,
+    elevation_rad: f64,
+    trajectory: Vec<(String, f64, f64)>,
+    done: bool,
+    v_time_s: f64,
+    detector_calls: u32,
+}
+
+impl EpisodeSim {
+    /// Starts `episode` on `scan` at its start viewpoint and heading.
+    pub fn new(
+        scan: Arc<Scan>,
+        episode: &Episode,
+        detector: &DetectorConfig,
+        seed: u64,
+    ) -> Result<EpisodeSim, SimError> {
+        let at = scan.require(&episode.start)?;
+        let mix = seed ^ detector.seed.wrapping_mul(0xd134_2543_de82_ef95);
+        Ok(EpisodeSim {
+            rng: ChaCha8Rng::seed_from_u64(episode_seed(mix, &episode.instr_id)),
+            detector: detector.clone(),
+            at,
+            heading_rad: episode.heading_rad,
+            elevation_rad: 0.0,
+            trajectory: vec![(episode.start.clone(), episode.heading_rad, 0.0)],
+            done: false,
+            v_time_s: 0.0,
+            detector_calls: 0,
+            scan,
+        })
+    }
+
+    /// Same, taking the scan from a [`World`].
+    pub fn from_world(
+        world: &World,
+        episode: &Episode,
+        detector: &DetectorConfig,
+        seed: u64,
+    ) -> Result<EpisodeSim, SimError> {
+        EpisodeSim::new(world.scan(&episode.scan)?, episode, detector, seed)
+    }
+
+    pub fn scan(&self) -> &Arc<Scan> {
+        &self.scan
+    }
+
+    /// Current viewpoint index.
+    pub fn at(&self) -> usize {
+        self.at
+    }
+
+    /// Current viewpoint id.
+    pub fn viewpoint(&self) -> &str {
+        &self.scan.viewpoints[self.at]
+    }
+
+    /// Current heading, simulator convention, radians.
+    pub fn heading_rad(&self) -> f64 {
+        self.heading_rad
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Visited viewpoints with heading and elevation, start first (official format).
+    pub fn trajectory(&self) -> &[(String, f64, f64)] {
+        &self.trajectory
+    }
+
+    /// Moves made so far.
+    pub fn steps(&self) -> u32 {
+        (self.trajectory.len() - 1) as u32
+    }
+
+    /// Accumulated detector wall time (V-Time), seconds.
+    pub fn v_time_s(&self) -> f64 {
+        self.v_time_s
+    }
+
+    pub fn detector_calls(&self) -> u32 {
+        self.detector_calls
+    }
+
+    /// Navigable candidates in the simulator convention, without calling the detector.
+    pub fn nav_candidates(&self) -> Vec<NavCandidate> {
+        self.scan.candidates(self.at, self.heading_rad)
+    }
+
+    /// Turns the agent in place (simulator convention); not recorded in the trajectory,
+    /// which holds one entry per viewpoint.
+    pub fn set_heading(&mut self, heading_rad: f64) {
+        self.heading_rad = heading_rad.rem_euclid(std::f64::consts::TAU);
+    }
+
+    /// What the agent perceives now, as the shared messages (agent frame, REP-103).
+    pub fn observe(&mut self, robot: &str, step: u32) -> (Detections, Candidates) {
+        let stamp_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let started = Instant::now();
+        let seen = detector::detect(
+            &self.scan,
+            self.at,
+            self.heading_rad,
+            &self.detector,
+            &mut self.rng,
+        );
+        let objects = seen
+            .into_iter()
+            .map(|d| {
+                let local = agent_from_world(d.delta_m, self.heading_rad);
+                Detection {
+                    label: d.label,
+                    score: 1.0,
+                    position_m: local.map(|v| v as f32),
+                    dist_m: d.dist_m as f32,
+                    bearing_rad: bearing_from_heading(d.heading_rad, self.heading_rad) as f32,
+                    elevation_rad: d.elevation_rad as f32,
+                    track_id: Some(d.object_id),
+                }
+            })
+            .collect();
+        let detect_s = started.elapsed().as_secs_f64();
+        self.v_time_s += detect_s;
+        self.detector_calls += 1;
+        let candidates = self
+            .nav_candidates()
+            .into_iter()
+            .map(|c| Candidate {
+                id: self.scan.viewpoints[c.vp].clone(),
+                position_m: agent_from_world(c.delta_m, self.heading_rad).map(|v| v as f32),
+                dist_m: c.dist_m as f32,
+                bearing_rad: bearing_from_heading(c.heading_rad, self.heading_rad) as f32,
+                elevation_rad: c.elevation_rad as f32,
+                view_labels: Vec::new(),
+            })
+            .collect();
+        (
+            Detections {
+                robot: robot.to_owned(),
+                step,
+                stamp_ns,
+                objects,
+                detect_s,
+                vision_tokens: 0,
+            },
+            Candidates {
+                robot: robot.to_owned(),
+                step,
+                stamp_ns,
+                at: self.viewpoint().to_owned(),
+                candidates,
+            },
+        )
+    }
+
+    /// Applies an action; returns whether the episode is over. A move must name a
+    /// navigable neighbour (else a typed error and the agent stays); after it the agent
+    /// faces the direction it moved. `Stop` ends the episode.
+    pub fn apply(&mut self, action: &ActionKind) -> Result<bool, SimError> {
+        if self.done {
+            return Err(SimError::EpisodeOver);
+        }
+        match action {
+            ActionKind::Stop => {
+                self.done = true;
+                Ok(true)
+            }
+            ActionKind::MoveTo { candidate, .. } => {
+                let to = self
+                    .scan
+                    .index_of(candidate)
+                    .filter(|&to| self.scan.is_neighbour(self.at, to))
+                    .ok_or_else(|| SimError::NotANeighbour {
+                        from: self.viewpoint().to_owned(),
+                        to: candidate.clone(),
+                    })?;
+                let delta = geom::sub(self.scan.positions_m[to], self.scan.positions_m[self.at]);
+                self.heading_rad = heading_of(delta).rem_euclid(std::f64::consts::TAU);
+                self.elevation_rad = 0.0;
+                self.at = to;
+                self.trajectory.push((
+                    self.scan.viewpoints[to].clone(),
+                    self.heading_rad,
+                    self.elevation_rad,
+                ));
+                Ok(false)
+            }
+        }
+    }
+
+    /// Moves to viewpoint index `to` (a neighbour), for agents that work on indices.
+    pub fn move_to(&mut self, to: usize) -> Result<bool, SimError> {
+        let candidate = self.scan.viewpoints.get(to).cloned().unwrap_or_default();
+        self.apply(&ActionKind::MoveTo {
+            candidate,
+            position_m: [0.0; 3],
+            bearing_rad: 0.0,
+        })
+    }
+}

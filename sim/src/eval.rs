@@ -1,0 +1,505 @@
+//! Scoring with the official R2R and REVERIE semantics, and the result files.
+//!
+//! Agents (baselines here, the SFCo-Nav agent elsewhere, possibly async) produce one
+//! [`EpisodeRecord`] per episode; [`score`] turns records into [`EpisodeScore`]s and a
+//! [`Summary`]; [`write_outputs`] writes `results.json` (official format),
+//! `summary.json` and `episodes.jsonl`.
+//!
+//! R2R (R2R-EnvDrop / VLN-DUET `eval.py`): all distances are shortest-path distances on
+//! the nav graph. TL = sum of distances between consecutive trajectory viewpoints;
+//! NE = d(final, goal); oracle error = min over the trajectory of d(vp, goal);
+//! success = NE < 3 m; oracle success = oracle error < 3 m;
+//! SPL = success * d(start, goal) / max(TL, d(start, goal), 0.01).
+//!
+//! REVERIE (REVERIE `tasks/REVERIE/eval.py`, `eval_release.py`; VLN-DUET
+//! `reverie/env.py`): success = the final viewpoint's boxes list `objId` (with at least
+//! one view); oracle success = some viewpoint of the trajectory's boxes list it;
+//! NE = d(final, goal) with goal = the reference path's end (as `eval_release.py`);
+//! SPL = success * d(start, goal) / max(TL, d(start, goal), 0.01).
+//!
+//! Deviation from the issue text, on purpose: the issue asks for SPL "against the nearest
+//! viewpoint that sees the target", but every official REVERIE evaluator uses the length
+//! of the reference path, whose end is one viewpoint that sees the target. On
+//! `REVERIE_val_seen` that end is *not* the nearest such viewpoint for 33 of 515 paths,
+//! so the two definitions differ; we follow the official code so that our figures equal
+//! the official evaluators'. [`EpisodeScore::nearest_goal_m`] keeps the other figure.
+
+use crate::episodes::Episode;
+use crate::error::SimError;
+use crate::scan::Scan;
+use crate::world::World;
+use serde::{Deserialize, Serialize};
+use sfco_shared::msg::TaskKind;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Success radius of R2R, metres.
+pub const SUCCESS_RADIUS_M: f64 = 3.0;
+
+/// What any agent produces for one episode.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    pub instr_id: String,
+    /// `[viewpoint, heading_rad, elevation_rad]`, start first (official format).
+    pub trajectory: Vec<(String, f64, f64)>,
+    /// Planner calls (0 for baselines).
+    #[serde(default)]
+    pub planner_calls: u32,
+    /// Times the agent fell back to its own policy (planner failure, timeout).
+    #[serde(default)]
+    pub fallbacks: u32,
+    /// Language tokens exchanged with the planner (L-Tok).
+    #[serde(default)]
+    pub l_tok: u64,
+    /// Image tokens sent to a VLM (V-Tok).
+    #[serde(default)]
+    pub v_tok: u64,
+    /// Planner wall time, seconds (L-Time).
+    #[serde(default)]
+    pub l_time_s: f64,
+    /// Detector wall time, seconds (V-Time).
+    #[serde(default)]
+    pub v_time_s: f64,
+    /// Moves made.
+    #[serde(default)]
+    pub steps: u32,
+    /// Why the episode ended early, if it did (an agent error, the step cap).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+/// The metrics of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeScore {
+    pub instr_id: String,
+    pub scan: String,
+    pub kind: TaskKind,
+    /// Trajectory length, metres.
+    pub tl_m: f64,
+    /// Navigation error, metres.
+    pub ne_m: f64,
+    /// Smallest distance to the goal along the trajectory, metres.
+    pub oracle_error_m: f64,
+    pub success: bool,
+    pub oracle_success: bool,
+    /// In `[0, 1]`.
+    pub spl: f64,
+    /// Shortest-path length from the start to the goal, metres.
+    pub shortest_m: f64,
+    /// REVERIE: distance from the start to the nearest viewpoint that sees the target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nearest_goal_m: Option<f64>,
+}
+
+/// Means over the scored episodes (SR, OSR, SPL in percent).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Summary {
+    pub episodes: usize,
+    #[serde(rename = "TL")]
+    pub tl: f64,
+    #[serde(rename = "NE")]
+    pub ne: f64,
+    #[serde(rename = "OSR")]
+    pub osr: f64,
+    #[serde(rename = "SR")]
+    pub sr: f64,
+    #[serde(rename = "SPL")]
+    pub spl: f64,
+    pub planner_calls: f64,
+    pub fallbacks: f64,
+    #[serde(rename = "L_Tok")]
+    pub l_tok: f64,
+    #[serde(rename = "V_Tok")]
+    pub v_tok: f64,
+    /// `L_Tok + 4 * V_Tok`.
+    #[serde(rename = "U_Tok")]
+    pub u_tok: f64,
+    #[serde(rename = "L_Time")]
+    pub l_time: f64,
+    #[serde(rename = "V_Time")]
+    pub v_time: f64,
+    /// `L_Time + V_Time`.
+    #[serde(rename = "T_Time")]
+    pub t_time: f64,
+    pub steps: f64,
+}
+
+/// Scores one trajectory (viewpoint ids, start first) of `episode` on `scan`.
+pub fn score_episode(
+    scan: &Scan,
+    episode: &Episode,
+    trajectory: &[(String, f64, f64)],
+) -> Result<EpisodeScore, SimError> {
+    let path = trajectory
+        .iter()
+        .map(|(vp, _, _)| scan.require(vp))
+        .collect::<Result<Vec<_>, _>>()?;
+    let start = scan.require(&episode.start)?;
+    let goal = scan.require(episode.goal())?;
+    let (Some(&first), Some(&last)) = (path.first(), path.last()) else {
+        return Err(SimError::BadEpisode {
+            path: PathBuf::from("results"),
+            instr_id: episode.instr_id.clone(),
+            message: "empty trajectory".into(),
+        });
+    };
+    if first != start {
+        return Err(SimError::BadEpisode {
+            path: PathBuf::from("results"),
+            instr_id: episode.instr_id.clone(),
+            message: format!(
+                "the trajectory starts at {}, not at the start {}",
+                scan.viewpoints[first], episode.start
+            ),
+        });
+    }
+    let tl_m: f64 = path.windows(2).map(|w| scan.dist_m(w[0], w[1])).sum();
+    let ne_m = scan.dist_m(last, goal);
+    let oracle_error_m = path
+        .iter()
+        .map(|&v| scan.dist_m(v, goal))
+        .fold(f64::INFINITY, f64::min);
+    let shortest_m = scan.dist_m(start, goal);
+    let (success, oracle_success, nearest_goal_m) = match episode.kind {
+        TaskKind::R2r => (
+            ne_m < SUCCESS_RADIUS_M,
+            oracle_error_m < SUCCESS_RADIUS_M,
+            None,
+        ),
+        TaskKind::Reverie => {
+            let obj = episode.target_obj.as_deref().unwrap_or_default();
+            let nearest = scan
+                .goal_viewpoints(obj)
+                .iter()
+                .map(|&g| scan.dist_m(start, g))
+                .fold(f64::INFINITY, f64::min);
+            (
+                scan.sees(last, obj),
+                path.iter().any(|&v| scan.sees(v, obj)),
+                Some(nearest),
+            )
+        }
+    };
+    let spl = if success {
+        shortest_m / tl_m.max(shortest_m).max(0.01)
+    } else {
+        0.0
+    };
+    Ok(EpisodeScore {
+        instr_id: episode.instr_id.clone(),
+        scan: episode.scan.clone(),
+        kind: episode.kind,
+        tl_m,
+        ne_m,
+        oracle_error_m,
+        success,
+        oracle_success,
+        spl,
+        shortest_m,
+        nearest_goal_m,
+    })
+}
+
+/// Scores every record against its episode (looked up by `instr_id`), in record order.
+pub fn score(
+    world: &World,
+    episodes: &[Episode],
+    records: &[EpisodeRecord],
+) -> Result<(Vec<EpisodeScore>, Summary), SimError> {
+    let by_id: HashMap<&str, &Episode> =
+        episodes.iter().map(|e| (e.instr_id.as_str(), e)).collect();
+    let mut scores = Vec::with_capacity(records.len());
+    for r in records {
+        let e = by_id
+            .get(r.instr_id.as_str())
+            .ok_or_else(|| SimError::UnknownEpisode(r.instr_id.clone()))?;
+        let scan = world.scan(&e.scan)?;
+        scores.push(score_episode(&scan, e, &r.trajectory)?);
+    }
+    let summary = summarize(&scores, records);
+    Ok((scores, summary))
+}
+
+/// Means of the scores and of the records' efficiency figures.
+pub fn summarize(scores: &[EpisodeScore], records: &[EpisodeRecord]) -> Summary {
+    let n = scores.len();
+    if n == 0 {
+        return Summary::default();
+    }
+    let mean = |f: &dyn Fn(&EpisodeScore) -> f64| scores.iter().map(f).sum::<f64>() / n as f64;
+    let m = records.len().max(1) as f64;
+    let rmean = |f: &dyn Fn(&EpisodeRecord) -> f64| records.iter().map(f).sum::<f64>() / m;
+    let l_tok = rmean(&|r| r.l_tok as f64);
+    let v_tok = rmean(&|r| r.v_tok as f64);
+    let l_time = rmean(&|r| r.l_time_s);
+    let v_time = rmean(&|r| r.v_time_s);
+    Summary {
+        episodes: n,
+        tl: mean(&|s| s.tl_m),
+        ne: mean(&|s| s.ne_m),
+        osr: 100.0 * mean(&|s| f64::from(u8::from(s.oracle_success))),
+        sr: 100.0 * mean(&|s| f64::from(u8::from(s.success))),
+        spl: 100.0 * mean(&|s| s.spl),
+        planner_calls: rmean(&|r| f64::from(r.planner_calls)),
+        fallbacks: rmean(&|r| f64::from(r.fallbacks)),
+        l_tok,
+        v_tok,
+        u_tok: l_tok + 4.0 * v_tok,
+        l_time,
+        v_time,
+        t_time: l_time + v_time,
+        steps: rmean(&|r| f64::from(r.steps)),
+    }
+}
+
+/// One entry of the official result format.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OfficialResult {
+    pub instr_id: String,
+    pub trajectory: Vec<(String, f64, f64)>,
+}
+
+/// One line of `episodes.jsonl`.
+#[derive(Debug, Serialize)]
+struct EpisodeLine<'a> {
+    #[serde(flatten)]
+    score: &'a EpisodeScore,
+    record: &'a EpisodeRecord,
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    std::fs::write(path, bytes).map_err(|source| SimError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn to_json<T: Serialize + ?Sized>(value: &T, path: &Path) -> Result<Vec<u8>, SimError> {
+    serde_json::to_vec_pretty(value).map_err(|e| SimError::Write {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    })
+}
+
+/// Writes `results.json` (official format), `summary.json` and `episodes.jsonl` into
+/// `out_dir` (created if missing). `extra` fields (split, agent, seed, wall time) are
+/// merged into the summary object.
+pub fn write_outputs(
+    out_dir: &Path,
+    records: &[EpisodeRecord],
+    scores: &[EpisodeScore],
+    summary: &Summary,
+    extra: &serde_json::Map<String, serde_json::Value>,
+) -> Result<(), SimError> {
+    std::fs::create_dir_all(out_dir).map_err(|source| SimError::Write {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let results: Vec<OfficialResult> = records
+        .iter()
+        .map(|r| OfficialResult {
+            instr_id: r.instr_id.clone(),
+            trajectory: r.trajectory.clone(),
+        })
+        .collect();
+    let path = out_dir.join("results.json");
+    write_file(&path, &to_json(&results, &path)?)?;
+
+    let path = out_dir.join("summary.json");
+    let mut value = serde_json::to_value(summary).map_err(|e| SimError::Write {
+        path: path.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    if let serde_json::Value::Object(map) = &mut value {
+        for (k, v) in extra {
+            map.insert(k.clone(), v.clone());
+        }
+    }
+    write_file(&path, &to_json(&value, &path)?)?;
+
+    let path = out_dir.join("episodes.jsonl");
+    let mut buf = Vec::new();
+    for (score, record) in scores.iter().zip(records) {
+        serde_json::to_writer(&mut buf, &EpisodeLine { score, record }).map_err(|e| {
+            SimError::Write {
+                path: path.clone(),
+                source: std::io::Error::other(e),
+            }
+        })?;
+        buf.write_all(b"\n").map_err(|source| SimError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    write_file(&path, &buf)
+}
+
+/// The summary as a printable table.
+pub fn summary_table(title: &str, summary: &Summary) -> comfy_table::Table {
+    let mut t = comfy_table::Table::new();
+    t.load_preset(comfy_table::presets::UTF8_FULL_CONDENSED);
+    t.set_header(vec![
+        "run",
+        "episodes",
+        "TL (m)",
+        "NE (m)",
+        "OSR %",
+        "SR %",
+        "SPL %",
+        "calls",
+        "U-Tok",
+        "T-Time (s)",
+    ]);
+    t.add_row(vec![
+        title.to_owned(),
+        summary.episodes.to_string(),
+        format!("{:.2}", summary.tl),
+        format!("{:.2}", summary.ne),
+        format!("{:.2}", summary.osr),
+        format!("{:.2}", summary.sr),
+        format!("{:.2}", summary.spl),
+        format!("{:.2}", summary.planner_calls),
+        format!("{:.0}", summary.u_tok),
+        format!("{:.4}", summary.t_time),
+    ]);
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WorldConfig;
+    use crate::scan::tests::entry;
+    use sfco_shared::data::{BoxObject, ScanBoxes};
+    use std::collections::BTreeMap;
+
+    /// A corridor a-b-c-d-e along +y, 2 m apart, with a shortcut-free side room f off c
+    /// (4 m east of c). Shortest a->e = 8 m.
+    fn corridor() -> Scan {
+        let n = 6;
+        let e = vec![
+            entry("a", [0.0, 0.0, 0.0], n, &[1]),
+            entry("b", [0.0, 2.0, 0.0], n, &[0, 2]),
+            entry("c", [0.0, 4.0, 0.0], n, &[1, 3, 5]),
+            entry("d", [0.0, 6.0, 0.0], n, &[2, 4]),
+            entry("e", [0.0, 8.0, 0.0], n, &[3]),
+            entry("f", [4.0, 4.0, 0.0], n, &[2]),
+        ];
+        let mut boxes = ScanBoxes::new();
+        let sofa = || {
+            let mut m = BTreeMap::new();
+            m.insert(
+                "7".to_owned(),
+                BoxObject {
+                    name: "couch".into(),
+                    visible_pos: vec![12],
+                    bbox2d: vec![[300.0, 200.0, 40.0, 80.0]],
+                },
+            );
+            m
+        };
+        boxes.insert("e".into(), sofa());
+        boxes.insert("d".into(), sofa());
+        Scan::from_parts("corridor", &e, &boxes, &WorldConfig::default()).unwrap()
+    }
+
+    fn episode(kind: TaskKind) -> Episode {
+        Episode {
+            instr_id: "1_0".into(),
+            scan: "corridor".into(),
+            start: "a".into(),
+            heading_rad: 0.0,
+            reference_path: ["a", "b", "c", "d", "e"].map(String::from).to_vec(),
+            instruction: "go".into(),
+            kind,
+            target_obj: (kind == TaskKind::Reverie).then(|| "7".to_owned()),
+            path_id: 1,
+            distance_m: 8.0,
+        }
+    }
+
+    fn traj(vps: &[&str]) -> Vec<(String, f64, f64)> {
+        vps.iter().map(|v| (v.to_string(), 0.0, 0.0)).collect()
+    }
+
+    #[test]
+    fn r2r_metrics_on_a_hand_made_graph() {
+        let scan = corridor();
+        let e = episode(TaskKind::R2r);
+        // Detour into the side room and back, stop at d: TL = 2+2+4+4+2 = 14, NE = 2.
+        let s = score_episode(&scan, &e, &traj(&["a", "b", "c", "f", "c", "d"])).unwrap();
+        assert!((s.tl_m - 14.0).abs() < 1e-12);
+        assert!((s.ne_m - 2.0).abs() < 1e-12);
+        assert!(s.success && s.oracle_success);
+        assert!((s.spl - 8.0 / 14.0).abs() < 1e-12);
+        // Stop at c: NE = 4 >= 3 fails, but d was never visited: oracle error = 4.
+        let s = score_episode(&scan, &e, &traj(&["a", "b", "c"])).unwrap();
+        assert!((s.ne_m - 4.0).abs() < 1e-12 && !s.success && !s.oracle_success);
+        assert_eq!(s.spl, 0.0);
+        // Overshoot is impossible here; go to e and back to c: oracle success only.
+        let s = score_episode(&scan, &e, &traj(&["a", "b", "c", "d", "e", "d", "c"])).unwrap();
+        assert!(!s.success && s.oracle_success && (s.tl_m - 12.0).abs() < 1e-12);
+        // The exact path: SPL 1.
+        let s = score_episode(&scan, &e, &traj(&["a", "b", "c", "d", "e"])).unwrap();
+        assert!((s.spl - 1.0).abs() < 1e-12 && s.ne_m == 0.0);
+        // A trajectory that does not start at the start is an error.
+        assert!(score_episode(&scan, &e, &traj(&["b", "c"])).is_err());
+    }
+
+    #[test]
+    fn reverie_metrics_and_the_summary_on_a_hand_made_graph() {
+        let world = World::new("/nonexistent", WorldConfig::default());
+        world.insert(corridor());
+        let r2r = episode(TaskKind::R2r);
+        let mut rev = episode(TaskKind::Reverie);
+        rev.instr_id = "1_7_0".into();
+        let scan = world.scan("corridor").unwrap();
+        assert_eq!(scan.objects["7"].label, "sofa");
+        // Stop at d: it sees the object, so REVERIE succeeds (NE = 2 to the path's end);
+        // SPL uses the reference length 8 (not the 6 m to the nearest goal d).
+        let s = score_episode(&scan, &rev, &traj(&["a", "b", "c", "f", "c", "d"])).unwrap();
+        assert!(s.success && s.oracle_success);
+        assert!((s.spl - 8.0 / 14.0).abs() < 1e-12);
+        assert_eq!(s.nearest_goal_m, Some(6.0));
+        // Stop at c after visiting e: oracle only.
+        let s = score_episode(&scan, &rev, &traj(&["a", "b", "c", "d", "e", "d", "c"])).unwrap();
+        assert!(!s.success && s.oracle_success && s.spl == 0.0);
+
+        let records = vec![
+            EpisodeRecord {
+                instr_id: "1_0".into(),
+                trajectory: traj(&["a", "b", "c", "f", "c", "d"]),
+                planner_calls: 2,
+                l_tok: 100,
+                v_tok: 10,
+                l_time_s: 1.0,
+                v_time_s: 0.5,
+                ..EpisodeRecord::default()
+            },
+            EpisodeRecord {
+                instr_id: "1_7_0".into(),
+                trajectory: traj(&["a"]),
+                ..EpisodeRecord::default()
+            },
+        ];
+        let (scores, sum) = score(&world, &[r2r, rev], &records).unwrap();
+        assert_eq!(scores.len(), 2);
+        assert_eq!(sum.episodes, 2);
+        assert!((sum.tl - 7.0).abs() < 1e-12);
+        assert!((sum.ne - (2.0 + 8.0) / 2.0).abs() < 1e-12);
+        assert!((sum.sr - 50.0).abs() < 1e-12 && (sum.osr - 50.0).abs() < 1e-12);
+        assert!((sum.spl - 50.0 * 8.0 / 14.0).abs() < 1e-9);
+        assert!((sum.u_tok - (50.0 + 4.0 * 5.0)).abs() < 1e-12);
+        assert!((sum.t_time - 0.75).abs() < 1e-12 && (sum.planner_calls - 1.0).abs() < 1e-12);
+        let unknown = EpisodeRecord {
+            instr_id: "9_0".into(),
+            trajectory: traj(&["a"]),
+            ..EpisodeRecord::default()
+        };
+        assert!(matches!(
+            score(&world, &[episode(TaskKind::R2r)], &[unknown]),
+            Err(SimError::UnknownEpisode(_))
+        ));
+    }
+}
