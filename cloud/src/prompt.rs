@@ -1,0 +1,305 @@
+//! The prompt of the slow planner (pure).
+//!
+//! One chat exchange carries the three stages of the paper's slow planner: the Final
+//! Object Identifier (`goal`), the Policy Analyzer (`reasoning`, whose first subgoal is
+//! `(o_t, sk_t)`) and the Subgoal Chain Generator (`chain`), answered as ONE JSON object
+//! that follows `cloud/plan.schema.json`.
+//!
+//! The prompt holds only what planning depends on (instruction, history, perceived
+//! objects, trigger kind, options), never robot, episode or request ids, so the request
+//! hash of [`request_hash`] is the same for the same planning problem.
+
+use crate::reply::{ReplyError, MAX_CHAIN, MAX_IMAGINED, MAX_LABEL_CHARS, MAX_REASONING_CHARS};
+use serde::{Deserialize, Serialize};
+use sfco_shared::labels::normalize;
+use sfco_shared::msg::{PlanRequest, Skill, Trigger};
+use sha2::{Digest, Sha256};
+
+/// Perceived objects listed in the prompt, nearest first.
+pub const MAX_PERCEIVED: usize = 24;
+/// Reached subgoals listed in the prompt, most recent kept.
+pub const MAX_HISTORY: usize = 32;
+/// Characters of the instruction kept in the prompt.
+pub const MAX_INSTRUCTION_CHARS: usize = 4000;
+
+/// One chat message (`role` is `system`, `user` or `assistant`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChatMessage {
+    pub role: String,
+    pub content: String,
+}
+
+impl ChatMessage {
+    pub fn system(content: impl Into<String>) -> Self {
+        Self {
+            role: "system".into(),
+            content: content.into(),
+        }
+    }
+    pub fn user(content: impl Into<String>) -> Self {
+        Self {
+            role: "user".into(),
+            content: content.into(),
+        }
+    }
+    pub fn assistant(content: impl Into<String>) -> Self {
+        Self {
+            role: "assistant".into(),
+            content: content.into(),
+        }
+    }
+}
+
+/// The system message: the three stages and the reply format.
+pub fn system_prompt() -> String {
+    let skills = Skill::ALL.map(Skill::as_str).join(", ");
+    format!(
+        "You are the slow planner of an indoor robot that follows navigation instructions.\n\
+         Work in three stages.\n\
+         1. Final Object Identifier: name the object where the task ends (the object to \
+         stop at or act on): \"goal\".\n\
+         2. Policy Analyzer: given the instruction, the subgoals already reached and the \
+         objects the robot sees now, explain the plan in a few short sentences: \
+         \"reasoning\". Its first step is the immediate subgoal.\n\
+         3. Subgoal Chain Generator: turn the reasoning into an ordered chain of the \
+         remaining subgoals, immediate subgoal first: \"chain\". Each subgoal has an \
+         \"object\" (a short object label such as \"sofa\", \"doorway\", \"stairs\", \
+         \"refrigerator\"), a \"skill\" and \"imagined\": the labels of objects you expect \
+         to see near that object. Skip subgoals that were already reached. End with the \
+         goal object and the skill stop.\n\
+         Skills: {skills}. approach = go to the object; through = pass through a doorway, \
+         hallway or room; up/down = take the stairs; turn_left/turn_right = turn and head \
+         for the object; forward = go straight, past the object; stop = stop at the \
+         object.\n\
+         Answer with ONE JSON object and nothing else:\n\
+         {{\"goal\": string, \"reasoning\": string, \"chain\": [{{\"object\": string, \
+         \"skill\": string, \"imagined\": [string, ...]}}, ...]}}\n\
+         Limits: object labels at most {MAX_LABEL_CHARS} characters, reasoning at most \
+         {MAX_REASONING_CHARS} characters, 1 to {MAX_CHAIN} subgoals, at most \
+         {MAX_IMAGINED} imagined labels per subgoal."
+    )
+}
+
+/// Collapses whitespace and caps the length (on a character boundary).
+fn clean_text(text: &str, max_chars: usize) -> String {
+    let joined = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    joined.chars().take(max_chars).collect()
+}
+
+/// Degrees, left positive, rounded.
+fn bearing_words(bearing_rad: f32) -> String {
+    if !bearing_rad.is_finite() {
+        return "direction unknown".into();
+    }
+    let deg = bearing_rad.to_degrees().round() as i64;
+    match deg {
+        d if d.abs() <= 15 => "ahead".into(),
+        d if d > 0 => format!("{d} deg left"),
+        d => format!("{} deg right", -d),
+    }
+}
+
+/// The user message for one request.
+pub fn user_prompt(req: &PlanRequest) -> String {
+    let mut out = String::new();
+    out.push_str("Instruction: ");
+    out.push_str(&clean_text(&req.instruction, MAX_INSTRUCTION_CHARS));
+    out.push('\n');
+
+    let history: Vec<String> = req
+        .history
+        .iter()
+        .map(|h| normalize(h))
+        .filter(|h| !h.is_empty())
+        .collect();
+    let skip = history.len().saturating_sub(MAX_HISTORY);
+    out.push_str("Subgoals already reached (oldest first): ");
+    if history.is_empty() {
+        out.push_str("none");
+    } else {
+        out.push_str(&history[skip..].join(", "));
+    }
+    out.push('\n');
+
+    // Nearest sighting of each label, nearest first, ties by label.
+    let mut seen: Vec<(String, f32, f32)> = Vec::new();
+    for o in &req.perceived {
+        let label = normalize(&o.label);
+        if label.is_empty() {
+            continue;
+        }
+        let dist = if o.dist_m.is_finite() {
+            o.dist_m
+        } else {
+            f32::MAX
+        };
+        match seen.iter_mut().find(|(l, _, _)| *l == label) {
+            Some(e) if dist < e.1 => {
+                e.1 = dist;
+                e.2 = o.bearing_rad;
+            }
+            Some(_) => {}
+            None => seen.push((label, dist, o.bearing_rad)),
+        }
+    }
+    seen.sort_by(|a, b| a.1.total_cmp(&b.1).then_with(|| a.0.cmp(&b.0)));
+    out.push_str("Objects the robot sees now: ");
+    if seen.is_empty() {
+        out.push_str("none");
+    } else {
+        let items: Vec<String> = seen
+            .iter()
+            .take(MAX_PERCEIVED)
+            .map(|(l, d, b)| {
+                if *d == f32::MAX {
+                    format!("{l} ({})", bearing_words(*b))
+                } else {
+                    format!("{l} ({d:.1} m, {})", bearing_words(*b))
+                }
+            })
+            .collect();
+        out.push_str(&items.join("; "));
+    }
+    out.push('\n');
+
+    out.push_str("Why you are asked: ");
+    out.push_str(match req.trigger {
+        Trigger::Initial => "start of the episode",
+        Trigger::LowConfidence { .. } => {
+            "the robot's view no longer matches the imagined scene of its subgoal; replan"
+        }
+        Trigger::ChainExhausted => "the chain ran out before the goal was reached",
+    });
+    out.push('\n');
+    if req.options.no_chain {
+        out.push_str("Return a chain with exactly one subgoal (the immediate one).\n");
+    }
+    if req.options.no_object_skill {
+        out.push_str("Use the skill approach for every subgoal.\n");
+    }
+    out.push_str("Reply with the JSON object only.");
+    out
+}
+
+/// The chat messages of the planning call for a request.
+pub fn build_messages(req: &PlanRequest) -> Vec<ChatMessage> {
+    vec![
+        ChatMessage::system(system_prompt()),
+        ChatMessage::user(user_prompt(req)),
+    ]
+}
+
+/// The messages of the one repair re-ask: the original prompt, the bad reply, and what
+/// was wrong with it.
+pub fn repair_messages(
+    base: &[ChatMessage],
+    bad_reply: &str,
+    error: &ReplyError,
+) -> Vec<ChatMessage> {
+    let mut msgs = base.to_vec();
+    msgs.push(ChatMessage::assistant(clean_reply_for_repair(bad_reply)));
+    msgs.push(ChatMessage::user(format!(
+        "That reply is not a valid plan: {error}. Answer again with only the corrected \
+         JSON object {{\"goal\", \"reasoning\", \"chain\"}}, nothing else."
+    )));
+    msgs
+}
+
+/// Bad replies are sent back, but never more than 8000 characters of them.
+fn clean_reply_for_repair(reply: &str) -> String {
+    reply.chars().take(8000).collect()
+}
+
+/// The request hash: SHA-256 (hex) over the canonical JSON of the prompt messages.
+pub fn request_hash(messages: &[ChatMessage]) -> String {
+    let canonical = serde_json::to_string(messages).unwrap_or_default();
+    let digest = Sha256::digest(canonical.as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sfco_shared::msg::{PlanOptions, SeenObject};
+
+    fn req() -> PlanRequest {
+        PlanRequest {
+            robot: "r1".into(),
+            episode: "e1".into(),
+            request_id: 7,
+            step: 3,
+            trigger: Trigger::Initial,
+            instruction: "  Walk past the couch,\n and stop at the fridge. ".into(),
+            history: vec!["Couches".into()],
+            perceived: vec![
+                SeenObject {
+                    label: "kitchen#cabinet".into(),
+                    dist_m: 3.0,
+                    bearing_rad: 0.5,
+                },
+                SeenObject {
+                    label: "Fridge".into(),
+                    dist_m: 2.0,
+                    bearing_rad: -1.0,
+                },
+                SeenObject {
+                    label: "fridge".into(),
+                    dist_m: 5.0,
+                    bearing_rad: 0.0,
+                },
+            ],
+            options: PlanOptions::default(),
+        }
+    }
+
+    #[test]
+    fn prompt_holds_the_inputs_normalised() {
+        let msgs = build_messages(&req());
+        assert_eq!(msgs.len(), 2);
+        assert_eq!(msgs[0].role, "system");
+        for skill in Skill::ALL {
+            assert!(msgs[0].content.contains(skill.as_str()), "{skill}");
+        }
+        let u = &msgs[1].content;
+        assert!(
+            u.contains("Instruction: Walk past the couch, and stop at the fridge."),
+            "{u}"
+        );
+        assert!(u.contains("(oldest first): sofa\n"), "{u}");
+        // nearest sighting only, nearest first
+        assert!(
+            u.contains("refrigerator (2.0 m, 57 deg right); kitchen cabinet (3.0 m, 29 deg left)"),
+            "{u}"
+        );
+        assert!(!u.contains("exactly one subgoal"));
+    }
+
+    #[test]
+    fn hash_ignores_ids_but_not_content() {
+        let a = req();
+        let mut b = req();
+        b.robot = "r2".into();
+        b.request_id = 99;
+        b.step = 40;
+        b.episode = "other".into();
+        let h = |r: &PlanRequest| request_hash(&build_messages(r));
+        assert_eq!(h(&a), h(&b));
+        assert_eq!(h(&a).len(), 64);
+        b.options.no_chain = true;
+        assert_ne!(h(&a), h(&b));
+        let mut c = req();
+        c.history.push("sofa".into());
+        assert_ne!(h(&a), h(&c));
+    }
+
+    #[test]
+    fn repair_carries_the_error() {
+        let base = build_messages(&req());
+        let err = ReplyError::EmptyChain;
+        let msgs = repair_messages(&base, "{\"goal\": 1}", &err);
+        assert_eq!(msgs.len(), 4);
+        assert_eq!(msgs[2].role, "assistant");
+        assert_eq!(msgs[2].content, "{\"goal\": 1}");
+        assert!(msgs[3].content.contains(&err.to_string()));
+    }
+}

@@ -1,0 +1,447 @@
+//! Parsing and validation of a planner reply (pure).
+//!
+//! A reply is ONE JSON object (a surrounding ```json fence is tolerated):
+//! `{"goal": str, "reasoning": str, "chain": [{"object": str, "skill": str,
+//! "imagined": [str, ...]}]}`, as published in `cloud/plan.schema.json` (a test checks
+//! that the schema and the constants below agree). Every label goes through
+//! [`normalize`]. Errors say exactly what is wrong, since they are sent back to the model
+//! in the repair re-ask. Unknown extra fields are ignored.
+
+use serde_json::{Map, Value};
+use sfco_shared::labels::normalize;
+use sfco_shared::msg::{ImaginedGraph, Plan, PlanOptions, Skill, Subgoal, Usage};
+use thiserror::Error;
+
+/// Most subgoals in a chain.
+pub const MAX_CHAIN: usize = 16;
+/// Longest object label (goal, subgoal object, imagined label), in characters.
+pub const MAX_LABEL_CHARS: usize = 64;
+/// Longest reasoning trace, in characters.
+pub const MAX_REASONING_CHARS: usize = 4000;
+/// Most imagined labels per subgoal.
+pub const MAX_IMAGINED: usize = 16;
+/// Largest reply accepted, in bytes.
+pub const MAX_REPLY_BYTES: usize = 64 * 1024;
+/// Fields every reply must have.
+pub const REQUIRED_FIELDS: [&str; 3] = ["goal", "reasoning", "chain"];
+/// Fields every subgoal must have.
+pub const REQUIRED_SUBGOAL_FIELDS: [&str; 3] = ["object", "skill", "imagined"];
+
+/// What is wrong with a reply.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum ReplyError {
+    #[error("the reply is {bytes} bytes long, more than the {max} allowed")]
+    TooLarge { bytes: usize, max: usize },
+    #[error("the reply is not JSON ({message})")]
+    NotJson { message: String },
+    #[error("the reply is JSON but not an object (it is {found})")]
+    NotObject { found: &'static str },
+    #[error("field `{field}` is missing")]
+    MissingField { field: String },
+    #[error("field `{field}` must be {expected}, not {found}")]
+    WrongType {
+        field: String,
+        expected: &'static str,
+        found: &'static str,
+    },
+    #[error("field `{field}`: {message}")]
+    UnknownSkill { field: String, message: String },
+    #[error("field `chain` is empty; it needs at least one subgoal")]
+    EmptyChain,
+    #[error("field `chain` has {len} subgoals, more than the {max} allowed")]
+    ChainTooLong { len: usize, max: usize },
+    #[error("field `{field}` is {chars} characters long, more than the {max} allowed")]
+    TooLong {
+        field: String,
+        chars: usize,
+        max: usize,
+    },
+    #[error("field `{field}` has {len} labels, more than the {max} allowed")]
+    TooManyImagined {
+        field: String,
+        len: usize,
+        max: usize,
+    },
+    #[error("field `{field}` ({raw:?}) is not an object label (it holds no letters)")]
+    EmptyLabel { field: String, raw: String },
+    #[error("field `reasoning` is empty")]
+    EmptyReasoning,
+}
+
+/// The planner-independent part of a [`Plan`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanBody {
+    pub goal: String,
+    pub reasoning: String,
+    pub chain: Vec<Subgoal>,
+}
+
+impl PlanBody {
+    pub fn into_plan(self, usage: Usage, planner: impl Into<String>) -> Plan {
+        Plan {
+            goal: self.goal,
+            reasoning: self.reasoning,
+            chain: self.chain,
+            usage,
+            planner: planner.into(),
+        }
+    }
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// Removes a surrounding Markdown code fence (```json ... ``` or ``` ... ```).
+pub fn strip_fence(raw: &str) -> &str {
+    let t = raw.trim();
+    let Some(rest) = t.strip_prefix("```") else {
+        return t;
+    };
+    // Drop the info string (`json`) up to the end of the first line.
+    let body = match rest.find('\n') {
+        Some(i) => &rest[i + 1..],
+        None => rest.trim_start_matches(|c: char| c.is_ascii_alphabetic()),
+    };
+    body.trim_end().strip_suffix("```").unwrap_or(body).trim()
+}
+
+fn field<'v>(obj: &'v Map<String, Value>, path: &str, name: &str) -> Result<&'v Value, ReplyError> {
+    obj.get(name).ok_or_else(|| ReplyError::MissingField {
+        field: format!("{path}{name}"),
+    })
+}
+
+fn string<'v>(v: &'v Value, field: &str) -> Result<&'v str, ReplyError> {
+    v.as_str().ok_or_else(|| ReplyError::WrongType {
+        field: field.to_owned(),
+        expected: "a string",
+        found: type_name(v),
+    })
+}
+
+/// Checks the length of a raw label and normalises it.
+fn label(v: &Value, field: &str) -> Result<String, ReplyError> {
+    let raw = string(v, field)?;
+    let chars = raw.chars().count();
+    if chars > MAX_LABEL_CHARS {
+        return Err(ReplyError::TooLong {
+            field: field.to_owned(),
+            chars,
+            max: MAX_LABEL_CHARS,
+        });
+    }
+    let norm = normalize(raw);
+    if norm.is_empty() {
+        return Err(ReplyError::EmptyLabel {
+            field: field.to_owned(),
+            raw: raw.to_owned(),
+        });
+    }
+    Ok(norm)
+}
+
+/// The imagined graph of a subgoal: the object as node 0, then the imagined labels (in
+/// order, without duplicates), with "near" edges from node 0 to every other node.
+pub fn star_graph(object: &str, imagined: impl IntoIterator<Item = String>) -> ImaginedGraph {
+    let mut nodes = vec![object.to_owned()];
+    for l in imagined {
+        if !nodes.contains(&l) {
+            nodes.push(l);
+        }
+    }
+    let edges = (1..nodes.len())
+        .filter_map(|i| u16::try_from(i).ok().map(|i| [0, i]))
+        .collect();
+    ImaginedGraph { nodes, edges }
+}
+
+/// Parses and validates a reply, then applies the options: `no_chain` keeps only the
+/// first subgoal, `no_object_skill` sets every skill to `approach`.
+pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyError> {
+    if raw.len() > MAX_REPLY_BYTES {
+        return Err(ReplyError::TooLarge {
+            bytes: raw.len(),
+            max: MAX_REPLY_BYTES,
+        });
+    }
+    let text = strip_fence(raw);
+    let value: Value = serde_json::from_str(text).map_err(|e| ReplyError::NotJson {
+        message: e.to_string(),
+    })?;
+    let Value::Object(obj) = &value else {
+        return Err(ReplyError::NotObject {
+            found: type_name(&value),
+        });
+    };
+    let goal = label(field(obj, "", "goal")?, "goal")?;
+    let reasoning = string(field(obj, "", "reasoning")?, "reasoning")?.trim();
+    let chars = reasoning.chars().count();
+    if chars > MAX_REASONING_CHARS {
+        return Err(ReplyError::TooLong {
+            field: "reasoning".into(),
+            chars,
+            max: MAX_REASONING_CHARS,
+        });
+    }
+    if reasoning.is_empty() {
+        return Err(ReplyError::EmptyReasoning);
+    }
+    let chain_v = field(obj, "", "chain")?;
+    let Value::Array(items) = chain_v else {
+        return Err(ReplyError::WrongType {
+            field: "chain".into(),
+            expected: "an array",
+            found: type_name(chain_v),
+        });
+    };
+    if items.is_empty() {
+        return Err(ReplyError::EmptyChain);
+    }
+    if items.len() > MAX_CHAIN {
+        return Err(ReplyError::ChainTooLong {
+            len: items.len(),
+            max: MAX_CHAIN,
+        });
+    }
+    let mut chain = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let path = format!("chain[{i}]");
+        let Value::Object(sg) = item else {
+            return Err(ReplyError::WrongType {
+                field: path,
+                expected: "an object",
+                found: type_name(item),
+            });
+        };
+        let prefix = format!("{path}.");
+        let object = label(field(sg, &prefix, "object")?, &format!("{path}.object"))?;
+        let skill_field = format!("{path}.skill");
+        let skill_raw = string(field(sg, &prefix, "skill")?, &skill_field)?;
+        let skill: Skill = skill_raw
+            .parse()
+            .map_err(|message| ReplyError::UnknownSkill {
+                field: skill_field.clone(),
+                message,
+            })?;
+        let imagined_field = format!("{path}.imagined");
+        let imagined_v = field(sg, &prefix, "imagined")?;
+        let Value::Array(labels) = imagined_v else {
+            return Err(ReplyError::WrongType {
+                field: imagined_field,
+                expected: "an array of strings",
+                found: type_name(imagined_v),
+            });
+        };
+        if labels.len() > MAX_IMAGINED {
+            return Err(ReplyError::TooManyImagined {
+                field: imagined_field,
+                len: labels.len(),
+                max: MAX_IMAGINED,
+            });
+        }
+        let imagined = labels
+            .iter()
+            .enumerate()
+            .map(|(j, l)| label(l, &format!("{imagined_field}[{j}]")))
+            .collect::<Result<Vec<_>, _>>()?;
+        chain.push(Subgoal {
+            imagined: star_graph(&object, imagined),
+            object,
+            skill,
+        });
+    }
+    if options.no_chain {
+        chain.truncate(1);
+    }
+    if options.no_object_skill {
+        for sg in &mut chain {
+            sg.skill = Skill::Approach;
+        }
+    }
+    Ok(PlanBody {
+        goal,
+        reasoning: reasoning.to_owned(),
+        chain,
+    })
+}
+
+/// The JSON reply a plan corresponds to (what a model would have answered); parsing it
+/// with [`parse_reply`] gives the plan back.
+pub fn render_reply(plan: &Plan) -> String {
+    let chain: Vec<Value> = plan
+        .chain
+        .iter()
+        .map(|sg| {
+            let nodes = &sg.imagined.nodes;
+            let rest = match nodes.first() {
+                Some(first) if *first == sg.object => &nodes[1..],
+                _ => &nodes[..],
+            };
+            serde_json::json!({
+                "object": sg.object,
+                "skill": sg.skill.as_str(),
+                "imagined": rest,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "goal": plan.goal,
+        "reasoning": plan.reasoning,
+        "chain": chain,
+    })
+    .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{"goal": "Fridge", "reasoning": "Pass the couch, then stop at the fridge.",
+        "chain": [{"object": "couches", "skill": "forward", "imagined": ["tv", "Pillows", "tv"]},
+                  {"object": "fridge", "skill": "stop", "imagined": []}]}"#;
+
+    fn err(raw: &str) -> ReplyError {
+        parse_reply(raw, PlanOptions::default()).unwrap_err()
+    }
+
+    #[test]
+    fn parses_and_normalises() {
+        let p = parse_reply(GOOD, PlanOptions::default()).unwrap();
+        assert_eq!(p.goal, "refrigerator");
+        assert_eq!(p.chain.len(), 2);
+        assert_eq!(p.chain[0].object, "sofa");
+        assert_eq!(p.chain[0].skill, Skill::Forward);
+        assert_eq!(p.chain[0].imagined.nodes, ["sofa", "tv", "pillow"]);
+        assert_eq!(p.chain[0].imagined.edges, [[0, 1], [0, 2]]);
+        assert_eq!(p.chain[1].imagined.nodes, ["refrigerator"]);
+        assert!(p.chain[1].imagined.edges.is_empty());
+    }
+
+    #[test]
+    fn tolerates_a_fence() {
+        let fenced = format!("```json\n{GOOD}\n```");
+        assert_eq!(
+            parse_reply(&fenced, PlanOptions::default()).unwrap(),
+            parse_reply(GOOD, PlanOptions::default()).unwrap()
+        );
+        let bare = format!("```\n{GOOD}```");
+        assert!(parse_reply(&bare, PlanOptions::default()).is_ok());
+    }
+
+    #[test]
+    fn options_are_honoured() {
+        let p = parse_reply(
+            GOOD,
+            PlanOptions {
+                no_chain: true,
+                no_object_skill: false,
+            },
+        )
+        .unwrap();
+        assert_eq!(p.chain.len(), 1);
+        assert_eq!(p.chain[0].skill, Skill::Forward);
+        let p = parse_reply(
+            GOOD,
+            PlanOptions {
+                no_chain: false,
+                no_object_skill: true,
+            },
+        )
+        .unwrap();
+        assert_eq!(p.chain.len(), 2);
+        assert!(p.chain.iter().all(|s| s.skill == Skill::Approach));
+    }
+
+    #[test]
+    fn rejects_with_precise_errors() {
+        assert!(matches!(
+            err("stop at the fridge"),
+            ReplyError::NotJson { .. }
+        ));
+        assert_eq!(err("[1, 2]"), ReplyError::NotObject { found: "an array" });
+        assert_eq!(
+            err(r#"{"goal": "x", "reasoning": "r"}"#).to_string(),
+            "field `chain` is missing"
+        );
+        assert_eq!(
+            err(r#"{"goal": "x", "reasoning": "r", "chain": []}"#),
+            ReplyError::EmptyChain
+        );
+        let e = err(
+            r#"{"goal": "x", "reasoning": "r", "chain": [{"object": "sofa", "skill": "fly", "imagined": []}]}"#,
+        );
+        let s = e.to_string();
+        assert!(
+            s.contains("chain[0].skill") && s.contains("\"fly\"") && s.contains("turn_left"),
+            "{s}"
+        );
+        let e = err(
+            r#"{"goal": "x", "reasoning": "r", "chain": [{"object": "sofa", "imagined": []}]}"#,
+        );
+        assert_eq!(e.to_string(), "field `chain[0].skill` is missing");
+        let e = err(
+            r#"{"goal": "x", "reasoning": "r", "chain": [{"object": 3, "skill": "stop", "imagined": []}]}"#,
+        );
+        assert_eq!(
+            e.to_string(),
+            "field `chain[0].object` must be a string, not a number"
+        );
+        let e = err(
+            r#"{"goal": "4 2", "reasoning": "r", "chain": [{"object": "a", "skill": "stop", "imagined": []}]}"#,
+        );
+        assert!(matches!(e, ReplyError::EmptyLabel { .. }), "{e}");
+        let e = err(
+            r#"{"goal": "x", "reasoning": "  ", "chain": [{"object": "a", "skill": "stop", "imagined": []}]}"#,
+        );
+        assert_eq!(e, ReplyError::EmptyReasoning);
+        let long = "a".repeat(65);
+        let e = err(&format!(
+            r#"{{"goal": "{long}", "reasoning": "r", "chain": []}}"#
+        ));
+        assert_eq!(
+            e.to_string(),
+            "field `goal` is 65 characters long, more than the 64 allowed"
+        );
+        let reasoning = "r".repeat(4001);
+        let e = err(&format!(
+            r#"{{"goal": "x", "reasoning": "{reasoning}", "chain": []}}"#
+        ));
+        assert!(matches!(e, ReplyError::TooLong { max: 4000, .. }));
+        let sg = r#"{"object": "a", "skill": "stop", "imagined": []}"#;
+        let chain = vec![sg; 17].join(",");
+        let e = err(&format!(
+            r#"{{"goal": "x", "reasoning": "r", "chain": [{chain}]}}"#
+        ));
+        assert_eq!(e, ReplyError::ChainTooLong { len: 17, max: 16 });
+        let labels = vec!["\"tv\""; 17].join(",");
+        let e = err(&format!(
+            r#"{{"goal": "x", "reasoning": "r", "chain": [{{"object": "a", "skill": "stop", "imagined": [{labels}]}}]}}"#
+        ));
+        assert!(matches!(e, ReplyError::TooManyImagined { len: 17, .. }));
+        let e = err(
+            r#"{"goal": "x", "reasoning": "r", "chain": [{"object": "a", "skill": "stop", "imagined": ["ok", "42"]}]}"#,
+        );
+        assert!(e.to_string().contains("chain[0].imagined[1]"), "{e}");
+        let huge = format!("\"{}\"", "x".repeat(MAX_REPLY_BYTES));
+        assert!(matches!(err(&huge), ReplyError::TooLarge { .. }));
+    }
+
+    #[test]
+    fn render_then_parse_is_identity() {
+        let p = parse_reply(GOOD, PlanOptions::default())
+            .unwrap()
+            .into_plan(Usage::default(), "x");
+        let again = parse_reply(&render_reply(&p), PlanOptions::default())
+            .unwrap()
+            .into_plan(Usage::default(), "x");
+        assert_eq!(p, again);
+    }
+}

@@ -1,0 +1,376 @@
+//! The rules planner on real instructions of R2R and REVERIE val-seen.
+
+use sfco_cloud::planner::Planner;
+use sfco_cloud::reply::{parse_reply, render_reply, MAX_CHAIN};
+use sfco_cloud::rules::{RulesConfig, RulesPlanner};
+use sfco_cloud::stats::ObjectStats;
+use sfco_shared::data::{load_r2r, load_reverie, resolve_data_dir};
+use sfco_shared::labels::normalize;
+use sfco_shared::msg::{Plan, PlanOptions, PlanRequest, Skill, Trigger};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+fn data() -> PathBuf {
+    resolve_data_dir(None).expect("the benchmark data folder (../shared/data)")
+}
+
+fn planner() -> &'static RulesPlanner {
+    static P: OnceLock<RulesPlanner> = OnceLock::new();
+    P.get_or_init(|| RulesPlanner::from_data_dir(&data(), RulesConfig::default()).unwrap())
+}
+
+fn req(instruction: &str) -> PlanRequest {
+    PlanRequest {
+        robot: "r1".into(),
+        episode: "e1".into(),
+        request_id: 1,
+        step: 0,
+        trigger: Trigger::Initial,
+        instruction: instruction.into(),
+        history: vec![],
+        perceived: vec![],
+        options: PlanOptions::default(),
+    }
+}
+
+fn chain(plan: &Plan) -> Vec<(Skill, &str)> {
+    plan.chain
+        .iter()
+        .map(|s| (s.skill, s.object.as_str()))
+        .collect()
+}
+
+fn plan(instruction: &str) -> Plan {
+    planner().plan_now(&req(instruction)).unwrap()
+}
+
+/// Finds an instruction of the real data that contains `needle`.
+fn real_instruction(needle: &str) -> String {
+    let d = data();
+    let r2r = load_r2r(&d.join("r2r/R2R_val_seen.json")).unwrap();
+    let rev = load_reverie(&d.join("reverie/REVERIE_val_seen.json")).unwrap();
+    r2r.iter()
+        .flat_map(|p| p.instructions.iter())
+        .chain(rev.iter().flat_map(|p| p.instructions.iter()))
+        .find(|i| i.contains(needle))
+        .cloned()
+        .unwrap_or_else(|| panic!("no val-seen instruction contains {needle:?}"))
+}
+
+#[test]
+fn hand_checked_example() {
+    use Skill::*;
+    let p = plan("Walk past the sofa, turn left and go up the stairs. Stop at the fridge.");
+    let c = chain(&p);
+    assert_eq!(
+        c.iter().map(|s| s.0).collect::<Vec<_>>(),
+        [Forward, TurnLeft, Up, Approach, Stop],
+        "{c:?}"
+    );
+    assert_eq!(c[0], (Forward, "sofa"));
+    assert_eq!(c[2], (Up, "stairs"));
+    assert_eq!(c[3], (Approach, "refrigerator"));
+    assert_eq!(c[4], (Stop, "refrigerator"));
+    assert_eq!(p.goal, "refrigerator");
+    assert_eq!(p.planner, "rules");
+    assert_eq!(p.usage.calls, 0);
+    assert!(p.reasoning.contains("past the sofa"), "{}", p.reasoning);
+}
+
+#[test]
+fn real_r2r_instructions() {
+    use Skill::*;
+    // R2R val-seen: "Walk out of the bathroom and wait on the stairs that are on the right."
+    let i = real_instruction("Walk out of the bathroom and wait on the stairs");
+    let p = plan(&i);
+    assert_eq!(
+        chain(&p),
+        [(Through, "doorway"), (Approach, "stairs"), (Stop, "stairs")],
+        "{i}"
+    );
+    // "Exit the bedroom, cross the room to the left and stop near the room divider ..."
+    let i = real_instruction("Exit the bedroom, cross the room to the left");
+    let p = plan(&i);
+    let c = chain(&p);
+    assert_eq!(c[0], (Through, "doorway"), "{i}: {c:?}");
+    assert_eq!(c[1].0, TurnLeft, "{i}: {c:?}");
+    assert_eq!(
+        &c[c.len() - 2..],
+        [(Approach, "room divider"), (Stop, "room divider")]
+    );
+    assert_eq!(p.goal, "room divider");
+    // "Walk into bedroom. Walk past bedroom door. Wait at laundry room door."
+    let i = real_instruction("Walk past bedroom door");
+    let p = plan(&i);
+    let c = chain(&p);
+    assert_eq!(c[0], (Through, "bed"), "{i}: {c:?}");
+    assert_eq!(c[1], (Forward, "doorway"), "{i}: {c:?}");
+    assert_eq!(c.last(), Some(&(Stop, "doorway")), "{i}: {c:?}");
+    // "Turn around and go down the stairs. ..."
+    let i =
+        real_instruction("Turn around and go down the stairs. At the bottom turn slightly right");
+    let c = chain(&plan(&i))
+        .into_iter()
+        .map(|(s, o)| (s, o.to_owned()))
+        .collect::<Vec<_>>();
+    assert_eq!(c[0], (Down, "stairs".to_owned()), "{i}: {c:?}");
+    assert_eq!(c[1].0, TurnRight, "{i}: {c:?}");
+    assert!(
+        c.iter().any(|s| s.0 == Forward && s.1 == "tv"),
+        "{i}: {c:?}"
+    );
+    assert_eq!(c.last().map(|s| s.0), Some(Stop));
+}
+
+#[test]
+fn real_reverie_instructions() {
+    use Skill::*;
+    let i = real_instruction("Go to the foyer and wipe down the coffee table");
+    let p = plan(&i);
+    assert_eq!(p.goal, "coffee table");
+    let c = chain(&p);
+    // The foyer is a room: its anchor object (a doorway) stands for it.
+    assert_eq!(c.len(), 3, "{c:?}");
+    assert_eq!(
+        &c[1..],
+        [(Approach, "coffee table"), (Stop, "coffee table")]
+    );
+    assert!(p.reasoning.contains("foyer"), "{}", p.reasoning);
+    // the acted-on object, not the last landmark ("... further from the chair")
+    let i = real_instruction("pull out the coffee table further from the chair");
+    assert_eq!(plan(&i).goal, "coffee table", "{i}");
+    let i = real_instruction("Go to the office and clean the picture above the yellow stapler");
+    let p = plan(&i);
+    assert_eq!(p.goal, "picture");
+    assert_eq!(chain(&p)[0], (Approach, "desk"));
+}
+
+#[test]
+fn deterministic() {
+    let i = real_instruction("Turn around and go down the stairs");
+    let mut a = planner().plan_now(&req(&i)).unwrap();
+    let mut b = planner().plan_now(&req(&i)).unwrap();
+    a.usage.latency_ms = 0.0;
+    b.usage.latency_ms = 0.0;
+    assert_eq!(a, b);
+    // a fresh planner agrees too
+    let other = RulesPlanner::from_data_dir(&data(), RulesConfig::default()).unwrap();
+    let mut c = other.plan_now(&req(&i)).unwrap();
+    c.usage.latency_ms = 0.0;
+    assert_eq!(a, c);
+}
+
+#[test]
+fn history_skips_reached_subgoals() {
+    let i = "Walk past the sofa, turn left and go up the stairs. Stop at the fridge.";
+    let mut r = req(i);
+    r.history = vec!["couch".into()];
+    let p = planner().plan_now(&r).unwrap();
+    assert_eq!(p.chain[0].skill, Skill::TurnLeft, "{:?}", chain(&p));
+    assert_eq!(p.chain.len(), 4);
+    r.history = vec!["sofa".into(), "stairs".into(), "stairs".into()];
+    let p = planner().plan_now(&r).unwrap();
+    assert_eq!(
+        chain(&p),
+        [
+            (Skill::Approach, "refrigerator"),
+            (Skill::Stop, "refrigerator")
+        ]
+    );
+    assert!(
+        p.reasoning
+            .contains("Already reached: sofa, stairs, stairs"),
+        "{}",
+        p.reasoning
+    );
+    // Everything reached: the final stop is never dropped.
+    r.history = vec!["sofa", "stairs", "stairs", "refrigerator", "refrigerator"]
+        .into_iter()
+        .map(String::from)
+        .collect();
+    let p = planner().plan_now(&r).unwrap();
+    assert_eq!(chain(&p), [(Skill::Stop, "refrigerator")]);
+    // Unknown history entries are ignored.
+    r.history = vec!["piano".into()];
+    assert_eq!(planner().plan_now(&r).unwrap().chain.len(), 5);
+}
+
+#[test]
+fn options_are_honoured() {
+    let i = "Walk past the sofa, turn left and go up the stairs. Stop at the fridge.";
+    let mut r = req(i);
+    r.options.no_chain = true;
+    let p = planner().plan_now(&r).unwrap();
+    assert_eq!(chain(&p), [(Skill::Forward, "sofa")]);
+    assert_eq!(p.goal, "refrigerator");
+    r.options = PlanOptions {
+        no_chain: false,
+        no_object_skill: true,
+    };
+    let p = planner().plan_now(&r).unwrap();
+    assert_eq!(p.chain.len(), 5);
+    assert!(p.chain.iter().all(|s| s.skill == Skill::Approach));
+}
+
+#[test]
+fn imagined_graphs_are_stars_of_train_vocabulary() {
+    let stats = planner().stats();
+    let i = real_instruction("Go to the bedroom");
+    let p = plan(&i);
+    for sg in &p.chain {
+        let g = &sg.imagined;
+        assert_eq!(g.nodes[0], sg.object);
+        assert!(g.nodes.len() <= 1 + RulesConfig::default().imagined_k);
+        assert!(g.nodes.len() > 1, "{sg:?}");
+        for n in &g.nodes {
+            assert!(stats.contains(n), "{n} is not a train-scan label");
+        }
+        let star: Vec<[u16; 2]> = (1..g.nodes.len() as u16).map(|k| [0, k]).collect();
+        assert_eq!(g.edges, star);
+    }
+    let k3 = RulesPlanner::from_data_dir(
+        &data(),
+        RulesConfig {
+            imagined_k: 3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let p = k3.plan_now(&req(&i)).unwrap();
+    assert!(p.chain.iter().all(|s| s.imagined.nodes.len() <= 4));
+}
+
+#[test]
+fn statistics_come_from_train_scans_only() {
+    let d = data();
+    let train = ObjectStats::train_scans(&d).unwrap();
+    assert_eq!(train.len(), 61);
+    let all = sfco_shared::data::load_scans(&d).unwrap();
+    let others: Vec<String> = all.into_iter().filter(|s| !train.contains(s)).collect();
+    assert!(!others.is_empty());
+    let stats = planner().stats();
+    let held_out = ObjectStats::from_scans(&d, &others).unwrap();
+    // Some labels occur only in held-out scans; none of them leaks in.
+    let only_held_out: Vec<&str> = held_out
+        .vocabulary()
+        .map(|(l, _)| l)
+        .filter(|l| !stats.contains(l))
+        .collect();
+    assert!(!only_held_out.is_empty());
+    let (scans, viewpoints) = stats.sources();
+    assert_eq!(scans, 61);
+    assert!(viewpoints > 1000);
+    assert!(stats.vocabulary_len() > 300);
+    assert!(stats.count("stairs") > 100);
+    assert!(stats.cooccurrence("refrigerator", "kitchen cabinet") > 10);
+    let kitchen = stats.room_objects("kitchen").unwrap();
+    assert_eq!(kitchen[0], "kitchen cabinet");
+    assert!(kitchen.iter().any(|o| o == "refrigerator"));
+    for (room, objects) in stats.rooms() {
+        assert!(!objects.is_empty(), "{room}");
+        assert!(
+            objects.iter().all(|o| stats.contains(o)),
+            "{room}: {objects:?}"
+        );
+    }
+}
+
+#[test]
+fn loading_is_fast() {
+    let t0 = std::time::Instant::now();
+    let s = ObjectStats::load_train(&data()).unwrap();
+    let dt = t0.elapsed();
+    assert!(s.vocabulary_len() > 300);
+    // < 1 s in release; debug builds are much slower.
+    let limit = if cfg!(debug_assertions) { 20.0 } else { 1.0 };
+    assert!(dt.as_secs_f64() < limit, "loading took {dt:?}");
+    eprintln!("train statistics loaded in {dt:?}");
+}
+
+#[test]
+fn every_val_seen_plan_is_valid() {
+    let d = data();
+    let r2r = load_r2r(&d.join("r2r/R2R_val_seen.json")).unwrap();
+    let rev = load_reverie(&d.join("reverie/REVERIE_val_seen.json")).unwrap();
+    let instructions: Vec<&String> = r2r
+        .iter()
+        .flat_map(|p| p.instructions.iter())
+        .chain(
+            rev.iter()
+                .flat_map(|p| p.instructions.iter().chain(p.instructions_l.iter())),
+        )
+        .collect();
+    assert!(instructions.len() > 2000);
+    let stats = planner().stats();
+    let t0 = std::time::Instant::now();
+    let (mut prompt, mut completion, mut subgoals) = (0u64, 0u64, 0usize);
+    for i in &instructions {
+        let p = planner().plan_now(&req(i)).unwrap();
+        assert!(!p.chain.is_empty() && p.chain.len() <= MAX_CHAIN, "{i}");
+        assert_eq!(p.chain.last().map(|s| s.skill), Some(Skill::Stop), "{i}");
+        assert_eq!(
+            p.chain.last().map(|s| s.object.as_str()),
+            Some(p.goal.as_str()),
+            "{i}"
+        );
+        assert!(!p.goal.is_empty() && normalize(&p.goal) == p.goal, "{i}");
+        for sg in &p.chain {
+            assert!(Skill::ALL.contains(&sg.skill));
+            assert!(
+                !sg.object.is_empty() && normalize(&sg.object) == sg.object,
+                "{i}: {sg:?}"
+            );
+            assert!(
+                sg.imagined.nodes.iter().all(|n| stats.contains(n)),
+                "{i}: {sg:?}"
+            );
+        }
+        // The plan is exactly what its JSON reply parses to.
+        let back = parse_reply(&render_reply(&p), PlanOptions::default())
+            .unwrap_or_else(|e| panic!("{i}: {e}"))
+            .into_plan(p.usage, "rules");
+        assert_eq!(back, p, "{i}");
+        assert!(p.usage.prompt_tokens > 100 && p.usage.completion_tokens > 20);
+        prompt += u64::from(p.usage.prompt_tokens);
+        completion += u64::from(p.usage.completion_tokens);
+        subgoals += p.chain.len();
+    }
+    let n = instructions.len() as f64;
+    eprintln!(
+        "{} instructions: {:.3} ms/plan, {:.1} prompt + {:.1} completion tokens/plan, {:.2} subgoals/plan",
+        instructions.len(),
+        t0.elapsed().as_secs_f64() * 1e3 / n,
+        prompt as f64 / n,
+        completion as f64 / n,
+        subgoals as f64 / n
+    );
+}
+
+#[test]
+fn empty_instruction_is_a_clear_error() {
+    let e = planner().plan_now(&req("  ")).unwrap_err();
+    assert!(e.to_string().contains("instruction is empty"), "{e}");
+    assert!(!e.retryable());
+    // no landmark at all: still a valid plan
+    let p = plan("Turn left and walk forward.");
+    assert!(!p.chain.is_empty());
+    assert_eq!(p.chain.last().map(|s| s.skill), Some(Skill::Stop));
+}
+
+#[test]
+fn trait_object_answers() {
+    let p: &dyn Planner = planner();
+    assert_eq!(p.name(), "rules");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .build()
+        .unwrap();
+    let plan = rt.block_on(p.plan(&req("Stop at the fridge."))).unwrap();
+    assert_eq!(
+        chain(&plan),
+        [
+            (Skill::Approach, "refrigerator"),
+            (Skill::Stop, "refrigerator")
+        ]
+    );
+    assert!(plan.usage.latency_ms >= 0.0);
+}
