@@ -12,12 +12,15 @@
 //! ([`reply`], the JSON Schema is `cloud/plan.schema.json`) and the L-Tok counter
 //! ([`tokens`]).
 
+pub mod cli;
+pub mod config;
 pub mod openai;
 pub mod planner;
 pub mod prompt;
 pub mod record;
 pub mod reply;
 pub mod rules;
+pub mod service;
 pub mod stats;
 pub mod tokens;
 
