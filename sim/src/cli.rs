@@ -217,7 +217,7 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
         _ => anyhow::bail!("give --split NAME, or --split-file PATH with --task r2r|reverie"),
     };
     let mut episodes =
-        episodes::load_split(world.data_dir(), &spec, cfg.eval.reverie_instructions)?;
+        episodes::load_split_with(world.data_dir(), &spec, cfg.eval.reverie_instructions)?;
     if let Some(n) = args.limit {
         episodes.truncate(n);
     }

@@ -90,8 +90,14 @@ impl SplitSpec {
     }
 }
 
-/// Loads every episode of a split, in file order (then instruction order).
-pub fn load_split(
+/// Loads every episode of a split, in file order (then instruction order); REVERIE
+/// splits use the official `instructions`.
+pub fn load_split(data_dir: &Path, spec: &SplitSpec) -> Result<Vec<Episode>, SimError> {
+    load_split_with(data_dir, spec, ReverieInstructions::Short)
+}
+
+/// [`load_split`] with a choice of REVERIE instruction list.
+pub fn load_split_with(
     data_dir: &Path,
     spec: &SplitSpec,
     reverie_instructions: ReverieInstructions,
@@ -181,49 +187,33 @@ mod tests {
     #[test]
     fn named_splits_resolve_and_ids_follow_the_official_scheme() {
         let data = data::resolve_data_dir(None).expect("data folder");
-        let r2r = load_split(
-            &data,
-            &SplitSpec::Named("r2r_val_seen".into()),
-            ReverieInstructions::Short,
-        )
-        .unwrap();
+        let r2r = load_split(&data, &SplitSpec::Named("r2r_val_seen".into())).unwrap();
         assert_eq!(r2r.len(), 1021);
         assert_eq!(scans_of(&r2r).len(), 56);
         let e = &r2r[0];
         assert_eq!(e.instr_id, format!("{}_0", e.path_id));
         assert_eq!(e.start, e.reference_path[0]);
-        let rev = load_split(
-            &data,
-            &SplitSpec::Named("reverie_val_seen".into()),
-            ReverieInstructions::Short,
-        )
-        .unwrap();
+        let rev = load_split(&data, &SplitSpec::Named("reverie_val_seen".into())).unwrap();
         assert_eq!(rev.len(), 1423);
         let e = &rev[0];
         let obj = e.target_obj.clone().unwrap();
         assert_eq!(e.instr_id, format!("{}_{obj}_0", e.path_id));
-        let long = load_split(
+        let long = load_split_with(
             &data,
             &SplitSpec::Named("reverie_val_seen".into()),
             ReverieInstructions::Long,
         )
         .unwrap();
         assert_eq!(long.len(), 3 * 515);
-        let err = load_split(
-            &data,
-            &SplitSpec::Named("r2r_test".into()),
-            ReverieInstructions::Short,
-        )
-        .unwrap_err()
-        .to_string();
+        let err = load_split(&data, &SplitSpec::Named("r2r_test".into()))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("r2r_val_seen"), "{err}");
         let missing = SplitSpec::File {
             path: data.join("nope.json"),
             task: TaskKind::R2r,
         };
-        let err = load_split(&data, &missing, ReverieInstructions::Short)
-            .unwrap_err()
-            .to_string();
+        let err = load_split(&data, &missing).unwrap_err().to_string();
         assert!(err.contains("nope.json"), "{err}");
     }
 }

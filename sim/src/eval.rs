@@ -15,7 +15,8 @@
 //! `reverie/env.py`): success = the final viewpoint's boxes list `objId` (with at least
 //! one view); oracle success = some viewpoint of the trajectory's boxes list it;
 //! NE = d(final, goal) with goal = the reference path's end (as `eval_release.py`);
-//! SPL = success * d(start, goal) / max(TL, d(start, goal), 0.01).
+//! SPL = success * d(start, goal) / max(TL, d(start, goal), 0.01) (`eval_release.py`
+//! omits the 0.01, which only matters when the start is the goal and the agent stays).
 //!
 //! Deviation from the issue text, on purpose: the issue asks for SPL "against the nearest
 //! viewpoint that sees the target", but every official REVERIE evaluator uses the length
@@ -154,7 +155,11 @@ pub fn score_episode(
             ),
         });
     }
-    let tl_m: f64 = path.windows(2).map(|w| scan.dist_m(w[0], w[1])).sum();
+    // fold from +0.0: an empty `sum()` of f64 is -0.0.
+    let tl_m = path
+        .windows(2)
+        .map(|w| scan.dist_m(w[0], w[1]))
+        .fold(0.0, |a, d| a + d);
     let ne_m = scan.dist_m(last, goal);
     let oracle_error_m = path
         .iter()

@@ -27,7 +27,7 @@ pub mod world;
 
 pub use config::{DetectorConfig, SimConfig, WorldConfig};
 pub use env::EpisodeSim;
-pub use episodes::{load_split, Episode, SplitSpec};
+pub use episodes::{load_split, load_split_with, Episode, SplitSpec};
 pub use error::SimError;
 pub use eval::{EpisodeRecord, EpisodeScore, Summary};
 pub use scan::Scan;

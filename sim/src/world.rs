@@ -98,6 +98,6 @@ impl World {
         });
         let mut all: Vec<_> = results.into_iter().flatten().collect();
         all.sort_by_key(|r| r.0);
-        all.into_iter().map(|r| r.1).collect()
+        all.into_iter().try_for_each(|r| r.1)
     }
 }

@@ -3,7 +3,7 @@
 use sfco_shared::data::resolve_data_dir;
 use sfco_shared::msg::ActionKind;
 use sfco_sim::agents::{run_baseline, AgentKind};
-use sfco_sim::config::{DetectorConfig, EvalConfig, ReverieInstructions, WorldConfig};
+use sfco_sim::config::{DetectorConfig, EvalConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, scans_of, SplitSpec};
 use sfco_sim::eval::score;
 use sfco_sim::geom::{dist, heading_of, wrap_rad};
@@ -18,12 +18,7 @@ fn world() -> World {
 }
 
 fn split(world: &World, name: &str) -> Vec<sfco_sim::Episode> {
-    load_split(
-        world.data_dir(),
-        &SplitSpec::Named(name.into()),
-        ReverieInstructions::Short,
-    )
-    .expect("split loads")
+    load_split(world.data_dir(), &SplitSpec::Named(name.into())).expect("split loads")
 }
 
 #[test]

@@ -5,7 +5,7 @@
 
 use sfco_shared::data::resolve_data_dir;
 use sfco_sim::agents::{run_baseline, AgentKind};
-use sfco_sim::config::{DetectorConfig, EvalConfig, ReverieInstructions, WorldConfig};
+use sfco_sim::config::{DetectorConfig, EvalConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, SplitSpec};
 use sfco_sim::eval::{score, write_outputs};
 use sfco_sim::World;
@@ -29,12 +29,7 @@ fn require_python() {
 fn compare(split: &str, file: &str, task: &str, limit: usize, seed: u64) {
     let data = resolve_data_dir(None).expect("data folder");
     let world = World::new(&data, WorldConfig::default());
-    let mut episodes = load_split(
-        &data,
-        &SplitSpec::Named(split.into()),
-        ReverieInstructions::Short,
-    )
-    .unwrap();
+    let mut episodes = load_split(&data, &SplitSpec::Named(split.into())).unwrap();
     episodes.truncate(limit);
     let cfg = EvalConfig {
         seed,
