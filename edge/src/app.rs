@@ -164,7 +164,10 @@ pub async fn run(
     }
 
     loop {
+        // Biased: a task is handled before observations that arrived after it (Zenoh
+        // delivers in order, but into separate channels).
         tokio::select! {
+            biased;
             () = &mut shutdown => break,
             s = task_sub.recv_async() => {
                 let Ok(s) = s else { break };

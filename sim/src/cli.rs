@@ -37,6 +37,8 @@ pub struct Cli {
 pub enum Command {
     /// Run an agent over a benchmark split and score it with the official metrics
     Eval(EvalArgs),
+    /// Play one simulated robot for an external sfco-edge (one episode), then score it
+    Serve(crate::serve::ServeArgs),
 }
 
 /// Agents the eval command can run.
@@ -48,6 +50,8 @@ pub enum AgentChoice {
     Stop,
     /// The R2R paper's random agent
     Random,
+    /// SFCo-Nav: simulated robots, sfco-edge and sfco-cloud over Zenoh
+    Sfco,
 }
 
 impl AgentChoice {
@@ -56,6 +60,7 @@ impl AgentChoice {
             AgentChoice::Shortest => "shortest",
             AgentChoice::Stop => "stop",
             AgentChoice::Random => "random",
+            AgentChoice::Sfco => "sfco",
         }
     }
 }
@@ -131,6 +136,8 @@ pub struct EvalArgs {
     /// Output folder for results.json, summary.json and episodes.jsonl
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub sfco: crate::sfco::SfcoArgs,
 }
 
 /// `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
@@ -153,6 +160,7 @@ pub async fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => tokio::task::spawn_blocking(move || eval_command(cfg, &args))
             .await
             .context("eval task")?,
+        Command::Serve(args) => crate::serve::run(cfg, args).await,
     }
 }
 
@@ -193,6 +201,7 @@ pub fn run_agent(
         AgentChoice::Shortest => AgentKind::Shortest,
         AgentChoice::Stop => AgentKind::Stop,
         AgentChoice::Random => AgentKind::Random,
+        AgentChoice::Sfco => unreachable!("run_agent is not called for sfco"),
     };
     Ok(agents::run_baseline(
         world,
@@ -207,7 +216,7 @@ pub fn run_agent(
 /// `sfco-sim eval`.
 pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     apply_overrides(&mut cfg, args)?;
-    let world = World::open(cfg.data.as_deref(), cfg.world.clone())?;
+    let world = std::sync::Arc::new(World::open(cfg.data.as_deref(), cfg.world.clone())?);
     let spec = match (&args.split, &args.split_file, args.task) {
         (Some(name), _, _) => SplitSpec::Named(name.clone()),
         (None, Some(path), Some(task)) => SplitSpec::File {
@@ -245,12 +254,26 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     bar.set_message(args.agent.name());
-    let records = run_agent(args.agent, &world, &episodes, &cfg, &|_| bar.inc(1))?;
+    let mut extra = serde_json::Map::new();
+    let records = if args.agent == AgentChoice::Sfco {
+        let world = world.clone();
+        let run_cfg = args.sfco.run_config(&cfg, world.data_dir())?;
+        let tick = bar.clone();
+        let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
+            world,
+            episodes.clone(),
+            run_cfg,
+            move |_, _| tick.inc(1),
+        ))?;
+        crate::sfco::describe(&out, &mut extra);
+        out.driven.iter().map(|(e, d)| d.record(e)).collect()
+    } else {
+        run_agent(args.agent, &world, &episodes, &cfg, &|_| bar.inc(1))?
+    };
     bar.finish_and_clear();
     let (scores, summary) = eval::score(&world, &episodes, &records)?;
     let wall_s = started.elapsed().as_secs_f64();
 
-    let mut extra = serde_json::Map::new();
     extra.insert("split".into(), spec.name().into());
     extra.insert(
         "task".into(),

@@ -8,6 +8,9 @@
 //!   frame) and `apply` (shared `ActionKind`), trajectory and V-Time.
 //! - [`eval`]: official-semantics metrics and the result files.
 //! - [`agents`]: baseline agents (`shortest`, `stop`, `random`) and their runner.
+//! - [`sfco`]: the SFCo-Nav agent: simulated robots driven over Zenoh for `sfco-edge`
+//!   and `sfco-cloud` (embedded in this process, or external).
+//! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
 //! The core is synchronous and pure apart from reading data files; angles follow the
@@ -23,6 +26,8 @@ pub mod error;
 pub mod eval;
 pub mod geom;
 pub mod scan;
+pub mod serve;
+pub mod sfco;
 pub mod world;
 
 pub use config::{DetectorConfig, SimConfig, WorldConfig};

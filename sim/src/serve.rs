@@ -1,0 +1,105 @@
+//! `sfco-sim serve`: the simulator plays one robot for an external `sfco-edge`.
+//!
+//! It publishes the episode's task, then per step the detections and candidates, applies
+//! the edge's actions, and finally scores the episode into `--out` like `eval` does.
+
+use crate::config::SimConfig;
+use crate::env::EpisodeSim;
+use crate::episodes::{self, SplitSpec};
+use crate::eval;
+use crate::sfco::{drive_episode, DriveConfig, RobotLink};
+use crate::world::World;
+use anyhow::{anyhow, Context};
+use sfco_shared::keys;
+use sfco_shared::net::NetArgs;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Robot id the edge runs as (sfco-edge --robot ID)
+    #[arg(long)]
+    pub robot: String,
+    /// Named split holding the episode
+    #[arg(long)]
+    pub split: String,
+    /// Episode to play (instr_id, e.g. 4332_0)
+    #[arg(long, value_name = "INSTR_ID")]
+    pub episode: String,
+    /// Output folder for results.json, summary.json and episodes.jsonl
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seconds to wait for the edge's liveliness token
+    #[arg(long, default_value_t = 30)]
+    pub wait_edge_s: u64,
+    #[command(flatten)]
+    pub net: NetArgs,
+}
+
+pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
+    keys::validate_id(&args.robot).context("--robot")?;
+    let world = World::open(cfg.data.as_deref(), cfg.world.clone())?;
+    let eps = episodes::load_split_with(
+        world.data_dir(),
+        &SplitSpec::Named(args.split.clone()),
+        cfg.eval.reverie_instructions,
+    )?;
+    let episode = eps
+        .iter()
+        .find(|e| e.instr_id == args.episode)
+        .ok_or_else(|| anyhow!("no episode {:?} in split {}", args.episode, args.split))?
+        .clone();
+    let session = sfco_shared::net::open(&args.net)
+        .await
+        .map_err(|e| anyhow!(e))?;
+    let link = RobotLink::new(session.clone(), &args.robot).await?;
+
+    // Wait for the edge.
+    let alive = keys::edge_alive(&args.robot)?;
+    let deadline = Instant::now() + Duration::from_secs(args.wait_edge_s);
+    loop {
+        let replies = session
+            .liveliness()
+            .get(&alive)
+            .await
+            .map_err(|e| anyhow!(e))?;
+        if tokio::time::timeout(Duration::from_secs(1), replies.recv_async())
+            .await
+            .is_ok_and(|r| r.is_ok())
+        {
+            break;
+        }
+        if Instant::now() > deadline {
+            return Err(anyhow!(
+                "no sfco-edge for robot {} within {} s",
+                args.robot,
+                args.wait_edge_s
+            ));
+        }
+    }
+    tracing::info!(
+        robot = args.robot,
+        episode = episode.instr_id,
+        "edge found, playing"
+    );
+    let sim = EpisodeSim::from_world(&world, &episode, &cfg.detector, cfg.eval.seed)?;
+    let drive = DriveConfig {
+        max_steps: cfg.eval.max_steps + 1,
+        ..DriveConfig::default()
+    };
+    let driven = drive_episode(&link, sim, &episode, &drive).await?;
+    let records = vec![driven.record(&episode)];
+    let episodes = vec![episode];
+    let (scores, summary) = eval::score(&world, &episodes, &records)?;
+    let mut extra = serde_json::Map::new();
+    extra.insert("split".into(), args.split.clone().into());
+    extra.insert("agent".into(), "sfco-external".into());
+    extra.insert("robot".into(), args.robot.clone().into());
+    eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
+    println!(
+        "{}",
+        eval::summary_table(&format!("{} / {}", args.split, args.episode), &summary)
+    );
+    session.close().await.map_err(|e| anyhow!(e))?;
+    Ok(())
+}
