@@ -9,7 +9,7 @@ use sfco_edge::core::CoreConfig;
 use sfco_shared::msg::{Action, ActionKind, Candidate, Candidates, Detection, Detections, Task};
 use sfco_shared::{keys, net, wire};
 use sfco_sim::config::{DetectorConfig, WorldConfig};
-use sfco_sim::episodes::{load_split, Episode, ReverieInstructions, SplitSpec};
+use sfco_sim::episodes::{load_split, Episode, SplitSpec};
 use sfco_sim::sfco::{run, DriveConfig, RunConfig, RunOutput};
 use sfco_sim::world::World;
 use std::path::PathBuf;
@@ -40,12 +40,7 @@ fn rules() -> Arc<RulesPlanner> {
 }
 
 fn episodes(split: &str, n: usize) -> Vec<Episode> {
-    let all = load_split(
-        &data(),
-        &SplitSpec::Named(split.into()),
-        ReverieInstructions::default(),
-    )
-    .expect("split");
+    let all = load_split(&data(), &SplitSpec::Named(split.into())).expect("split");
     all.into_iter().step_by(37).take(n).collect()
 }
 
@@ -191,17 +186,9 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
         .unwrap();
     // Wait for the edge before talking to it.
     let alive = keys::edge_alive("py1").unwrap();
-    let mut up = false;
-    for _ in 0..50 {
-        let r = robot_s.liveliness().get(&alive).await.unwrap();
-        if tokio::time::timeout(Duration::from_millis(200), r.recv_async())
-            .await
-            .is_ok_and(|r| r.is_ok())
-        {
-            up = true;
-            break;
-        }
-    }
+    let up = net::wait_for_token(&robot_s, &alive, Duration::from_secs(10))
+        .await
+        .unwrap();
     assert!(up, "edge liveliness token");
     let put_json = |key: String, bytes: Vec<u8>| {
         let s = robot_s.clone();

@@ -6,9 +6,14 @@
 //! and answered later through [`EpisodeCore::on_plan`].
 //!
 //! Per step (Algorithm 2): build `G^p_t`, push it with the active subgoal's `G^i_t` into
-//! the bridge, and when `C_t <= tau` ask for a plan. While a request is pending the
-//! [`PendingPolicy`] decides: `wait` holds the step's action until the plan arrives (the
-//! paper), `continue` keeps executing the current chain.
+//! the bridge, and when `C_t <= tau` ask for a plan (at most once per step). While a
+//! request is pending the [`PendingPolicy`] decides: `wait` holds the step until the plan
+//! arrives (the paper), `continue` keeps executing the current chain.
+//!
+//! Under `wait` a run is deterministic whatever the network timing: an observation that
+//! arrives while a request is pending is not looked at (not even by the bridge) until the
+//! reply is in, so every step sees the same plan state. `continue` trades that for never
+//! holding an action.
 
 use crate::navigator::{Decision, Navigator, NavigatorConfig};
 use serde::{Deserialize, Serialize};
@@ -101,6 +106,9 @@ pub struct EpisodeCore {
     history: Vec<String>,
     next_request: u64,
     pending: Option<u64>,
+    /// An observation that arrived while a request was pending, not yet processed.
+    queued: Option<(Detections, Candidates)>,
+    /// A processed step waiting for the plan it triggered.
     held: Option<Held>,
     last_step: Option<u32>,
     done: bool,
@@ -123,6 +131,7 @@ impl EpisodeCore {
             history: Vec::new(),
             next_request: first_request_id,
             pending: None,
+            queued: None,
             held: None,
             last_step: None,
             done: false,
@@ -191,6 +200,19 @@ impl EpisodeCore {
             return fx; // late or duplicate
         }
         self.last_step = Some(det.step);
+        let waiting = self.pending.is_some()
+            && (self.cfg.pending == PendingPolicy::Wait || !self.nav.has_plan());
+        if waiting {
+            // Looked at when the reply is in; a newer observation replaces an older one.
+            self.queued = Some((det.clone(), cands));
+        } else {
+            self.process(det, cands, &mut fx);
+        }
+        fx
+    }
+
+    /// Bridge, trigger rule, then act (or hold for the plan just requested).
+    fn process(&mut self, det: &Detections, cands: Candidates, fx: &mut Effects) {
         let (graph, rejected) = PerceivedGraph::from_detections(det);
         self.report.rejected_detections += rejected.len() as u32;
         self.report.v_time_s += det.detect_s.max(0.0);
@@ -218,9 +240,8 @@ impl EpisodeCore {
         if wait {
             self.held = Some(held);
         } else {
-            self.act(held, &mut fx);
+            self.act(held, fx);
         }
-        fx
     }
 
     /// A plan reply (or the fallback's plan) for request `request_id`; `rtt_s` is the
@@ -248,6 +269,8 @@ impl EpisodeCore {
         self.nav.set_plan(plan);
         if let Some(held) = self.held.take() {
             self.act(held, &mut fx);
+        } else if let Some((det, cands)) = self.queued.take() {
+            self.process(&det, cands, &mut fx);
         }
         fx
     }
@@ -268,6 +291,8 @@ impl EpisodeCore {
     fn finish(&mut self, reason: StopReason) -> Effects {
         self.done = true;
         self.pending = None;
+        self.queued = None;
+        self.held = None;
         self.report.stop = Some(reason);
         self.report.steps = self.nav.steps();
         Effects {
@@ -393,26 +418,41 @@ mod tests {
         (det, cands)
     }
 
+    /// Answers the request `fx` carries, if any, and returns the effects of the answer.
+    fn answer(core: &mut EpisodeCore, fx: &Effects) -> Option<Effects> {
+        let req = fx.request.as_ref()?;
+        Some(core.on_plan(req.request_id, &plan(), PlanSource::Cloud, 0.001))
+    }
+
     #[test]
     fn waits_for_the_initial_plan_then_acts() {
         let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 7);
-        let req = fx.request.expect("initial request");
+        let req = fx.request.clone().expect("initial request");
         assert_eq!((req.request_id, req.trigger), (7, Trigger::Initial));
         let (d, c) = obs(0, &["sofa"]);
-        let fx = core.on_observation(&d, c);
+        let held = core.on_observation(&d, c);
         assert!(
-            fx.action.is_none() && fx.request.is_none(),
-            "held while pending"
+            held.action.is_none() && held.request.is_none(),
+            "queued while pending"
         );
         // A stale reply is ignored.
         assert!(core
             .on_plan(99, &plan(), PlanSource::Cloud, 0.001)
             .action
             .is_none());
-        let fx = core.on_plan(7, &plan(), PlanSource::Cloud, 0.002);
+        // The initial plan is in: step 0 is looked at now; C_0 = 0 triggers a replan.
+        let fx = answer(&mut core, &fx).unwrap();
+        let req = fx
+            .request
+            .clone()
+            .expect("low-confidence request at step 0");
+        assert!(matches!(req.trigger, Trigger::LowConfidence { .. }));
+        assert_eq!(req.perceived[0].label, "sofa");
+        assert!(fx.action.is_none(), "wait: the action waits for that plan");
+        let fx = answer(&mut core, &fx).unwrap();
         let action = fx.action.expect("action once the plan is in");
         assert!(matches!(action.kind, ActionKind::MoveTo { .. }));
-        assert!(fx.telemetry.is_some());
+        assert!(fx.telemetry.unwrap().triggered);
     }
 
     #[test]
@@ -423,16 +463,13 @@ mod tests {
                 ..CoreConfig::default()
             };
             let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
-            let first = fx.request.unwrap().request_id;
             let (d, c) = obs(0, &["chair"]);
             core.on_observation(&d, c);
-            core.on_plan(first, &plan(), PlanSource::Cloud, 0.001);
+            let fx = answer(&mut core, &fx).unwrap();
+            answer(&mut core, &fx);
             for step in 1..4 {
                 let (d, c) = obs(step, &["sofa", "table"]);
                 let fx = core.on_observation(&d, c);
-                if let Some(req) = &fx.request {
-                    core.on_plan(req.request_id, &plan(), PlanSource::Cloud, 0.001);
-                }
                 let c_t = core.bridge.last().confidence;
                 assert_eq!(
                     fx.request.is_some(),
@@ -442,6 +479,7 @@ mod tests {
                 if tau == 1.0 {
                     assert!(fx.request.is_some(), "tau 1.0 plans every step");
                 }
+                answer(&mut core, &fx);
             }
         }
     }
@@ -459,16 +497,20 @@ mod tests {
             core.on_observation(&d, c).action.is_none(),
             "no plan yet: must wait"
         );
-        core.on_plan(
-            fx.request.unwrap().request_id,
-            &plan(),
-            PlanSource::Cloud,
-            0.0,
+        let fx = answer(&mut core, &fx).unwrap();
+        assert!(fx.request.is_some(), "step 0 triggers");
+        assert!(
+            fx.action.is_some(),
+            "continue: acts on the current chain meanwhile"
         );
         let (d, c) = obs(1, &["chair"]);
-        let fx = core.on_observation(&d, c);
-        assert!(fx.request.is_some());
-        assert!(fx.action.is_some(), "continue: acts on the current chain");
+        let fx1 = core.on_observation(&d, c);
+        assert!(fx1.request.is_none(), "one request in flight at a time");
+        assert!(fx1.action.is_some());
+        answer(&mut core, &fx);
+        let (d, c) = obs(2, &["chair"]);
+        let fx2 = core.on_observation(&d, c);
+        assert!(fx2.request.is_some() && fx2.action.is_some());
     }
 
     #[test]

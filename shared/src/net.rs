@@ -128,3 +128,30 @@ pub fn init_tracing() {
         .with_writer(std::io::stderr)
         .try_init();
 }
+
+/// Waits until a liveliness token matching `key` is alive, polling every 50 ms; false
+/// when `timeout` passes first.
+pub async fn wait_for_token(
+    session: &zenoh::Session,
+    key: &str,
+    timeout: std::time::Duration,
+) -> Result<bool, String> {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        let replies = session
+            .liveliness()
+            .get(key)
+            .timeout(std::time::Duration::from_millis(500))
+            .await
+            .map_err(|e| format!("liveliness query {key}: {e}"))?;
+        if let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            if reply.result().is_ok() {
+                return Ok(true);
+            }
+        }
+        if tokio::time::Instant::now() >= deadline {
+            return Ok(false);
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+}

@@ -13,7 +13,7 @@ use anyhow::{anyhow, Context};
 use sfco_shared::keys;
 use sfco_shared::net::NetArgs;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
@@ -56,26 +56,16 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
 
     // Wait for the edge.
     let alive = keys::edge_alive(&args.robot)?;
-    let deadline = Instant::now() + Duration::from_secs(args.wait_edge_s);
-    loop {
-        let replies = session
-            .liveliness()
-            .get(&alive)
-            .await
-            .map_err(|e| anyhow!(e))?;
-        if tokio::time::timeout(Duration::from_secs(1), replies.recv_async())
-            .await
-            .is_ok_and(|r| r.is_ok())
-        {
-            break;
-        }
-        if Instant::now() > deadline {
-            return Err(anyhow!(
-                "no sfco-edge for robot {} within {} s",
-                args.robot,
-                args.wait_edge_s
-            ));
-        }
+    let wait = Duration::from_secs(args.wait_edge_s);
+    if !sfco_shared::net::wait_for_token(&session, &alive, wait)
+        .await
+        .map_err(|e| anyhow!(e))?
+    {
+        return Err(anyhow!(
+            "no sfco-edge for robot {} within {} s",
+            args.robot,
+            args.wait_edge_s
+        ));
     }
     tracing::info!(
         robot = args.robot,

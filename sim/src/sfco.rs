@@ -369,18 +369,11 @@ pub async fn run(
     // Wait for every edge's liveliness token so no task is published into the void.
     for r in 0..robots {
         let key = keys::edge_alive(&format!("sim{nonce}-{r}"))?;
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            let replies = sim_session.liveliness().get(&key).await.map_err(z)?;
-            if tokio::time::timeout(Duration::from_secs(1), replies.recv_async())
-                .await
-                .is_ok_and(|r| r.is_ok())
-            {
-                break;
-            }
-            if Instant::now() > deadline {
-                return Err(anyhow!("edge {key} did not come up"));
-            }
+        if !net::wait_for_token(&sim_session, &key, Duration::from_secs(10))
+            .await
+            .map_err(|e| anyhow!(e))?
+        {
+            return Err(anyhow!("edge {key} did not come up"));
         }
     }
 
