@@ -1,0 +1,150 @@
+//! The deployment shape: `sfco-cloud`, `sfco-edge` and `sfco-sim serve` as three separate
+//! processes talking over Zenoh on loopback (multicast scouting off).
+//!
+//! `cargo test --workspace` builds all three binaries before running tests; this test
+//! finds `sfco-edge` and `sfco-cloud` next to `sfco-sim`.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn sibling(name: &str) -> PathBuf {
+    let sim = Path::new(env!("CARGO_BIN_EXE_sfco-sim"));
+    let path = sim.with_file_name(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the workspace first (cargo test --workspace builds it)",
+        path.display()
+    );
+    path
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Kills the process when the test ends, whatever happens.
+struct Guard(Option<Child>);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn wait_with_timeout(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "process did not exit in {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// SIGTERM, then the JSON line the process prints on a graceful exit.
+fn terminate(guard: &mut Guard) -> serde_json::Value {
+    let mut child = guard.0.take().unwrap();
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let status = wait_with_timeout(&mut child, Duration::from_secs(20));
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    assert!(status.success(), "exit {status:?}, stdout {out}");
+    let line = out.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("not a JSON line {line:?}: {e}"))
+}
+
+#[test]
+fn cloud_edge_and_simulator_as_three_processes() {
+    let port = free_port();
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let common = ["--no-multicast", "--listen"];
+    let robot = format!("proc{}", std::process::id());
+    let dir = std::env::temp_dir().join(format!("sfco-proc-{}", std::process::id()));
+
+    let mut cloud = Guard(Some(
+        Command::new(sibling("sfco-cloud"))
+            .args([
+                "--replica",
+                "proc-cloud",
+                "--no-multicast",
+                "--listen",
+                &hub,
+            ])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let mut edge = Guard(Some(
+        Command::new(sibling("sfco-edge"))
+            .args(["--robot", &robot, "--no-fallback", "--connect", &hub])
+            .args(common)
+            .arg("tcp/127.0.0.1:0")
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let episode = "5593_0";
+    let mut sim = Guard(Some(
+        Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+            .args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
+            .args(["--episode", episode, "--connect", &hub])
+            .args(common)
+            .arg("tcp/127.0.0.1:0")
+            .arg("--out")
+            .arg(&dir)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    let status = wait_with_timeout(sim.0.as_mut().unwrap(), Duration::from_secs(120));
+    sim.0 = None;
+    assert!(status.success(), "sfco-sim serve failed: {status:?}");
+
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 1);
+    let line = std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap();
+    let ep: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    assert_eq!(ep["instr_id"], episode);
+    let record = &ep["record"];
+    let calls = record["planner_calls"].as_u64().expect("planner_calls");
+    assert!(calls >= 1, "{ep}");
+    assert_eq!(record["fallbacks"], 0, "the external cloud answered: {ep}");
+    assert!(
+        record["trajectory"].as_array().unwrap().len() >= 2,
+        "the robot moved"
+    );
+
+    let edge_stats = terminate(&mut edge);
+    assert_eq!(edge_stats["episodes"], 1, "{edge_stats}");
+    assert_eq!(edge_stats["bad_messages"], 0);
+    let cloud_stats = terminate(&mut cloud);
+    assert_eq!(cloud_stats["served"].as_u64(), Some(calls), "{cloud_stats}");
+    assert_eq!(cloud_stats["errors"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
