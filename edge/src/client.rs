@@ -199,9 +199,11 @@ impl PlanClient {
         };
         let sample = match reply.result() {
             Ok(sample) => sample,
+            // Zenoh's own timeout arrives as an error reply too, and a replica of another
+            // protocol version refuses what another replica may take: try the next one.
             Err(err) => {
                 let msg = String::from_utf8_lossy(&err.payload().to_bytes()).into_owned();
-                return Err((format!("{replica} refused the request: {msg}"), false));
+                return Err((format!("{replica} answered with an error: {msg}"), true));
             }
         };
         let reply: PlanReply = wire::decode(&sample.payload().to_bytes())
