@@ -62,6 +62,7 @@ fn config(robots: usize, planner: Arc<dyn Planner>) -> RunConfig {
         connect: vec![],
         planner: Some(planner),
         fallback: None,
+        recorder: None,
     }
 }
 

@@ -43,8 +43,50 @@ pub struct Cli {
     /// Data folder (default: $SFCO_DATA, else ../shared/data).
     #[arg(long, value_name = "DIR")]
     pub data: Option<PathBuf>,
+    /// Stream this replica's side (requests, latency, tokens) to a Rerun viewer: host:port
+    /// or rerun+http://host:port/proxy.
+    #[arg(long, value_name = "ADDR")]
+    pub rerun: Option<String>,
+    /// Save this replica's Rerun log to an .rrd file.
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
+    /// Rerun recording id: the edge's, to land in the same recording [default: random].
+    #[arg(long, value_name = "ID", env = "SFCO_RECORDING_ID")]
+    pub recording_id: Option<String>,
     #[command(flatten)]
     pub net: NetArgs,
+}
+
+/// The Rerun stream `--rerun`/`--rrd` ask for (app id `sfco_nav`); None when both are off.
+pub fn recording(cli: &Cli) -> anyhow::Result<Option<rerun::RecordingStream>> {
+    if cli.rerun.is_none() && cli.rrd.is_none() {
+        return Ok(None);
+    }
+    let mut builder = rerun::RecordingStreamBuilder::new("sfco_nav");
+    if let Some(id) = &cli.recording_id {
+        builder = builder.recording_id(id.clone());
+    }
+    let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+    if let Some(path) = &cli.rrd {
+        let sink = rerun::sink::FileSink::new(path)
+            .map_err(|e| anyhow!("--rrd {}: {e}", path.display()))?;
+        sinks.push(Box::new(sink));
+    }
+    if let Some(addr) = &cli.rerun {
+        let url = if addr.contains("://") {
+            addr.clone()
+        } else {
+            format!("rerun+http://{addr}/proxy")
+        };
+        let uri: rerun::external::re_uri::ProxyUri = url
+            .parse()
+            .map_err(|e| anyhow!("--rerun {addr:?}: not a rerun proxy address ({e})"))?;
+        sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
+    }
+    let rec = builder
+        .set_sinks(sinks)
+        .map_err(|e| anyhow!("rerun recording: {e}"))?;
+    Ok(Some(rec))
 }
 
 impl Cli {
@@ -93,13 +135,20 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
     let session = sfco_shared::net::open(&cli.net)
         .await
         .map_err(|e| anyhow!(e))?;
-    let stats = service::serve(
+    let rec = recording(&cli)?;
+    let stats = service::serve_recorded(
         session.clone(),
         cfg.service.clone(),
         planner,
+        rec.clone(),
         sfco_shared::net::shutdown_signal(),
     )
     .await?;
+    if let Some(rec) = rec {
+        if let Err(e) = rec.flush_blocking() {
+            tracing::warn!(%e, "rerun flush failed");
+        }
+    }
     println!("{}", serde_json::to_string(&stats)?);
     session.close().await.map_err(|e| anyhow!(e))?;
     Ok(())

@@ -91,6 +91,70 @@ pub async fn serve(
     planner: Arc<dyn Planner>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
+    serve_recorded(session, cfg, planner, None, shutdown).await
+}
+
+/// Logs one served request into a Rerun recording, under the request's episode:
+/// `{episode}/cloud/requests` (text), `cloud/latency_ms` and `cloud/tokens` (scalars), on
+/// the `step` timeline at the request's step.
+fn log_served(
+    rec: &rerun::RecordingStream,
+    replica: &str,
+    req: &PlanRequest,
+    ms: f64,
+    result: &Result<sfco_shared::msg::Plan, crate::planner::PlanError>,
+) {
+    let path = |leaf: &str| {
+        rerun::EntityPath::new(vec![
+            rerun::EntityPathPart::new(req.episode.as_str()),
+            "cloud".into(),
+            leaf.into(),
+        ])
+    };
+    rec.set_time_sequence("step", i64::from(req.step));
+    let (text, level, tokens) = match result {
+        Ok(plan) => (
+            format!(
+                "{replica}: request {} from {} ({:?}) -> {} subgoals by {} in {ms:.1} ms",
+                req.request_id,
+                req.robot,
+                req.trigger,
+                plan.chain.len(),
+                plan.planner
+            ),
+            rerun::TextLogLevel::INFO,
+            Some(u64::from(plan.usage.prompt_tokens) + u64::from(plan.usage.completion_tokens)),
+        ),
+        Err(e) => (
+            format!(
+                "{replica}: request {} from {} failed in {ms:.1} ms: {e}",
+                req.request_id, req.robot
+            ),
+            rerun::TextLogLevel::ERROR,
+            None,
+        ),
+    };
+    let mut logged = rec.log(
+        path("requests"),
+        &rerun::TextLog::new(text).with_level(level),
+    );
+    logged = logged.and(rec.log(path("latency_ms"), &rerun::Scalars::single(ms)));
+    if let Some(t) = tokens {
+        logged = logged.and(rec.log(path("tokens"), &rerun::Scalars::single(t as f64)));
+    }
+    if let Err(e) = logged {
+        tracing::warn!(%e, "rerun log failed");
+    }
+}
+
+/// [`serve`], also logging each request to `rec` when it is `Some`.
+pub async fn serve_recorded(
+    session: Session,
+    cfg: ServiceConfig,
+    planner: Arc<dyn Planner>,
+    rec: Option<rerun::RecordingStream>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<ServeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
     let z = |e: zenoh::Error| anyhow!(e);
     let key = keys::planner(&cfg.replica)?;
@@ -100,7 +164,12 @@ pub async fn serve(
         .declare_token(keys::planner_alive(&cfg.replica)?)
         .await
         .map_err(z)?;
-    tracing::info!(replica = cfg.replica, key, planner = planner.name(), "planner serving");
+    tracing::info!(
+        replica = cfg.replica,
+        key,
+        planner = planner.name(),
+        "planner serving"
+    );
 
     let tally = Arc::new(Mutex::new(Tally {
         stats: ServeStats {
@@ -130,9 +199,13 @@ pub async fn serve(
         let planner = planner.clone();
         let tally = tally.clone();
         let replica = cfg.replica.clone();
+        let rec = rec.clone();
         tokio::spawn(async move {
             let _permit = permit;
-            let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let bytes = query
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
             let req: PlanRequest = match wire::decode(&bytes) {
                 Ok(r) => r,
                 Err(e) => {
@@ -149,6 +222,9 @@ pub async fn serve(
             let start = Instant::now();
             let result = planner.plan(&req).instrument(span).await;
             let ms = start.elapsed().as_secs_f64() * 1e3;
+            if let Some(rec) = &rec {
+                log_served(rec, &replica, &req, ms, &result);
+            }
             {
                 let mut t = lock(&tally);
                 t.latencies_ms.push(ms);

@@ -3,6 +3,7 @@
 
 use crate::client::{Outcome, PlanClient};
 use crate::core::{CoreConfig, Effects, EpisodeCore};
+use crate::recorder::Recorder;
 use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};
 use sfco_shared::msg::{Candidates, Detections, EpisodeReport, Message, Task};
@@ -84,6 +85,19 @@ pub async fn run(
     client: Arc<PlanClient>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<EdgeStats> {
+    run_recorded(robot, cfg, json_outputs, session, client, None, shutdown).await
+}
+
+/// [`run`], also logging every step, trigger and plan to `recorder` when it is `Some`.
+pub async fn run_recorded(
+    robot: String,
+    cfg: CoreConfig,
+    json_outputs: bool,
+    session: Session,
+    client: Arc<PlanClient>,
+    recorder: Option<Recorder>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<EdgeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
     let key = |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
     let z = |e: zenoh::Error| anyhow!(e);
@@ -123,6 +137,8 @@ pub async fn run(
     let mut pairing = Pairing::default();
     let mut stats = EdgeStats::default();
     let mut next_request: u64 = 1;
+    // Recording only: the step each outstanding request was made at.
+    let mut request_steps: BTreeMap<u64, u32> = BTreeMap::new();
     tokio::pin!(shutdown);
 
     // Carries out what the core asked for.
@@ -130,6 +146,13 @@ pub async fn run(
         ($fx:expr, $since:expr) => {{
             let fx: Effects = $fx;
             if let Some(req) = fx.request {
+                if let Some(r) = &recorder {
+                    r.log_request(&req);
+                    request_steps.insert(req.request_id, req.step);
+                    while request_steps.len() > MAX_UNPAIRED {
+                        request_steps.pop_first();
+                    }
+                }
                 let client = client.clone();
                 let tx = plan_tx.clone();
                 tokio::spawn(async move {
@@ -146,6 +169,9 @@ pub async fn run(
                 }
             }
             if let Some(tel) = &fx.telemetry {
+                if let (Some(r), Some(c)) = (&recorder, core.as_ref()) {
+                    r.log_step(tel, cfg.tau, c.last_graph(), c.current_subgoal());
+                }
                 let (bytes, enc) = encode_out(tel, json_outputs)?;
                 tele_pub.put(bytes).encoding(enc).await.map_err(z)?;
             }
@@ -187,6 +213,9 @@ pub async fn run(
                 // The last report goes out before the new episode starts.
                 tracing::info!(episode = task.episode, "episode start");
                 pairing = Pairing::default();
+                if let Some(r) = &recorder {
+                    r.log_task(&task);
+                }
                 let (c, fx) = EpisodeCore::start(cfg.clone(), task, next_request);
                 core = Some(c);
                 apply!(fx, None);
@@ -212,6 +241,14 @@ pub async fn run(
                 next_request = next_request.max(outcome.request_id + 1);
                 match outcome.result {
                     Ok(plan) => {
+                        if let Some(r) = &recorder {
+                            let step = request_steps.remove(&outcome.request_id);
+                            if c.pending() == Some(outcome.request_id) {
+                                let ep = c.task().episode.clone();
+                                let rtt_ms = outcome.rtt.as_secs_f64() * 1e3;
+                                r.log_plan(&ep, step.unwrap_or(0), &plan, outcome.source, rtt_ms);
+                            }
+                        }
                         let fx = c.on_plan(outcome.request_id, &plan, outcome.source, outcome.rtt.as_secs_f64());
                         apply!(fx, None);
                     }

@@ -65,6 +65,9 @@ pub struct RunArgs {
     /// Publish actions, telemetry and reports as JSON (application/json).
     #[arg(long)]
     pub json_outputs: bool,
+    /// Rerun recording: --rrd FILE, --rerun ADDR, --recording-id ID (off by default).
+    #[command(flatten)]
+    pub record: crate::recorder::RecordArgs,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -135,15 +138,20 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
         None
     };
     let client = Arc::new(PlanClient::new(session.clone(), cfg.client.clone(), fallback).await?);
-    let stats = app::run(
+    let recorder = crate::recorder::Recorder::open(&args.record)?;
+    let stats = app::run_recorded(
         cfg.robot.clone(),
         cfg.core.clone(),
         cfg.json_outputs,
         session.clone(),
         client,
+        recorder.clone(),
         sfco_shared::net::shutdown_signal(),
     )
     .await?;
+    if let Some(r) = recorder {
+        r.flush();
+    }
     println!("{}", serde_json::to_string(&stats)?);
     session.close().await.map_err(|e| anyhow!(e))?;
     Ok(())

@@ -113,6 +113,8 @@ pub struct EpisodeCore {
     last_step: Option<u32>,
     done: bool,
     report: EpisodeReport,
+    /// `G^p_t` of the step acted on last (read by the recorder).
+    last_graph: PerceivedGraph,
 }
 
 impl EpisodeCore {
@@ -136,6 +138,7 @@ impl EpisodeCore {
             last_step: None,
             done: false,
             report,
+            last_graph: PerceivedGraph::default(),
         };
         let request = core.request(0, Trigger::Initial, &PerceivedGraph::default());
         (
@@ -157,6 +160,20 @@ impl EpisodeCore {
 
     pub fn pending(&self) -> Option<u64> {
         self.pending
+    }
+
+    /// `G^p_t` of the step acted on last (empty before the first step).
+    pub fn last_graph(&self) -> &PerceivedGraph {
+        &self.last_graph
+    }
+
+    /// The subgoal being executed now (after the last step's decision), if any.
+    pub fn current_subgoal(&self) -> Option<&sfco_shared::msg::Subgoal> {
+        self.nav.current()
+    }
+
+    pub fn config(&self) -> &CoreConfig {
+        &self.cfg
     }
 
     /// Id the next plan request will carry.
@@ -342,6 +359,7 @@ impl EpisodeCore {
             step,
             kind,
         });
+        self.last_graph = held.graph;
     }
 }
 

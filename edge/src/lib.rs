@@ -5,6 +5,7 @@
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
 //! - [`config`]: the edge's configuration;
+//! - [`recorder`]: Rerun recordings (`--rrd`, `--rerun`), off by default;
 //! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
 
 pub mod app;
@@ -14,6 +15,7 @@ pub mod confidence;
 pub mod config;
 pub mod core;
 pub mod navigator;
+pub mod recorder;
 
 use std::path::Path;
 use std::sync::Arc;

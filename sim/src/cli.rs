@@ -136,6 +136,14 @@ pub struct EvalArgs {
     /// Output folder for results.json, summary.json and episodes.jsonl
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// [sfco] Run one setting per threshold over the same episodes, e.g.
+    /// 1.0,0.95,0.85,0.6,0.4 (1.0 = SF-Nav); writes DIR/tau-<t>/, report.md, tradeoff.svg
+    #[arg(long, value_name = "TAUS")]
+    pub sweep: Option<String>,
+    /// [sfco] Ablations at the base tau: chain, object-skill, chain+object-skill,
+    /// bound-psi (comma-separated); writes DIR/<no-chain|...>/ and the report
+    #[arg(long, value_name = "LIST")]
+    pub ablate: Option<String>,
     #[command(flatten)]
     pub sfco: crate::sfco::SfcoArgs,
 }
@@ -231,6 +239,9 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
         episodes.truncate(n);
     }
     let task = episodes.first().map(|e| e.kind).unwrap_or_default();
+    if args.sweep.is_some() || args.ablate.is_some() {
+        return sweep_command(&cfg, args, world, &spec, &episodes, task);
+    }
     tracing::info!(
         split = %spec.name(),
         episodes = episodes.len(),
@@ -298,5 +309,67 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
         "wrote {}/{{results.json, summary.json, episodes.jsonl}} in {wall_s:.2} s",
         args.out.display()
     );
+    Ok(())
+}
+
+/// `sfco-sim eval --sweep ... / --ablate ...`: every setting over the same episodes, then
+/// the report (see [`crate::sweep`]).
+fn sweep_command(
+    cfg: &SimConfig,
+    args: &EvalArgs,
+    world: std::sync::Arc<World>,
+    spec: &SplitSpec,
+    episodes: &[episodes::Episode],
+    task: TaskKind,
+) -> Result<()> {
+    if args.agent != AgentChoice::Sfco {
+        anyhow::bail!(
+            "--sweep and --ablate need --agent sfco (got --agent {})",
+            args.agent.name()
+        );
+    }
+    let base = args.sfco.run_config(cfg, world.data_dir())?;
+    let settings =
+        crate::sweep::settings(args.sweep.as_deref(), args.ablate.as_deref(), base.core.tau)?;
+    tracing::info!(
+        split = %spec.name(),
+        episodes = episodes.len(),
+        settings = ?settings.iter().map(|s| s.name()).collect::<Vec<_>>(),
+        "eval sweep"
+    );
+    let mut common = serde_json::Map::new();
+    common.insert("split".into(), spec.name().into());
+    common.insert(
+        "task".into(),
+        serde_json::to_value(task).context("task name")?,
+    );
+    common.insert("agent".into(), args.agent.name().into());
+    common.insert("seed".into(), cfg.eval.seed.into());
+    common.insert(
+        "instructions".into(),
+        cfg.eval.reverie_instructions.field().into(),
+    );
+    let info = crate::sweep::SweepInfo {
+        split: spec.name(),
+        task,
+        episodes: episodes.len(),
+        planner: crate::sweep::planner_name(&base),
+        seed: cfg.eval.seed,
+        robots: base.robots,
+        base_tau: base.core.tau,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        wall_s: 0.0,
+        build: crate::sweep::build_profile(),
+    };
+    crate::sweep::run_settings(
+        world,
+        episodes,
+        &base,
+        &settings,
+        &common,
+        info,
+        cfg.eval.progress,
+        &args.out,
+    )?;
     Ok(())
 }

@@ -11,6 +11,8 @@
 //! - [`sfco`]: the SFCo-Nav agent: simulated robots driven over Zenoh for `sfco-edge`
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
+//! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
+//!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
 //! The core is synchronous and pure apart from reading data files; angles follow the
@@ -25,9 +27,11 @@ pub mod episodes;
 pub mod error;
 pub mod eval;
 pub mod geom;
+pub mod report;
 pub mod scan;
 pub mod serve;
 pub mod sfco;
+pub mod sweep;
 pub mod world;
 
 pub use config::{DetectorConfig, SimConfig, WorldConfig};

@@ -7,7 +7,7 @@ use crate::config::SimConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::{self, SplitSpec};
 use crate::eval;
-use crate::sfco::{drive_episode, DriveConfig, RobotLink};
+use crate::sfco::{drive_episode_recorded, DriveConfig, RobotLink};
 use crate::world::World;
 use anyhow::{anyhow, Context};
 use sfco_shared::keys;
@@ -32,6 +32,10 @@ pub struct ServeArgs {
     /// Seconds to wait for the edge's liveliness token
     #[arg(long, default_value_t = 30)]
     pub wait_edge_s: u64,
+    /// Rerun recording of the simulator's side (world/*): --rrd FILE, --rerun ADDR,
+    /// --recording-id ID (the edge's id merges both into one recording)
+    #[command(flatten)]
+    pub record: sfco_edge::recorder::RecordArgs,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -77,7 +81,11 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         max_steps: cfg.eval.max_steps + 1,
         ..DriveConfig::default()
     };
-    let driven = drive_episode(&link, sim, &episode, &drive).await?;
+    let recorder = sfco_edge::recorder::Recorder::open(&args.record)?;
+    let driven = drive_episode_recorded(&link, sim, &episode, &drive, recorder.as_ref()).await?;
+    if let Some(r) = recorder {
+        r.flush();
+    }
     let records = vec![driven.record(&episode)];
     let episodes = vec![episode];
     let (scores, summary) = eval::score(&world, &episodes, &records)?;

@@ -16,6 +16,7 @@ use sfco_cloud::planner::Planner;
 use sfco_cloud::service::{self, ServeStats, ServiceConfig};
 use sfco_edge::client::{ClientConfig, PlanClient};
 use sfco_edge::core::CoreConfig;
+use sfco_edge::recorder::Recorder;
 use sfco_shared::msg::{Action, ActionKind, EpisodeReport, Task};
 use sfco_shared::{keys, net, wire};
 use std::collections::VecDeque;
@@ -104,9 +105,88 @@ impl RobotLink {
 /// Plays one episode for the edge listening on `link`'s robot id.
 pub async fn drive_episode(
     link: &RobotLink,
+    sim: EpisodeSim,
+    episode: &Episode,
+    cfg: &DriveConfig,
+) -> anyhow::Result<Driven> {
+    drive_episode_recorded(link, sim, episode, cfg, None).await
+}
+
+/// World-frame positions (metres, `f32`) of viewpoints by index.
+fn positions_f32(scan: &crate::scan::Scan) -> Vec<[f32; 3]> {
+    scan.positions_m
+        .iter()
+        .map(|p| p.map(|v| v as f32))
+        .collect()
+}
+
+/// The static `world/*` entities of an episode: nav graph, goal, reference path.
+fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) {
+    let scan = sim.scan();
+    let pos = positions_f32(scan);
+    let edges: Vec<[usize; 2]> = scan
+        .neighbours
+        .iter()
+        .enumerate()
+        .flat_map(|(a, ns)| {
+            ns.iter()
+                .filter(move |(b, _)| a < *b)
+                .map(move |(b, _)| [a, *b])
+        })
+        .collect();
+    let goal = scan.index_of(episode.goal()).map(|i| pos[i]);
+    let reference: Vec<[f32; 3]> = episode
+        .reference_path
+        .iter()
+        .filter_map(|v| scan.index_of(v))
+        .map(|i| pos[i])
+        .collect();
+    rec.log_nav_graph(
+        &episode.instr_id,
+        &pos,
+        &scan.viewpoints,
+        &edges,
+        goal,
+        &reference,
+    );
+}
+
+/// The agent's path so far and (with `det`) the objects detected at `step`.
+fn log_world_step(
+    rec: &Recorder,
+    sim: &EpisodeSim,
+    episode: &Episode,
+    step: u32,
+    det: Option<&sfco_shared::msg::Detections>,
+) {
+    let scan = sim.scan();
+    let path: Vec<[f32; 3]> = sim
+        .trajectory()
+        .iter()
+        .filter_map(|(vp, _, _)| scan.index_of(vp))
+        .map(|i| scan.positions_m[i].map(|v| v as f32))
+        .collect();
+    rec.log_trajectory(&episode.instr_id, step, &path);
+    if let Some(det) = det {
+        let objects: Vec<([f32; 3], String)> = det
+            .objects
+            .iter()
+            .filter_map(|d| {
+                let o = scan.objects.get(d.track_id.as_deref()?)?;
+                Some((o.position_m.map(|v| v as f32), o.label.clone()))
+            })
+            .collect();
+        rec.log_objects(&episode.instr_id, step, &objects);
+    }
+}
+
+/// [`drive_episode`], also logging the world-frame entities (`world/*`) to `rec`.
+pub async fn drive_episode_recorded(
+    link: &RobotLink,
     mut sim: EpisodeSim,
     episode: &Episode,
     cfg: &DriveConfig,
+    rec: Option<&Recorder>,
 ) -> anyhow::Result<Driven> {
     let start = Instant::now();
     let robot = link.robot.as_str();
@@ -119,6 +199,9 @@ pub async fn drive_episode(
         instruction: episode.instruction.clone(),
         kind: episode.kind,
     };
+    if let Some(r) = rec {
+        log_world(r, &sim, episode);
+    }
     link.put(keys::task(robot)?, &task).await?;
 
     let mut invalid_actions = 0;
@@ -127,6 +210,9 @@ pub async fn drive_episode(
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(robot, step);
+        if let Some(r) = rec {
+            log_world_step(r, &sim, episode, step, Some(&det));
+        }
         let det_bytes = wire::encode(&det)?;
         let cand_bytes = wire::encode(&cands)?;
         let step_start = Instant::now();
@@ -172,6 +258,10 @@ pub async fn drive_episode(
             }
         }
         step += 1;
+    }
+    if let Some(r) = rec {
+        // Where the last action took the agent.
+        log_world_step(r, &sim, episode, step, None);
     }
     let (report, report_received) = if timed_out {
         (EpisodeReport::default(), false)
@@ -261,6 +351,9 @@ pub struct RunConfig {
     pub planner: Option<Arc<dyn Planner>>,
     /// The edge's fallback planner.
     pub fallback: Option<Arc<dyn Planner>>,
+    /// Rerun recording of the whole run (simulator, edges and embedded cloud log into it);
+    /// None: off.
+    pub recorder: Option<Recorder>,
 }
 
 /// What a run produced, in episode order.
@@ -325,10 +418,11 @@ pub async fn run(
             replica: format!("embedded-{}", std::process::id()),
             ..ServiceConfig::default()
         };
-        cloud_task = Some(tokio::spawn(service::serve(
+        cloud_task = Some(tokio::spawn(service::serve_recorded(
             session.clone(),
             svc,
             planner,
+            cfg.recorder.as_ref().map(|r| r.stream().clone()),
             stopped(stop_rx.clone()),
         )));
         cloud_session = Some(session);
@@ -356,12 +450,13 @@ pub async fn run(
     let mut links = Vec::new();
     for r in 0..robots {
         let robot = format!("sim{nonce}-{r}");
-        edges.push(tokio::spawn(sfco_edge::app::run(
+        edges.push(tokio::spawn(sfco_edge::app::run_recorded(
             robot.clone(),
             cfg.core.clone(),
             false,
             edge_session.clone(),
             client.clone(),
+            cfg.recorder.clone(),
             stopped(stop_rx.clone()),
         )));
         links.push(RobotLink::new(sim_session.clone(), &robot).await?);
@@ -393,7 +488,9 @@ pub async fn run(
                 let next = queue.lock().unwrap_or_else(|p| p.into_inner()).pop_front();
                 let Some((i, ep)) = next else { break };
                 let sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?;
-                let driven = drive_episode(&link, sim, &ep, &cfg.drive).await?;
+                let driven =
+                    drive_episode_recorded(&link, sim, &ep, &cfg.drive, cfg.recorder.as_ref())
+                        .await?;
                 on_done(&ep, &driven);
                 results
                     .lock()
@@ -429,6 +526,9 @@ pub async fn run(
         s.close().await.map_err(z)?;
     }
     sim_session.close().await.map_err(z)?;
+    if let Some(r) = &cfg.recorder {
+        r.flush();
+    }
     if let Some(e) = first_err {
         return Err(e);
     }
@@ -555,6 +655,9 @@ pub struct SfcoArgs {
     /// [sfco] No local fallback planner on the edge
     #[arg(long)]
     pub no_fallback: bool,
+    /// [sfco] Rerun recording of the run: --rrd FILE, --rerun ADDR, --recording-id ID
+    #[command(flatten)]
+    pub rerun_rec: sfco_edge::recorder::RecordArgs,
 }
 
 fn default_file(name: &str) -> Option<std::path::PathBuf> {
@@ -628,6 +731,7 @@ impl SfcoArgs {
             connect: self.connect.clone(),
             planner,
             fallback,
+            recorder: Recorder::open(&self.rerun_rec)?,
         })
     }
 }

@@ -1,0 +1,391 @@
+//! Several SFCo-Nav settings in one `sfco-sim eval`: the paper's threshold sweep
+//! (Table III) and ablations (Table IV), plus our `bound-psi` candidate.
+//!
+//! `--sweep 1.0,0.95,0.85,0.6,0.4` makes one setting per threshold (`tau-1.0` is the
+//! paper's SF-Nav: the planner is called every step). `--ablate` takes a list of
+//! `chain` (setting `no-chain`: the planner returns only the immediate subgoal),
+//! `object-skill` (`no-object-skill`: every subgoal's skill is `approach`),
+//! `chain+object-skill` (`no-chain-no-object-skill`: both) and `bound-psi` (`bound-psi`:
+//! the bridge's bound `exp(2 ln n - 2 m psi_a - n psi_u)` instead of the paper's
+//! `2 n p11` term). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! and their reference, the full system at that threshold (`tau-<base>`), is added when
+//! the sweep does not hold it already.
+//!
+//! Every setting is derived from the same base [`RunConfig`] and runs over the same
+//! episodes, one after the other; each writes `DIR/<setting>/{summary.json,
+//! results.json, episodes.jsonl}`, then [`crate::report`] writes `DIR/report.md` and
+//! `DIR/tradeoff.svg`.
+
+use crate::eval::{self, Summary};
+use crate::sfco::RunConfig;
+use anyhow::{anyhow, bail, Context, Result};
+use sfco_edge::core::CoreConfig;
+use sfco_shared::align::BoundKind;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// One run of the sweep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Setting {
+    /// The full system at this threshold.
+    Tau(f64),
+    NoChain,
+    NoObjectSkill,
+    /// `no-chain` and `no-object-skill` together.
+    NoChainNoObjectSkill,
+    BoundPsi,
+}
+
+impl Setting {
+    /// The setting's folder name: `tau-0.85`, `no-chain`, ...
+    pub fn name(&self) -> String {
+        match self {
+            // `{:?}` is the shortest round-trip form and keeps `.0`: 1.0, 0.95, 0.6.
+            Setting::Tau(t) => format!("tau-{t:?}"),
+            Setting::NoChain => "no-chain".into(),
+            Setting::NoObjectSkill => "no-object-skill".into(),
+            Setting::NoChainNoObjectSkill => "no-chain-no-object-skill".into(),
+            Setting::BoundPsi => "bound-psi".into(),
+        }
+    }
+
+    pub fn is_sweep(&self) -> bool {
+        matches!(self, Setting::Tau(_))
+    }
+
+    /// The run settings of this setting, from the base ones.
+    pub fn apply(&self, base: &RunConfig) -> RunConfig {
+        let mut cfg = base.clone();
+        self.apply_core(&mut cfg.core);
+        cfg
+    }
+
+    /// Sets this setting's knob of the edge core (and nothing else).
+    pub fn apply_core(&self, core: &mut CoreConfig) {
+        match *self {
+            Setting::Tau(t) => core.tau = t,
+            Setting::NoChain => core.options.no_chain = true,
+            Setting::NoObjectSkill => core.options.no_object_skill = true,
+            Setting::NoChainNoObjectSkill => {
+                core.options.no_chain = true;
+                core.options.no_object_skill = true;
+            }
+            Setting::BoundPsi => core.bound = BoundKind::Psi,
+        }
+    }
+}
+
+/// Parses `--sweep 1.0,0.95,...` (thresholds in `[0, 1]`, no duplicates).
+pub fn parse_sweep(s: &str) -> Result<Vec<Setting>> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim) {
+        if part.is_empty() {
+            bail!("--sweep {s:?}: empty threshold in the list");
+        }
+        let t: f64 = part
+            .parse()
+            .map_err(|_| anyhow!("--sweep {s:?}: {part:?} is not a number"))?;
+        if !(0.0..=1.0).contains(&t) {
+            bail!("--sweep {s:?}: threshold {t} is outside [0, 1]");
+        }
+        if out.contains(&Setting::Tau(t)) {
+            bail!("--sweep {s:?}: threshold {t} is given twice");
+        }
+        out.push(Setting::Tau(t));
+    }
+    Ok(out)
+}
+
+/// Parses `--ablate chain,object-skill,bound-psi` (the `no-` forms are accepted too).
+pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim) {
+        let setting = match part {
+            "chain" | "no-chain" => Setting::NoChain,
+            "object-skill" | "no-object-skill" => Setting::NoObjectSkill,
+            "chain+object-skill" | "no-chain-no-object-skill" => Setting::NoChainNoObjectSkill,
+            "bound-psi" | "psi" => Setting::BoundPsi,
+            _ => bail!(
+                "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
+                 chain+object-skill or bound-psi"
+            ),
+        };
+        if out.contains(&setting) {
+            bail!("--ablate {s:?}: {part:?} is given twice");
+        }
+        out.push(setting);
+    }
+    Ok(out)
+}
+
+/// The settings of `--sweep` and `--ablate`, in run order (sweep first, then the
+/// ablations' reference `tau-<base_tau>` when missing, then the ablations); empty when
+/// neither flag is given.
+pub fn settings(sweep: Option<&str>, ablate: Option<&str>, base_tau: f64) -> Result<Vec<Setting>> {
+    let mut out = match sweep {
+        Some(s) => parse_sweep(s)?,
+        None => Vec::new(),
+    };
+    if let Some(a) = ablate {
+        let ablations = parse_ablate(a)?;
+        if !out.contains(&Setting::Tau(base_tau)) {
+            out.push(Setting::Tau(base_tau));
+        }
+        out.extend(ablations);
+    }
+    Ok(out)
+}
+
+/// What one setting produced, for the report.
+#[derive(Debug, Clone)]
+pub struct SettingResult {
+    pub setting: Setting,
+    pub summary: Summary,
+    /// The extra fields of its `summary.json` (performance figures, tau, ...).
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+impl SettingResult {
+    /// A number from the extra fields (0 when missing).
+    pub fn figure(&self, key: &str) -> f64 {
+        self.extra.get(key).and_then(|v| v.as_f64()).unwrap_or(0.0)
+    }
+}
+
+/// What the whole sweep ran on, for the report's header.
+#[derive(Debug, Clone, Default)]
+pub struct SweepInfo {
+    pub split: String,
+    pub task: sfco_shared::msg::TaskKind,
+    pub episodes: usize,
+    pub planner: String,
+    pub seed: u64,
+    pub robots: usize,
+    /// Base threshold (of the ablations).
+    pub base_tau: f64,
+    /// The command line that produced it.
+    pub command: String,
+    pub wall_s: f64,
+    /// `debug` or `release`.
+    pub build: &'static str,
+}
+
+/// `debug` or `release`: the profile this binary was built with.
+pub fn build_profile() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    }
+}
+
+/// Fields every setting's `summary.json` gets besides [`crate::sfco::describe`]'s.
+pub fn setting_fields(
+    setting: Setting,
+    cfg: &RunConfig,
+    extra: &mut serde_json::Map<String, serde_json::Value>,
+) {
+    extra.insert("setting".into(), setting.name().into());
+    extra.insert("tau".into(), cfg.core.tau.into());
+    extra.insert(
+        "bound".into(),
+        serde_json::to_value(cfg.core.bound).unwrap_or_default(),
+    );
+    extra.insert("no_chain".into(), cfg.core.options.no_chain.into());
+    extra.insert(
+        "no_object_skill".into(),
+        cfg.core.options.no_object_skill.into(),
+    );
+    extra.insert("robots".into(), cfg.robots.into());
+}
+
+/// The planner a run uses, by name.
+pub fn planner_name(cfg: &RunConfig) -> String {
+    match &cfg.planner {
+        Some(p) if cfg.connect.is_empty() => p.name(),
+        _ => format!("external ({})", cfg.connect.join(", ")),
+    }
+}
+
+/// Runs every setting over `episodes` and writes the per-setting outputs, `report.md`
+/// and `tradeoff.svg` into `out`. Call from a blocking thread inside a tokio runtime.
+#[allow(clippy::too_many_arguments)]
+pub fn run_settings(
+    world: Arc<crate::world::World>,
+    episodes: &[crate::episodes::Episode],
+    base: &RunConfig,
+    settings: &[Setting],
+    common: &serde_json::Map<String, serde_json::Value>,
+    mut info: SweepInfo,
+    progress: bool,
+    out: &Path,
+) -> Result<Vec<SettingResult>> {
+    let started = Instant::now();
+    let mut results = Vec::with_capacity(settings.len());
+    for (k, &setting) in settings.iter().enumerate() {
+        let cfg = setting.apply(base);
+        let name = setting.name();
+        tracing::info!(setting = name, k = k + 1, of = settings.len(), "setting");
+        let bar = if progress {
+            indicatif::ProgressBar::new(episodes.len() as u64)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_message(format!("{name} ({}/{})", k + 1, settings.len()));
+        let tick = bar.clone();
+        let run_started = Instant::now();
+        let run = tokio::runtime::Handle::current()
+            .block_on(crate::sfco::run(
+                world.clone(),
+                episodes.to_vec(),
+                cfg.clone(),
+                move |_, _| tick.inc(1),
+            ))
+            .with_context(|| format!("setting {name}"))?;
+        bar.finish_and_clear();
+        let records: Vec<eval::EpisodeRecord> =
+            run.driven.iter().map(|(e, d)| d.record(e)).collect();
+        let (scores, summary) = eval::score(&world, episodes, &records)?;
+        let mut extra = common.clone();
+        crate::sfco::describe(&run, &mut extra);
+        let count = |f: &dyn Fn(&crate::sfco::Driven) -> usize| {
+            run.driven.iter().map(|(_, d)| f(d)).sum::<usize>()
+        };
+        // Steps that waited for a plan have no edge step latency (at tau 1.0: all).
+        extra.insert(
+            "edge_step_samples".into(),
+            count(&|d| d.report.step_us.len()).into(),
+        );
+        extra.insert(
+            "trigger_rtt_samples".into(),
+            count(&|d| d.report.trigger_rtt_ms.len()).into(),
+        );
+        setting_fields(setting, &cfg, &mut extra);
+        extra.insert(
+            "planner_calls_per_episode".into(),
+            summary.planner_calls.into(),
+        );
+        extra.insert("planner".into(), planner_name(&cfg).into());
+        extra.insert("wall_s".into(), run_started.elapsed().as_secs_f64().into());
+        extra.insert("build".into(), build_profile().into());
+        let dir = out.join(&name);
+        eval::write_outputs(&dir, &records, &scores, &summary, &extra)?;
+        println!(
+            "{}",
+            eval::summary_table(&format!("{} / {name}", info.split), &summary)
+        );
+        results.push(SettingResult {
+            setting,
+            summary,
+            extra,
+        });
+    }
+    info.wall_s = started.elapsed().as_secs_f64();
+    let paths = crate::report::write_all(out, &info, &results)?;
+    println!(
+        "wrote {} settings under {} and {} in {:.2} s",
+        results.len(),
+        out.display(),
+        paths
+            .iter()
+            .map(|p: &PathBuf| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        info.wall_s
+    );
+    Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_lists_parse_into_named_settings() {
+        let s = parse_sweep("1.0,0.95, 0.85,0.6,0.4").unwrap();
+        let names: Vec<String> = s.iter().map(Setting::name).collect();
+        assert_eq!(
+            names,
+            ["tau-1.0", "tau-0.95", "tau-0.85", "tau-0.6", "tau-0.4"]
+        );
+        assert_eq!(parse_sweep("1").unwrap(), vec![Setting::Tau(1.0)]);
+        assert_eq!(Setting::Tau(0.0).name(), "tau-0.0");
+        for bad in ["", "1.0,", "x", "1.5", "-0.1", "0.85,0.85", "NaN"] {
+            assert!(parse_sweep(bad).is_err(), "{bad:?} should be rejected");
+        }
+    }
+
+    #[test]
+    fn ablation_lists_parse_and_bring_their_reference() {
+        assert_eq!(
+            parse_ablate("chain,object-skill").unwrap(),
+            vec![Setting::NoChain, Setting::NoObjectSkill]
+        );
+        assert_eq!(
+            parse_ablate("bound-psi,no-chain,chain+object-skill").unwrap(),
+            vec![
+                Setting::BoundPsi,
+                Setting::NoChain,
+                Setting::NoChainNoObjectSkill
+            ]
+        );
+        assert!(parse_ablate("chain,chain").is_err());
+        assert!(parse_ablate("chian").is_err());
+        assert!(parse_ablate("").is_err());
+
+        // The reference tau-<base> is added once, only when the sweep lacks it.
+        let s = settings(Some("1.0,0.4"), Some("chain"), 0.85).unwrap();
+        assert_eq!(
+            s,
+            vec![
+                Setting::Tau(1.0),
+                Setting::Tau(0.4),
+                Setting::Tau(0.85),
+                Setting::NoChain
+            ]
+        );
+        let s = settings(Some("1.0,0.85"), Some("bound-psi"), 0.85).unwrap();
+        assert_eq!(
+            s,
+            vec![Setting::Tau(1.0), Setting::Tau(0.85), Setting::BoundPsi]
+        );
+        assert!(settings(None, None, 0.85).unwrap().is_empty());
+        assert_eq!(
+            settings(Some("0.6"), None, 0.85).unwrap(),
+            vec![Setting::Tau(0.6)]
+        );
+    }
+
+    #[test]
+    fn settings_change_only_their_own_knob() {
+        let base = CoreConfig::default();
+        let apply = |s: Setting| {
+            let mut c = base.clone();
+            s.apply_core(&mut c);
+            c
+        };
+        let t = apply(Setting::Tau(1.0));
+        assert_eq!(t.tau, 1.0);
+        assert_eq!(t.bound, base.bound);
+        assert_eq!(t.options, base.options);
+        let c = apply(Setting::NoChain);
+        assert!(c.options.no_chain && !c.options.no_object_skill);
+        assert_eq!(c.tau, base.tau);
+        let o = apply(Setting::NoObjectSkill);
+        assert!(!o.options.no_chain && o.options.no_object_skill);
+        let b = apply(Setting::NoChainNoObjectSkill);
+        assert!(b.options.no_chain && b.options.no_object_skill);
+        let p = apply(Setting::BoundPsi);
+        assert_eq!(p.bound, BoundKind::Psi);
+        assert_eq!(base.bound, BoundKind::Paper);
+        assert_eq!(p.options, base.options);
+    }
+}
