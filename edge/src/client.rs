@@ -230,8 +230,9 @@ impl PlanClient {
             }
             let mut live = self.replicas.snapshot();
             if live.is_empty() {
-                let wait = Duration::from_millis(self.cfg.timeout_ms.min(1_000));
-                self.wait_for_replicas(1, wait).await;
+                // Liveliness is authoritative: give a replica one backoff to appear, then
+                // count the attempt as failed (the robot must not wait a full timeout).
+                self.wait_for_replicas(1, backoff).await;
                 live = self.replicas.snapshot();
             }
             let Some(replica) = self.pick(&live) else {

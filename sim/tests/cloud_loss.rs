@@ -1,0 +1,162 @@
+//! Cloud loss with external processes: `sfco-cloud` is killed (SIGKILL) in the middle of
+//! an eval run and started again later. Every episode still completes (the edge retries,
+//! then plans with its local fallback), the fallbacks are counted, and after the restart
+//! the edge uses the cloud again without being restarted.
+
+use sfco_edge::client::ClientConfig;
+use sfco_edge::core::CoreConfig;
+use sfco_shared::net;
+use sfco_sim::config::{DetectorConfig, WorldConfig};
+use sfco_sim::episodes::{load_split, SplitSpec};
+use sfco_sim::sfco::{run, DriveConfig, RunConfig};
+use sfco_sim::world::World;
+use std::io::Read;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+fn cloud(hub: u16) -> Child {
+    let bin = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name("sfco-cloud");
+    assert!(
+        bin.exists(),
+        "build the workspace first: {} is missing",
+        bin.display()
+    );
+    Command::new(bin)
+        .args([
+            "--replica",
+            "lossy",
+            "--no-multicast",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ])
+        .arg("--connect")
+        .arg(format!("tcp/127.0.0.1:{hub}"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+const EPISODES: usize = 16;
+const KILL_AT: usize = 3;
+const RESTART_AT: usize = 8;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() {
+    let data = sfco_shared::data::resolve_data_dir(None).unwrap();
+    let world = Arc::new(World::new(&data, WorldConfig::default()));
+    let episodes: Vec<_> = load_split(&data, &SplitSpec::Named("r2r_val_seen".into()))
+        .unwrap()
+        .into_iter()
+        .step_by(31)
+        .take(EPISODES)
+        .collect();
+
+    // A hub the cloud processes connect to (the run's own sessions connect to it too).
+    let hub_port = net::free_port().unwrap();
+    let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
+        .await
+        .unwrap();
+    let first = Arc::new(Mutex::new(Some(cloud(hub_port))));
+    let second: Arc<Mutex<Option<Child>>> = Arc::new(Mutex::new(None));
+    assert!(net::wait_for_token(
+        &hub,
+        &sfco_shared::keys::planner_alive("lossy").unwrap(),
+        Duration::from_secs(30)
+    )
+    .await
+    .unwrap());
+
+    let data_dir = data.clone();
+    let fallback = sfco_edge::fallback_planner(Some(&data_dir)).unwrap();
+    let cfg = RunConfig {
+        robots: 1,
+        core: CoreConfig::default(),
+        client: ClientConfig {
+            timeout_ms: 1_000,
+            retries: 1,
+            backoff_ms: 20,
+            backoff_max_ms: 100,
+            fallback: true,
+        },
+        drive: DriveConfig::default(),
+        detector: DetectorConfig::default(),
+        seed: 1,
+        connect: vec![format!("tcp/127.0.0.1:{hub_port}")],
+        planner: None,
+        fallback: Some(fallback),
+        recorder: None,
+    };
+    let done = Arc::new(AtomicUsize::new(0));
+    let (f, s, d) = (first.clone(), second.clone(), done.clone());
+    let on_done = move |_: &sfco_sim::episodes::Episode, _: &sfco_sim::sfco::Driven| {
+        let n = d.fetch_add(1, Ordering::SeqCst) + 1;
+        if n == KILL_AT {
+            if let Some(mut c) = f.lock().unwrap().take() {
+                c.kill().unwrap(); // SIGKILL: no goodbye
+                c.wait().unwrap();
+            }
+        }
+        if n == RESTART_AT {
+            *s.lock().unwrap() = Some(cloud(hub_port));
+            // Give the new process time to load its statistics and announce itself.
+            std::thread::sleep(Duration::from_secs(5));
+        }
+    };
+    let out = tokio::time::timeout(
+        Duration::from_secs(240),
+        run(world, episodes.clone(), cfg, on_done),
+    )
+    .await
+    .expect("run finished in time")
+    .expect("run succeeded");
+
+    assert_eq!(out.driven.len(), EPISODES);
+    for (ep, d) in &out.driven {
+        assert!(
+            d.report_received && !d.timed_out,
+            "{} did not complete",
+            ep.instr_id
+        );
+    }
+    let fallbacks: Vec<u32> = out.driven.iter().map(|(_, d)| d.report.fallbacks).collect();
+    assert!(
+        fallbacks[..KILL_AT - 1].iter().all(|&f| f == 0),
+        "{fallbacks:?}"
+    );
+    assert!(
+        fallbacks[KILL_AT..RESTART_AT].iter().all(|&f| f > 0),
+        "the outage episodes fell back: {fallbacks:?}"
+    );
+    let tail = &out.driven[RESTART_AT + 1..];
+    assert!(
+        tail.iter()
+            .all(|(_, d)| d.report.fallbacks == 0 && d.report.planner_calls > 0),
+        "after the restart the cloud answers again: {fallbacks:?}"
+    );
+
+    let mut restarted = second.lock().unwrap().take().expect("restarted cloud");
+    Command::new("kill")
+        .args(["-TERM", &restarted.id().to_string()])
+        .status()
+        .unwrap();
+    let status = restarted.wait().unwrap();
+    let mut stdout = String::new();
+    restarted
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut stdout)
+        .unwrap();
+    assert!(status.success(), "{stdout}");
+    let stats: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let served_after: u32 = tail.iter().map(|(_, d)| d.report.planner_calls).sum();
+    assert!(
+        stats["served"].as_u64().unwrap() >= u64::from(served_after),
+        "{stats}"
+    );
+    hub.close().await.unwrap();
+}
