@@ -10,7 +10,8 @@
 //! | entity | archetype | logged by |
 //! |---|---|---|
 //! | `{episode}/task` | `TextDocument` (static) | edge |
-//! | `{episode}/world/nav_graph` | `Points3D` + `LineStrips3D` (static) | simulator |
+//! | `{episode}/world` | `ViewCoordinates` (z up, static) | simulator |
+//! | `{episode}/world/nav_graph` (+ `/edges`) | `Points3D` + `LineStrips3D` (static) | simulator |
 //! | `{episode}/world/goal`, `world/reference` | `Points3D`, `LineStrips3D` (static) | simulator |
 //! | `{episode}/world/trajectory` (+ `/current`) | `LineStrips3D`, `Points3D` | simulator |
 //! | `{episode}/world/objects` | `Points3D` with labels | simulator |
@@ -416,6 +417,8 @@ impl Recorder {
         goal_m: Option<[f32; 3]>,
         reference_m: &[[f32; 3]],
     ) {
+        // Matterport world frame: z up.
+        self.log_static(episode, "world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
         self.log_static(
             episode,
             "world/nav_graph",
