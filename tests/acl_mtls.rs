@@ -603,3 +603,115 @@ async fn an_edge_cannot_pose_as_a_planner_replica() {
 
     fleet.close(vec![robot1, robot2]).await;
 }
+
+#[test]
+fn the_plain_and_the_mtls_router_share_their_rules_and_policies() {
+    let plain = Config::from_file(shipped("router.json5")).expect("router.json5");
+    let mtls = Config::from_file(shipped("router-mtls.json5")).expect("router-mtls.json5");
+    for key in [
+        "mode",
+        "access_control/enabled",
+        "access_control/default_permission",
+        "access_control/rules",
+        "access_control/policies",
+    ] {
+        assert_eq!(
+            plain.get_json(key).unwrap(),
+            mtls.get_json(key).unwrap(),
+            "{key} differs between router.json5 and router-mtls.json5"
+        );
+    }
+    assert_eq!(mtls.get_json("mode").unwrap(), r#""router""#);
+    assert_eq!(
+        mtls.get_json("access_control/default_permission").unwrap(),
+        r#""deny""#
+    );
+}
+
+/// The plain router (`router.json5`) over TCP: a client that does not log in is
+/// connected but may do nothing. (Logging in as a listed user needs zenoh's
+/// `auth_usrpwd` feature, which the workspace does not enable; zenohd has it.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_plain_router_lets_an_anonymous_client_do_nothing() {
+    let dir = TempDir::new("plain");
+    let users = dir.0.join("users.txt");
+    std::fs::write(&users, "robot1:secret1\ncloud1:secret2\n").unwrap();
+    let port = net::free_port().unwrap();
+    let mut cfg = Config::from_file(shipped("router.json5")).expect("router.json5");
+    set(
+        &mut cfg,
+        "listen/endpoints",
+        &format!(r#"["tcp/127.0.0.1:{port}"]"#),
+    );
+    set(
+        &mut cfg,
+        "transport/auth/usrpwd/dictionary_file",
+        &json(&users.display().to_string()),
+    );
+    let router = open("plain router", cfg).await;
+    let client = |cfg: &mut Config| {
+        set(cfg, "mode", r#""client""#);
+        set(
+            cfg,
+            "connect/endpoints",
+            &format!(r#"["tcp/127.0.0.1:{port}"]"#),
+        );
+        set(cfg, "scouting/multicast/enabled", "false");
+    };
+    let mut cfg = Config::default();
+    client(&mut cfg);
+    let cloud = open("anonymous cloud", cfg).await;
+    let mut cfg = Config::default();
+    client(&mut cfg);
+    let edge = open("anonymous edge", cfg).await;
+    // Both are connected to the router...
+    let router_zid = router.zid();
+    for s in [&cloud, &edge] {
+        let routers: Vec<_> = timed("routers", s.info().routers_zid()).await.collect();
+        assert_eq!(routers, vec![router_zid]);
+    }
+
+    // ...but the edge's action never reaches a subscriber on the router itself,
+    let actions = subscribe(&router, &keys::action("robot1").unwrap()).await;
+    put_denied(&edge, &keys::action("robot1").unwrap(), "anonymous action").await;
+    assert!(
+        drain(&actions).await.is_empty(),
+        "an anonymous action arrived"
+    );
+    // a planner served by an anonymous client is not reachable,
+    let queryable = timed(
+        "anonymous queryable",
+        cloud.declare_queryable(keys::planner("cloud1").unwrap()),
+    )
+    .await
+    .unwrap();
+    let replies = ask(
+        &edge,
+        &keys::planner("cloud1").unwrap(),
+        Duration::from_secs(1),
+    )
+    .await;
+    assert!(replies.is_empty(), "anonymous planner replied: {replies:?}");
+    assert!(queryable.try_recv().unwrap().is_none());
+    // and one served by the router itself cannot be queried anonymously either.
+    let local = timed(
+        "router queryable",
+        router.declare_queryable(keys::planner("router").unwrap()),
+    )
+    .await
+    .unwrap();
+    let replies = ask(
+        &edge,
+        &keys::planner("router").unwrap(),
+        Duration::from_secs(1),
+    )
+    .await;
+    assert!(replies.is_empty(), "router planner replied: {replies:?}");
+    assert!(local.try_recv().unwrap().is_none());
+
+    drop(local);
+    drop(queryable);
+    for s in [edge, cloud, router] {
+        timed("close", s.close()).await.unwrap();
+    }
+}
