@@ -1,0 +1,256 @@
+//! Load bench: N simulated robots (default 32), each with its own Zenoh session on
+//! loopback, sending plan requests to one embedded `sfco-cloud` service with the rules
+//! planner, one request at a time per robot (closed loop, no think time: the worst case
+//! of every robot replanning at once). Prints plan round-trip p50/p99/max over all
+//! requests and the lost ones (no valid reply within the timeout).
+//!
+//! ```text
+//! cargo bench -p sfco-cloud --bench load                # 32 robots x 50 requests
+//! SFCO_LOAD_ROBOTS=64 SFCO_LOAD_REQUESTS=100 SFCO_LOAD_GAP_MS=5 cargo bench -p sfco-cloud --bench load
+//! ```
+//! Robots are Zenoh clients of the cloud (`SFCO_LOAD_MODE=peer`: peers, which gossip
+//! and mesh with each other); each sends `SFCO_LOAD_WARMUP` (2) uncounted requests first.
+//! Instructions are the first instructions of R2R val-seen (`../shared/data`, or
+//! `$SFCO_DATA`), so prompts and replies have realistic sizes.
+
+use anyhow::{anyhow, Context, Result};
+use sfco_cloud::rules::{RulesConfig, RulesPlanner};
+use sfco_cloud::service::{self, percentile, ServiceConfig};
+use sfco_shared::msg::{PlanOptions, PlanReply, PlanRequest, SeenObject, Trigger};
+use sfco_shared::{keys, net, wire};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn instructions(data: &std::path::Path, n: usize) -> Result<Vec<String>> {
+    let path = data.join("r2r/R2R_val_seen.json");
+    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+    let v: serde_json::Value = serde_json::from_str(&text)?;
+    let out: Vec<String> = v
+        .as_array()
+        .ok_or_else(|| anyhow!("{}: not a list", path.display()))?
+        .iter()
+        .filter_map(|e| e["instructions"][0].as_str().map(str::to_owned))
+        .take(n)
+        .collect();
+    if out.is_empty() {
+        return Err(anyhow!("{}: no instructions", path.display()));
+    }
+    Ok(out)
+}
+
+struct RobotResult {
+    rtt_ms: Vec<f64>,
+    lost: u64,
+}
+
+async fn robot(
+    r: usize,
+    port: u16,
+    requests: u64,
+    gap: Duration,
+    timeout: Duration,
+    instructions: Arc<Vec<String>>,
+    start: Arc<tokio::sync::Barrier>,
+    peer: bool,
+    warmup: u64,
+    robots: usize,
+) -> Result<RobotResult> {
+    // Robots are Zenoh clients of the cloud (as behind a router): as peers, gossip would
+    // mesh all N robots with each other (N^2 links), which no fleet deploys.
+    let cfg = if peer {
+        net::loopback(None, &[port])
+    } else {
+        net::zenoh_config(&net::NetArgs {
+            mode: Some("client".into()),
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            no_multicast: true,
+            ..net::NetArgs::default()
+        })
+    }
+    .map_err(|e| anyhow!(e))?;
+    let session = zenoh::open(cfg).await.map_err(|e| anyhow!(e))?;
+    let ok = net::wait_for_token(&session, &keys::planner_alive("load")?, timeout * 5)
+        .await
+        .map_err(|e| anyhow!(e))?;
+    if !ok {
+        return Err(anyhow!("robot {r}: the planner never came up"));
+    }
+    let key = keys::planner("load")?;
+    let mut out = RobotResult {
+        rtt_ms: Vec::with_capacity(requests as usize),
+        lost: 0,
+    };
+    // The first `warmup` requests (before the common start) are not counted.
+    for k in 0..warmup + requests {
+        if k == warmup {
+            start.wait().await;
+            // Stagger the robots over one gap, so they do not replan in lockstep.
+            tokio::time::sleep(gap * r as u32 / robots as u32).await;
+        }
+        let req = PlanRequest {
+            robot: format!("load-{r}"),
+            episode: format!("ep{r}_{}", k / 10),
+            request_id: k + 1,
+            step: (k % 10) as u32,
+            trigger: if k % 10 == 0 {
+                Trigger::Initial
+            } else {
+                Trigger::LowConfidence { confidence: 0.4 }
+            },
+            instruction: instructions[(r * 7 + k as usize) % instructions.len()].clone(),
+            history: Vec::new(),
+            perceived: ["door", "table", "chair", "sofa", "lamp", "picture"]
+                .iter()
+                .enumerate()
+                .map(|(i, l)| SeenObject {
+                    label: (*l).into(),
+                    dist_m: 1.0 + i as f32,
+                    bearing_rad: 0.3 * i as f32,
+                })
+                .collect(),
+            options: PlanOptions::default(),
+        };
+        let payload = wire::encode(&req)?;
+        let t0 = Instant::now();
+        let got = async {
+            let replies = session
+                .get(&key)
+                .payload(payload)
+                .timeout(timeout)
+                .await
+                .map_err(|e| anyhow!(e))?;
+            let reply = tokio::time::timeout(timeout, replies.recv_async())
+                .await
+                .map_err(|_| anyhow!("timeout"))?
+                .map_err(|e| anyhow!("no reply: {e}"))?;
+            let sample = reply
+                .result()
+                .map_err(|e| anyhow!("error reply: {:?}", e.payload().to_bytes()))?;
+            let reply: PlanReply = wire::decode(&sample.payload().to_bytes())?;
+            if reply.request_id != req.request_id {
+                return Err(anyhow!("reply to request {}", reply.request_id));
+            }
+            reply.result.map_err(|f| anyhow!(f.message))?;
+            anyhow::Ok(())
+        }
+        .await;
+        match got {
+            _ if k < warmup => {}
+            Ok(()) => out.rtt_ms.push(t0.elapsed().as_secs_f64() * 1e3),
+            Err(e) => {
+                out.lost += 1;
+                eprintln!("robot {r} request {}: {e}", k + 1);
+            }
+        }
+        if !gap.is_zero() {
+            tokio::time::sleep(gap).await;
+        }
+    }
+    session.close().await.map_err(|e| anyhow!(e))?;
+    Ok(out)
+}
+
+async fn run() -> Result<()> {
+    let robots = env_or("SFCO_LOAD_ROBOTS", 32) as usize;
+    let requests = env_or("SFCO_LOAD_REQUESTS", 50);
+    let gap = Duration::from_millis(env_or("SFCO_LOAD_GAP_MS", 0));
+    let timeout = Duration::from_millis(env_or("SFCO_LOAD_TIMEOUT_MS", 2_000));
+    let warmup = env_or("SFCO_LOAD_WARMUP", 2);
+    let peer = std::env::var("SFCO_LOAD_MODE").is_ok_and(|m| m == "peer");
+    let data = sfco_shared::data::resolve_data_dir(None)?;
+    let planner = Arc::new(RulesPlanner::from_data_dir(&data, RulesConfig::default())?);
+    let instructions = Arc::new(instructions(&data, 200)?);
+
+    let port = net::free_port()?;
+    let cloud = zenoh::open(net::loopback(Some(port), &[]).map_err(|e| anyhow!(e))?)
+        .await
+        .map_err(|e| anyhow!(e))?;
+    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+    let svc = tokio::spawn(service::serve(
+        cloud.clone(),
+        ServiceConfig {
+            replica: "load".into(),
+            ..ServiceConfig::default()
+        },
+        planner,
+        async move {
+            let _ = stop_rx.wait_for(|s| *s).await;
+        },
+    ));
+
+    let barrier = Arc::new(tokio::sync::Barrier::new(robots + 1));
+    let tasks: Vec<_> = (0..robots)
+        .map(|r| {
+            tokio::spawn(robot(
+                r,
+                port,
+                requests,
+                gap,
+                timeout,
+                instructions.clone(),
+                barrier.clone(),
+                peer,
+                warmup,
+                robots,
+            ))
+        })
+        .collect();
+    barrier.wait().await;
+    let t0 = Instant::now();
+    let mut rtt = Vec::new();
+    let mut lost = 0;
+    for t in tasks {
+        let r = t.await.map_err(|e| anyhow!(e))??;
+        rtt.extend(r.rtt_ms);
+        lost += r.lost;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let _ = stop_tx.send(true);
+    let stats = svc.await.map_err(|e| anyhow!(e))??;
+    cloud.close().await.map_err(|e| anyhow!(e))?;
+
+    let total = robots as u64 * requests;
+    println!(
+        "load: {robots} robots ({}) x {requests} requests after {warmup} warm-up (gap {} ms, timeout {} ms, {} build)",
+        if peer { "peers" } else { "clients" },
+        gap.as_millis(),
+        timeout.as_millis(),
+        if cfg!(debug_assertions) {
+            "debug"
+        } else {
+            "release"
+        }
+    );
+    println!(
+        "plan round trip: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms over {} replies",
+        percentile(&rtt, 50.0),
+        percentile(&rtt, 99.0),
+        percentile(&rtt, 100.0),
+        rtt.len()
+    );
+    println!(
+        "lost {lost} of {total}; {:.0} plans/s; cloud planner latency p50 {:.3} ms, p99 {:.3} ms; served {}, errors {}",
+        rtt.len() as f64 / wall.max(1e-9),
+        stats.latency_ms_p50,
+        stats.latency_ms_p99,
+        stats.served,
+        stats.errors
+    );
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    // `cargo bench` passes `--bench` (and filters); this bench takes its settings from
+    // the environment only.
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(run())
+}
