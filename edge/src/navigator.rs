@@ -17,6 +17,15 @@
 //!   `view_half_angle_rad` of its bearing) holds the most imagined objects, avoiding
 //!   revisits.
 //!
+//! - exploring scores each candidate by the labels in its view (each label once: the
+//!   subgoal object 2, its imagined graph 1, later subgoals' objects `lookahead_weight`
+//!   halved per subgoal), plus `forward_weight * cos(bearing)` (paths rarely double back),
+//!   minus the revisit penalty;
+//! - a re-plan that keeps the active subgoal keeps its move count (`keep_progress`), so
+//!   a planner called every step cannot hold the agent on one subgoal;
+//! - only the last `stop` of a chain ends the episode (`stop_only_at_end`); it may search
+//!   `search_moves` moves for a goal not perceived yet.
+//!
 //! The episode stops when the chain is done or at `max_steps`.
 
 use serde::{Deserialize, Serialize};
@@ -40,17 +49,44 @@ pub struct NavigatorConfig {
     pub stairs_elevation_rad: f32,
     /// Moves after which an unreached subgoal is given up.
     pub max_moves_per_subgoal: u32,
+    /// Weight of "keep going the way you face" (cosine of a candidate's bearing) when
+    /// exploring: paths rarely double back.
+    pub forward_weight: f32,
+    /// Weight of the later subgoals' objects seen in a candidate's view when exploring
+    /// (halved per subgoal further down the chain); 0 looks at the current subgoal only.
+    pub lookahead_weight: f32,
+    /// An object within this planar distance of a candidate's position counts as in its
+    /// view, whatever its bearing, metres.
+    pub near_candidate_m: f32,
+    /// A `stop` subgoal that is not the last one of the chain is treated as `approach`
+    /// (only the final landmark ends the episode).
+    pub stop_only_at_end: bool,
+    /// The final `stop`: move while a candidate is this much nearer to the goal object
+    /// than the agent is, metres (0 stops as soon as the object is within `reach_m`).
+    pub stop_closer_m: f32,
+    /// A re-plan whose first subgoal is the active one keeps the moves made on it.
+    pub keep_progress: bool,
+    /// The final `stop` with its object not perceived: explore this many moves looking
+    /// for it before stopping (0 stops at once).
+    pub search_moves: u32,
 }
 
 impl Default for NavigatorConfig {
     fn default() -> Self {
         NavigatorConfig {
             reach_m: 3.0,
-            max_steps: 20,
+            max_steps: 8,
             view_half_angle_rad: 0.6,
             revisit_penalty: 2.0,
             stairs_elevation_rad: 0.15,
-            max_moves_per_subgoal: 6,
+            max_moves_per_subgoal: 3,
+            forward_weight: 1.0,
+            lookahead_weight: 0.5,
+            near_candidate_m: 1.5,
+            stop_only_at_end: true,
+            stop_closer_m: 0.0,
+            keep_progress: true,
+            search_moves: 0,
         }
     }
 }
@@ -69,8 +105,17 @@ impl NavigatorConfig {
                 ));
             }
         }
-        if !(self.revisit_penalty.is_finite() && self.revisit_penalty >= 0.0) {
-            return Err("navigator.revisit_penalty must be >= 0".into());
+        let non_negative = [
+            ("revisit_penalty", self.revisit_penalty),
+            ("forward_weight", self.forward_weight),
+            ("lookahead_weight", self.lookahead_weight),
+            ("near_candidate_m", self.near_candidate_m),
+            ("stop_closer_m", self.stop_closer_m),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("navigator.{name} must be >= 0, got {v}"));
+            }
         }
         if self.max_steps == 0 || self.max_moves_per_subgoal == 0 {
             return Err("navigator.max_steps and max_moves_per_subgoal must be >= 1".into());
@@ -126,12 +171,21 @@ impl Navigator {
     }
 
     /// Replaces the chain by a new plan's (Algorithm 2, line 3a).
+    ///
+    /// A re-plan that keeps the active subgoal (same object and skill) keeps its progress
+    /// (moves made on it, a `through` in passing), so re-planning every step cannot keep
+    /// the agent on one subgoal for ever.
     pub fn set_plan(&mut self, plan: &Plan) {
+        let same = |a: &Subgoal, b: &Subgoal| a.object == b.object && a.skill == b.skill;
+        let keep = self.cfg.keep_progress
+            && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
         self.idx = 0;
-        self.moves_on_subgoal = 0;
-        self.passing = false;
+        if !keep {
+            self.moves_on_subgoal = 0;
+            self.passing = false;
+        }
     }
 
     pub fn has_plan(&self) -> bool {
@@ -185,15 +239,29 @@ impl Navigator {
                     reached,
                 };
             };
-            if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal {
+            let final_stop = sg.skill == Skill::Stop && self.idx + 1 == self.chain.len();
+            if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal && !final_stop {
                 self.pop(&mut reached);
                 continue;
             }
             let target = sfco_shared::labels::normalize(&sg.object);
             let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
-            let choice = match sg.skill {
+            let last = self.idx + 1 == self.chain.len();
+            let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
+                Skill::Approach
+            } else {
+                sg.skill
+            };
+            let choice = match skill {
                 Skill::Stop => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
+                    Some(o) if self.closer(o.position_m, cands).is_some() => {
+                        self.closer(o.position_m, cands)
+                    }
+                    // The goal not seen yet: search for it a little before stopping.
+                    None if !target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves => {
+                        self.explore(&sg, g, cands)
+                    }
                     _ => {
                         self.pop(&mut reached);
                         return Step {
@@ -204,7 +272,7 @@ impl Navigator {
                 },
                 Skill::Approach | Skill::Through => match seen {
                     Some(o) if o.dist_m <= self.cfg.reach_m => {
-                        if sg.skill == Skill::Through && !self.passing {
+                        if skill == Skill::Through && !self.passing {
                             self.passing = true;
                             self.beyond(o.position_m, cands)
                         } else {
@@ -324,9 +392,34 @@ impl Navigator {
         self.best(cands, |c| -wrap_angle(c.bearing_rad - bearing).abs())
     }
 
-    /// The candidate whose view holds the most imagined objects.
+    /// A candidate not visited yet that is `stop_closer_m` nearer to `p` than the agent.
+    fn closer(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
+        let gain = self.cfg.stop_closer_m;
+        if gain <= 0.0 {
+            return None;
+        }
+        let here = planar_dist([0.0; 3], p);
+        (0..cands.len())
+            .filter(|&i| self.visits(&cands[i]) == 0.0)
+            .filter(|&i| planar_dist(cands[i].position_m, p) < here - gain)
+            .min_by(|&a, &b| {
+                planar_dist(cands[a].position_m, p)
+                    .total_cmp(&planar_dist(cands[b].position_m, p))
+                    .then_with(|| cands[a].id.cmp(&cands[b].id))
+            })
+    }
+
+    /// Whether a perceived object lies in a candidate's view: within
+    /// `view_half_angle_rad` of its bearing, or within `near_candidate_m` of it.
+    fn in_view(&self, o: &sfco_shared::graph::PerceivedObject, c: &Candidate) -> bool {
+        wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= self.cfg.view_half_angle_rad
+            || planar_dist(o.position_m, c.position_m) <= self.cfg.near_candidate_m
+    }
+
+    /// The candidate whose view holds the most imagined objects (the current subgoal's
+    /// object counting most, later subgoals' objects less), biased towards going on the
+    /// way the agent faces.
     fn explore(&self, sg: &Subgoal, g: &PerceivedGraph, cands: &[Candidate]) -> Option<usize> {
-        let half = self.cfg.view_half_angle_rad;
         let target = sfco_shared::labels::normalize(&sg.object);
         let imagined: Vec<String> = sg
             .imagined
@@ -334,19 +427,37 @@ impl Navigator {
             .iter()
             .map(|n| sfco_shared::labels::normalize(n))
             .collect();
+        // Objects of the later subgoals, with their weights.
+        let mut ahead: Vec<(String, f32)> = Vec::new();
+        if self.cfg.lookahead_weight > 0.0 {
+            let mut w = self.cfg.lookahead_weight;
+            for later in self.chain.iter().skip(self.idx + 1) {
+                let l = sfco_shared::labels::normalize(&later.object);
+                if !l.is_empty() && l != target && !ahead.iter().any(|(x, _)| *x == l) {
+                    ahead.push((l, w));
+                }
+                w *= 0.5;
+            }
+        }
         self.best(cands, |c| {
-            let mut score = 0.1 * c.bearing_rad.cos();
-            let in_view = g
+            let mut score = self.cfg.forward_weight * c.bearing_rad.cos();
+            let mut labels: Vec<&str> = g
                 .objects
                 .iter()
-                .filter(|o| wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= half)
+                .filter(|o| self.in_view(o, c))
                 .map(|o| o.label.as_str())
-                .chain(c.view_labels.iter().map(String::as_str));
-            for label in in_view {
+                .chain(c.view_labels.iter().map(String::as_str))
+                .collect();
+            // Each label counts once: ten pictures are no better a sign than one.
+            labels.sort_unstable();
+            labels.dedup();
+            for label in labels {
                 if label == target {
                     score += 2.0;
                 } else if imagined.iter().any(|i| i == label) {
                     score += 1.0;
+                } else if let Some((_, w)) = ahead.iter().find(|(l, _)| l == label) {
+                    score += w;
                 }
             }
             score
@@ -537,6 +648,121 @@ mod tests {
             nav.decide("a", &graph(vec![]), &[]).decision,
             Decision::Stop(StopReason::ChainDone)
         );
+    }
+
+    #[test]
+    fn a_stop_before_the_end_of_the_chain_does_not_end_the_episode() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("table", Skill::Stop, &[]),
+            ("bed", Skill::Approach, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        let cands = [cand("ahead", 0.0, 2.0, 0.0)];
+        // The table is reached (popped as an approach), the bed is far: move on.
+        let g = graph(vec![obj("table", 0.0, 1.0), obj("bed", 0.0, 6.0)]);
+        let s = nav.decide("a", &g, &cands);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        assert_eq!(s.reached, ["table"]);
+        // Off: the first stop ends the episode.
+        let mut nav = Navigator::new(NavigatorConfig {
+            stop_only_at_end: false,
+            ..NavigatorConfig::default()
+        });
+        nav.set_plan(&plan(&[
+            ("table", Skill::Stop, &[]),
+            ("bed", Skill::Approach, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        assert_eq!(
+            nav.decide("a", &g, &cands).decision,
+            Decision::Stop(StopReason::Planned)
+        );
+    }
+
+    #[test]
+    fn replanning_the_same_subgoal_keeps_its_progress() {
+        let cfg = NavigatorConfig {
+            max_moves_per_subgoal: 2,
+            ..NavigatorConfig::default()
+        };
+        let p = plan(&[("piano", Skill::Approach, &[]), ("piano", Skill::Stop, &[])]);
+        let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.0, 2.0, 0.0)];
+        let mut nav = Navigator::new(cfg.clone());
+        nav.set_plan(&p);
+        for at in ["a", "b"] {
+            assert!(matches!(
+                nav.decide(at, &graph(vec![]), &cands).decision,
+                Decision::Move { .. }
+            ));
+            nav.set_plan(&p); // a re-plan every step
+        }
+        // Two moves on the unseen piano: given up, and the final stop ends the episode.
+        let s = nav.decide("c", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        // Without keep_progress the re-plans restart the count: still searching.
+        let mut nav = Navigator::new(NavigatorConfig {
+            keep_progress: false,
+            ..cfg
+        });
+        nav.set_plan(&p);
+        for at in ["a", "b", "c"] {
+            assert!(matches!(
+                nav.decide(at, &graph(vec![]), &cands).decision,
+                Decision::Move { .. }
+            ));
+            nav.set_plan(&p);
+        }
+    }
+
+    #[test]
+    fn exploring_looks_ahead_along_the_chain_and_keeps_going_forward() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("doorway", Skill::Through, &[]),
+            ("stairs", Skill::Up, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        let cands = [cand("left", 1.2, 2.0, 0.0), cand("right", -1.2, 2.0, 0.0)];
+        // No doorway seen, but the stairs of the next subgoal are to the right.
+        let g = graph(vec![obj("stairs", -1.2, 4.0)]);
+        assert_eq!(
+            nav.decide("a", &g, &cands).decision,
+            Decision::Move { index: 1 }
+        );
+        // Nothing known: go on ahead rather than back.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("doorway", Skill::Through, &[])]));
+        let cands = [cand("back", 3.0, 2.0, 0.0), cand("ahead", 0.2, 2.0, 0.0)];
+        assert_eq!(
+            nav.decide("a", &graph(vec![]), &cands).decision,
+            Decision::Move { index: 1 }
+        );
+    }
+
+    #[test]
+    fn the_final_stop_searches_for_an_unseen_goal_when_asked() {
+        let p = plan(&[("sink", Skill::Stop, &["sink", "towel"])]);
+        let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.5, 2.0, 0.0)];
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&p);
+        assert_eq!(
+            nav.decide("a", &graph(vec![]), &cands).decision,
+            Decision::Stop(StopReason::Planned)
+        );
+        let mut nav = Navigator::new(NavigatorConfig {
+            search_moves: 1,
+            ..NavigatorConfig::default()
+        });
+        nav.set_plan(&p);
+        let towel = graph(vec![obj("towel", 1.5, 4.0)]);
+        assert_eq!(
+            nav.decide("a", &towel, &cands).decision,
+            Decision::Move { index: 1 }
+        );
+        // Seen within reach now: stop there.
+        let s = nav.decide("b", &graph(vec![obj("sink", 0.0, 1.0)]), &cands);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
     }
 
     #[test]
