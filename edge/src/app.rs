@@ -273,7 +273,7 @@ pub async fn run_recorded(
             if let Some((det, cands, since)) = pairing.take(step) {
                 next_request = next_request.max(c.next_request_id());
                 let fx = c.on_observation(&det, cands);
-                let held = fx.action.is_none();
+                let held = fx.action.is_none() || fx.resent;
                 next_request = next_request.max(c.next_request_id());
                 apply!(fx, if held { None } else { Some(since) });
             }

@@ -89,6 +89,9 @@ pub struct Effects {
     pub telemetry: Option<Telemetry>,
     /// The episode ended: publish this report.
     pub report: Option<EpisodeReport>,
+    /// `action` repeats the answer to an observation seen before (the robot re-sent it,
+    /// so the first action was probably lost).
+    pub resent: bool,
 }
 
 struct Held {
@@ -106,6 +109,10 @@ pub struct EpisodeCore {
     history: Vec<String>,
     next_request: u64,
     pending: Option<u64>,
+    /// The last action, re-sent when its observation comes again.
+    last_action: Option<Action>,
+    /// Step at which the chain ran out and a new one was asked for (once per step).
+    exhausted_at: Option<u32>,
     /// An observation that arrived while a request was pending, not yet processed.
     queued: Option<(Detections, Candidates)>,
     /// A processed step waiting for the plan it triggered.
@@ -133,6 +140,8 @@ impl EpisodeCore {
             history: Vec::new(),
             next_request: first_request_id,
             pending: None,
+            last_action: None,
+            exhausted_at: None,
             queued: None,
             held: None,
             last_step: None,
@@ -213,8 +222,16 @@ impl EpisodeCore {
     /// One observation (detections and candidates of the same step).
     pub fn on_observation(&mut self, det: &Detections, cands: Candidates) -> Effects {
         let mut fx = Effects::default();
-        if self.done || self.last_step.is_some_and(|s| det.step <= s) {
-            return fx; // late or duplicate
+        if self.last_step == Some(det.step) {
+            // The robot re-sent its latest observation: our action was lost on the way.
+            if let Some(a) = self.last_action.as_ref().filter(|a| a.step == det.step) {
+                fx.action = Some(a.clone());
+                fx.resent = true;
+            }
+            return fx;
+        }
+        if self.done || self.last_step.is_some_and(|s| det.step < s) {
+            return fx; // late
         }
         self.last_step = Some(det.step);
         let waiting = self.pending.is_some()
@@ -324,6 +341,19 @@ impl EpisodeCore {
             .nav
             .decide(&held.cands.at, &held.graph, &held.cands.candidates);
         self.history.extend(decision.reached.iter().cloned());
+        let exhausted = decision.decision == Decision::Stop(StopReason::ChainDone);
+        if exhausted
+            && self.pending.is_none()
+            && self.exhausted_at != Some(step)
+            && !held.cands.candidates.is_empty()
+        {
+            // The chain ran out short of the goal (e.g. a planner that returns only the
+            // immediate subgoal): ask for the rest instead of stopping, once per step.
+            self.exhausted_at = Some(step);
+            fx.request = Some(self.request(step, Trigger::ChainExhausted, &held.graph));
+            self.held = Some(held);
+            return;
+        }
         let subgoal = self
             .nav
             .current()
@@ -353,12 +383,14 @@ impl EpisodeCore {
                 ActionKind::Stop
             }
         };
-        fx.action = Some(Action {
+        let action = Action {
             robot: self.task.robot.clone(),
             episode: self.task.episode.clone(),
             step,
             kind,
-        });
+        };
+        self.last_action = Some(action.clone());
+        fx.action = Some(action);
         self.last_graph = held.graph;
     }
 }
@@ -566,9 +598,58 @@ mod tests {
             0.0,
         );
         let (d, c) = obs(3, &["sofa"]);
-        assert!(core.on_observation(&d, c.clone()).action.is_some());
-        assert!(core.on_observation(&d, c).action.is_none());
+        let first = core.on_observation(&d, c.clone());
+        let action = first.action.expect("acts");
+        assert!(!first.resent);
+        // The same observation again: the action was lost, so it is sent again, unchanged.
+        let again = core.on_observation(&d, c);
+        assert!(again.resent && again.request.is_none() && again.telemetry.is_none());
+        assert_eq!(again.action, Some(action));
         let (d, c) = obs(2, &["sofa"]);
-        assert!(core.on_observation(&d, c).action.is_none());
+        assert!(core.on_observation(&d, c).action.is_none(), "late");
+    }
+
+    #[test]
+    fn an_exhausted_chain_asks_for_the_rest_instead_of_stopping() {
+        let cfg = CoreConfig {
+            tau: 0.0,
+            pending: PendingPolicy::Wait,
+            ..CoreConfig::default()
+        };
+        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+        // Step 0 with the sofa right here: the one-subgoal chain ("approach sofa") is done
+        // at once, but the goal is the fridge.
+        let mut partial = plan();
+        partial.goal = "fridge".into();
+        let reply = |core: &mut EpisodeCore, fx: &Effects| {
+            let id = fx.request.as_ref().expect("a request").request_id;
+            core.on_plan(id, &partial, PlanSource::Cloud, 0.001)
+        };
+        let (mut d, c) = obs(0, &["sofa"]);
+        d.objects[0].position_m = [0.5, 0.0, 0.0];
+        d.objects[0].dist_m = 0.5;
+        core.on_observation(&d, c);
+        let mut fx = reply(&mut core, &fx);
+        if matches!(
+            fx.request.as_ref().map(|r| r.trigger),
+            Some(Trigger::LowConfidence { .. })
+        ) {
+            fx = reply(&mut core, &fx);
+        }
+        let req = fx
+            .request
+            .clone()
+            .expect("a request for the rest of the chain");
+        assert_eq!(req.trigger, Trigger::ChainExhausted);
+        assert_eq!(
+            req.history,
+            ["sofa"],
+            "the reached subgoal is in the history"
+        );
+        assert!(fx.action.is_none() && !core.is_done());
+        // The planner has nothing new: this time the edge stops.
+        let fx = reply(&mut core, &fx);
+        assert_eq!(fx.action.map(|a| a.kind), Some(ActionKind::Stop));
+        assert!(core.is_done());
     }
 }
