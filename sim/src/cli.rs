@@ -252,18 +252,7 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     );
 
     let started = Instant::now();
-    let bar = if cfg.eval.progress {
-        indicatif::ProgressBar::new(episodes.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let bar = episode_bar(episodes.len(), cfg.eval.progress);
     bar.set_message(args.agent.name());
     let mut extra = serde_json::Map::new();
     let records = if args.agent == AgentChoice::Sfco {
@@ -372,4 +361,21 @@ fn sweep_command(
         &args.out,
     )?;
     Ok(())
+}
+
+/// The progress bar of an eval over `len` episodes (hidden when `show` is false).
+pub fn episode_bar(len: usize, show: bool) -> indicatif::ProgressBar {
+    let bar = if show {
+        indicatif::ProgressBar::new(len as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
 }

@@ -227,18 +227,7 @@ pub fn run_settings(
         let cfg = setting.apply(base);
         let name = setting.name();
         tracing::info!(setting = name, k = k + 1, of = settings.len(), "setting");
-        let bar = if progress {
-            indicatif::ProgressBar::new(episodes.len() as u64)
-        } else {
-            indicatif::ProgressBar::hidden()
-        };
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
+        let bar = crate::cli::episode_bar(episodes.len(), progress);
         bar.set_message(format!("{name} ({}/{})", k + 1, settings.len()));
         let tick = bar.clone();
         let run_started = Instant::now();
