@@ -136,7 +136,6 @@ pub async fn run_recorded(
     let mut core: Option<EpisodeCore> = None;
     let mut pairing = Pairing::default();
     let mut stats = EdgeStats::default();
-    let mut next_request: u64 = 1;
     // Recording only: the step each outstanding request was made at.
     let mut request_steps: BTreeMap<u64, u32> = BTreeMap::new();
     tokio::pin!(shutdown);
@@ -216,7 +215,10 @@ pub async fn run_recorded(
                 if let Some(r) = &recorder {
                     r.log_task(&task);
                 }
-                let (c, fx) = EpisodeCore::start(cfg.clone(), task, next_request);
+                // Request ids keep increasing across episodes, so a late reply to the last
+                // episode can never be taken for one of this episode.
+                let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
+                let (c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
                 core = Some(c);
                 apply!(fx, None);
             }
@@ -238,7 +240,6 @@ pub async fn run_recorded(
             }
             Some(outcome) = plan_rx.recv() => {
                 let Some(c) = core.as_mut() else { continue };
-                next_request = next_request.max(outcome.request_id + 1);
                 match outcome.result {
                     Ok(plan) => {
                         if let Some(r) = &recorder {
@@ -271,15 +272,10 @@ pub async fn run_recorded(
             .find(|s| pairing.cands.contains_key(s));
         if let (Some(step), Some(c)) = (ready, core.as_mut()) {
             if let Some((det, cands, since)) = pairing.take(step) {
-                next_request = next_request.max(c.next_request_id());
                 let fx = c.on_observation(&det, cands);
                 let held = fx.action.is_none() || fx.resent;
-                next_request = next_request.max(c.next_request_id());
                 apply!(fx, if held { None } else { Some(since) });
             }
-        }
-        if let Some(c) = core.as_ref() {
-            next_request = next_request.max(c.next_request_id());
         }
     }
     if let Some(c) = core.as_mut() {

@@ -14,7 +14,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sfco_shared::msg::ActionKind;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The agents `sfco-sim eval` can run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -145,37 +144,13 @@ pub fn run_baseline(
 ) -> Result<Vec<EpisodeRecord>, SimError> {
     let scans = crate::episodes::scans_of(episodes);
     world.preload(&scans)?;
-    let workers = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(episodes.len().max(1));
-    let next = AtomicUsize::new(0);
-    let mut results: Vec<(usize, Result<EpisodeRecord, SimError>)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut out = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(e) = episodes.get(i) else { break };
-                        let r = run_episode(world, e, kind, detector, cfg);
-                        if let Ok(rec) = &r {
-                            on_done(rec);
-                        }
-                        out.push((i, r));
-                    }
-                    out
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
-            .collect()
-    });
-    results.sort_by_key(|r| r.0);
-    if results.len() != episodes.len() {
-        return Err(SimError::WorkerPanicked);
-    }
-    results.into_iter().map(|r| r.1).collect()
+    let results = crate::par::map_ordered(episodes, |e| {
+        let r = run_episode(world, e, kind, detector, cfg);
+        if let Ok(rec) = &r {
+            on_done(rec);
+        }
+        r
+    })
+    .ok_or(SimError::WorkerPanicked)?;
+    results.into_iter().collect()
 }

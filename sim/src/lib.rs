@@ -27,6 +27,7 @@ pub mod episodes;
 pub mod error;
 pub mod eval;
 pub mod geom;
+pub mod par;
 pub mod report;
 pub mod scan;
 pub mod serve;

@@ -5,7 +5,6 @@ use crate::error::SimError;
 use crate::scan::Scan;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 type Slot = Arc<Mutex<Option<Arc<Scan>>>>;
@@ -72,32 +71,9 @@ impl World {
 
     /// Builds the given scans on all cores; the first error (by scan order) is returned.
     pub fn preload<S: AsRef<str> + Sync>(&self, ids: &[S]) -> Result<(), SimError> {
-        let workers = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-            .min(ids.len().max(1));
-        let next = AtomicUsize::new(0);
-        let results: Vec<Vec<(usize, Result<(), SimError>)>> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..workers)
-                .map(|_| {
-                    s.spawn(|| {
-                        let mut out = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, Ordering::Relaxed);
-                            let Some(id) = ids.get(i) else { break };
-                            out.push((i, self.scan(id.as_ref()).map(|_| ())));
-                        }
-                        out
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_default())
-                .collect()
-        });
-        let mut all: Vec<_> = results.into_iter().flatten().collect();
-        all.sort_by_key(|r| r.0);
-        all.into_iter().try_for_each(|r| r.1)
+        crate::par::map_ordered(ids, |id| self.scan(id.as_ref()).map(|_| ()))
+            .ok_or(SimError::WorkerPanicked)?
+            .into_iter()
+            .collect()
     }
 }
