@@ -21,7 +21,7 @@ use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{
     Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanOptions, PlanRequest,
-    SeenObject, StopReason, Task, Telemetry, Trigger,
+    SeenObject, StopReason, Task, TaskKind, Telemetry, Trigger,
 };
 
 /// What the edge does while a plan request is outstanding.
@@ -46,7 +46,11 @@ pub struct CoreConfig {
     pub options: PlanOptions,
     /// Perceived objects sent to the planner, nearest first.
     pub max_seen_in_request: usize,
+    /// The navigator for route instructions ([`TaskKind::R2r`]).
     pub navigator: NavigatorConfig,
+    /// The navigator for object-goal instructions ([`TaskKind::Reverie`]), which name
+    /// where to end but not how to get there.
+    pub object_goal: NavigatorConfig,
 }
 
 impl Default for CoreConfig {
@@ -58,6 +62,7 @@ impl Default for CoreConfig {
             options: PlanOptions::default(),
             max_seen_in_request: 24,
             navigator: NavigatorConfig::default(),
+            object_goal: NavigatorConfig::object_goal(),
         }
     }
 }
@@ -67,7 +72,10 @@ impl CoreConfig {
         if !(0.0..=1.0).contains(&self.tau) {
             return Err(format!("tau must lie in [0, 1], got {}", self.tau));
         }
-        self.navigator.validate()
+        self.navigator.validate()?;
+        self.object_goal
+            .validate()
+            .map_err(|e| e.replace("navigator.", "object_goal."))
     }
 }
 
@@ -134,7 +142,10 @@ impl EpisodeCore {
         };
         let mut core = EpisodeCore {
             bridge: Bridge::new(cfg.bound),
-            nav: Navigator::new(cfg.navigator.clone()),
+            nav: Navigator::new(match task.kind {
+                TaskKind::R2r => cfg.navigator.clone(),
+                TaskKind::Reverie => cfg.object_goal.clone(),
+            }),
             cfg,
             task,
             history: Vec::new(),

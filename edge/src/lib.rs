@@ -16,6 +16,7 @@ pub mod config;
 pub mod core;
 pub mod navigator;
 pub mod recorder;
+pub mod topo;
 
 use std::path::Path;
 use std::sync::Arc;

@@ -28,6 +28,7 @@
 //!
 //! The episode stops when the chain is done or at `max_steps`.
 
+use crate::topo::{planar, TopoMap};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Plan, Skill, StopReason, Subgoal};
@@ -69,6 +70,15 @@ pub struct NavigatorConfig {
     /// The final `stop` with its object not perceived: explore this many moves looking
     /// for it before stopping (0 stops at once).
     pub search_moves: u32,
+    /// Keep a topological memory of the episode ([`crate::topo`]): explore towards the
+    /// best frontier anywhere on the known graph (not only the current candidates), and
+    /// go back to a subgoal object seen earlier but out of view now.
+    pub memory: bool,
+    /// With `memory`: path length cost of reaching a frontier, score per metre.
+    pub frontier_cost_per_m: f32,
+    /// With `memory`: a remembered object this close to a frontier counts in its view,
+    /// metres.
+    pub frontier_radius_m: f32,
 }
 
 impl Default for NavigatorConfig {
@@ -87,6 +97,23 @@ impl Default for NavigatorConfig {
             stop_closer_m: 0.0,
             keep_progress: true,
             search_moves: 0,
+            memory: false,
+            frontier_cost_per_m: 0.25,
+            frontier_radius_m: 3.0,
+        }
+    }
+}
+
+impl NavigatorConfig {
+    /// The preset for object-goal tasks (REVERIE: "go to the bathroom and clean the
+    /// sink"): the route is not described, so the robot searches, with memory, for longer.
+    pub fn object_goal() -> Self {
+        NavigatorConfig {
+            max_steps: 20,
+            max_moves_per_subgoal: 5,
+            search_moves: 12,
+            memory: true,
+            ..NavigatorConfig::default()
         }
     }
 }
@@ -111,6 +138,8 @@ impl NavigatorConfig {
             ("lookahead_weight", self.lookahead_weight),
             ("near_candidate_m", self.near_candidate_m),
             ("stop_closer_m", self.stop_closer_m),
+            ("frontier_cost_per_m", self.frontier_cost_per_m),
+            ("frontier_radius_m", self.frontier_radius_m),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -154,6 +183,7 @@ pub struct Navigator {
     /// A `through` subgoal whose object was reached: one more step past it.
     passing: bool,
     visits: HashMap<String, u32>,
+    map: TopoMap,
 }
 
 impl Navigator {
@@ -167,6 +197,7 @@ impl Navigator {
             moves_on_subgoal: 0,
             passing: false,
             visits: HashMap::new(),
+            map: TopoMap::new(),
         }
     }
 
@@ -219,6 +250,9 @@ impl Navigator {
     /// Decides the action for one observation; `at` is where the agent is.
     pub fn decide(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) -> Step {
         *self.visits.entry(at.to_owned()).or_default() += 1;
+        if self.cfg.memory {
+            self.map.observe(at, g, cands);
+        }
         let mut reached = Vec::new();
         if self.steps >= self.cfg.max_steps {
             return Step {
@@ -240,12 +274,22 @@ impl Navigator {
                 };
             };
             let final_stop = sg.skill == Skill::Stop && self.idx + 1 == self.chain.len();
+            let idx_before = self.idx;
             if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal && !final_stop {
                 self.pop(&mut reached);
                 continue;
             }
             let target = sfco_shared::labels::normalize(&sg.object);
             let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
+            // Out of view now but remembered: the first hop back towards it.
+            let recalled = match seen {
+                None if self.cfg.memory && !target.is_empty() => self
+                    .map
+                    .nearest_object(&target)
+                    .and_then(|m| self.map.hop_towards(m.position_m, 0.0))
+                    .and_then(|id| cands.iter().position(|c| c.id == id)),
+                _ => None,
+            };
             let last = self.idx + 1 == self.chain.len();
             let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
                 Skill::Approach
@@ -253,6 +297,31 @@ impl Navigator {
                 sg.skill
             };
             let choice = match skill {
+                // With memory: stop at the known waypoint nearest to the goal object.
+                Skill::Stop if self.cfg.memory => {
+                    let goal_at = seen.map(|o| self.map.to_odom(o.position_m)).or_else(|| {
+                        (!target.is_empty())
+                            .then(|| self.map.nearest_object(&target))
+                            .flatten()
+                            .map(|m| m.position_m)
+                    });
+                    match goal_at {
+                        Some(p) => self
+                            .map
+                            .hop_towards(p, self.cfg.stop_closer_m)
+                            .and_then(|id| cands.iter().position(|c| c.id == id)),
+                        None if !target.is_empty()
+                            && self.moves_on_subgoal < self.cfg.search_moves =>
+                        {
+                            self.explore(&sg, g, cands)
+                        }
+                        None => None,
+                    }
+                    .or_else(|| {
+                        self.pop(&mut reached);
+                        None
+                    })
+                }
                 Skill::Stop => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
                     Some(o) if self.closer(o.position_m, cands).is_some() => {
@@ -260,7 +329,7 @@ impl Navigator {
                     }
                     // The goal not seen yet: search for it a little before stopping.
                     None if !target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves => {
-                        self.explore(&sg, g, cands)
+                        recalled.or_else(|| self.explore(&sg, g, cands))
                     }
                     _ => {
                         self.pop(&mut reached);
@@ -285,7 +354,7 @@ impl Navigator {
                         self.pop(&mut reached);
                         continue;
                     }
-                    None => self.explore(&sg, g, cands),
+                    None => recalled.or_else(|| self.explore(&sg, g, cands)),
                 },
                 Skill::TurnLeft | Skill::TurnRight => {
                     if self.moves_on_subgoal > 0 {
@@ -326,10 +395,19 @@ impl Navigator {
                     }
                 }
             };
+            if self.idx > idx_before && choice.is_none() && skill == Skill::Stop {
+                return Step {
+                    decision: Decision::Stop(StopReason::Planned),
+                    reached,
+                };
+            }
             return match choice {
                 Some(index) => {
                     self.steps += 1;
                     self.moves_on_subgoal += 1;
+                    if self.cfg.memory {
+                        self.map.moved(&cands[index]);
+                    }
                     Step {
                         decision: Decision::Move { index },
                         reached,
@@ -382,7 +460,7 @@ impl Navigator {
 
     /// The candidate nearest to a point of the agent frame.
     fn towards(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
-        self.best(cands, |c| -planar_dist(c.position_m, p))
+        self.best(cands, |c| -planar(c.position_m, p))
     }
 
     /// The candidate that continues past a point: far from the agent along the point's
@@ -398,13 +476,13 @@ impl Navigator {
         if gain <= 0.0 {
             return None;
         }
-        let here = planar_dist([0.0; 3], p);
+        let here = planar([0.0; 3], p);
         (0..cands.len())
             .filter(|&i| self.visits(&cands[i]) == 0.0)
-            .filter(|&i| planar_dist(cands[i].position_m, p) < here - gain)
+            .filter(|&i| planar(cands[i].position_m, p) < here - gain)
             .min_by(|&a, &b| {
-                planar_dist(cands[a].position_m, p)
-                    .total_cmp(&planar_dist(cands[b].position_m, p))
+                planar(cands[a].position_m, p)
+                    .total_cmp(&planar(cands[b].position_m, p))
                     .then_with(|| cands[a].id.cmp(&cands[b].id))
             })
     }
@@ -413,7 +491,7 @@ impl Navigator {
     /// `view_half_angle_rad` of its bearing, or within `near_candidate_m` of it.
     fn in_view(&self, o: &sfco_shared::graph::PerceivedObject, c: &Candidate) -> bool {
         wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= self.cfg.view_half_angle_rad
-            || planar_dist(o.position_m, c.position_m) <= self.cfg.near_candidate_m
+            || planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m
     }
 
     /// The candidate whose view holds the most imagined objects (the current subgoal's
@@ -439,6 +517,39 @@ impl Navigator {
                 w *= 0.5;
             }
         }
+        let weight = |label: &str| -> f32 {
+            if label == target {
+                2.0
+            } else if imagined.iter().any(|i| i == label) {
+                1.0
+            } else {
+                ahead
+                    .iter()
+                    .find(|(l, _)| l == label)
+                    .map_or(0.0, |(_, w)| *w)
+            }
+        };
+        if self.cfg.memory {
+            let r = self.cfg.frontier_radius_m;
+            let objects = self.map.objects();
+            let frontier = self
+                .map
+                .best_frontier(self.cfg.frontier_cost_per_m, |p, local| {
+                    let mut labels: Vec<&str> = objects
+                        .iter()
+                        .filter(|o| planar(o.position_m, p) <= r)
+                        .map(|o| o.label.as_str())
+                        .collect();
+                    labels.sort_unstable();
+                    labels.dedup();
+                    let bearing = local[1].atan2(local[0]);
+                    self.cfg.forward_weight * bearing.cos()
+                        + labels.into_iter().map(weight).sum::<f32>()
+                });
+            if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
+                return Some(i);
+            }
+        }
         self.best(cands, |c| {
             let mut score = self.cfg.forward_weight * c.bearing_rad.cos();
             let mut labels: Vec<&str> = g
@@ -452,21 +563,11 @@ impl Navigator {
             labels.sort_unstable();
             labels.dedup();
             for label in labels {
-                if label == target {
-                    score += 2.0;
-                } else if imagined.iter().any(|i| i == label) {
-                    score += 1.0;
-                } else if let Some((_, w)) = ahead.iter().find(|(l, _)| l == label) {
-                    score += w;
-                }
+                score += weight(label);
             }
             score
         })
     }
-}
-
-fn planar_dist(a: [f32; 3], b: [f32; 3]) -> f32 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 #[cfg(test)]

@@ -39,13 +39,15 @@ message! {
 // ---------------------------------------------------------------------------------------
 // operator_to_edge
 
-/// What kind of instruction a task carries (it decides how success is judged, not how the
-/// edge behaves).
+/// What kind of instruction a task carries. It decides how success is judged and which
+/// navigator preset the edge runs (`core.navigator` or `core.object_goal`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum TaskKind {
+    /// A route to follow, step by step (R2R).
     #[default]
     R2r,
+    /// An object to find, named with its room (REVERIE): the robot searches.
     Reverie,
 }
 

@@ -1,0 +1,383 @@
+//! Topological memory of one episode (pure): the waypoints the robot has seen, the edges
+//! between them, and the objects it has detected, all in one odometry frame.
+//!
+//! The frame is the agent frame (REP-103: x forward, y left, z up) at the first
+//! observation. Every later observation is placed by dead reckoning: a move to a
+//! candidate adds the candidate's offset, rotated by the current yaw, to the pose, and
+//! turns the yaw by the candidate's bearing (the robot faces the way it moved). A
+//! waypoint seen before snaps the position back to where it was first placed, so drift
+//! cannot accumulate over loops.
+//!
+//! With it the navigator can search beyond its current view: score every frontier (a
+//! waypoint seen but not visited) by the remembered objects around it, and walk the
+//! known edges to the best one.
+
+use sfco_shared::graph::{wrap_angle, PerceivedGraph};
+use sfco_shared::msg::Candidate;
+use std::collections::{BinaryHeap, HashMap};
+
+/// Objects of one label closer than this are taken for the same object, metres.
+const SAME_OBJECT_M: f32 = 0.75;
+/// Most remembered objects (a bound on memory whatever the input).
+const MAX_OBJECTS: usize = 4096;
+/// Most remembered waypoints.
+const MAX_NODES: usize = 4096;
+
+/// A remembered object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapObject {
+    pub label: String,
+    /// Odometry frame, metres.
+    pub position_m: [f32; 3],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Node {
+    position_m: [f32; 3],
+    visited: bool,
+    /// Neighbours and edge lengths, metres.
+    edges: Vec<(usize, f32)>,
+}
+
+/// The memory.
+#[derive(Debug, Clone, Default)]
+pub struct TopoMap {
+    ids: HashMap<String, usize>,
+    nodes: Vec<Node>,
+    objects: Vec<MapObject>,
+    position_m: [f32; 3],
+    yaw_rad: f32,
+    at: Option<usize>,
+}
+
+impl TopoMap {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The robot's pose in the odometry frame: position and yaw (left positive).
+    pub fn pose(&self) -> ([f32; 3], f32) {
+        (self.position_m, self.yaw_rad)
+    }
+
+    /// An agent-frame point in the odometry frame.
+    pub fn to_odom(&self, p: [f32; 3]) -> [f32; 3] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        [
+            self.position_m[0] + c * p[0] - s * p[1],
+            self.position_m[1] + s * p[0] + c * p[1],
+            self.position_m[2] + p[2],
+        ]
+    }
+
+    /// An odometry-frame point in the agent frame.
+    pub fn to_agent(&self, p: [f32; 3]) -> [f32; 3] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let d = [
+            p[0] - self.position_m[0],
+            p[1] - self.position_m[1],
+            p[2] - self.position_m[2],
+        ];
+        [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]
+    }
+
+    fn node(&mut self, id: &str, position_m: [f32; 3]) -> Option<usize> {
+        if let Some(&i) = self.ids.get(id) {
+            return Some(i);
+        }
+        if self.nodes.len() >= MAX_NODES {
+            return None;
+        }
+        self.nodes.push(Node {
+            position_m,
+            visited: false,
+            edges: Vec::new(),
+        });
+        self.ids.insert(id.to_owned(), self.nodes.len() - 1);
+        Some(self.nodes.len() - 1)
+    }
+
+    /// Records one observation made at waypoint `at`.
+    pub fn observe(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) {
+        // Snap to a known waypoint.
+        if let Some(&i) = self.ids.get(at) {
+            self.position_m = self.nodes[i].position_m;
+        }
+        let Some(here) = self.node(at, self.position_m) else {
+            return;
+        };
+        self.at = Some(here);
+        self.nodes[here].visited = true;
+        for c in cands {
+            let p = self.to_odom(c.position_m);
+            let Some(j) = self.node(&c.id, p) else {
+                continue;
+            };
+            if j == here {
+                continue;
+            }
+            let d = c.dist_m.max(0.0);
+            if !self.nodes[here].edges.iter().any(|(k, _)| *k == j) {
+                self.nodes[here].edges.push((j, d));
+            }
+            if !self.nodes[j].edges.iter().any(|(k, _)| *k == here) {
+                self.nodes[j].edges.push((here, d));
+            }
+        }
+        for o in &g.objects {
+            let p = self.to_odom(o.position_m);
+            let known = self
+                .objects
+                .iter()
+                .any(|m| m.label == o.label && planar(m.position_m, p) < SAME_OBJECT_M);
+            if !known && self.objects.len() < MAX_OBJECTS {
+                self.objects.push(MapObject {
+                    label: o.label.clone(),
+                    position_m: p,
+                });
+            }
+        }
+    }
+
+    /// The robot moves to `c` (a candidate of the last observation).
+    pub fn moved(&mut self, c: &Candidate) {
+        self.position_m = self.to_odom(c.position_m);
+        self.yaw_rad = wrap_angle(self.yaw_rad + c.bearing_rad);
+    }
+
+    /// Remembered objects.
+    pub fn objects(&self) -> &[MapObject] {
+        &self.objects
+    }
+
+    /// The remembered object of `label` nearest to the robot, if any.
+    pub fn nearest_object(&self, label: &str) -> Option<&MapObject> {
+        self.objects
+            .iter()
+            .filter(|m| m.label == label)
+            .min_by(|a, b| {
+                planar(a.position_m, self.position_m)
+                    .total_cmp(&planar(b.position_m, self.position_m))
+            })
+    }
+
+    /// Graph distances from the current waypoint over known edges (Dijkstra), with the
+    /// first hop of each shortest path.
+    fn distances(&self) -> Vec<(f32, Option<usize>)> {
+        let mut out = vec![(f32::INFINITY, None); self.nodes.len()];
+        let Some(start) = self.at else {
+            return out;
+        };
+        #[derive(PartialEq)]
+        struct Item(f32, usize);
+        impl Eq for Item {}
+        impl PartialOrd for Item {
+            fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+                Some(self.cmp(o))
+            }
+        }
+        impl Ord for Item {
+            fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+                o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+            }
+        }
+        out[start] = (0.0, None);
+        let mut heap = BinaryHeap::from([Item(0.0, start)]);
+        while let Some(Item(d, i)) = heap.pop() {
+            if d > out[i].0 {
+                continue;
+            }
+            // Paths pass through visited waypoints only (their edges are known).
+            if i != start && !self.nodes[i].visited {
+                continue;
+            }
+            for &(j, w) in &self.nodes[i].edges {
+                let nd = d + w;
+                if nd < out[j].0 {
+                    let hop = if i == start { Some(j) } else { out[i].1 };
+                    out[j] = (nd, hop);
+                    heap.push(Item(nd, j));
+                }
+            }
+        }
+        out
+    }
+
+    /// The frontier (a waypoint seen, not visited, reachable over known edges) that
+    /// maximises `value(position, agent-frame position) - cost_per_m * path length`, as
+    /// the candidate id of the first hop towards it. Ties go to the smaller id.
+    pub fn best_frontier(
+        &self,
+        cost_per_m: f32,
+        value: impl Fn([f32; 3], [f32; 3]) -> f32,
+    ) -> Option<(String, f32)> {
+        let dist = self.distances();
+        let names = self.names();
+        let mut best: Option<(f32, usize, usize)> = None;
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.visited {
+                continue;
+            }
+            let (d, Some(hop)) = dist[i] else {
+                continue;
+            };
+            if !d.is_finite() {
+                continue;
+            }
+            let s = value(n.position_m, self.to_agent(n.position_m)) - cost_per_m * d;
+            if !s.is_finite() {
+                continue;
+            }
+            let better = match best {
+                None => true,
+                Some((bs, bi, _)) => s > bs || (s == bs && names[i] < names[bi]),
+            };
+            if better {
+                best = Some((s, i, hop));
+            }
+        }
+        best.map(|(s, _, hop)| (names[hop].to_owned(), s))
+    }
+
+    /// The first hop towards the known waypoint nearest to `p` (odometry frame) other
+    /// than the current one, if that waypoint is more than `gain_m` nearer to `p` than
+    /// the robot is.
+    pub fn hop_towards(&self, p: [f32; 3], gain_m: f32) -> Option<String> {
+        let dist = self.distances();
+        let names = self.names();
+        let here = planar(self.position_m, p);
+        let mut best: Option<(f32, f32, usize, usize)> = None;
+        for (i, n) in self.nodes.iter().enumerate() {
+            let (d, Some(hop)) = dist[i] else {
+                continue;
+            };
+            let e = planar(n.position_m, p);
+            if !d.is_finite() || e >= here - gain_m {
+                continue;
+            }
+            let key = (e, d);
+            let better = match best {
+                None => true,
+                Some((be, bd, bi, _)) => {
+                    key < (be, bd) || (key == (be, bd) && names[i] < names[bi])
+                }
+            };
+            if better {
+                best = Some((e, d, i, hop));
+            }
+        }
+        best.map(|(_, _, _, hop)| names[hop].to_owned())
+    }
+
+    fn names(&self) -> Vec<&str> {
+        let mut names = vec![""; self.nodes.len()];
+        for (id, &i) in &self.ids {
+            names[i] = id.as_str();
+        }
+        names
+    }
+}
+
+pub fn planar(a: [f32; 3], b: [f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sfco_shared::graph::PerceivedObject;
+
+    fn cand(id: &str, x: f32, y: f32) -> Candidate {
+        Candidate {
+            id: id.into(),
+            position_m: [x, y, 0.0],
+            dist_m: (x * x + y * y).sqrt(),
+            bearing_rad: y.atan2(x),
+            elevation_rad: 0.0,
+            view_labels: vec![],
+        }
+    }
+
+    fn obj(label: &str, x: f32, y: f32) -> PerceivedObject {
+        PerceivedObject {
+            label: label.into(),
+            score: 1.0,
+            position_m: [x, y, 0.0],
+            dist_m: (x * x + y * y).sqrt(),
+            bearing_rad: y.atan2(x),
+            elevation_rad: 0.0,
+            last_seen: 0,
+        }
+    }
+
+    fn graph(objects: Vec<PerceivedObject>) -> PerceivedGraph {
+        PerceivedGraph { step: 0, objects }
+    }
+
+    #[test]
+    fn dead_reckoning_places_a_turned_observation_in_the_first_frame() {
+        let mut m = TopoMap::new();
+        // Start at a; b is 2 m to the left. Move there (now facing +y of the first frame).
+        let b = cand("b", 0.0, 2.0);
+        m.observe("a", &graph(vec![]), &[b.clone()]);
+        m.moved(&b);
+        // At b, an object 1 m ahead is at (0, 3) in the first frame.
+        m.observe(
+            "b",
+            &graph(vec![obj("sofa", 1.0, 0.0)]),
+            &[cand("a", -2.0, 0.0)],
+        );
+        let sofa = m.nearest_object("sofa").unwrap().position_m;
+        assert!(planar(sofa, [0.0, 3.0, 0.0]) < 1e-5, "{sofa:?}");
+        let (p, yaw) = m.pose();
+        assert!(planar(p, [0.0, 2.0, 0.0]) < 1e-5);
+        assert!((yaw - std::f32::consts::FRAC_PI_2).abs() < 1e-5);
+        // Back at a, the pose snaps to where a was first placed.
+        m.moved(&cand("a", -2.0, 0.0));
+        m.observe("a", &graph(vec![]), &[]);
+        assert!(planar(m.pose().0, [0.0; 3]) < 1e-5);
+        // The same object seen again is not stored twice.
+        let local = m.to_agent(sofa);
+        assert!(planar(local, [-3.0, 0.0, 0.0]) < 1e-5, "{local:?}");
+        m.observe("a", &graph(vec![obj("sofa", local[0], local[1])]), &[]);
+        assert_eq!(m.objects().len(), 2, "{:?}", m.objects());
+    }
+
+    #[test]
+    fn the_best_frontier_is_reached_through_visited_waypoints() {
+        let mut m = TopoMap::new();
+        // a -- b (visited) -- c (frontier, next to a sink); a -- d (frontier, nothing).
+        let b = cand("b", 2.0, 0.0);
+        m.observe("a", &graph(vec![]), &[b.clone(), cand("d", 0.0, -2.0)]);
+        m.moved(&b);
+        m.observe(
+            "b",
+            &graph(vec![obj("sink", 2.0, 0.5)]),
+            &[cand("a", -2.0, 0.0), cand("c", 2.0, 0.0)],
+        );
+        // Back at a: the way to c goes through b.
+        m.moved(&cand("a", -2.0, 0.0));
+        m.observe(
+            "a",
+            &graph(vec![]),
+            &[cand("b", 2.0, 0.0), cand("d", 0.0, -2.0)],
+        );
+        let sink = m.nearest_object("sink").unwrap().position_m;
+        let value = |p: [f32; 3], _: [f32; 3]| if planar(p, sink) < 1.5 { 10.0 } else { 0.0 };
+        assert_eq!(m.best_frontier(1.0, value).unwrap().0, "b");
+        // With nothing to go for, the nearest frontier wins.
+        assert_eq!(m.best_frontier(1.0, |_, _| 0.0).unwrap().0, "d");
+        // Towards the sink: first hop b.
+        assert_eq!(m.hop_towards(sink, 0.0).as_deref(), Some("b"));
+    }
+
+    #[test]
+    fn memory_is_bounded() {
+        let mut m = TopoMap::new();
+        let objs: Vec<_> = (0..MAX_OBJECTS + 10)
+            .map(|i| obj("chair", i as f32, 0.0))
+            .collect();
+        m.observe("a", &graph(objs), &[]);
+        assert_eq!(m.objects().len(), MAX_OBJECTS);
+    }
+}
