@@ -15,7 +15,7 @@
 //! reply is in, so every step sees the same plan state. `continue` trades that for never
 //! holding an action.
 
-use crate::navigator::{Decision, Navigator, NavigatorConfig};
+use crate::navigator::{Decision, Navigator, NavigatorConfig, ObjectGoalConfig};
 use serde::{Deserialize, Serialize};
 use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
 use sfco_shared::graph::PerceivedGraph;
@@ -50,7 +50,7 @@ pub struct CoreConfig {
     pub navigator: NavigatorConfig,
     /// The navigator for object-goal instructions ([`TaskKind::Reverie`]), which name
     /// where to end but not how to get there.
-    pub object_goal: NavigatorConfig,
+    pub object_goal: ObjectGoalConfig,
 }
 
 impl Default for CoreConfig {
@@ -62,7 +62,7 @@ impl Default for CoreConfig {
             options: PlanOptions::default(),
             max_seen_in_request: 24,
             navigator: NavigatorConfig::default(),
-            object_goal: NavigatorConfig::object_goal(),
+            object_goal: ObjectGoalConfig::default(),
         }
     }
 }
@@ -74,6 +74,7 @@ impl CoreConfig {
         }
         self.navigator.validate()?;
         self.object_goal
+            .apply(&self.navigator)
             .validate()
             .map_err(|e| e.replace("navigator.", "object_goal."))
     }
@@ -144,7 +145,7 @@ impl EpisodeCore {
             bridge: Bridge::new(cfg.bound),
             nav: Navigator::new(match task.kind {
                 TaskKind::R2r => cfg.navigator.clone(),
-                TaskKind::Reverie => cfg.object_goal.clone(),
+                TaskKind::Reverie => cfg.object_goal.apply(&cfg.navigator),
             }),
             cfg,
             task,

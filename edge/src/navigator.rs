@@ -94,26 +94,61 @@ impl Default for NavigatorConfig {
             lookahead_weight: 0.5,
             near_candidate_m: 1.5,
             stop_only_at_end: true,
-            stop_closer_m: 0.0,
+            stop_closer_m: 1.0,
             keep_progress: true,
             search_moves: 0,
-            memory: false,
-            frontier_cost_per_m: 0.25,
-            frontier_radius_m: 3.0,
+            memory: true,
+            frontier_cost_per_m: 0.5,
+            frontier_radius_m: 4.0,
         }
     }
 }
 
-impl NavigatorConfig {
-    /// The preset for object-goal tasks (REVERIE: "go to the bathroom and clean the
-    /// sink"): the route is not described, so the robot searches, with memory, for longer.
-    pub fn object_goal() -> Self {
-        NavigatorConfig {
-            max_steps: 20,
+/// What object-goal tasks (REVERIE: "go to the bathroom and clean the sink") change in
+/// the navigator: the route is not described, so the robot searches longer, keeps going
+/// the way it faces, and judges frontiers by more of their surroundings. A field left out
+/// of `[core.object_goal]` keeps the value below, not the `[core.navigator]` one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectGoalConfig {
+    pub max_steps: u32,
+    pub max_moves_per_subgoal: u32,
+    pub search_moves: u32,
+    pub memory: bool,
+    pub forward_weight: f32,
+    pub frontier_radius_m: f32,
+    pub frontier_cost_per_m: f32,
+    pub stop_closer_m: f32,
+}
+
+impl Default for ObjectGoalConfig {
+    fn default() -> Self {
+        ObjectGoalConfig {
+            max_steps: 30,
             max_moves_per_subgoal: 5,
-            search_moves: 12,
+            search_moves: 20,
             memory: true,
-            ..NavigatorConfig::default()
+            forward_weight: 6.0,
+            frontier_radius_m: 5.0,
+            frontier_cost_per_m: 0.35,
+            stop_closer_m: 0.0,
+        }
+    }
+}
+
+impl ObjectGoalConfig {
+    /// `base` with these fields replaced.
+    pub fn apply(&self, base: &NavigatorConfig) -> NavigatorConfig {
+        NavigatorConfig {
+            max_steps: self.max_steps,
+            max_moves_per_subgoal: self.max_moves_per_subgoal,
+            search_moves: self.search_moves,
+            memory: self.memory,
+            forward_weight: self.forward_weight,
+            frontier_radius_m: self.frontier_radius_m,
+            frontier_cost_per_m: self.frontier_cost_per_m,
+            stop_closer_m: self.stop_closer_m,
+            ..base.clone()
         }
     }
 }
@@ -212,6 +247,7 @@ impl Navigator {
             && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
+
         self.idx = 0;
         if !keep {
             self.moves_on_subgoal = 0;
@@ -281,15 +317,16 @@ impl Navigator {
             }
             let target = sfco_shared::labels::normalize(&sg.object);
             let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
-            // Out of view now but remembered: the first hop back towards it.
-            let recalled = match seen {
-                None if self.cfg.memory && !target.is_empty() => self
-                    .map
-                    .nearest_object(&target)
-                    .and_then(|m| self.map.hop_towards(m.position_m, 0.0))
-                    .and_then(|id| cands.iter().position(|c| c.id == id)),
+            // Out of view now but remembered.
+            let remembered = match seen {
+                None if self.cfg.memory && !target.is_empty() => {
+                    self.map.nearest_object(&target).map(|m| m.position_m)
+                }
                 _ => None,
             };
+            let recalled = remembered
+                .and_then(|p| self.map.hop_towards(p, 0.0))
+                .and_then(|id| cands.iter().position(|c| c.id == id));
             let last = self.idx + 1 == self.chain.len();
             let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
                 Skill::Approach
@@ -299,12 +336,7 @@ impl Navigator {
             let choice = match skill {
                 // With memory: stop at the known waypoint nearest to the goal object.
                 Skill::Stop if self.cfg.memory => {
-                    let goal_at = seen.map(|o| self.map.to_odom(o.position_m)).or_else(|| {
-                        (!target.is_empty())
-                            .then(|| self.map.nearest_object(&target))
-                            .flatten()
-                            .map(|m| m.position_m)
-                    });
+                    let goal_at = seen.map(|o| self.map.to_odom(o.position_m)).or(remembered);
                     match goal_at {
                         Some(p) => self
                             .map
@@ -529,6 +561,7 @@ impl Navigator {
                     .map_or(0.0, |(_, w)| *w)
             }
         };
+        let forward = self.cfg.forward_weight;
         if self.cfg.memory {
             let r = self.cfg.frontier_radius_m;
             let objects = self.map.objects();
@@ -543,15 +576,14 @@ impl Navigator {
                     labels.sort_unstable();
                     labels.dedup();
                     let bearing = local[1].atan2(local[0]);
-                    self.cfg.forward_weight * bearing.cos()
-                        + labels.into_iter().map(weight).sum::<f32>()
+                    forward * bearing.cos() + labels.into_iter().map(weight).sum::<f32>()
                 });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
             }
         }
         self.best(cands, |c| {
-            let mut score = self.cfg.forward_weight * c.bearing_rad.cos();
+            let mut score = forward * c.bearing_rad.cos();
             let mut labels: Vec<&str> = g
                 .objects
                 .iter()
