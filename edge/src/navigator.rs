@@ -713,8 +713,65 @@ mod tests {
     }
 
     #[test]
+    fn with_memory_the_final_stop_goes_on_to_a_goal_out_of_view() {
+        let stop_at_sink = plan(&[("sink", Skill::Stop, &[])]);
+        for memory in [true, false] {
+            let mut nav = Navigator::new(NavigatorConfig {
+                memory,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&stop_at_sink);
+            // The sink 4 m ahead: move to b, 2 m ahead.
+            let s = nav.decide(
+                "a",
+                &graph(vec![obj("sink", 0.0, 4.0)]),
+                &[cand("b", 0.0, 2.0, 0.0)],
+            );
+            assert_eq!(s.decision, Decision::Move { index: 0 });
+            // At b the sink is hidden; d (1.5 m ahead) is 0.5 m from where it was seen.
+            let s = nav.decide(
+                "b",
+                &graph(vec![]),
+                &[
+                    cand("a", std::f32::consts::PI, 2.0, 0.0),
+                    cand("d", 0.0, 1.5, 0.0),
+                ],
+            );
+            if memory {
+                assert_eq!(s.decision, Decision::Move { index: 1 });
+                let s = nav.decide(
+                    "d",
+                    &graph(vec![]),
+                    &[cand("b", std::f32::consts::PI, 1.5, 0.0)],
+                );
+                assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+            } else {
+                assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+            }
+        }
+    }
+
+    #[test]
+    fn object_goal_overrides_only_their_fields() {
+        let base = NavigatorConfig {
+            reach_m: 2.5,
+            ..NavigatorConfig::default()
+        };
+        let og: ObjectGoalConfig = toml::from_str("max_steps = 12").unwrap();
+        let cfg = og.apply(&base);
+        assert_eq!(cfg.max_steps, 12);
+        assert_eq!(cfg.reach_m, 2.5);
+        assert_eq!(cfg.search_moves, ObjectGoalConfig::default().search_moves);
+        assert!(cfg.validate().is_ok());
+        assert!(toml::from_str::<ObjectGoalConfig>("max_step = 12").is_err());
+    }
+
+    #[test]
     fn explores_towards_imagined_objects_and_avoids_revisits() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(NavigatorConfig {
+            memory: false,
+            ..NavigatorConfig::default()
+        });
         nav.set_plan(&plan(&[(
             "oven",
             Skill::Approach,

@@ -340,7 +340,7 @@ mod tests {
         let local = m.to_agent(sofa);
         assert!(planar(local, [-3.0, 0.0, 0.0]) < 1e-5, "{local:?}");
         m.observe("a", &graph(vec![obj("sofa", local[0], local[1])]), &[]);
-        assert_eq!(m.objects().len(), 2, "{:?}", m.objects());
+        assert_eq!(m.objects().len(), 1, "{:?}", m.objects());
     }
 
     #[test]
