@@ -137,6 +137,20 @@ impl Default for ObjectGoalConfig {
 }
 
 impl ObjectGoalConfig {
+    /// The overrides that change nothing in `base`.
+    pub fn same_as(base: &NavigatorConfig) -> Self {
+        ObjectGoalConfig {
+            max_steps: base.max_steps,
+            max_moves_per_subgoal: base.max_moves_per_subgoal,
+            search_moves: base.search_moves,
+            memory: base.memory,
+            forward_weight: base.forward_weight,
+            frontier_radius_m: base.frontier_radius_m,
+            frontier_cost_per_m: base.frontier_cost_per_m,
+            stop_closer_m: base.stop_closer_m,
+        }
+    }
+
     /// `base` with these fields replaced.
     pub fn apply(&self, base: &NavigatorConfig) -> NavigatorConfig {
         NavigatorConfig {

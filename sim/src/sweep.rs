@@ -7,7 +7,9 @@
 //! `object-skill` (`no-object-skill`: every subgoal's skill is `approach`),
 //! `chain+object-skill` (`no-chain-no-object-skill`: both) and `bound-psi` (`bound-psi`:
 //! the bridge's bound `exp(2 ln n - 2 m psi_a - n psi_u)` instead of the paper's
-//! `2 n p11` term). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
+//! memory, local exploration only) and `object-goal` (`no-object-goal`: REVERIE tasks run
+//! the route navigator, without the `[core.object_goal]` overrides). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
 //!
@@ -20,6 +22,7 @@ use crate::eval::{self, Summary};
 use crate::sfco::RunConfig;
 use anyhow::{anyhow, bail, Context, Result};
 use sfco_edge::core::CoreConfig;
+use sfco_edge::navigator::ObjectGoalConfig;
 use sfco_shared::align::BoundKind;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -35,6 +38,10 @@ pub enum Setting {
     /// `no-chain` and `no-object-skill` together.
     NoChainNoObjectSkill,
     BoundPsi,
+    /// The navigator without its topological memory (local exploration only).
+    NoMemory,
+    /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
+    NoObjectGoal,
 }
 
 impl Setting {
@@ -47,6 +54,8 @@ impl Setting {
             Setting::NoObjectSkill => "no-object-skill".into(),
             Setting::NoChainNoObjectSkill => "no-chain-no-object-skill".into(),
             Setting::BoundPsi => "bound-psi".into(),
+            Setting::NoMemory => "no-memory".into(),
+            Setting::NoObjectGoal => "no-object-goal".into(),
         }
     }
 
@@ -72,6 +81,13 @@ impl Setting {
                 core.options.no_object_skill = true;
             }
             Setting::BoundPsi => core.bound = BoundKind::Psi,
+            Setting::NoMemory => {
+                core.navigator.memory = false;
+                core.object_goal.memory = false;
+            }
+            Setting::NoObjectGoal => {
+                core.object_goal = ObjectGoalConfig::same_as(&core.navigator);
+            }
         }
     }
 }
@@ -106,9 +122,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "object-skill" | "no-object-skill" => Setting::NoObjectSkill,
             "chain+object-skill" | "no-chain-no-object-skill" => Setting::NoChainNoObjectSkill,
             "bound-psi" | "psi" => Setting::BoundPsi,
+            "memory" | "no-memory" => Setting::NoMemory,
+            "object-goal" | "no-object-goal" => Setting::NoObjectGoal,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill or bound-psi"
+                 chain+object-skill, bound-psi, memory or object-goal"
             ),
         };
         if out.contains(&setting) {
@@ -196,6 +214,11 @@ pub fn setting_fields(
     extra.insert(
         "no_object_skill".into(),
         cfg.core.options.no_object_skill.into(),
+    );
+    extra.insert("memory".into(), cfg.core.navigator.memory.into());
+    extra.insert(
+        "object_goal".into(),
+        (cfg.core.object_goal != ObjectGoalConfig::same_as(&cfg.core.navigator)).into(),
     );
     extra.insert("robots".into(), cfg.robots.into());
 }
@@ -376,5 +399,15 @@ mod tests {
         assert_eq!(p.bound, BoundKind::Psi);
         assert_eq!(base.bound, BoundKind::Paper);
         assert_eq!(p.options, base.options);
+        let m = apply(Setting::NoMemory);
+        assert!(base.navigator.memory && !m.navigator.memory && !m.object_goal.memory);
+        assert_eq!(m.tau, base.tau);
+        let g = apply(Setting::NoObjectGoal);
+        assert_eq!(g.object_goal.apply(&g.navigator), g.navigator);
+        assert_ne!(base.object_goal.apply(&base.navigator), base.navigator);
+        assert_eq!(
+            parse_ablate("memory,no-object-goal").unwrap(),
+            vec![Setting::NoMemory, Setting::NoObjectGoal]
+        );
     }
 }
