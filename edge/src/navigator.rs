@@ -26,6 +26,14 @@
 //! - only the last `stop` of a chain ends the episode (`stop_only_at_end`); it may search
 //!   `search_moves` moves for a goal not perceived yet.
 //!
+//! - with `memory` (the default), a [`TopoMap`] of the episode: exploring goes to the best
+//!   frontier anywhere on the known graph (its score: the labels remembered within
+//!   `frontier_radius_m` of it, the same weights as above, plus the forward bias, minus
+//!   `frontier_cost_per_m` per metre of path), a subgoal object seen before but out of
+//!   view now is walked back to, and the final `stop` ends at the known waypoint nearest
+//!   the goal object (moving while one is `stop_closer_m` nearer);
+//! - object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
+//!
 //! The episode stops when the chain is done or at `max_steps`.
 
 use crate::topo::{planar, TopoMap};
