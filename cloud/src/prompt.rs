@@ -70,7 +70,7 @@ pub fn system_prompt() -> String {
          Skills: {skills}. approach = go to the object; through = pass through a doorway, \
          hallway or room; up/down = take the stairs; turn_left/turn_right = turn and head \
          for the object; forward = go straight, past the object; stop = stop at the \
-         object.\n\
+         object; turn_around = head back the way you came.\n\
          Answer with ONE JSON object and nothing else:\n\
          {{\"goal\": string, \"reasoning\": string, \"chain\": [{{\"object\": string, \
          \"skill\": string, \"imagined\": [string, ...]}}, ...]}}\n\

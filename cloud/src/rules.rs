@@ -558,6 +558,33 @@ impl RulesPlanner {
                 }
                 continue;
             }
+            // "turn around", "u turn (left)": head back.
+            let prev = if i > 0 { words[i - 1].as_str() } else { "" };
+            let around = w == "around" && matches!(prev, "turn" | "turning" | "turns" | "spin");
+            let u_turn = w == "u" && next == "turn";
+            if around || u_turn {
+                out.push(Event::Turn {
+                    skill: Skill::TurnAround,
+                    sentence,
+                    clause,
+                    note: note.take(),
+                });
+                cue = Cue::None;
+                after_turn = true;
+                last_mention = None;
+                relational = false;
+                i += if u_turn {
+                    let side = words.get(i + 2).map(String::as_str);
+                    if matches!(side, Some("left" | "right")) {
+                        3
+                    } else {
+                        2
+                    }
+                } else {
+                    1
+                };
+                continue;
+            }
             // Directions.
             if w == "left" || w == "right" {
                 let start = i.saturating_sub(3);
@@ -865,11 +892,32 @@ impl RulesPlanner {
                             Event::Mention(m) => Some((i + 1 + k, m)),
                             Event::Turn { .. } => None,
                         });
-                    let dir = if *skill == Skill::TurnLeft {
-                        "left"
-                    } else {
-                        "right"
+                    let dir = match skill {
+                        Skill::TurnLeft => "left",
+                        Skill::TurnAround => "around",
+                        _ => "right",
                     };
+                    // Turning around keeps the next landmark as its own subgoal.
+                    if *skill == Skill::TurnAround {
+                        let (object, room) = match next {
+                            Some((_, m)) => self.target_object(&m.target),
+                            None => (
+                                steps
+                                    .last()
+                                    .map_or_else(|| self.fallback.clone(), |s| s.object.clone()),
+                                None,
+                            ),
+                        };
+                        steps.push(Step {
+                            phrase: "turn around".into(),
+                            object,
+                            skill: *skill,
+                            room,
+                            context: vec![],
+                        });
+                        i += 1;
+                        continue;
+                    }
                     let note = note
                         .as_ref()
                         .map(|n| format!(" (the {n} one)"))

@@ -113,8 +113,9 @@ fn real_r2r_instructions() {
         .into_iter()
         .map(|(s, o)| (s, o.to_owned()))
         .collect::<Vec<_>>();
-    assert_eq!(c[0], (Down, "stairs".to_owned()), "{i}: {c:?}");
-    assert_eq!(c[1].0, TurnRight, "{i}: {c:?}");
+    assert_eq!(c[0], (TurnAround, "stairs".to_owned()), "{i}: {c:?}");
+    assert_eq!(c[1], (Down, "stairs".to_owned()), "{i}: {c:?}");
+    assert_eq!(c[2].0, TurnRight, "{i}: {c:?}");
     assert!(
         c.iter().any(|s| s.0 == Forward && s.1 == "tv"),
         "{i}: {c:?}"
@@ -373,4 +374,25 @@ fn trait_object_answers() {
         ]
     );
     assert!(plan.usage.latency_ms >= 0.0);
+}
+
+#[test]
+fn turning_around_keeps_the_next_landmark() {
+    use Skill::*;
+    let p = plan("Turn around and walk to the sofa. Stop at the sofa.");
+    let c = chain(&p);
+    assert_eq!(c[0], (TurnAround, "sofa"), "{c:?}");
+    assert_eq!(c.last(), Some(&(Stop, "sofa")), "{c:?}");
+    // "u turn left" is one turn, not a turn around and a left.
+    let p = plan("Make a u turn left and stop at the bed.");
+    let c = chain(&p);
+    assert_eq!(c[0].0, TurnAround, "{c:?}");
+    assert!(!c.iter().any(|s| s.0 == TurnLeft), "{c:?}");
+    // Walking around an object is not turning around.
+    let p = plan("Walk around the table and stop at the bed.");
+    assert!(
+        !chain(&p).iter().any(|s| s.0 == TurnAround),
+        "{:?}",
+        chain(&p)
+    );
 }

@@ -10,6 +10,7 @@
 //!   (`through` also takes one more step past it);
 //! - `turn_left` / `turn_right`: take the candidate whose bearing is nearest 90 degrees
 //!   to that side, then pop;
+//! - `turn_around`: take the candidate nearest straight behind, then pop;
 //! - `forward`: take the candidate nearest straight ahead (past `o` when it is given);
 //! - `up` / `down`: take the steepest candidate upwards / downwards while there is one;
 //! - `stop`: approach `o` if it is perceived beyond `reach_m`, then stop;
@@ -424,6 +425,13 @@ impl Navigator {
                         -(wrap_angle(c.bearing_rad - side * FRAC_PI_2)).abs()
                     })
                 }
+                Skill::TurnAround => {
+                    if self.moves_on_subgoal > 0 {
+                        self.pop(&mut reached);
+                        continue;
+                    }
+                    self.best(cands, |c| c.bearing_rad.abs())
+                }
                 Skill::Forward => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
                     _ if self.moves_on_subgoal > 0 && seen.is_none() => {
@@ -697,6 +705,26 @@ mod tests {
         let s = nav.decide("b", &near, &cands);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         assert_eq!(s.reached, ["sofa", "sofa"]);
+    }
+
+    #[test]
+    fn turning_around_takes_the_candidate_behind_then_goes_on() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::TurnAround, &[]),
+            ("sofa", Skill::Stop, &[]),
+        ]));
+        let cands = [
+            cand("left", 1.4, 2.0, 0.0),
+            cand("behind", -3.0, 2.0, 0.0),
+            cand("ahead", 0.0, 2.0, 0.0),
+        ];
+        let s = nav.decide("a", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        // Turned: the next subgoal is active.
+        let s = nav.decide("b", &graph(vec![obj("sofa", 0.0, 1.0)]), &cands);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        assert_eq!(s.reached.first().map(String::as_str), Some("sofa"));
     }
 
     #[test]

@@ -173,10 +173,13 @@ pub enum Skill {
     TurnRight,
     Forward,
     Stop,
+    /// Turn back: head the way the robot came from (appended last, so the bincode
+    /// indices of the others stay).
+    TurnAround,
 }
 
 impl Skill {
-    pub const ALL: [Skill; 8] = [
+    pub const ALL: [Skill; 9] = [
         Skill::Approach,
         Skill::Through,
         Skill::Up,
@@ -185,6 +188,7 @@ impl Skill {
         Skill::TurnRight,
         Skill::Forward,
         Skill::Stop,
+        Skill::TurnAround,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -197,6 +201,7 @@ impl Skill {
             Skill::TurnRight => "turn_right",
             Skill::Forward => "forward",
             Skill::Stop => "stop",
+            Skill::TurnAround => "turn_around",
         }
     }
 }
