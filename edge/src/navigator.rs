@@ -19,7 +19,7 @@
 //!   revisits.
 //!
 //! - exploring scores each candidate by the labels in its view (each label once: the
-//!   subgoal object 2, its imagined graph 1, later subgoals' objects `lookahead_weight`
+//!   subgoal object 2, its imagined graph `imagined_weight`, later subgoals' objects `lookahead_weight`
 //!   halved per subgoal), plus `forward_weight * cos(bearing)` (paths rarely double back),
 //!   minus the revisit penalty;
 //! - a re-plan that keeps the active subgoal keeps its move count (`keep_progress`), so
@@ -65,6 +65,9 @@ pub struct NavigatorConfig {
     /// Weight of the later subgoals' objects seen in a candidate's view when exploring
     /// (halved per subgoal further down the chain); 0 looks at the current subgoal only.
     pub lookahead_weight: f32,
+    /// Weight of the current subgoal's imagined objects seen in a candidate's view when
+    /// exploring (the subgoal object itself weighs 2).
+    pub imagined_weight: f32,
     /// An object within this planar distance of a candidate's position counts as in its
     /// view, whatever its bearing, metres.
     pub near_candidate_m: f32,
@@ -101,6 +104,7 @@ impl Default for NavigatorConfig {
             max_moves_per_subgoal: 3,
             forward_weight: 1.0,
             lookahead_weight: 0.5,
+            imagined_weight: 0.0,
             near_candidate_m: 1.5,
             stop_only_at_end: true,
             stop_closer_m: 1.0,
@@ -115,7 +119,8 @@ impl Default for NavigatorConfig {
 
 /// What object-goal tasks (REVERIE: "go to the bathroom and clean the sink") change in
 /// the navigator: the route is not described, so the robot searches longer, keeps going
-/// the way it faces, and judges frontiers by more of their surroundings. A field left out
+/// the way it faces, judges frontiers by more of their surroundings, and lets the
+/// imagined objects (the room's) guide it. A field left out
 /// of `[core.object_goal]` keeps the value below, not the `[core.navigator]` one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -125,6 +130,7 @@ pub struct ObjectGoalConfig {
     pub search_moves: u32,
     pub memory: bool,
     pub forward_weight: f32,
+    pub imagined_weight: f32,
     pub frontier_radius_m: f32,
     pub frontier_cost_per_m: f32,
     pub stop_closer_m: f32,
@@ -138,6 +144,7 @@ impl Default for ObjectGoalConfig {
             search_moves: 20,
             memory: true,
             forward_weight: 6.0,
+            imagined_weight: 1.0,
             frontier_radius_m: 5.0,
             frontier_cost_per_m: 0.35,
             stop_closer_m: 0.0,
@@ -154,6 +161,7 @@ impl ObjectGoalConfig {
             search_moves: base.search_moves,
             memory: base.memory,
             forward_weight: base.forward_weight,
+            imagined_weight: base.imagined_weight,
             frontier_radius_m: base.frontier_radius_m,
             frontier_cost_per_m: base.frontier_cost_per_m,
             stop_closer_m: base.stop_closer_m,
@@ -168,6 +176,7 @@ impl ObjectGoalConfig {
             search_moves: self.search_moves,
             memory: self.memory,
             forward_weight: self.forward_weight,
+            imagined_weight: self.imagined_weight,
             frontier_radius_m: self.frontier_radius_m,
             frontier_cost_per_m: self.frontier_cost_per_m,
             stop_closer_m: self.stop_closer_m,
@@ -194,6 +203,7 @@ impl NavigatorConfig {
             ("revisit_penalty", self.revisit_penalty),
             ("forward_weight", self.forward_weight),
             ("lookahead_weight", self.lookahead_weight),
+            ("imagined_weight", self.imagined_weight),
             ("near_candidate_m", self.near_candidate_m),
             ("stop_closer_m", self.stop_closer_m),
             ("frontier_cost_per_m", self.frontier_cost_per_m),
@@ -583,7 +593,7 @@ impl Navigator {
             if label == target {
                 2.0
             } else if imagined.iter().any(|i| i == label) {
-                1.0
+                self.cfg.imagined_weight
             } else {
                 ahead
                     .iter()
