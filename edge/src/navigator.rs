@@ -830,6 +830,7 @@ mod tests {
     fn explores_towards_imagined_objects_and_avoids_revisits() {
         let mut nav = Navigator::new(NavigatorConfig {
             memory: false,
+            imagined_weight: 1.0,
             ..NavigatorConfig::default()
         });
         nav.set_plan(&plan(&[(
@@ -857,6 +858,20 @@ mod tests {
         assert_eq!(
             nav.decide("a", &g, &cands).decision,
             Decision::Move { index: 0 }
+        );
+        // Imagined objects weighing nothing, the way ahead wins.
+        let mut plain = Navigator::new(NavigatorConfig {
+            memory: false,
+            ..NavigatorConfig::default()
+        });
+        plain.set_plan(&plan(&[(
+            "oven",
+            Skill::Approach,
+            &["oven", "refrigerator", "sink"],
+        )]));
+        assert_eq!(
+            plain.decide("a", &g, &cands).decision,
+            Decision::Move { index: 1 }
         );
         // Having been at "kitchen" three times, the navigator tries elsewhere.
         for _ in 0..3 {
@@ -1002,6 +1017,7 @@ mod tests {
         );
         let mut nav = Navigator::new(NavigatorConfig {
             search_moves: 1,
+            imagined_weight: 1.0,
             ..NavigatorConfig::default()
         });
         nav.set_plan(&p);
