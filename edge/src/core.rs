@@ -380,6 +380,19 @@ impl EpisodeCore {
             subgoal,
             step_us: 0,
         });
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            let seen: Vec<&str> = held.graph.labels().collect();
+            tracing::debug!(
+                episode = self.task.episode,
+                step,
+                at = held.cands.at,
+                subgoal = ?fx.telemetry.as_ref().and_then(|t| t.subgoal.as_deref()),
+                reached = ?decision.reached,
+                ?seen,
+                decision = ?decision.decision,
+                "step"
+            );
+        }
         let kind = match decision.decision {
             Decision::Move { index } => {
                 let c = &held.cands.candidates[index];
