@@ -1,7 +1,8 @@
 //! One edge control step on a realistic observation: `EpisodeCore::on_observation` (the
 //! perceived graph, the bridge, the trigger rule and the navigator), alone and with the
 //! wire codec on both sides (detections + candidates in, action out), at step 10 of an
-//! episode with a 5-subgoal plan, 20 detected objects and 6 candidates.
+//! episode with a 5-subgoal plan, 20 detected objects and 6 candidates; `core_act` once
+//! more without the navigator's topological memory, for the ratio in one run.
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use sfco_edge::core::{CoreConfig, EpisodeCore, PendingPolicy, PlanSource};
@@ -153,6 +154,9 @@ fn bench(c: &mut Criterion) {
         pending: PendingPolicy::Continue,
         ..CoreConfig::default()
     };
+    // The same step without the topological memory (local exploration only).
+    let mut act_no_memory = act.clone();
+    act_no_memory.navigator.memory = false;
     let (det, cands) = observation(WARM_STEPS);
     let det_bytes = wire::encode(&det).unwrap();
     let cand_bytes = wire::encode(&cands).unwrap();
@@ -166,7 +170,11 @@ fn bench(c: &mut Criterion) {
     }
 
     let mut g = c.benchmark_group("edge_step");
-    for (name, cfg) in [("act", &act), ("trigger_and_act", &trigger)] {
+    for (name, cfg) in [
+        ("act", &act),
+        ("act_no_memory", &act_no_memory),
+        ("trigger_and_act", &trigger),
+    ] {
         g.bench_function(format!("core_{name}"), |b| {
             b.iter_batched(
                 || (warm(cfg), cands.clone()),

@@ -604,19 +604,28 @@ impl Navigator {
         let forward = self.cfg.forward_weight;
         if self.cfg.memory {
             let r = self.cfg.frontier_radius_m;
-            let objects = self.map.objects();
+            // Only objects whose label weighs something can change a frontier's score.
+            let relevant: Vec<(&str, [f32; 3], f32)> = self
+                .map
+                .objects()
+                .iter()
+                .filter_map(|o| {
+                    let w = weight(&o.label);
+                    (w != 0.0).then_some((o.label.as_str(), o.position_m, w))
+                })
+                .collect();
             let frontier = self
                 .map
                 .best_frontier(self.cfg.frontier_cost_per_m, |p, local| {
-                    let mut labels: Vec<&str> = objects
+                    let mut labels: Vec<(&str, f32)> = relevant
                         .iter()
-                        .filter(|o| planar(o.position_m, p) <= r)
-                        .map(|o| o.label.as_str())
+                        .filter(|o| planar(o.1, p) <= r)
+                        .map(|o| (o.0, o.2))
                         .collect();
-                    labels.sort_unstable();
-                    labels.dedup();
+                    labels.sort_unstable_by(|a, b| a.0.cmp(b.0));
+                    labels.dedup_by(|a, b| a.0 == b.0);
                     let bearing = local[1].atan2(local[0]);
-                    forward * bearing.cos() + labels.into_iter().map(weight).sum::<f32>()
+                    forward * bearing.cos() + labels.iter().map(|l| l.1).sum::<f32>()
                 });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);

@@ -45,6 +45,8 @@ pub struct TopoMap {
     ids: HashMap<String, usize>,
     nodes: Vec<Node>,
     objects: Vec<MapObject>,
+    /// Label -> indices into `objects`.
+    by_label: HashMap<String, Vec<usize>>,
     position_m: [f32; 3],
     yaw_rad: f32,
     at: Option<usize>,
@@ -125,12 +127,16 @@ impl TopoMap {
             }
         }
         for o in &g.objects {
+            if self.objects.len() >= MAX_OBJECTS {
+                break;
+            }
             let p = self.to_odom(o.position_m);
-            let known = self
-                .objects
+            let same = self.by_label.entry(o.label.clone()).or_default();
+            let known = same
                 .iter()
-                .any(|m| m.label == o.label && planar(m.position_m, p) < SAME_OBJECT_M);
-            if !known && self.objects.len() < MAX_OBJECTS {
+                .any(|&i| planar(self.objects[i].position_m, p) < SAME_OBJECT_M);
+            if !known {
+                same.push(self.objects.len());
                 self.objects.push(MapObject {
                     label: o.label.clone(),
                     position_m: p,
@@ -152,9 +158,10 @@ impl TopoMap {
 
     /// The remembered object of `label` nearest to the robot, if any.
     pub fn nearest_object(&self, label: &str) -> Option<&MapObject> {
-        self.objects
+        self.by_label
+            .get(label)?
             .iter()
-            .filter(|m| m.label == label)
+            .map(|&i| &self.objects[i])
             .min_by(|a, b| {
                 planar(a.position_m, self.position_m)
                     .total_cmp(&planar(b.position_m, self.position_m))
