@@ -357,9 +357,12 @@ impl Navigator {
                 }
                 _ => None,
             };
-            let recalled = remembered
-                .and_then(|p| self.map.hop_towards(p, 0.0))
-                .and_then(|id| cands.iter().position(|c| c.id == id));
+            // Computed only where a branch needs it (a shortest-path search).
+            let recalled = || {
+                remembered
+                    .and_then(|p| self.map.hop_towards(p, 0.0))
+                    .and_then(|id| cands.iter().position(|c| c.id == id))
+            };
             let last = self.idx + 1 == self.chain.len();
             let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
                 Skill::Approach
@@ -394,7 +397,7 @@ impl Navigator {
                     }
                     // The goal not seen yet: search for it a little before stopping.
                     None if !target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves => {
-                        recalled.or_else(|| self.explore(&sg, g, cands))
+                        recalled().or_else(|| self.explore(&sg, g, cands))
                     }
                     _ => {
                         self.pop(&mut reached);
@@ -419,7 +422,7 @@ impl Navigator {
                         self.pop(&mut reached);
                         continue;
                     }
-                    None => recalled.or_else(|| self.explore(&sg, g, cands)),
+                    None => recalled().or_else(|| self.explore(&sg, g, cands)),
                 },
                 Skill::TurnLeft | Skill::TurnRight => {
                     if self.moves_on_subgoal > 0 {
