@@ -1078,7 +1078,7 @@ impl RulesPlanner {
                     vec![],
                 );
             }
-            Cue::Stop => {
+            Cue::Stop | Cue::Act => {
                 push(
                     Skill::Approach,
                     format!("go to {what}"),
@@ -1086,25 +1086,14 @@ impl RulesPlanner {
                     m.context.clone(),
                 );
                 if is_goal {
+                    let why = if m.cue == Cue::Act {
+                        " to act on it"
+                    } else {
+                        ""
+                    };
                     push(
                         Skill::Stop,
-                        format!("stop at {what}"),
-                        object,
-                        m.context.clone(),
-                    );
-                }
-            }
-            Cue::Act => {
-                push(
-                    Skill::Approach,
-                    format!("go to {what}"),
-                    object.clone(),
-                    m.context.clone(),
-                );
-                if is_goal {
-                    push(
-                        Skill::Stop,
-                        format!("stop at {what} to act on it"),
+                        format!("stop at {what}{why}"),
                         object,
                         m.context.clone(),
                     );

@@ -19,8 +19,8 @@
 //!   revisits.
 //!
 //! - exploring scores each candidate by the labels in its view (each label once: the
-//!   subgoal object 2, its imagined graph `imagined_weight`, later subgoals' objects `lookahead_weight`
-//!   halved per subgoal), plus `forward_weight * cos(bearing)` (paths rarely double back),
+//!   subgoal object 2, its imagined graph `imagined_weight`, later subgoals' objects
+//!   `lookahead_weight` halved per subgoal), plus `forward_weight * cos(bearing)` (paths rarely double back),
 //!   minus the revisit penalty;
 //! - a re-plan that keeps the active subgoal keeps its move count (`keep_progress`), so
 //!   a planner called every step cannot hold the agent on one subgoal;
@@ -37,7 +37,7 @@
 //!
 //! The episode stops when the chain is done or at `max_steps`.
 
-use crate::topo::{planar, TopoMap};
+use crate::topo::{planar, MapObject, TopoMap};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Plan, Skill, StopReason, Subgoal};
@@ -120,8 +120,8 @@ impl Default for NavigatorConfig {
 /// What object-goal tasks (REVERIE: "go to the bathroom and clean the sink") change in
 /// the navigator: the route is not described, so the robot searches longer, keeps going
 /// the way it faces, judges frontiers by more of their surroundings, and lets the
-/// imagined objects (the room's) guide it. A field left out
-/// of `[core.object_goal]` keeps the value below, not the `[core.navigator]` one.
+/// imagined objects (the room's) guide it. A field left out of `[core.object_goal]`
+/// keeps the value below, not the `[core.navigator]` one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObjectGoalConfig {
@@ -280,7 +280,6 @@ impl Navigator {
             && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
-
         self.idx = 0;
         if !keep {
             self.moves_on_subgoal = 0;
@@ -343,7 +342,6 @@ impl Navigator {
                 };
             };
             let final_stop = sg.skill == Skill::Stop && self.idx + 1 == self.chain.len();
-            let idx_before = self.idx;
             if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal && !final_stop {
                 self.pop(&mut reached);
                 continue;
@@ -373,7 +371,7 @@ impl Navigator {
                 // With memory: stop at the known waypoint nearest to the goal object.
                 Skill::Stop if self.cfg.memory => {
                     let goal_at = seen.map(|o| self.map.to_odom(o.position_m)).or(remembered);
-                    match goal_at {
+                    let next = match goal_at {
                         Some(p) => self
                             .map
                             .hop_towards(p, self.cfg.stop_closer_m)
@@ -384,11 +382,15 @@ impl Navigator {
                             self.explore(&sg, g, cands)
                         }
                         None => None,
-                    }
-                    .or_else(|| {
+                    };
+                    if next.is_none() {
                         self.pop(&mut reached);
-                        None
-                    })
+                        return Step {
+                            decision: Decision::Stop(StopReason::Planned),
+                            reached,
+                        };
+                    }
+                    next
                 }
                 Skill::Stop => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
@@ -470,12 +472,6 @@ impl Navigator {
                     }
                 }
             };
-            if self.idx > idx_before && choice.is_none() && skill == Skill::Stop {
-                return Step {
-                    decision: Decision::Stop(StopReason::Planned),
-                    reached,
-                };
-            }
             return match choice {
                 Some(index) => {
                     self.steps += 1;
@@ -608,50 +604,39 @@ impl Navigator {
         if self.cfg.memory {
             let r = self.cfg.frontier_radius_m;
             // Only objects whose label weighs something can change a frontier's score.
-            let relevant: Vec<(&str, [f32; 3], f32)> = self
-                .map
-                .objects()
-                .iter()
-                .filter_map(|o| {
-                    let w = weight(&o.label);
-                    (w != 0.0).then_some((o.label.as_str(), o.position_m, w))
-                })
+            let relevant: Vec<&MapObject> = (self.map.objects().iter())
+                .filter(|o| weight(&o.label) != 0.0)
                 .collect();
             let frontier = self
                 .map
                 .best_frontier(self.cfg.frontier_cost_per_m, |p, local| {
-                    let mut labels: Vec<(&str, f32)> = relevant
+                    let near = relevant
                         .iter()
-                        .filter(|o| planar(o.1, p) <= r)
-                        .map(|o| (o.0, o.2))
-                        .collect();
-                    labels.sort_unstable_by(|a, b| a.0.cmp(b.0));
-                    labels.dedup_by(|a, b| a.0 == b.0);
+                        .filter(|o| planar(o.position_m, p) <= r)
+                        .map(|o| o.label.as_str());
                     let bearing = local[1].atan2(local[0]);
-                    forward * bearing.cos() + labels.iter().map(|l| l.1).sum::<f32>()
+                    forward * bearing.cos() + each_label_once(near, &weight)
                 });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
             }
         }
         self.best(cands, |c| {
-            let mut score = forward * c.bearing_rad.cos();
-            let mut labels: Vec<&str> = g
-                .objects
-                .iter()
+            let labels = (g.objects.iter())
                 .filter(|o| self.in_view(o, c))
                 .map(|o| o.label.as_str())
-                .chain(c.view_labels.iter().map(String::as_str))
-                .collect();
-            // Each label counts once: ten pictures are no better a sign than one.
-            labels.sort_unstable();
-            labels.dedup();
-            for label in labels {
-                score += weight(label);
-            }
-            score
+                .chain(c.view_labels.iter().map(String::as_str));
+            forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
         })
     }
+}
+
+/// The summed weight of the distinct labels: ten pictures are no better a sign than one.
+fn each_label_once<'a>(labels: impl Iterator<Item = &'a str>, weight: impl Fn(&str) -> f32) -> f32 {
+    let mut labels: Vec<&str> = labels.collect();
+    labels.sort_unstable();
+    labels.dedup();
+    labels.into_iter().map(weight).sum()
 }
 
 #[cfg(test)]

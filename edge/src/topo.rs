@@ -33,6 +33,7 @@ pub struct MapObject {
 
 #[derive(Debug, Clone, PartialEq)]
 struct Node {
+    id: String,
     position_m: [f32; 3],
     visited: bool,
     /// Neighbours and edge lengths, metres.
@@ -91,6 +92,7 @@ impl TopoMap {
             return None;
         }
         self.nodes.push(Node {
+            id: id.to_owned(),
             position_m,
             visited: false,
             edges: Vec::new(),
@@ -219,7 +221,6 @@ impl TopoMap {
         value: impl Fn([f32; 3], [f32; 3]) -> f32,
     ) -> Option<(String, f32)> {
         let dist = self.distances();
-        let names = self.names();
         let mut best: Option<(f32, usize, usize)> = None;
         for (i, n) in self.nodes.iter().enumerate() {
             if n.visited {
@@ -237,13 +238,13 @@ impl TopoMap {
             }
             let better = match best {
                 None => true,
-                Some((bs, bi, _)) => s > bs || (s == bs && names[i] < names[bi]),
+                Some((bs, bi, _)) => s > bs || (s == bs && n.id < self.nodes[bi].id),
             };
             if better {
                 best = Some((s, i, hop));
             }
         }
-        best.map(|(s, _, hop)| (names[hop].to_owned(), s))
+        best.map(|(s, _, hop)| (self.nodes[hop].id.clone(), s))
     }
 
     /// The first hop towards the known waypoint nearest to `p` (odometry frame) other
@@ -251,7 +252,6 @@ impl TopoMap {
     /// the robot is.
     pub fn hop_towards(&self, p: [f32; 3], gain_m: f32) -> Option<String> {
         let dist = self.distances();
-        let names = self.names();
         let here = planar(self.position_m, p);
         let mut best: Option<(f32, f32, usize, usize)> = None;
         for (i, n) in self.nodes.iter().enumerate() {
@@ -266,22 +266,14 @@ impl TopoMap {
             let better = match best {
                 None => true,
                 Some((be, bd, bi, _)) => {
-                    key < (be, bd) || (key == (be, bd) && names[i] < names[bi])
+                    key < (be, bd) || (key == (be, bd) && n.id < self.nodes[bi].id)
                 }
             };
             if better {
                 best = Some((e, d, i, hop));
             }
         }
-        best.map(|(_, _, _, hop)| names[hop].to_owned())
-    }
-
-    fn names(&self) -> Vec<&str> {
-        let mut names = vec![""; self.nodes.len()];
-        for (id, &i) in &self.ids {
-            names[i] = id.as_str();
-        }
-        names
+        best.map(|(_, _, _, hop)| self.nodes[hop].id.clone())
     }
 }
 
