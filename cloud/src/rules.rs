@@ -170,6 +170,9 @@ const TURN_CUES: &[&str] = &[
     "slightly", "sharp", "hard", "swing", "go", "head", "walk", "step", "to", "towards", "toward",
     "curve", "quick",
 ];
+const STRONG_TURN_CUES: &[&str] = &[
+    "turn", "turning", "turns", "make", "take", "veer", "veering", "bear", "hang", "swing",
+];
 const RIGHT_ADVERB_NEXT: &[&str] = &[
     "next", "in", "at", "before", "after", "away", "there", "here", "now", "up", "by", "beside",
     "outside", "inside", "behind", "into", "on", "of",
@@ -278,6 +281,31 @@ const ACT_VERBS: &[&str] = &[
     "water",
     "wipe",
 ];
+/// An act verb after one of these is an adjective or a noun ("the open door", "through
+/// open doors", "a water fountain").
+const NOT_ACT_BEFORE: &[&str] = &[
+    "a", "an", "the", "this", "that", "through", "thru", "into", "past", "by", "near", "of",
+    "with", "towards", "toward", "at", "large", "big", "small", "wide", "two", "double",
+];
+/// "move" before one of these is motion ("move forward", "move through the hall").
+const MOVE_MOTION_NEXT: &[&str] = &[
+    "forward", "foward", "ahead", "onward", "onwards", "straight", "to", "towards", "toward",
+    "through", "into", "past", "pass", "down", "up", "along", "across", "around", "behind", "back",
+    "just", "in", "out", "left", "right", "closer", "away", "over", "on",
+];
+/// An act verb before one of these is an adjective or a noun ("open area", "empty room",
+/// "water fountain").
+const ADJECTIVE_NEXT: &[&str] = &[
+    "room", "area", "space", "doorway", "doorways", "door", "doors", "fountain", "hallway",
+    "floor", "plan", "entry", "entryway", "archway", "closet", "kitchen", "bedroom", "hall",
+];
+
+/// "step" before one of these is the verb.
+const STEP_VERB_NEXT: &[&str] = &[
+    "into", "in", "inside", "out", "outside", "through", "onto", "forward", "foward", "ahead",
+    "over", "past", "back", "off", "to", "towards", "toward", "left", "right", "just", "around",
+];
+
 const ORDINALS: &[&str] = &[
     "first", "second", "third", "fourth", "fifth", "last", "next",
 ];
@@ -493,12 +521,15 @@ impl RulesPlanner {
             let key = normalize(&phrase);
             if let Some(t) = self.lexicon.get(&key) {
                 // "a few steps", "two steps": a distance, not stairs.
-                if n == 1
-                    && matches!(words[i].as_str(), "step" | "steps")
-                    && i > 0
-                    && COUNT_WORDS.contains(&words[i - 1].as_str())
-                {
-                    return None;
+                // "step into the bedroom", "and step out": the verb.
+                if n == 1 && matches!(words[i].as_str(), "step" | "steps") {
+                    let prev = if i > 0 { words[i - 1].as_str() } else { "" };
+                    let next = words.get(i + 1).map(String::as_str).unwrap_or("");
+                    let verb = matches!(prev, "" | "and" | "then" | "to" | "please")
+                        && STEP_VERB_NEXT.contains(&next);
+                    if verb || COUNT_WORDS.contains(&prev) {
+                        return None;
+                    }
                 }
                 // "bedroom door", "laundry room door": the doorway.
                 if let Target::Room(_) = t {
@@ -592,7 +623,13 @@ impl RulesPlanner {
                 let cued = window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
                 let on = window.iter().any(|x| x == "on");
                 let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next);
-                if cued && !on && !adverb {
+                // "past the left side of the table", "to the left of the stairs": where,
+                // not a turn (unless a turn verb says so).
+                let positional = matches!(next, "side" | "of" | "hand")
+                    && !window
+                        .iter()
+                        .any(|x| STRONG_TURN_CUES.contains(&x.as_str()));
+                if cued && !on && !adverb && !positional {
                     out.push(Event::Turn {
                         skill: if w == "left" {
                             Skill::TurnLeft
@@ -649,7 +686,7 @@ impl RulesPlanner {
                 Some(Cue::Through)
             } else if STOP_CUES.contains(&w) {
                 Some(Cue::Stop)
-            } else if ACT_VERBS.contains(&w)
+            } else if self.is_act(words, i)
                 || (w == "turn" && (next == "on" || next == "off"))
                 || (w == "make"
                     && !matches!(
@@ -764,6 +801,21 @@ impl RulesPlanner {
             }
             i += 1;
         }
+    }
+
+    /// An act verb used as one: "open the door", "move the chair", not "the open door",
+    /// "move forward", "the empty room" or "close to the sofa".
+    fn is_act(&self, words: &[String], i: usize) -> bool {
+        let w = words[i].as_str();
+        if !ACT_VERBS.contains(&w) {
+            return false;
+        }
+        let prev = if i > 0 { words[i - 1].as_str() } else { "" };
+        let next = words.get(i + 1).map(String::as_str).unwrap_or("");
+        let adjective = NOT_ACT_BEFORE.contains(&prev) || ADJECTIVE_NEXT.contains(&next);
+        let motion = (w == "move" && MOVE_MOTION_NEXT.contains(&next))
+            || (w == "close" && matches!(next, "to" | "by"));
+        !adjective && !motion
     }
 
     /// "take the stairs", "take a left", "take the hallway": motion, not an act.

@@ -396,3 +396,45 @@ fn turning_around_keeps_the_next_landmark() {
         chain(&p)
     );
 }
+
+#[test]
+fn act_verbs_used_as_adjectives_or_motion_are_not_acts() {
+    use Skill::*;
+    // An act ends the plan at its object; these are routes.
+    let p = plan("Move forward in front of the TV. Turn left and exit the room. Stop at the bed.");
+    let c = chain(&p);
+    assert_eq!(p.goal, "bed", "{c:?}");
+    assert!(c.iter().any(|s| s.0 == TurnLeft), "{c:?}");
+    assert_eq!(c.last(), Some(&(Stop, "bed")), "{c:?}");
+    let p = plan("Go through the open door and wait by the sink.");
+    assert_eq!(chain(&p)[0], (Through, "doorway"), "{:?}", chain(&p));
+    assert_eq!(p.goal, "sink");
+    let p = plan("Walk past the water fountain and stop close to the window.");
+    assert_eq!(p.goal, "window", "{:?}", chain(&p));
+    // A real act still names the goal (REVERIE).
+    let p = plan("Go to the kitchen and open the refrigerator.");
+    assert_eq!(p.goal, "refrigerator", "{:?}", chain(&p));
+    let p = plan("Go to the bedroom and move the chair next to the desk.");
+    assert_eq!(p.goal, "chair", "{:?}", chain(&p));
+}
+
+#[test]
+fn sides_are_places_not_turns_and_step_can_be_a_verb() {
+    use Skill::*;
+    let p = plan("Walk past the left side of the table and stop next to the chair.");
+    let c = chain(&p);
+    assert!(!c.iter().any(|s| s.0 == TurnLeft), "{c:?}");
+    assert_eq!(c[0], (Forward, "table"), "{c:?}");
+    // A turn verb still turns.
+    let p = plan("Turn to the left of the stairs and walk to the sofa.");
+    assert_eq!(chain(&p)[0].0, TurnLeft, "{:?}", chain(&p));
+    // "step into" is the verb; "down the steps" the stairs.
+    let p = plan("Step into the kitchen and stop at the sink.");
+    assert!(
+        !chain(&p).iter().any(|s| s.1 == "stairs"),
+        "{:?}",
+        chain(&p)
+    );
+    let p = plan("Go down the steps and stop at the sofa.");
+    assert_eq!(chain(&p)[0], (Down, "stairs"), "{:?}", chain(&p));
+}

@@ -393,6 +393,15 @@ impl EpisodeCore {
                 "step"
             );
         }
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!(
+                episode = self.task.episode,
+                step,
+                cands = %serde_json::to_string(&held.cands.candidates).unwrap_or_default(),
+                objects = %serde_json::to_string(&held.graph.objects).unwrap_or_default(),
+                "obs"
+            );
+        }
         let kind = match decision.decision {
             Decision::Move { index } => {
                 let c = &held.cands.candidates[index];

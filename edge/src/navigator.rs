@@ -607,16 +607,22 @@ impl Navigator {
             let relevant: Vec<&MapObject> = (self.map.objects().iter())
                 .filter(|o| weight(&o.label) != 0.0)
                 .collect();
-            let frontier = self
-                .map
-                .best_frontier(self.cfg.frontier_cost_per_m, |p, local| {
-                    let near = relevant
-                        .iter()
-                        .filter(|o| planar(o.position_m, p) <= r)
-                        .map(|o| o.label.as_str());
-                    let bearing = local[1].atan2(local[0]);
-                    forward * bearing.cos() + each_label_once(near, &weight)
-                });
+            // At the first move every frontier is a candidate one hop away, so the path
+            // cost would only count edge lengths against the long ones: it is left out
+            // (R2R: val-seen SR +1.2, the first 3,000 train episodes +0.4).
+            let cost = if self.steps == 0 {
+                0.0
+            } else {
+                self.cfg.frontier_cost_per_m
+            };
+            let frontier = self.map.best_frontier(cost, |p, local| {
+                let near = relevant
+                    .iter()
+                    .filter(|o| planar(o.position_m, p) <= r)
+                    .map(|o| o.label.as_str());
+                let bearing = local[1].atan2(local[0]);
+                forward * bearing.cos() + each_label_once(near, &weight)
+            });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
             }
@@ -806,6 +812,22 @@ mod tests {
                 assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
             }
         }
+    }
+
+    #[test]
+    fn the_first_move_pays_no_path_cost_later_moves_do() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("sofa", Skill::Stop, &[]),
+        ]));
+        // Straight ahead 3 m, or 0.3 rad off at 1 m: with a path cost of 0.5 per metre
+        // the near one would win (0.955 - 0.5 > 1 - 1.5).
+        let two = |a: &str, b: &str| [cand(a, 0.0, 3.0, 0.0), cand(b, 0.3, 1.0, 0.0)];
+        let s = nav.decide("a", &graph(vec![]), &two("far", "near"));
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        let s = nav.decide("far", &graph(vec![]), &two("far2", "near2"));
+        assert_eq!(s.decision, Decision::Move { index: 1 });
     }
 
     #[test]
