@@ -801,6 +801,19 @@ impl RulesPlanner {
             }
             i += 1;
         }
+        // "Exit the room", "walk out": no landmark named, but a doorway to go through.
+        if cue == Cue::Exit && last_mention.is_none() && self.stats.contains("doorway") {
+            out.push(Event::Mention(Mention {
+                target: Target::Object("doorway".into()),
+                surface: "room".into(),
+                cue: Cue::Exit,
+                vertical: None,
+                context: vec![],
+                note: note.take(),
+                sentence,
+                clause,
+            }));
+        }
     }
 
     /// An act verb used as one: "open the door", "move the chair", not "the open door",

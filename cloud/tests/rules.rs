@@ -438,3 +438,17 @@ fn sides_are_places_not_turns_and_step_can_be_a_verb() {
     let p = plan("Go down the steps and stop at the sofa.");
     assert_eq!(chain(&p)[0], (Down, "stairs"), "{:?}", chain(&p));
 }
+
+#[test]
+fn leaving_an_unnamed_room_goes_through_a_doorway() {
+    use Skill::*;
+    let p =
+        plan("Exit the room then go slightly left and straight until you get to the treadmill.");
+    let c = chain(&p);
+    assert_eq!(c[0], (Through, "doorway"), "{c:?}");
+    assert_eq!(c.last(), Some(&(Stop, "treadmill")), "{c:?}");
+    // A named exit is not doubled.
+    let p = plan("Walk out of the bedroom and stop at the sofa.");
+    let c = chain(&p);
+    assert_eq!(c.iter().filter(|s| s.1 == "doorway").count(), 1, "{c:?}");
+}
