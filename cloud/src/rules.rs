@@ -622,7 +622,11 @@ impl RulesPlanner {
                 let window = &words[start..i];
                 let cued = window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
                 let on = window.iter().any(|x| x == "on");
-                let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next);
+                let strong = window
+                    .iter()
+                    .any(|x| STRONG_TURN_CUES.contains(&x.as_str()));
+                // "right at the door" is "exactly at", unless a turn verb says turn.
+                let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next) && !strong;
                 // "past the left side of the table", "to the left of the stairs": where,
                 // not a turn (unless a turn verb says so).
                 let positional = matches!(next, "side" | "of" | "hand")

@@ -452,3 +452,19 @@ fn leaving_an_unnamed_room_goes_through_a_doorway() {
     let c = chain(&p);
     assert_eq!(c.iter().filter(|s| s.1 == "doorway").count(), 1, "{c:?}");
 }
+
+#[test]
+fn turn_right_at_a_landmark_turns() {
+    use Skill::*;
+    let p = plan("Turn right at the bookshelf. Wait next to the desk.");
+    let c = chain(&p);
+    assert_eq!(c[0], (Approach, "bookshelf"), "{c:?}");
+    assert_eq!(c[1].0, TurnRight, "{c:?}");
+    // Without a turn verb, "right at" is "exactly at".
+    let p = plan("Walk to the sofa and stop right at the lamp.");
+    assert!(
+        !chain(&p).iter().any(|s| s.0 == TurnRight),
+        "{:?}",
+        chain(&p)
+    );
+}
