@@ -2,7 +2,7 @@
 //! sfco-cloud over Zenoh, offline planner) on the first 300 episodes of each val-seen
 //! split, with the navigator's parts switched off one at a time (`--ablate`).
 //!
-//! Floors sit a few points under what these episodes measure (R2R SR 32.0, REVERIE SR
+//! Floors sit a few points under what these episodes measure (R2R SR 34.7, REVERIE SR
 //! 27.0 with the default config); the runs are deterministic, so a drop below a floor is
 //! a change in behaviour, not noise. Full-split figures: README, "Benchmark".
 
@@ -57,7 +57,7 @@ async fn r2r_memory_pays_and_sr_holds() {
         sr(&out, "no-memory"),
         sr(&out, "no-object-goal"),
     );
-    assert!(full >= 29.0, "R2R SR {full} fell below 29");
+    assert!(full >= 32.0, "R2R SR {full} fell below 32");
     assert!(full > no_memory + 3.0, "memory: {full} vs {no_memory}");
     // The object-goal preset does not touch route tasks.
     assert_eq!(full, no_og);
