@@ -388,6 +388,8 @@ impl EpisodeCore {
                 at = held.cands.at,
                 subgoal = ?fx.telemetry.as_ref().and_then(|t| t.subgoal.as_deref()),
                 reached = ?decision.reached,
+                left = self.nav.chain_left(),
+                goal = self.nav.goal(),
                 ?seen,
                 decision = ?decision.decision,
                 "step"

@@ -304,6 +304,16 @@ impl Navigator {
         self.steps
     }
 
+    /// Subgoals left in the chain, the active one included.
+    pub fn chain_left(&self) -> usize {
+        self.chain.len().saturating_sub(self.idx)
+    }
+
+    /// The plan's goal object (normalised).
+    pub fn goal(&self) -> &str {
+        &self.goal
+    }
+
     fn pop(&mut self, reached: &mut Vec<String>) {
         if let Some(sg) = self.chain.get(self.idx) {
             if !sg.object.is_empty() {
