@@ -103,7 +103,7 @@ fn real_r2r_instructions() {
     let i = real_instruction("Walk past bedroom door");
     let p = plan(&i);
     let c = chain(&p);
-    assert_eq!(c[0], (Through, "bed"), "{i}: {c:?}");
+    assert_eq!(c[0], (Approach, "bed"), "{i}: {c:?}");
     assert_eq!(c[1], (Forward, "doorway"), "{i}: {c:?}");
     assert_eq!(c.last(), Some(&(Stop, "doorway")), "{i}: {c:?}");
     // "Turn around and go down the stairs. ..."
@@ -467,4 +467,18 @@ fn turn_right_at_a_landmark_turns() {
         "{:?}",
         chain(&p)
     );
+}
+
+#[test]
+fn a_room_is_reached_a_hallway_gone_through() {
+    use Skill::*;
+    let p = plan("Walk into the bedroom and turn left. Stop at the window.");
+    let c = chain(&p);
+    assert_eq!(c[0], (Approach, "bed"), "{c:?}");
+    let p = plan("Walk down the hallway and stop at the window.");
+    let c = chain(&p);
+    assert_eq!(c[0].0, Through, "{c:?}");
+    // A doorway is still passed through.
+    let p = plan("Go through the doorway and stop at the sink.");
+    assert_eq!(chain(&p)[0], (Through, "doorway"), "{:?}", chain(&p));
 }
