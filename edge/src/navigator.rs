@@ -59,6 +59,12 @@ pub struct NavigatorConfig {
     pub stairs_elevation_rad: f32,
     /// Moves after which an unreached subgoal is given up.
     pub max_moves_per_subgoal: u32,
+    /// Pace the chain over this many moves: a subgoal before the final `stop` is given
+    /// up after `ceil((pace_moves - moves made) / subgoals left before the stop)` moves
+    /// (at least 1, at most `max_moves_per_subgoal`), so the chain reaches its final
+    /// stop, where the robot stops on purpose, instead of running into the step cap
+    /// half way. 0 turns pacing off.
+    pub pace_moves: u32,
     /// Weight of "keep going the way you face" (cosine of a candidate's bearing) when
     /// exploring: paths rarely double back.
     pub forward_weight: f32,
@@ -101,7 +107,8 @@ impl Default for NavigatorConfig {
             view_half_angle_rad: 0.6,
             revisit_penalty: 2.0,
             stairs_elevation_rad: 0.15,
-            max_moves_per_subgoal: 3,
+            max_moves_per_subgoal: 4,
+            pace_moves: 7,
             forward_weight: 1.0,
             lookahead_weight: 0.5,
             imagined_weight: 0.0,
@@ -127,6 +134,7 @@ impl Default for NavigatorConfig {
 pub struct ObjectGoalConfig {
     pub max_steps: u32,
     pub max_moves_per_subgoal: u32,
+    pub pace_moves: u32,
     pub search_moves: u32,
     pub memory: bool,
     pub forward_weight: f32,
@@ -141,6 +149,7 @@ impl Default for ObjectGoalConfig {
         ObjectGoalConfig {
             max_steps: 30,
             max_moves_per_subgoal: 5,
+            pace_moves: 0,
             search_moves: 20,
             memory: true,
             forward_weight: 6.0,
@@ -158,6 +167,7 @@ impl ObjectGoalConfig {
         ObjectGoalConfig {
             max_steps: base.max_steps,
             max_moves_per_subgoal: base.max_moves_per_subgoal,
+            pace_moves: base.pace_moves,
             search_moves: base.search_moves,
             memory: base.memory,
             forward_weight: base.forward_weight,
@@ -173,6 +183,7 @@ impl ObjectGoalConfig {
         NavigatorConfig {
             max_steps: self.max_steps,
             max_moves_per_subgoal: self.max_moves_per_subgoal,
+            pace_moves: self.pace_moves,
             search_moves: self.search_moves,
             memory: self.memory,
             forward_weight: self.forward_weight,
@@ -352,7 +363,7 @@ impl Navigator {
                 };
             };
             let final_stop = sg.skill == Skill::Stop && self.idx + 1 == self.chain.len();
-            if self.moves_on_subgoal >= self.cfg.max_moves_per_subgoal && !final_stop {
+            if self.moves_on_subgoal >= self.move_budget() && !final_stop {
                 self.pop(&mut reached);
                 continue;
             }
@@ -501,6 +512,18 @@ impl Navigator {
                 },
             };
         }
+    }
+
+    /// Moves the active subgoal may take before it is given up (see `pace_moves`).
+    fn move_budget(&self) -> u32 {
+        let cap = self.cfg.max_moves_per_subgoal;
+        if self.cfg.pace_moves == 0 {
+            return cap;
+        }
+        // Subgoals left before the final stop, the active one included.
+        let before_stop = self.chain.len().saturating_sub(self.idx + 1).max(1) as u32;
+        let moves_left = self.cfg.pace_moves.saturating_sub(self.steps);
+        moves_left.div_ceil(before_stop).clamp(1, cap)
     }
 
     fn goal_in_reach(&self, g: &PerceivedGraph) -> bool {
