@@ -166,12 +166,13 @@ const PHRASES: &[(&str, &str)] = &[
 ];
 
 const TURN_CUES: &[&str] = &[
-    "turn", "turning", "turns", "make", "take", "veer", "veering", "bear", "hang", "slight",
-    "slightly", "sharp", "hard", "swing", "go", "head", "walk", "step", "to", "towards", "toward",
-    "curve", "quick",
+    "turn", "turning", "turns", "make", "making", "makes", "take", "taking", "takes", "veer",
+    "veering", "bear", "bearing", "hang", "slight", "slightly", "sharp", "hard", "swing", "go",
+    "head", "walk", "step", "to", "towards", "toward", "curve", "quick",
 ];
 const STRONG_TURN_CUES: &[&str] = &[
-    "turn", "turning", "turns", "make", "take", "veer", "veering", "bear", "hang", "swing",
+    "turn", "turning", "turns", "make", "making", "makes", "take", "taking", "takes", "veer",
+    "veering", "bear", "bearing", "hang", "swing",
 ];
 const RIGHT_ADVERB_NEXT: &[&str] = &[
     "next", "in", "at", "before", "after", "away", "there", "here", "now", "up", "by", "beside",

@@ -388,6 +388,25 @@ impl Navigator {
             } else {
                 sg.skill
             };
+            // "Turn right at the sofa and wait", "walk past the table and stop": the final
+            // stop's object was left behind by the subgoal before it, so the robot stops
+            // where it is rather than walking back to it.
+            let behind = skill == Skill::Stop
+                && self.idx > 0
+                && self.chain.get(self.idx - 1).is_some_and(|p| {
+                    p.object == sg.object
+                        && matches!(
+                            p.skill,
+                            Skill::TurnLeft | Skill::TurnRight | Skill::TurnAround | Skill::Forward
+                        )
+                });
+            if behind {
+                self.pop(&mut reached);
+                return Step {
+                    decision: Decision::Stop(StopReason::Planned),
+                    reached,
+                };
+            }
             let choice = match skill {
                 // With memory: stop at the known waypoint nearest to the goal object.
                 Skill::Stop if self.cfg.memory => {
@@ -861,6 +880,35 @@ mod tests {
         assert_eq!(s.decision, Decision::Move { index: 0 });
         let s = nav.decide("far", &graph(vec![]), &two("far2", "near2"));
         assert_eq!(s.decision, Decision::Move { index: 1 });
+    }
+
+    #[test]
+    fn a_final_stop_after_turning_from_its_object_does_not_walk_back() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::TurnRight, &[]),
+            ("sofa", Skill::Stop, &[]),
+        ]));
+        // The sofa 2 m behind-left; turn right: the candidate on the right.
+        let sofa = || graph(vec![obj("sofa", 2.5, 2.0)]);
+        let s = nav.decide(
+            "a",
+            &sofa(),
+            &[cand("l", 2.0, 2.0, 0.0), cand("r", -FRAC_PI_2, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        // Wait here: not back towards the sofa.
+        let s = nav.decide("r", &sofa(), &[cand("a", FRAC_PI_2, 2.0, 0.0)]);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        // Without the turn, the stop goes on to the sofa.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("sofa", Skill::Stop, &[])]));
+        let s = nav.decide(
+            "r",
+            &graph(vec![obj("sofa", 0.0, 4.0)]),
+            &[cand("a", 0.0, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 0 });
     }
 
     #[test]

@@ -99,6 +99,10 @@ pub fn singular(word: &str) -> std::borrow::Cow<'_, str> {
     if let Some(stem) = word.strip_suffix("ies") {
         return Cow::Owned(format!("{stem}y"));
     }
+    // "bookshelves", "shelves" (the whole word is in IRREGULAR).
+    if let Some(stem) = word.strip_suffix("shelves") {
+        return Cow::Owned(format!("{stem}shelf"));
+    }
     for suffix in ["ches", "shes", "sses", "xes", "zzes"] {
         if word.ends_with(suffix) {
             return Cow::Borrowed(&word[..word.len() - 2]);
@@ -151,6 +155,8 @@ mod tests {
     #[test]
     fn normalises_raw_matterport_labels() {
         assert_eq!(normalize("kitchen#cabinet"), "kitchen cabinet");
+        assert_eq!(normalize("white bookshelves"), "white bookshelf");
+        assert_eq!(normalize("bookshelves"), "bookshelf");
         assert_eq!(normalize("Kitchen_Cabinets"), "kitchen cabinet");
         assert_eq!(normalize("couch"), "sofa");
         assert_eq!(normalize("Sofa"), "sofa");
