@@ -97,6 +97,11 @@ pub struct NavigatorConfig {
     /// With `memory`: a remembered object this close to a frontier counts in its view,
     /// metres.
     pub frontier_radius_m: f32,
+    /// The first exploring move: score lost per object within `near_candidate_m` of a
+    /// candidate. The way on from the start is through free floor, not into the
+    /// furniture around the robot. Later moves do not use it: their frontiers were seen
+    /// from different places, so their object counts do not compare.
+    pub first_move_clutter: f32,
 }
 
 impl Default for NavigatorConfig {
@@ -120,6 +125,7 @@ impl Default for NavigatorConfig {
             memory: true,
             frontier_cost_per_m: 0.5,
             frontier_radius_m: 4.0,
+            first_move_clutter: 1.0,
         }
     }
 }
@@ -142,6 +148,7 @@ pub struct ObjectGoalConfig {
     pub frontier_radius_m: f32,
     pub frontier_cost_per_m: f32,
     pub stop_closer_m: f32,
+    pub first_move_clutter: f32,
 }
 
 impl Default for ObjectGoalConfig {
@@ -157,6 +164,7 @@ impl Default for ObjectGoalConfig {
             frontier_radius_m: 5.0,
             frontier_cost_per_m: 0.35,
             stop_closer_m: 0.0,
+            first_move_clutter: 0.0,
         }
     }
 }
@@ -175,6 +183,7 @@ impl ObjectGoalConfig {
             frontier_radius_m: base.frontier_radius_m,
             frontier_cost_per_m: base.frontier_cost_per_m,
             stop_closer_m: base.stop_closer_m,
+            first_move_clutter: base.first_move_clutter,
         }
     }
 
@@ -191,6 +200,7 @@ impl ObjectGoalConfig {
             frontier_radius_m: self.frontier_radius_m,
             frontier_cost_per_m: self.frontier_cost_per_m,
             stop_closer_m: self.stop_closer_m,
+            first_move_clutter: self.first_move_clutter,
             ..base.clone()
         }
     }
@@ -219,6 +229,7 @@ impl NavigatorConfig {
             ("stop_closer_m", self.stop_closer_m),
             ("frontier_cost_per_m", self.frontier_cost_per_m),
             ("frontier_radius_m", self.frontier_radius_m),
+            ("first_move_clutter", self.first_move_clutter),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -653,6 +664,21 @@ impl Navigator {
             }
         };
         let forward = self.cfg.forward_weight;
+        // Objects near a point of the odometry frame, weighted, on the first move only.
+        let clutter_w = if self.steps == 0 {
+            self.cfg.first_move_clutter
+        } else {
+            0.0
+        };
+        let clutter = |p: [f32; 3]| -> f32 {
+            if clutter_w == 0.0 {
+                return 0.0;
+            }
+            let n = (self.map.objects().iter())
+                .filter(|o| planar(o.position_m, p) <= self.cfg.near_candidate_m)
+                .count();
+            clutter_w * n as f32
+        };
         if self.cfg.memory {
             let r = self.cfg.frontier_radius_m;
             // Only objects whose label weighs something can change a frontier's score.
@@ -673,7 +699,7 @@ impl Navigator {
                     .filter(|o| planar(o.position_m, p) <= r)
                     .map(|o| o.label.as_str());
                 let bearing = local[1].atan2(local[0]);
-                forward * bearing.cos() + each_label_once(near, &weight)
+                forward * bearing.cos() + each_label_once(near, &weight) - clutter(p)
             });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
@@ -684,7 +710,11 @@ impl Navigator {
                 .filter(|o| self.in_view(o, c))
                 .map(|o| o.label.as_str())
                 .chain(c.view_labels.iter().map(String::as_str));
+            let near = (g.objects.iter())
+                .filter(|o| planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m)
+                .count();
             forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
+                - clutter_w * near as f32
         })
     }
 }
@@ -909,6 +939,41 @@ mod tests {
             &[cand("a", 0.0, 2.0, 0.0)],
         );
         assert_eq!(s.decision, Decision::Move { index: 0 });
+    }
+
+    #[test]
+    fn the_first_exploring_move_avoids_clutter() {
+        for memory in [true, false] {
+            let mut nav = Navigator::new(NavigatorConfig {
+                memory,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&[
+                ("sofa", Skill::Approach, &[]),
+                ("sofa", Skill::Stop, &[]),
+            ]));
+            // Straight ahead among a table and two chairs, or 1 rad off on free floor.
+            let cluttered = graph(vec![
+                obj("table", 0.1, 2.2),
+                obj("chair", -0.2, 2.0),
+                obj("chair", 0.3, 1.8),
+            ]);
+            let cands = [cand("busy", 0.0, 2.0, 0.0), cand("free", -1.0, 2.0, 0.0)];
+            let s = nav.decide("a", &cluttered, &cands);
+            assert_eq!(s.decision, Decision::Move { index: 1 }, "memory {memory}");
+            // Without the penalty the straighter one wins.
+            let mut nav = Navigator::new(NavigatorConfig {
+                memory,
+                first_move_clutter: 0.0,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&[
+                ("sofa", Skill::Approach, &[]),
+                ("sofa", Skill::Stop, &[]),
+            ]));
+            let s = nav.decide("a", &cluttered, &cands);
+            assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
+        }
     }
 
     #[test]
