@@ -254,8 +254,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
         if let Some(r) = reference {
@@ -271,22 +271,25 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             let (c, o, psi) = flags(r);
             let nav = |k: &str| r.extra.get(k).and_then(|v| v.as_bool()).unwrap_or(true);
             let (memory, object_goal) = (nav("memory"), nav("object_goal"));
-            let paper = PAPER_ABLATION
-                .iter()
-                .find(|p| p.0 == c && p.1 == o && !psi && memory && object_goal);
+            let (pacing, clutter) = (nav("pacing"), nav("clutter"));
+            let paper = PAPER_ABLATION.iter().find(|p| {
+                p.0 == c && p.1 == o && !psi && memory && object_goal && pacing && clutter
+            });
             let (psr, ptok) = match paper {
                 Some(p) => (format!("{:.2}", p.2), tok(p.3)),
                 None => ("-".into(), "-".into()),
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 mark(c),
                 mark(o),
                 if psi { "psi" } else { "paper" },
                 mark(memory),
                 mark(object_goal),
+                mark(pacing),
+                mark(clutter),
                 s.sr,
                 s.spl,
                 tok(s.u_tok),

@@ -8,8 +8,11 @@
 //! `chain+object-skill` (`no-chain-no-object-skill`: both) and `bound-psi` (`bound-psi`:
 //! the bridge's bound `exp(2 ln n - 2 m psi_a - n psi_u)` instead of the paper's
 //! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
-//! memory, local exploration only) and `object-goal` (`no-object-goal`: REVERIE tasks run
-//! the route navigator, without the `[core.object_goal]` overrides). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! memory, local exploration only), `object-goal` (`no-object-goal`: REVERIE tasks run
+//! the route navigator, without the `[core.object_goal]` overrides), `pacing`
+//! (`no-pacing`: `pace_moves = 0`, each subgoal keeps its `max_moves_per_subgoal`) and
+//! `clutter` (`no-clutter`: the first exploring move ignores clutter,
+//! `first_move_clutter = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
 //!
@@ -42,6 +45,10 @@ pub enum Setting {
     NoMemory,
     /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
     NoObjectGoal,
+    /// No pacing of the chain (`pace_moves = 0`).
+    NoPacing,
+    /// The first exploring move ignores clutter (`first_move_clutter = 0`).
+    NoClutter,
 }
 
 impl Setting {
@@ -56,6 +63,8 @@ impl Setting {
             Setting::BoundPsi => "bound-psi".into(),
             Setting::NoMemory => "no-memory".into(),
             Setting::NoObjectGoal => "no-object-goal".into(),
+            Setting::NoPacing => "no-pacing".into(),
+            Setting::NoClutter => "no-clutter".into(),
         }
     }
 
@@ -87,6 +96,14 @@ impl Setting {
             }
             Setting::NoObjectGoal => {
                 core.object_goal = ObjectGoalConfig::same_as(&core.navigator);
+            }
+            Setting::NoPacing => {
+                core.navigator.pace_moves = 0;
+                core.object_goal.pace_moves = 0;
+            }
+            Setting::NoClutter => {
+                core.navigator.first_move_clutter = 0.0;
+                core.object_goal.first_move_clutter = 0.0;
             }
         }
     }
@@ -124,9 +141,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "bound-psi" | "psi" => Setting::BoundPsi,
             "memory" | "no-memory" => Setting::NoMemory,
             "object-goal" | "no-object-goal" => Setting::NoObjectGoal,
+            "pacing" | "no-pacing" => Setting::NoPacing,
+            "clutter" | "no-clutter" => Setting::NoClutter,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill, bound-psi, memory or object-goal"
+                 chain+object-skill, bound-psi, memory, object-goal, pacing or clutter"
             ),
         };
         if out.contains(&setting) {
@@ -220,6 +239,9 @@ pub fn setting_fields(
         "object_goal".into(),
         (cfg.core.object_goal != ObjectGoalConfig::same_as(&cfg.core.navigator)).into(),
     );
+    let nav = &cfg.core.navigator;
+    extra.insert("pacing".into(), (nav.pace_moves > 0).into());
+    extra.insert("clutter".into(), (nav.first_move_clutter > 0.0).into());
     extra.insert("robots".into(), cfg.robots.into());
 }
 
@@ -408,6 +430,20 @@ mod tests {
         assert_eq!(
             parse_ablate("memory,no-object-goal").unwrap(),
             vec![Setting::NoMemory, Setting::NoObjectGoal]
+        );
+        let pc = apply(Setting::NoPacing);
+        assert!(base.navigator.pace_moves > 0 && pc.navigator.pace_moves == 0);
+        assert_eq!(
+            pc.navigator.first_move_clutter,
+            base.navigator.first_move_clutter
+        );
+        let cl = apply(Setting::NoClutter);
+        assert!(base.navigator.first_move_clutter > 0.0);
+        assert_eq!(cl.navigator.first_move_clutter, 0.0);
+        assert_eq!(cl.navigator.pace_moves, base.navigator.pace_moves);
+        assert_eq!(
+            parse_ablate("pacing,no-clutter").unwrap(),
+            vec![Setting::NoPacing, Setting::NoClutter]
         );
     }
 }
