@@ -30,9 +30,9 @@
 //! - with `memory` (the default), a [`TopoMap`] of the episode: exploring goes to the best
 //!   frontier anywhere on the known graph (its score: the labels remembered within
 //!   `frontier_radius_m` of it, the same weights as above, plus the forward bias, minus
-//!   `frontier_cost_per_m` per metre of path), a subgoal object seen before but out of
-//!   view now is walked back to, and the final `stop` ends at the known waypoint nearest
-//!   the goal object (moving while one is `stop_closer_m` nearer);
+//!   `frontier_cost_per_m` per metre of path), and the final `stop` ends at the known
+//!   waypoint nearest the goal object, seen now or remembered (moving while one is
+//!   `stop_closer_m` nearer);
 //! - object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
 //!
 //! The episode stops when the chain is done or at `max_steps`.
@@ -90,7 +90,7 @@ pub struct NavigatorConfig {
     pub search_moves: u32,
     /// Keep a topological memory of the episode ([`crate::topo`]): explore towards the
     /// best frontier anywhere on the known graph (not only the current candidates), and
-    /// go back to a subgoal object seen earlier but out of view now.
+    /// go back to the final stop's object when it was seen earlier but is out of view now.
     pub memory: bool,
     /// With `memory`: path length cost of reaching a frontier, score per metre.
     pub frontier_cost_per_m: f32,
@@ -380,9 +380,18 @@ impl Navigator {
             }
             let target = sfco_shared::labels::normalize(&sg.object);
             let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
-            // Out of view now but remembered.
+            let last = self.idx + 1 == self.chain.len();
+            let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
+                Skill::Approach
+            } else {
+                sg.skill
+            };
+            // The stop's object, out of view now but remembered. Only the stop's: an
+            // earlier landmark seen before and out of view now has most likely been
+            // passed, and walking back to it undoes the route (R2R val-seen SR +1.2,
+            // train +0.6, REVERIE +1.1 against recalling every subgoal's object).
             let remembered = match seen {
-                None if self.cfg.memory && !target.is_empty() => {
+                None if self.cfg.memory && !target.is_empty() && skill == Skill::Stop => {
                     self.map.nearest_object(&target).map(|m| m.position_m)
                 }
                 _ => None,
@@ -392,12 +401,6 @@ impl Navigator {
                 remembered
                     .and_then(|p| self.map.hop_towards(p, 0.0))
                     .and_then(|id| cands.iter().position(|c| c.id == id))
-            };
-            let last = self.idx + 1 == self.chain.len();
-            let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
-                Skill::Approach
-            } else {
-                sg.skill
             };
             // "Turn right at the sofa and wait", "walk past the table and stop": the final
             // stop's object was left behind by the subgoal before it, so the robot stops
@@ -974,6 +977,34 @@ mod tests {
             let s = nav.decide("a", &cluttered, &cands);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
         }
+    }
+
+    #[test]
+    fn an_earlier_landmark_out_of_view_is_not_walked_back_to() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("bed", Skill::Approach, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        // The sofa 4 m off to the left, one way on: move.
+        let s = nav.decide(
+            "a",
+            &graph(vec![obj("sofa", 1.6, 4.0)]),
+            &[cand("b", 0.0, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        // At b the sofa is out of view, and a is nearer to where it was: go on ahead
+        // anyway, not back to a.
+        let s = nav.decide(
+            "b",
+            &graph(vec![]),
+            &[
+                cand("a", std::f32::consts::PI, 2.0, 0.0),
+                cand("c", 0.0, 2.0, 0.0),
+            ],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 1 });
     }
 
     #[test]
