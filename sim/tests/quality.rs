@@ -2,8 +2,8 @@
 //! sfco-cloud over Zenoh, offline planner) on the first 300 episodes of each val-seen
 //! split, with the navigator's parts switched off one at a time (`--ablate`).
 //!
-//! Floors sit a few points under what these episodes measure (R2R SR 33.7: 28.0 without
-//! pacing, 29.0 without the first-move clutter, 31.0 without memory; REVERIE SR 27.0
+//! Floors sit a few points under what these episodes measure (R2R SR 34.7: 28.3 without
+//! pacing, 30.3 without the first-move clutter, 31.0 without memory; REVERIE SR 28.0
 //! with the default config); the runs are deterministic, so a drop below a floor is
 //! a change in behaviour, not noise. Full-split figures: README, "Benchmark".
 
@@ -56,13 +56,13 @@ async fn r2r_pacing_clutter_and_memory_pay_and_sr_holds() {
     let full = sr(&out, "tau-0.85");
     let (no_memory, no_og) = (sr(&out, "no-memory"), sr(&out, "no-object-goal"));
     let (no_pacing, no_clutter) = (sr(&out, "no-pacing"), sr(&out, "no-clutter"));
-    assert!(full >= 31.0, "R2R SR {full} fell below 31");
+    assert!(full >= 32.0, "R2R SR {full} fell below 32");
     assert!(full > no_pacing + 3.0, "pacing: {full} vs {no_pacing}");
     assert!(
         full > no_clutter + 2.0,
         "first-move clutter: {full} vs {no_clutter}"
     );
-    assert!(full > no_memory + 1.5, "memory: {full} vs {no_memory}");
+    assert!(full > no_memory + 2.0, "memory: {full} vs {no_memory}");
     // The object-goal preset does not touch route tasks.
     assert_eq!(full, no_og);
     let _ = std::fs::remove_dir_all(&out);
