@@ -630,10 +630,7 @@ impl RulesPlanner {
                 let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next) && !strong;
                 // "past the left side of the table", "to the left of the stairs": where,
                 // not a turn (unless a turn verb says so).
-                let positional = matches!(next, "side" | "of" | "hand")
-                    && !window
-                        .iter()
-                        .any(|x| STRONG_TURN_CUES.contains(&x.as_str()));
+                let positional = matches!(next, "side" | "of" | "hand") && !strong;
                 if cued && !on && !adverb && !positional {
                     out.push(Event::Turn {
                         skill: if w == "left" {
