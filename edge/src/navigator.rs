@@ -33,6 +33,9 @@
 //!   `frontier_cost_per_m` per metre of path), and the final `stop` ends at the known
 //!   waypoint nearest the goal object, seen now or remembered (moving while one is
 //!   `stop_closer_m` nearer);
+//! - a subgoal before the final `stop` gets a share of `pace_moves` (the chain is paced
+//!   to end in a planned stop, not at the step cap), and the first exploring move
+//!   avoids candidates cluttered with objects (`first_move_clutter`);
 //! - object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
 //!
 //! The episode stops when the chain is done or at `max_steps`.
@@ -713,11 +716,15 @@ impl Navigator {
                 .filter(|o| self.in_view(o, c))
                 .map(|o| o.label.as_str())
                 .chain(c.view_labels.iter().map(String::as_str));
-            let near = (g.objects.iter())
-                .filter(|o| planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m)
-                .count();
-            forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
-                - clutter_w * near as f32
+            let clutter = if clutter_w == 0.0 {
+                0.0
+            } else {
+                let near = (g.objects.iter())
+                    .filter(|o| planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m)
+                    .count();
+                clutter_w * near as f32
+            };
+            forward * c.bearing_rad.cos() + each_label_once(labels, &weight) - clutter
         })
     }
 }
