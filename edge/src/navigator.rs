@@ -1015,6 +1015,38 @@ mod tests {
     }
 
     #[test]
+    fn pacing_spreads_the_moves_over_the_chain() {
+        // Five unseen landmarks then the stop, on a straight corridor.
+        let chain: Vec<(&str, Skill, &[&str])> = vec![
+            ("sofa", Skill::Approach, &[]),
+            ("bed", Skill::Approach, &[]),
+            ("sink", Skill::Approach, &[]),
+            ("desk", Skill::Approach, &[]),
+            ("lamp", Skill::Approach, &[]),
+            ("tv", Skill::Stop, &[]),
+        ];
+        // The decide call at which the first subgoal is given up.
+        let first_given_up = |pace_moves: u32| {
+            let mut nav = Navigator::new(NavigatorConfig {
+                pace_moves,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&chain));
+            (0..8)
+                .find(|&k| {
+                    let at = format!("w{k}");
+                    let next = format!("w{}", k + 1);
+                    let s = nav.decide(&at, &graph(vec![]), &[cand(&next, 0.0, 2.0, 0.0)]);
+                    s.reached.first().is_some_and(|r| r == "sofa")
+                })
+                .expect("the first subgoal is given up")
+        };
+        // ceil(7 / 5) = 2 moves, against max_moves_per_subgoal (4) without pacing.
+        assert_eq!(first_given_up(7), 2);
+        assert_eq!(first_given_up(0), 4);
+    }
+
+    #[test]
     fn object_goal_overrides_only_their_fields() {
         let base = NavigatorConfig {
             reach_m: 2.5,
