@@ -594,31 +594,18 @@ impl RulesPlanner {
             let prev = if i > 0 { words[i - 1].as_str() } else { "" };
             let around = w == "around" && matches!(prev, "turn" | "turning" | "turns" | "spin");
             let u_turn = w == "u" && next == "turn";
-            if around || u_turn {
-                out.push(Event::Turn {
-                    skill: Skill::TurnAround,
-                    sentence,
-                    clause,
-                    note: note.take(),
-                });
-                cue = Cue::None;
-                after_turn = true;
-                last_mention = None;
-                relational = false;
-                i += if u_turn {
-                    let side = words.get(i + 2).map(String::as_str);
-                    if matches!(side, Some("left" | "right")) {
-                        3
-                    } else {
-                        2
-                    }
-                } else {
+            // A turn word: the turn (if it is one) and the words it uses.
+            let turn: Option<(Option<Skill>, usize)> = if around || u_turn {
+                let used = if !u_turn {
                     1
+                } else if matches!(words.get(i + 2).map(String::as_str), Some("left" | "right")) {
+                    3
+                } else {
+                    2
                 };
-                continue;
-            }
-            // Directions.
-            if w == "left" || w == "right" {
+                Some((Some(Skill::TurnAround), used))
+            } else if w == "left" || w == "right" {
+                // Directions.
                 let start = i.saturating_sub(3);
                 let window = &words[start..i];
                 let cued = window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
@@ -631,13 +618,19 @@ impl RulesPlanner {
                 // "past the left side of the table", "to the left of the stairs": where,
                 // not a turn (unless a turn verb says so).
                 let positional = matches!(next, "side" | "of" | "hand") && !strong;
-                if cued && !on && !adverb && !positional {
+                let skill = if w == "left" {
+                    Skill::TurnLeft
+                } else {
+                    Skill::TurnRight
+                };
+                Some(((cued && !on && !adverb && !positional).then_some(skill), 1))
+            } else {
+                None
+            };
+            if let Some((skill, used)) = turn {
+                if let Some(skill) = skill {
                     out.push(Event::Turn {
-                        skill: if w == "left" {
-                            Skill::TurnLeft
-                        } else {
-                            Skill::TurnRight
-                        },
+                        skill,
                         sentence,
                         clause,
                         note: note.take(),
@@ -647,7 +640,7 @@ impl RulesPlanner {
                     last_mention = None;
                     relational = false;
                 }
-                i += 1;
+                i += used;
                 continue;
             }
             if w == "upstairs" || w == "downstairs" {
