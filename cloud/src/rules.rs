@@ -165,14 +165,15 @@ const PHRASES: &[(&str, &str)] = &[
     ("sliding doorway", "doorway"),
 ];
 
-const TURN_CUES: &[&str] = &[
-    "turn", "turning", "turns", "make", "making", "makes", "take", "taking", "takes", "veer",
-    "veering", "bear", "bearing", "hang", "slight", "slightly", "sharp", "hard", "swing", "go",
-    "head", "walk", "step", "to", "towards", "toward", "curve", "quick",
-];
+/// Turn verbs: "left" / "right" after one of these is a turn, whatever follows.
 const STRONG_TURN_CUES: &[&str] = &[
     "turn", "turning", "turns", "make", "making", "makes", "take", "taking", "takes", "veer",
     "veering", "bear", "bearing", "hang", "swing",
+];
+/// Other words that make a following "left" / "right" a turn ("go left", "slightly right").
+const TURN_CUES: &[&str] = &[
+    "slight", "slightly", "sharp", "hard", "go", "head", "walk", "step", "to", "towards", "toward",
+    "curve", "quick",
 ];
 const RIGHT_ADVERB_NEXT: &[&str] = &[
     "next", "in", "at", "before", "after", "away", "there", "here", "now", "up", "by", "beside",
@@ -608,11 +609,11 @@ impl RulesPlanner {
                 // Directions.
                 let start = i.saturating_sub(3);
                 let window = &words[start..i];
-                let cued = window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
-                let on = window.iter().any(|x| x == "on");
                 let strong = window
                     .iter()
                     .any(|x| STRONG_TURN_CUES.contains(&x.as_str()));
+                let cued = strong || window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
+                let on = window.iter().any(|x| x == "on");
                 // "right at the door" is "exactly at", unless a turn verb says turn.
                 let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next) && !strong;
                 // "past the left side of the table", "to the left of the stairs": where,

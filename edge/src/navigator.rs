@@ -389,22 +389,6 @@ impl Navigator {
             } else {
                 sg.skill
             };
-            // The stop's object, out of view now but remembered. Only the stop's: an
-            // earlier landmark seen before and out of view now has most likely been
-            // passed, and walking back to it undoes the route (R2R val-seen SR +1.2,
-            // train +0.6, REVERIE +1.1 against recalling every subgoal's object).
-            let remembered = match seen {
-                None if self.cfg.memory && !target.is_empty() && skill == Skill::Stop => {
-                    self.map.nearest_object(&target).map(|m| m.position_m)
-                }
-                _ => None,
-            };
-            // Computed only where a branch needs it (a shortest-path search).
-            let recalled = || {
-                remembered
-                    .and_then(|p| self.map.hop_towards(p, 0.0))
-                    .and_then(|id| cands.iter().position(|c| c.id == id))
-            };
             // "Turn right at the sofa and wait", "walk past the table and stop": the final
             // stop's object was left behind by the subgoal before it, so the robot stops
             // where it is rather than walking back to it.
@@ -418,16 +402,22 @@ impl Navigator {
                         )
                 });
             if behind {
-                self.pop(&mut reached);
-                return Step {
-                    decision: Decision::Stop(StopReason::Planned),
-                    reached,
-                };
+                return self.planned_stop(reached);
             }
             let choice = match skill {
-                // With memory: stop at the known waypoint nearest to the goal object.
+                // With memory: stop at the known waypoint nearest to the goal object, seen
+                // now or remembered. Only the stop's object is recalled: an earlier
+                // landmark seen before and out of view now has most likely been passed,
+                // and walking back to it undoes the route (R2R val-seen SR +1.2, train
+                // +0.6, REVERIE +1.1 against recalling every subgoal's object).
                 Skill::Stop if self.cfg.memory => {
-                    let goal_at = seen.map(|o| self.map.to_odom(o.position_m)).or(remembered);
+                    let goal_at = match seen {
+                        Some(o) => Some(self.map.to_odom(o.position_m)),
+                        None if !target.is_empty() => {
+                            self.map.nearest_object(&target).map(|m| m.position_m)
+                        }
+                        None => None,
+                    };
                     let next = match goal_at {
                         Some(p) => self
                             .map
@@ -441,30 +431,20 @@ impl Navigator {
                         None => None,
                     };
                     if next.is_none() {
-                        self.pop(&mut reached);
-                        return Step {
-                            decision: Decision::Stop(StopReason::Planned),
-                            reached,
-                        };
+                        return self.planned_stop(reached);
                     }
                     next
                 }
                 Skill::Stop => match seen {
                     Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
-                    Some(o) if self.closer(o.position_m, cands).is_some() => {
-                        self.closer(o.position_m, cands)
-                    }
                     // The goal not seen yet: search for it a little before stopping.
                     None if !target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves => {
-                        recalled().or_else(|| self.explore(&sg, g, cands))
+                        self.explore(&sg, g, cands)
                     }
-                    _ => {
-                        self.pop(&mut reached);
-                        return Step {
-                            decision: Decision::Stop(StopReason::Planned),
-                            reached,
-                        };
-                    }
+                    _ => match seen.and_then(|o| self.closer(o.position_m, cands)) {
+                        Some(i) => Some(i),
+                        None => return self.planned_stop(reached),
+                    },
                 },
                 Skill::Approach | Skill::Through => match seen {
                     Some(o) if o.dist_m <= self.cfg.reach_m => {
@@ -481,7 +461,7 @@ impl Navigator {
                         self.pop(&mut reached);
                         continue;
                     }
-                    None => recalled().or_else(|| self.explore(&sg, g, cands)),
+                    None => self.explore(&sg, g, cands),
                 },
                 Skill::TurnLeft | Skill::TurnRight => {
                     if self.moves_on_subgoal > 0 {
@@ -547,6 +527,15 @@ impl Navigator {
                     reached,
                 },
             };
+        }
+    }
+
+    /// Ends the episode at the active `stop` subgoal, as planned.
+    fn planned_stop(&mut self, mut reached: Vec<String>) -> Step {
+        self.pop(&mut reached);
+        Step {
+            decision: Decision::Stop(StopReason::Planned),
+            reached,
         }
     }
 
@@ -670,20 +659,19 @@ impl Navigator {
             }
         };
         let forward = self.cfg.forward_weight;
-        // Objects near a point of the odometry frame, weighted, on the first move only.
+        // Weight of the objects near a candidate or frontier: on the first move only.
         let clutter_w = if self.steps == 0 {
             self.cfg.first_move_clutter
         } else {
             0.0
         };
-        let clutter = |p: [f32; 3]| -> f32 {
+        // The clutter term of a point, given the objects' positions in the same frame.
+        let clutter = |objects: &mut dyn Iterator<Item = [f32; 3]>, p: [f32; 3]| -> f32 {
             if clutter_w == 0.0 {
                 return 0.0;
             }
-            let n = (self.map.objects().iter())
-                .filter(|o| planar(o.position_m, p) <= self.cfg.near_candidate_m)
-                .count();
-            clutter_w * n as f32
+            let r = self.cfg.near_candidate_m;
+            clutter_w * objects.filter(|o| planar(*o, p) <= r).count() as f32
         };
         if self.cfg.memory {
             let r = self.cfg.frontier_radius_m;
@@ -705,7 +693,8 @@ impl Navigator {
                     .filter(|o| planar(o.position_m, p) <= r)
                     .map(|o| o.label.as_str());
                 let bearing = local[1].atan2(local[0]);
-                forward * bearing.cos() + each_label_once(near, &weight) - clutter(p)
+                let objects = &mut self.map.objects().iter().map(|o| o.position_m);
+                forward * bearing.cos() + each_label_once(near, &weight) - clutter(objects, p)
             });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
@@ -716,15 +705,9 @@ impl Navigator {
                 .filter(|o| self.in_view(o, c))
                 .map(|o| o.label.as_str())
                 .chain(c.view_labels.iter().map(String::as_str));
-            let clutter = if clutter_w == 0.0 {
-                0.0
-            } else {
-                let near = (g.objects.iter())
-                    .filter(|o| planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m)
-                    .count();
-                clutter_w * near as f32
-            };
-            forward * c.bearing_rad.cos() + each_label_once(labels, &weight) - clutter
+            let objects = &mut g.objects.iter().map(|o| o.position_m);
+            forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
+                - clutter(objects, c.position_m)
         })
     }
 }
@@ -792,6 +775,26 @@ mod tests {
 
     fn graph(objects: Vec<PerceivedObject>) -> PerceivedGraph {
         PerceivedGraph { step: 0, objects }
+    }
+
+    /// At `a` the robot sees `seen` and has one way on, to `b` 2 m ahead; at `b` it sees
+    /// nothing, with `a` behind and `ahead_id` `ahead_m` ahead. Returns both steps.
+    fn see_then_lose(
+        nav: &mut Navigator,
+        seen: PerceivedObject,
+        ahead_id: &str,
+        ahead_m: f32,
+    ) -> (Step, Step) {
+        let first = nav.decide("a", &graph(vec![seen]), &[cand("b", 0.0, 2.0, 0.0)]);
+        let second = nav.decide(
+            "b",
+            &graph(vec![]),
+            &[
+                cand("a", std::f32::consts::PI, 2.0, 0.0),
+                cand(ahead_id, 0.0, ahead_m, 0.0),
+            ],
+        );
+        (first, second)
     }
 
     #[test]
@@ -876,22 +879,10 @@ mod tests {
                 ..NavigatorConfig::default()
             });
             nav.set_plan(&stop_at_sink);
-            // The sink 4 m ahead: move to b, 2 m ahead.
-            let s = nav.decide(
-                "a",
-                &graph(vec![obj("sink", 0.0, 4.0)]),
-                &[cand("b", 0.0, 2.0, 0.0)],
-            );
-            assert_eq!(s.decision, Decision::Move { index: 0 });
-            // At b the sink is hidden; d (1.5 m ahead) is 0.5 m from where it was seen.
-            let s = nav.decide(
-                "b",
-                &graph(vec![]),
-                &[
-                    cand("a", std::f32::consts::PI, 2.0, 0.0),
-                    cand("d", 0.0, 1.5, 0.0),
-                ],
-            );
+            // The sink 4 m ahead: move to b, 2 m ahead. At b the sink is hidden; d
+            // (1.5 m ahead) is 0.5 m from where it was seen.
+            let (s0, s) = see_then_lose(&mut nav, obj("sink", 0.0, 4.0), "d", 1.5);
+            assert_eq!(s0.decision, Decision::Move { index: 0 });
             if memory {
                 assert_eq!(s.decision, Decision::Move { index: 1 });
                 let s = nav.decide(
@@ -994,23 +985,10 @@ mod tests {
             ("bed", Skill::Approach, &[]),
             ("bed", Skill::Stop, &[]),
         ]));
-        // The sofa 4 m off to the left, one way on: move.
-        let s = nav.decide(
-            "a",
-            &graph(vec![obj("sofa", 1.6, 4.0)]),
-            &[cand("b", 0.0, 2.0, 0.0)],
-        );
-        assert_eq!(s.decision, Decision::Move { index: 0 });
-        // At b the sofa is out of view, and a is nearer to where it was: go on ahead
-        // anyway, not back to a.
-        let s = nav.decide(
-            "b",
-            &graph(vec![]),
-            &[
-                cand("a", std::f32::consts::PI, 2.0, 0.0),
-                cand("c", 0.0, 2.0, 0.0),
-            ],
-        );
+        // The sofa 4 m off to the left, one way on: move. At b the sofa is out of view,
+        // and a is nearer to where it was: go on ahead anyway, not back to a.
+        let (s0, s) = see_then_lose(&mut nav, obj("sofa", 1.6, 4.0), "c", 2.0);
+        assert_eq!(s0.decision, Decision::Move { index: 0 });
         assert_eq!(s.decision, Decision::Move { index: 1 });
     }
 
