@@ -1,13 +1,15 @@
 //! End to end over real Zenoh sessions on loopback: simulator, edge and cloud each in a
 //! session of their own, multicast scouting off, every await under a timeout.
 
-use sfco_cloud::planner::Planner;
 use sfco_cloud::record::{Recording, ReplayPlanner};
-use sfco_cloud::rules::RulesPlanner;
+use sfco_cloud::Backend;
+use sfco_cloud::Local;
 use sfco_edge::client::ClientConfig;
 use sfco_edge::core::CoreConfig;
+use sfco_net as net;
+use sfco_planner::RulesPlanner;
 use sfco_shared::msg::{Action, ActionKind, Candidate, Candidates, Detection, Detections, Task};
-use sfco_shared::{keys, net, wire};
+use sfco_shared::{keys, wire};
 use sfco_sim::config::{DetectorConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, Episode, SplitSpec};
 use sfco_sim::sfco::{run, DriveConfig, RunConfig, RunOutput};
@@ -20,7 +22,7 @@ use zenoh::bytes::Encoding;
 const TEST_TIMEOUT: Duration = Duration::from_secs(120);
 
 fn data() -> PathBuf {
-    sfco_shared::data::resolve_data_dir(None).expect("benchmark data in ../shared/data")
+    sfco_sim::data::resolve_data_dir(None).expect("benchmark data in ../shared/data")
 }
 
 fn world() -> Arc<World> {
@@ -30,11 +32,17 @@ fn world() -> Arc<World> {
         .clone()
 }
 
-fn rules() -> Arc<RulesPlanner> {
-    static RULES: OnceLock<Arc<RulesPlanner>> = OnceLock::new();
+fn rules() -> Arc<Local<RulesPlanner>> {
+    static RULES: OnceLock<Arc<Local<RulesPlanner>>> = OnceLock::new();
     RULES
         .get_or_init(|| {
-            Arc::new(RulesPlanner::from_data_dir(&data(), Default::default()).expect("rules"))
+            Arc::new(
+                sfco_cloud::rules_backend(
+                    sfco_sim::stats::train_stats(&data()).unwrap(),
+                    Default::default(),
+                )
+                .expect("rules"),
+            )
         })
         .clone()
 }
@@ -44,7 +52,7 @@ fn episodes(split: &str, n: usize) -> Vec<Episode> {
     all.into_iter().step_by(37).take(n).collect()
 }
 
-fn config(robots: usize, planner: Arc<dyn Planner>) -> RunConfig {
+fn config(robots: usize, planner: Arc<dyn Backend>) -> RunConfig {
     RunConfig {
         robots,
         core: CoreConfig::default(),

@@ -6,13 +6,15 @@ use axum::http::StatusCode;
 use axum::routing::post;
 use axum::Router;
 use sfco_cloud::openai::{OpenAiConfig, OpenAiPlanner};
-use sfco_cloud::planner::Planner;
-use sfco_cloud::rules::RulesPlanner;
 use sfco_cloud::service::{serve, ServeStats, ServiceConfig};
+use sfco_cloud::Backend;
+use sfco_cloud::Local;
 use sfco_edge::client::{ClientConfig, PlanClient};
 use sfco_edge::core::{CoreConfig, PlanSource};
+use sfco_net as net;
+use sfco_planner::RulesPlanner;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Task, Trigger};
-use sfco_shared::{keys, net, wire};
+use sfco_shared::{keys, wire};
 use std::future::IntoFuture;
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
@@ -20,12 +22,18 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use zenoh::Session;
 
-fn rules() -> Arc<RulesPlanner> {
-    static RULES: OnceLock<Arc<RulesPlanner>> = OnceLock::new();
+fn rules() -> Arc<Local<RulesPlanner>> {
+    static RULES: OnceLock<Arc<Local<RulesPlanner>>> = OnceLock::new();
     RULES
         .get_or_init(|| {
-            let data = sfco_shared::data::resolve_data_dir(None).expect("data");
-            Arc::new(RulesPlanner::from_data_dir(&data, Default::default()).expect("rules"))
+            let data = sfco_sim::data::resolve_data_dir(None).expect("data");
+            Arc::new(
+                sfco_cloud::rules_backend(
+                    sfco_sim::stats::train_stats(&data).unwrap(),
+                    Default::default(),
+                )
+                .expect("rules"),
+            )
         })
         .clone()
 }
@@ -48,7 +56,7 @@ struct Replica {
     task: JoinHandle<anyhow::Result<ServeStats>>,
 }
 
-async fn replica(hub: u16, id: &str, planner: Arc<dyn Planner>) -> Replica {
+async fn replica(hub: u16, id: &str, planner: Arc<dyn Backend>) -> Replica {
     let session = peer(None, &[hub]).await;
     let (stop, rx) = watch::channel(false);
     let cfg = ServiceConfig {
@@ -350,11 +358,18 @@ async fn llm_faults_end_in_the_edge_fallback_and_nothing_hangs() {
             backoff_max_ms: 20,
             ..OpenAiConfig::default()
         };
-        let llm: Arc<dyn Planner> = Arc::new(OpenAiPlanner::new(cfg).unwrap());
+        let llm: Arc<dyn Backend> = Arc::new(OpenAiPlanner::new(cfg).unwrap());
         let id = format!("llm{i}");
         let cloud = replica(hub_port, &id, llm).await;
         let edge = peer(None, &[hub_port]).await;
-        let fallback: Arc<dyn Planner> = rules();
+        let fallback: Arc<dyn sfco_planner::Planner> = Arc::new(
+            RulesPlanner::new(
+                sfco_sim::stats::train_stats(&sfco_sim::data::resolve_data_dir(None).unwrap())
+                    .unwrap(),
+                Default::default(),
+            )
+            .unwrap(),
+        );
         let client = PlanClient::new(
             edge.clone(),
             ClientConfig {

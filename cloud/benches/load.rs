@@ -14,10 +14,11 @@
 //! `$SFCO_DATA`), so prompts and replies have realistic sizes.
 
 use anyhow::{anyhow, Context, Result};
-use sfco_cloud::rules::{RulesConfig, RulesPlanner};
 use sfco_cloud::service::{self, percentile, ServiceConfig};
+use sfco_net as net;
+use sfco_planner::RulesConfig;
 use sfco_shared::msg::{PlanOptions, PlanReply, PlanRequest, SeenObject, Trigger};
-use sfco_shared::{keys, net, wire};
+use sfco_shared::{keys, wire};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -164,8 +165,11 @@ async fn run() -> Result<()> {
     let timeout = Duration::from_millis(env_or("SFCO_LOAD_TIMEOUT_MS", 2_000));
     let warmup = env_or("SFCO_LOAD_WARMUP", 2);
     let peer = std::env::var("SFCO_LOAD_MODE").is_ok_and(|m| m == "peer");
-    let data = sfco_shared::data::resolve_data_dir(None)?;
-    let planner = Arc::new(RulesPlanner::from_data_dir(&data, RulesConfig::default())?);
+    let data = sfco_sim::data::resolve_data_dir(None)?;
+    let planner = Arc::new(sfco_cloud::rules_backend(
+        sfco_sim::stats::train_stats(&data).unwrap(),
+        RulesConfig::default(),
+    )?);
     let instructions = Arc::new(instructions(&data, 200)?);
 
     let port = net::free_port()?;

@@ -4,7 +4,7 @@ use crate::config::{CloudConfig, PlannerKind};
 use crate::service;
 use anyhow::anyhow;
 use clap::Parser;
-use sfco_shared::net::NetArgs;
+use sfco_net::NetArgs;
 use std::path::PathBuf;
 
 /// The slow planner of SFCo-Nav as a Zenoh service: answers plan requests from any number
@@ -40,9 +40,10 @@ pub struct Cli {
     /// Requests planned at once.
     #[arg(long)]
     pub max_concurrency: Option<usize>,
-    /// Data folder (default: $SFCO_DATA, else ../shared/data).
-    #[arg(long, value_name = "DIR")]
-    pub data: Option<PathBuf>,
+    /// The rules planner's object statistics file (make it with `sfco-sim stats --out
+    /// FILE`).
+    #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
+    pub stats: Option<PathBuf>,
     /// Stream this replica's side (requests, latency, tokens) to a Rerun viewer: host:port
     /// or rerun+http://host:port/proxy.
     #[arg(long, value_name = "ADDR")]
@@ -120,8 +121,8 @@ impl Cli {
         if let Some(n) = self.max_concurrency {
             cfg.service.max_concurrency = n;
         }
-        if let Some(d) = &self.data {
-            cfg.data = Some(d.clone());
+        if let Some(s) = &self.stats {
+            cfg.stats = Some(s.clone());
         }
         cfg.validate().map_err(|e| anyhow!(e))?;
         Ok(cfg)
@@ -132,16 +133,14 @@ impl Cli {
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
     let cfg = cli.config()?;
     let planner = cfg.planner()?;
-    let session = sfco_shared::net::open(&cli.net)
-        .await
-        .map_err(|e| anyhow!(e))?;
+    let session = sfco_net::open(&cli.net).await.map_err(|e| anyhow!(e))?;
     let rec = recording(&cli)?;
     let stats = service::serve_recorded(
         session.clone(),
         cfg.service.clone(),
         planner,
         rec.clone(),
-        sfco_shared::net::shutdown_signal(),
+        sfco_net::shutdown_signal(),
     )
     .await?;
     if let Some(rec) = rec {

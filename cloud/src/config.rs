@@ -3,12 +3,14 @@
 //! Precedence: built-in defaults < TOML file (`--config FILE`, e.g. `config/cloud.toml`) <
 //! `SFCO_*` environment variables < command-line flags.
 
+use crate::backend::Backend;
 use crate::openai::{OpenAiConfig, OpenAiPlanner};
-use crate::planner::Planner;
 use crate::record::{Recording, ReplayPlanner};
-use crate::rules::{RulesConfig, RulesPlanner};
 use crate::service::ServiceConfig;
+use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};
+use sfco_planner::stats::STATS_COMMAND;
+use sfco_planner::{ObjectStats, RulesConfig};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -42,8 +44,8 @@ pub struct CloudConfig {
     pub record: Option<PathBuf>,
     /// Answer from this JSON-lines file instead of a planner.
     pub replay: Option<PathBuf>,
-    /// Data folder (object statistics of the rules planner).
-    pub data: Option<PathBuf>,
+    /// The rules planner's object statistics file (made by `sfco-sim stats`).
+    pub stats: Option<PathBuf>,
     pub service: ServiceConfig,
     pub rules: RulesConfig,
     pub openai: OpenAiConfig,
@@ -55,7 +57,7 @@ impl Default for CloudConfig {
             planner: PlannerKind::Rules,
             record: None,
             replay: None,
-            data: None,
+            stats: None,
             service: ServiceConfig::default(),
             rules: RulesConfig::default(),
             openai: OpenAiConfig::default(),
@@ -82,15 +84,36 @@ impl CloudConfig {
         Ok(())
     }
 
-    /// Builds the configured planner (wrapped for recording or replaced by a replay).
-    pub fn planner(&self) -> anyhow::Result<Arc<dyn Planner>> {
+    /// Builds the configured planner (wrapped for recording or replaced by a replay);
+    /// the rules planner loads its statistics from [`CloudConfig::stats`].
+    pub fn planner(&self) -> anyhow::Result<Arc<dyn Backend>> {
+        self.planner_with(None)
+    }
+
+    /// [`CloudConfig::planner`], with statistics already in memory for the rules planner
+    /// (the simulator's embedded cloud) instead of the file.
+    pub fn planner_with(
+        &self,
+        stats: Option<Arc<ObjectStats>>,
+    ) -> anyhow::Result<Arc<dyn Backend>> {
         if let Some(path) = &self.replay {
             return Ok(Arc::new(ReplayPlanner::load(path)?));
         }
-        let inner: Box<dyn Planner> = match self.planner {
+        let inner: Box<dyn Backend> = match self.planner {
             PlannerKind::Rules => {
-                let dir = sfco_shared::data::resolve_data_dir(self.data.as_deref())?;
-                Box::new(RulesPlanner::from_data_dir(&dir, self.rules.clone())?)
+                let stats = match (stats, &self.stats) {
+                    (Some(s), _) => s,
+                    (None, Some(path)) => {
+                        Arc::new(ObjectStats::load(path).context("the rules planner's statistics")?)
+                    }
+                    (None, None) => {
+                        return Err(anyhow!(
+                            "the rules planner needs its object statistics: pass --stats FILE \
+                             (make it with `{STATS_COMMAND}`), or set stats in the config"
+                        ))
+                    }
+                };
+                Box::new(crate::rules_backend(stats, self.rules.clone())?)
             }
             PlannerKind::Openai => Box::new(OpenAiPlanner::new(self.openai.clone())?),
         };

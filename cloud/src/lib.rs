@@ -1,31 +1,38 @@
-//! SFCo-Nav cloud: the slow planner.
+//! SFCo-Nav cloud: the slow planner as a service.
 //!
-//! Planners live behind one trait ([`planner::Planner`]):
-//! - [`rules::RulesPlanner`]: offline, deterministic, the default; parses the instruction
-//!   into ordered landmarks and skills and imagines object graphs from the co-occurrence
-//!   statistics of the R2R training scans ([`stats`]).
-//! - [`openai::OpenAiPlanner`]: any OpenAI-compatible chat-completions endpoint.
+//! The planning logic is in [`sfco_planner`] (pure, synchronous); this crate adds what
+//! does I/O around it:
+//! - [`backend::Backend`]: what the service asks for a plan; [`backend::Local`] serves a
+//!   pure planner (the offline `rules` planner by default), measuring its latency and
+//!   counting its tokens with o200k ([`tokens`]);
+//! - [`openai::OpenAiPlanner`]: any OpenAI-compatible chat-completions endpoint;
 //! - [`record::Recording`] / [`record::ReplayPlanner`]: record exchanges to a JSON-lines
-//!   file and answer from it later, exactly.
-//!
-//! Both real planners share the prompt ([`prompt`]), the reply parser and validator
-//! ([`reply`], the JSON Schema is `cloud/plan.schema.json`) and the L-Tok counter
-//! ([`tokens`]).
+//!   file and answer from it later, exactly;
+//! - [`service`]: the Zenoh queryable; [`config`], [`cli`]: the `sfco-cloud` binary.
 
+pub mod backend;
 pub mod cli;
 pub mod config;
 pub mod openai;
-pub mod planner;
-pub mod prompt;
 pub mod record;
-pub mod reply;
-pub mod rules;
 pub mod service;
-pub mod stats;
 pub mod tokens;
 
+pub use backend::{Backend, Exchange, Local, PlanError, PlanFuture, ProviderUsage};
 pub use openai::{OpenAiConfig, OpenAiPlanner};
-pub use planner::{Exchange, PlanError, PlanFuture, Planner};
 pub use record::{Recording, ReplayPlanner};
-pub use rules::{RulesConfig, RulesPlanner};
-pub use stats::ObjectStats;
+pub use tokens::O200k;
+
+use sfco_planner::{ObjectStats, RulesConfig, RulesPlanner};
+use std::sync::Arc;
+
+/// The offline `rules` planner as a backend, counting tokens with o200k.
+pub fn rules_backend(
+    stats: Arc<ObjectStats>,
+    cfg: RulesConfig,
+) -> Result<Local<RulesPlanner>, PlanError> {
+    Ok(Local::new(
+        RulesPlanner::new(stats, cfg)?,
+        Arc::new(O200k::warmed()),
+    ))
+}

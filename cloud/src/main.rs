@@ -3,7 +3,7 @@ use std::process::ExitCode;
 
 #[tokio::main]
 async fn main() -> ExitCode {
-    sfco_shared::net::init_tracing();
+    sfco_net::init_tracing();
     match sfco_cloud::cli::run(sfco_cloud::cli::Cli::parse()).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -1,6 +1,6 @@
 //! The `openai` planner: any OpenAI-compatible chat-completions endpoint (OpenAI,
 //! DeepSeek, vLLM, Ollama, llama.cpp server), through reqwest. A thin async shell around
-//! the pure [`crate::prompt`] and [`crate::reply`].
+//! the pure [`sfco_planner::prompt`] and [`sfco_planner::reply`].
 //!
 //! - POST `{base_url}/chat/completions` with `response_format: {"type": "json_object"}`,
 //!   `temperature` and `max_tokens` from the config, and `Authorization: Bearer <key>`
@@ -19,12 +19,13 @@
 //!   received, counted with [`crate::tokens`]. The provider's own `usage` is summed and
 //!   kept in [`Exchange::provider_usage`] (and in recordings).
 
-use crate::planner::{BoxFuture, Exchange, PlanError, PlanFuture, Planner};
-use crate::prompt::{build_messages, repair_messages, ChatMessage};
-use crate::reply::parse_reply;
-use crate::tokens::{count_messages, count_text};
+use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
+use crate::tokens::O200k;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use sfco_planner::prompt::{build_messages, repair_messages, ChatMessage};
+use sfco_planner::reply::parse_reply;
+use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::time::{Duration, Instant};
 
@@ -109,25 +110,6 @@ impl OpenAiConfig {
     /// The chat-completions URL.
     pub fn url(&self) -> String {
         format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
-    }
-}
-
-/// Token usage as reported by the provider.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct ProviderUsage {
-    #[serde(default)]
-    pub prompt_tokens: u64,
-    #[serde(default)]
-    pub completion_tokens: u64,
-    #[serde(default)]
-    pub total_tokens: u64,
-}
-
-impl ProviderUsage {
-    fn add(&mut self, other: ProviderUsage) {
-        self.prompt_tokens += other.prompt_tokens;
-        self.completion_tokens += other.completion_tokens;
-        self.total_tokens += other.total_tokens;
     }
 }
 
@@ -323,7 +305,7 @@ impl OpenAiPlanner {
         tally: &mut Tally,
     ) -> Result<String, PlanError> {
         let body = self.body(messages);
-        let prompt_tokens = count_messages(messages);
+        let prompt_tokens = O200k.count_messages(messages);
         let mut retry = 0u32;
         loop {
             tally.calls += 1;
@@ -332,7 +314,7 @@ impl OpenAiPlanner {
                     tally.prompt_tokens = tally.prompt_tokens.saturating_add(prompt_tokens);
                     tally.completion_tokens = tally
                         .completion_tokens
-                        .saturating_add(count_text(&c.content));
+                        .saturating_add(O200k.count_text(&c.content));
                     if let Some(u) = c.usage {
                         tally
                             .provider
@@ -409,7 +391,7 @@ impl OpenAiPlanner {
     }
 }
 
-impl Planner for OpenAiPlanner {
+impl Backend for OpenAiPlanner {
     fn name(&self) -> String {
         format!("openai:{}", self.cfg.model)
     }

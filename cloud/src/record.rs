@@ -5,15 +5,14 @@
 //! provider_usage}`. [`ReplayPlanner`] (`--replay FILE`) answers from such a file: it
 //! looks the request up by its hash (SHA-256 over the canonical prompt messages, so robot,
 //! episode and request ids do not matter), parses the recorded reply through
-//! [`crate::reply`] and returns the recorded usage and planner name, so a replayed run
+//! [`sfco_planner::reply`] and returns the recorded usage and planner name, so a replayed run
 //! gives exactly the plans of the recorded one. The same prompt recorded several times is
 //! answered in recorded order (the last answer repeats once they are used up).
 
-use crate::openai::ProviderUsage;
-use crate::planner::{BoxFuture, Exchange, PlanError, PlanFuture, Planner};
-use crate::prompt::{build_messages, request_hash, ChatMessage};
-use crate::reply::parse_reply;
+use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
 use serde::{Deserialize, Serialize};
+use sfco_planner::prompt::{build_messages, request_hash, ChatMessage};
+use sfco_planner::reply::parse_reply;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
@@ -44,7 +43,7 @@ pub struct Recording<P> {
     file: Mutex<File>,
 }
 
-impl<P: Planner> Recording<P> {
+impl<P: Backend> Recording<P> {
     /// Wraps `inner`, appending to `path` (created when missing).
     pub fn new(inner: P, path: impl Into<PathBuf>) -> Result<Self, PlanError> {
         let path = path.into();
@@ -99,7 +98,7 @@ impl<P: Planner> Recording<P> {
     }
 }
 
-impl<P: Planner> Planner for Recording<P> {
+impl<P: Backend> Backend for Recording<P> {
     fn name(&self) -> String {
         self.inner.name()
     }
@@ -220,7 +219,7 @@ impl ReplayPlanner {
     }
 }
 
-impl Planner for ReplayPlanner {
+impl Backend for ReplayPlanner {
     fn name(&self) -> String {
         "replay".into()
     }

@@ -7,7 +7,7 @@
 //! never stops the service. Shutdown stops taking queries, lets in-flight ones finish
 //! (bounded by `drain_ms`), drops the token and returns the totals.
 
-use crate::planner::Planner;
+use crate::backend::Backend;
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
 use sfco_shared::msg::{PlanFailure, PlanReply, PlanRequest};
@@ -88,7 +88,7 @@ impl ServiceConfig {
 pub async fn serve(
     session: Session,
     cfg: ServiceConfig,
-    planner: Arc<dyn Planner>,
+    planner: Arc<dyn Backend>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
     serve_recorded(session, cfg, planner, None, shutdown).await
@@ -102,7 +102,7 @@ fn log_served(
     replica: &str,
     req: &PlanRequest,
     ms: f64,
-    result: &Result<sfco_shared::msg::Plan, crate::planner::PlanError>,
+    result: &Result<sfco_shared::msg::Plan, crate::backend::PlanError>,
 ) {
     let path = |leaf: &str| {
         rerun::EntityPath::new(vec![
@@ -151,7 +151,7 @@ fn log_served(
 pub async fn serve_recorded(
     session: Session,
     cfg: ServiceConfig,
-    planner: Arc<dyn Planner>,
+    planner: Arc<dyn Backend>,
     rec: Option<rerun::RecordingStream>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {

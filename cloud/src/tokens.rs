@@ -1,52 +1,51 @@
-//! L-Tok: tokens counted with the GPT-4o tokenizer (`o200k_base`), loaded once.
+//! L-Tok in the cloud: GPT-4o's tokenizer (`o200k_base`), built once per process.
 //!
-//! The same count is used for every planner: the prompt and the completion that were (or,
-//! for `rules`, would have been) exchanged. Chat messages are counted the way OpenAI
-//! counts them for GPT-4o: each message costs its role and content tokens plus
-//! [`TOKENS_PER_MESSAGE`], and the reply is primed with [`TOKENS_REPLY_PRIMING`] more.
+//! [`O200k`] is the [`TokenCounter`] the cloud gives every planner, so the offline `rules`
+//! planner and the `openai` backend count the same way (see [`sfco_planner::tokens`] for
+//! the chat overhead).
 
-use crate::prompt::ChatMessage;
+use sfco_planner::TokenCounter;
 use tiktoken_rs::CoreBPE;
 
-/// Per-message overhead of the chat format.
-pub const TOKENS_PER_MESSAGE: u32 = 3;
-/// Every reply is primed with `<|start|>assistant<|message|>`.
-pub const TOKENS_REPLY_PRIMING: u32 = 3;
+/// Counts with `o200k_base`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct O200k;
+
+impl O200k {
+    /// The counter, with the vocabulary built now rather than on the first request.
+    pub fn warmed() -> Self {
+        let _ = bpe();
+        O200k
+    }
+}
 
 /// The process-wide `o200k_base` tokenizer (built on first use).
 fn bpe() -> &'static CoreBPE {
     tiktoken_rs::o200k_base_singleton()
 }
 
-/// Tokens of a plain text.
-pub fn count_text(text: &str) -> u32 {
-    if text.is_empty() {
-        return 0;
+impl TokenCounter for O200k {
+    fn count_text(&self, text: &str) -> u32 {
+        if text.is_empty() {
+            return 0;
+        }
+        u32::try_from(bpe().encode_ordinary(text).len()).unwrap_or(u32::MAX)
     }
-    u32::try_from(bpe().encode_ordinary(text).len()).unwrap_or(u32::MAX)
-}
-
-/// Tokens of a chat prompt (all messages plus the reply priming).
-pub fn count_messages(messages: &[ChatMessage]) -> u32 {
-    let body: u32 = messages
-        .iter()
-        .map(|m| TOKENS_PER_MESSAGE + count_text(&m.role) + count_text(&m.content))
-        .fold(0u32, u32::saturating_add);
-    body.saturating_add(TOKENS_REPLY_PRIMING)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sfco_planner::prompt::ChatMessage;
 
     #[test]
     fn counts_known_strings() {
-        assert_eq!(count_text(""), 0);
+        assert_eq!(O200k.count_text(""), 0);
         // "hello world" is two tokens in o200k_base.
-        assert_eq!(count_text("hello world"), 2);
-        assert!(count_text("Walk past the sofa and stop at the fridge.") >= 9);
+        assert_eq!(O200k.count_text("hello world"), 2);
+        assert!(O200k.count_text("Walk past the sofa and stop at the fridge.") >= 9);
         let msgs = vec![ChatMessage::system("hi"), ChatMessage::user("hello world")];
         // 2 * 3 overhead + role tokens (1 each) + 1 + 2 content + 3 priming.
-        assert_eq!(count_messages(&msgs), 6 + 2 + 3 + 3);
+        assert_eq!(O200k.count_messages(&msgs), 6 + 2 + 3 + 3);
     }
 }

@@ -7,11 +7,21 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use axum::{Json, Router};
 use serde_json::{json, Value};
-use sfco_cloud::openai::{OpenAiConfig, OpenAiPlanner, ProviderUsage};
-use sfco_cloud::planner::{PlanError, Planner};
-use sfco_cloud::prompt::{build_messages, ChatMessage};
+use sfco_cloud::openai::{OpenAiConfig, OpenAiPlanner};
 use sfco_cloud::record::{Recording, ReplayPlanner};
-use sfco_cloud::tokens::{count_messages, count_text};
+use sfco_cloud::O200k;
+use sfco_cloud::ProviderUsage;
+use sfco_cloud::{Backend, PlanError};
+use sfco_planner::prompt::{build_messages, ChatMessage};
+use sfco_planner::TokenCounter;
+
+fn count_messages(m: &[ChatMessage]) -> u32 {
+    O200k.count_messages(m)
+}
+
+fn count_text(t: &str) -> u32 {
+    O200k.count_text(t)
+}
 use sfco_shared::msg::{PlanOptions, PlanRequest, Skill, Trigger};
 use std::collections::VecDeque;
 use std::future::Future;

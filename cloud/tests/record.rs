@@ -1,11 +1,11 @@
 //! Record then replay reproduces plans and usage exactly.
 
-use sfco_cloud::planner::{PlanError, Planner};
-use sfco_cloud::prompt::{build_messages, request_hash};
 use sfco_cloud::record::{RecordLine, Recording, ReplayPlanner};
-use sfco_cloud::rules::{RulesConfig, RulesPlanner};
-use sfco_shared::data::{load_r2r, resolve_data_dir};
+use sfco_cloud::{Backend, PlanError};
+use sfco_planner::prompt::{build_messages, request_hash};
+use sfco_planner::RulesConfig;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
+use sfco_sim::data::{load_r2r, resolve_data_dir};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -38,7 +38,11 @@ async fn bounded<T>(f: impl std::future::Future<Output = T>) -> T {
 #[tokio::test]
 async fn replay_reproduces_a_recorded_rules_run() {
     let data = resolve_data_dir(None).unwrap();
-    let rules = RulesPlanner::from_data_dir(&data, RulesConfig::default()).unwrap();
+    let rules = sfco_cloud::rules_backend(
+        sfco_sim::stats::train_stats(&data).unwrap(),
+        RulesConfig::default(),
+    )
+    .unwrap();
     let path = temp("record-rules");
     let rec = Recording::new(rules, &path).unwrap();
     let r2r = load_r2r(&data.join("r2r/R2R_val_seen.json")).unwrap();
@@ -86,7 +90,11 @@ async fn replay_reproduces_a_recorded_rules_run() {
 #[tokio::test]
 async fn unknown_request_is_a_clear_non_retryable_error() {
     let data = resolve_data_dir(None).unwrap();
-    let rules = RulesPlanner::from_data_dir(&data, RulesConfig::default()).unwrap();
+    let rules = sfco_cloud::rules_backend(
+        sfco_sim::stats::train_stats(&data).unwrap(),
+        RulesConfig::default(),
+    )
+    .unwrap();
     let path = temp("record-unknown");
     let rec = Recording::new(rules, &path).unwrap();
     let known = req("Stop at the fridge.", &[], PlanOptions::default());

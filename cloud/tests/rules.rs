@@ -1,12 +1,12 @@
 //! The rules planner on real instructions of R2R and REVERIE val-seen.
 
-use sfco_cloud::planner::Planner;
-use sfco_cloud::reply::{parse_reply, render_reply, MAX_CHAIN};
-use sfco_cloud::rules::{RulesConfig, RulesPlanner};
-use sfco_cloud::stats::ObjectStats;
-use sfco_shared::data::{load_r2r, load_reverie, resolve_data_dir};
+use sfco_cloud::{rules_backend, Backend, Local};
+use sfco_planner::reply::{parse_reply, render_reply, MAX_CHAIN};
+use sfco_planner::{RulesConfig, RulesPlanner};
 use sfco_shared::labels::normalize;
 use sfco_shared::msg::{Plan, PlanOptions, PlanRequest, Skill, Trigger};
+use sfco_sim::data::{load_r2r, load_reverie, resolve_data_dir};
+use sfco_sim::stats::{stats_of_scans, train_scans, train_stats};
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
@@ -14,9 +14,13 @@ fn data() -> PathBuf {
     resolve_data_dir(None).expect("the benchmark data folder (../shared/data)")
 }
 
-fn planner() -> &'static RulesPlanner {
-    static P: OnceLock<RulesPlanner> = OnceLock::new();
-    P.get_or_init(|| RulesPlanner::from_data_dir(&data(), RulesConfig::default()).unwrap())
+fn with_config(cfg: RulesConfig) -> Local<RulesPlanner> {
+    rules_backend(train_stats(&data()).unwrap(), cfg).unwrap()
+}
+
+fn planner() -> &'static Local<RulesPlanner> {
+    static P: OnceLock<Local<RulesPlanner>> = OnceLock::new();
+    P.get_or_init(|| with_config(RulesConfig::default()))
 }
 
 fn req(instruction: &str) -> PlanRequest {
@@ -149,15 +153,13 @@ fn real_reverie_instructions() {
 #[test]
 fn deterministic() {
     let i = real_instruction("Turn around and go down the stairs");
-    let mut a = planner().plan_now(&req(&i)).unwrap();
-    let mut b = planner().plan_now(&req(&i)).unwrap();
-    a.usage.latency_ms = 0.0;
-    b.usage.latency_ms = 0.0;
+    // The pure planner has no clock: the same request gives the same body.
+    let a = sfco_planner::Planner::plan(planner().inner(), &req(&i)).unwrap();
+    let b = sfco_planner::Planner::plan(planner().inner(), &req(&i)).unwrap();
     assert_eq!(a, b);
     // a fresh planner agrees too
-    let other = RulesPlanner::from_data_dir(&data(), RulesConfig::default()).unwrap();
-    let mut c = other.plan_now(&req(&i)).unwrap();
-    c.usage.latency_ms = 0.0;
+    let other = with_config(RulesConfig::default());
+    let c = sfco_planner::Planner::plan(other.inner(), &req(&i)).unwrap();
     assert_eq!(a, c);
 }
 
@@ -215,7 +217,7 @@ fn options_are_honoured() {
 
 #[test]
 fn imagined_graphs_are_stars_of_train_vocabulary() {
-    let stats = planner().stats();
+    let stats = planner().inner().stats();
     let i = real_instruction("Go to the bedroom");
     let p = plan(&i);
     for sg in &p.chain {
@@ -229,14 +231,10 @@ fn imagined_graphs_are_stars_of_train_vocabulary() {
         let star: Vec<[u16; 2]> = (1..g.nodes.len() as u16).map(|k| [0, k]).collect();
         assert_eq!(g.edges, star);
     }
-    let k3 = RulesPlanner::from_data_dir(
-        &data(),
-        RulesConfig {
-            imagined_k: 3,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let k3 = with_config(RulesConfig {
+        imagined_k: 3,
+        ..Default::default()
+    });
     let p = k3.plan_now(&req(&i)).unwrap();
     assert!(p.chain.iter().all(|s| s.imagined.nodes.len() <= 4));
 }
@@ -244,13 +242,13 @@ fn imagined_graphs_are_stars_of_train_vocabulary() {
 #[test]
 fn statistics_come_from_train_scans_only() {
     let d = data();
-    let train = ObjectStats::train_scans(&d).unwrap();
+    let train = train_scans(&d).unwrap();
     assert_eq!(train.len(), 61);
-    let all = sfco_shared::data::load_scans(&d).unwrap();
+    let all = sfco_sim::data::load_scans(&d).unwrap();
     let others: Vec<String> = all.into_iter().filter(|s| !train.contains(s)).collect();
     assert!(!others.is_empty());
-    let stats = planner().stats();
-    let held_out = ObjectStats::from_scans(&d, &others).unwrap();
+    let stats = planner().inner().stats();
+    let held_out = stats_of_scans(&d, &others).unwrap();
     // Some labels occur only in held-out scans; none of them leaks in.
     let only_held_out: Vec<&str> = held_out
         .vocabulary()
@@ -279,7 +277,8 @@ fn statistics_come_from_train_scans_only() {
 #[test]
 fn loading_is_fast() {
     let t0 = std::time::Instant::now();
-    let s = ObjectStats::load_train(&data()).unwrap();
+    let d = data();
+    let s = stats_of_scans(&d, &train_scans(&d).unwrap()).unwrap();
     let dt = t0.elapsed();
     assert!(s.vocabulary_len() > 300);
     // < 1 s in release; debug builds are much slower.
@@ -302,7 +301,7 @@ fn every_val_seen_plan_is_valid() {
         )
         .collect();
     assert!(instructions.len() > 2000);
-    let stats = planner().stats();
+    let stats = planner().inner().stats();
     let t0 = std::time::Instant::now();
     let (mut prompt, mut completion, mut subgoals) = (0u64, 0u64, 0usize);
     for i in &instructions {
@@ -360,7 +359,7 @@ fn empty_instruction_is_a_clear_error() {
 
 #[test]
 fn trait_object_answers() {
-    let p: &dyn Planner = planner();
+    let p: &dyn Backend = planner();
     assert_eq!(p.name(), "rules");
     let rt = tokio::runtime::Builder::new_current_thread()
         .build()

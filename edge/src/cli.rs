@@ -6,8 +6,8 @@ use crate::config::EdgeConfig;
 use crate::core::PendingPolicy;
 use anyhow::{anyhow, Context};
 use clap::{Parser, Subcommand};
+use sfco_net::NetArgs;
 use sfco_shared::align::BoundKind;
-use sfco_shared::net::NetArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -53,9 +53,10 @@ pub struct RunArgs {
     /// While a plan request is pending: wait (Algorithm 2) or continue the current plan.
     #[arg(long, value_parser = parse_pending)]
     pub pending: Option<PendingPolicy>,
-    /// Data folder for the fallback planner (default: $SFCO_DATA, else ../shared/data).
-    #[arg(long, value_name = "DIR")]
-    pub data: Option<PathBuf>,
+    /// The fallback planner's object statistics file (make it with `sfco-sim stats --out
+    /// FILE`; the robot needs no benchmark data).
+    #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
+    pub stats: Option<PathBuf>,
     /// Plan request timeout per attempt, milliseconds.
     #[arg(long)]
     pub plan_timeout_ms: Option<u64>,
@@ -109,8 +110,8 @@ impl RunArgs {
         if let Some(p) = self.pending {
             cfg.core.pending = p;
         }
-        if let Some(d) = &self.data {
-            cfg.data = Some(d.clone());
+        if let Some(s) = &self.stats {
+            cfg.stats = Some(s.clone());
         }
         if let Some(t) = self.plan_timeout_ms {
             cfg.client.timeout_ms = t;
@@ -129,11 +130,16 @@ impl RunArgs {
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let cfg = args.config()?;
-    let session = sfco_shared::net::open(&args.net)
-        .await
-        .map_err(|e| anyhow!(e))?;
+    let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
-        Some(crate::fallback_planner(cfg.data.as_deref()).context("fallback planner")?)
+        let path = cfg.stats.as_deref().ok_or_else(|| {
+            anyhow!(
+                "the fallback planner needs its object statistics: pass --stats FILE (make it \
+                 with `{}`), or --no-fallback",
+                sfco_planner::stats::STATS_COMMAND
+            )
+        })?;
+        Some(crate::fallback_planner(path).context("fallback planner")?)
     } else {
         None
     };
@@ -146,7 +152,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
         session.clone(),
         client,
         recorder.clone(),
-        sfco_shared::net::shutdown_signal(),
+        sfco_net::shutdown_signal(),
     )
     .await?;
     if let Some(r) = recorder {

@@ -11,7 +11,7 @@
 use crate::core::PlanSource;
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
-use sfco_cloud::planner::Planner;
+use sfco_planner::{NoTokens, Planner};
 use sfco_shared::msg::{Plan, PlanReply, PlanRequest};
 use sfco_shared::{keys, wire};
 use std::collections::BTreeSet;
@@ -32,7 +32,8 @@ pub struct ClientConfig {
     /// First backoff, doubled per attempt up to `backoff_max_ms`.
     pub backoff_ms: u64,
     pub backoff_max_ms: u64,
-    /// Use the in-process `rules` planner when the cloud cannot answer.
+    /// Use the in-process `rules` planner when the cloud cannot answer (it needs the
+    /// statistics file, `stats` in the edge config).
     pub fallback: bool,
 }
 
@@ -271,9 +272,15 @@ impl PlanClient {
         let result = match &self.fallback {
             Some(planner) => {
                 tracing::warn!(request = req.request_id, %error, "cloud unavailable, local fallback planner");
+                let t0 = Instant::now();
                 planner
                     .plan(req)
-                    .await
+                    .map(|body| {
+                        // No model saw this plan: it costs no tokens.
+                        let mut plan = sfco_planner::finish(body, req, planner.name(), &NoTokens);
+                        plan.usage.latency_ms = t0.elapsed().as_secs_f64() * 1e3;
+                        plan
+                    })
                     .map_err(|e| format!("{error}; fallback failed too: {e}"))
             }
             None => Err(error),

@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 pub struct EdgeConfig {
     /// Robot id: `[A-Za-z0-9_.-]{1,64}`.
     pub robot: String,
-    /// Data folder for the fallback planner's statistics (None: the default lookup).
-    pub data: Option<PathBuf>,
+    /// The fallback planner's object statistics file (made by `sfco-sim stats`); needed
+    /// when `client.fallback` is on.
+    pub stats: Option<PathBuf>,
     /// Publish actions, telemetry and reports as JSON (`application/json`) instead of
     /// bincode, for robots without the Rust types.
     pub json_outputs: bool,
@@ -27,7 +28,7 @@ impl Default for EdgeConfig {
     fn default() -> Self {
         EdgeConfig {
             robot: "robot1".into(),
-            data: None,
+            stats: None,
             json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),

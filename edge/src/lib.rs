@@ -18,16 +18,16 @@ pub mod navigator;
 pub mod recorder;
 pub mod topo;
 
+use sfco_planner::{ObjectStats, Planner, RulesConfig, RulesPlanner};
 use std::path::Path;
 use std::sync::Arc;
 
-/// The in-process `rules` planner the edge falls back to when the cloud cannot answer.
-pub fn fallback_planner(
-    data: Option<&Path>,
-) -> anyhow::Result<Arc<dyn sfco_cloud::planner::Planner>> {
-    let dir = sfco_shared::data::resolve_data_dir(data)?;
-    Ok(Arc::new(sfco_cloud::rules::RulesPlanner::from_data_dir(
-        &dir,
-        Default::default(),
+/// The in-process `rules` planner the edge falls back to when the cloud cannot answer,
+/// on the statistics file made by `sfco-sim stats` (the robot carries no benchmark).
+pub fn fallback_planner(stats: &Path) -> Result<Arc<dyn Planner>, sfco_planner::PlanError> {
+    let stats = ObjectStats::load(stats)?;
+    Ok(Arc::new(RulesPlanner::new(
+        Arc::new(stats),
+        RulesConfig::default(),
     )?))
 }

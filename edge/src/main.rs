@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 #[tokio::main]
 async fn main() -> ExitCode {
-    sfco_shared::net::init_tracing();
+    sfco_net::init_tracing();
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Confidence { input, bound }) => {

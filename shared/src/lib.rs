@@ -3,19 +3,16 @@
 //! Everything the edge, the cloud and the simulator must agree on lives here and nowhere
 //! else: the messages of every link ([`msg`]), the only codec ([`wire`]), every Zenoh key
 //! expression ([`keys`]), label normalisation ([`labels`]), the perceived graph
-//! ([`graph`]), the slow-fast bridge ([`align`]) and the readers of the benchmark data
-//! files ([`data`]).
+//! ([`graph`]) and the slow-fast bridge ([`align`]).
 //!
-//! The crate is pure and synchronous: no zenoh, tokio or reqwest inside.
+//! The crate is pure and synchronous: no zenoh, tokio or reqwest inside, and no reader
+//! of the benchmark (that is the simulator's).
 
 pub mod align;
-pub mod data;
 pub mod graph;
 pub mod keys;
 pub mod labels;
 pub mod msg;
-#[cfg(feature = "net")]
-pub mod net;
 pub mod wire;
 
 pub use align::{BoundKind, Bridge, BridgeReport};

@@ -39,6 +39,49 @@ pub enum Command {
     Eval(EvalArgs),
     /// Play one simulated robot for an external sfco-edge (one episode), then score it
     Serve(crate::serve::ServeArgs),
+    /// Write the rules planner's object statistics (from the R2R training scans) to the
+    /// file sfco-cloud and sfco-edge load with --stats
+    Stats(StatsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// Output file
+    #[arg(long, value_name = "FILE", default_value = "planner-stats.json")]
+    pub out: PathBuf,
+}
+
+/// `sfco-sim stats`: builds the statistics from the training scans and writes them.
+fn stats_command(cfg: &SimConfig, args: &StatsArgs) -> Result<()> {
+    let data = crate::data::resolve_data_dir(cfg.data.as_deref())?;
+    let t0 = Instant::now();
+    let stats = crate::stats::train_stats(&data)?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    stats.save(&args.out)?;
+    let (scans, viewpoints) = stats.sources();
+    let bytes = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    let summary = serde_json::json!({
+        "out": args.out,
+        "format": sfco_planner::stats::STATS_FORMAT,
+        "version": sfco_planner::stats::STATS_VERSION,
+        "scans": scans,
+        "viewpoints": viewpoints,
+        "labels": stats.vocabulary_len(),
+        "rooms": stats.rooms().count(),
+        "bytes": bytes,
+        "seconds": t0.elapsed().as_secs_f64(),
+    });
+    eprintln!(
+        "wrote {} ({} labels, {} rooms, from {scans} scans / {viewpoints} viewpoints, {} KB)",
+        args.out.display(),
+        stats.vocabulary_len(),
+        stats.rooms().count(),
+        bytes / 1024
+    );
+    println!("{summary}");
+    Ok(())
 }
 
 /// Agents the eval command can run.
@@ -148,16 +191,6 @@ pub struct EvalArgs {
     pub sfco: crate::sfco::SfcoArgs,
 }
 
-/// `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
-pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
-}
-
 /// Runs one parsed command line.
 pub async fn run(cli: Cli) -> Result<()> {
     let mut cfg = SimConfig::load(cli.config.as_deref())?;
@@ -169,6 +202,9 @@ pub async fn run(cli: Cli) -> Result<()> {
             .await
             .context("eval task")?,
         Command::Serve(args) => crate::serve::run(cfg, args).await,
+        Command::Stats(args) => tokio::task::spawn_blocking(move || stats_command(&cfg, &args))
+            .await
+            .context("stats task")?,
     }
 }
 

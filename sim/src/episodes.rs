@@ -5,9 +5,9 @@
 //!   episode per entry of `instructions` (official) or `instructions_l` (long).
 
 use crate::config::ReverieInstructions;
+use crate::data;
 use crate::error::SimError;
 use serde::{Deserialize, Serialize};
-use sfco_shared::data;
 use sfco_shared::msg::TaskKind;
 use std::path::{Path, PathBuf};
 

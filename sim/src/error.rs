@@ -1,6 +1,6 @@
 //! The simulator's error type.
 
-use sfco_shared::data::DataError;
+use crate::data::DataError;
 use std::path::PathBuf;
 use thiserror::Error;
 

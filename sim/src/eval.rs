@@ -375,8 +375,8 @@ pub fn summary_table(title: &str, summary: &Summary) -> comfy_table::Table {
 mod tests {
     use super::*;
     use crate::config::WorldConfig;
+    use crate::data::{BoxObject, ScanBoxes};
     use crate::scan::tests::entry;
-    use sfco_shared::data::{BoxObject, ScanBoxes};
     use std::collections::BTreeMap;
 
     /// A corridor a-b-c-d-e along +y, 2 m apart, with a shortcut-free side room f off c

@@ -3,7 +3,10 @@
 //! - [`world::World`]: the data folder and a thread-safe cache of [`scan::Scan`]s (nav
 //!   graph, all-pairs shortest-path distances, object boxes, triangulated objects).
 //! - [`detector`]: the detector model built on the REVERIE boxes.
+//! - [`data`]: readers of the benchmark files (connectivity, boxes, R2R, REVERIE).
 //! - [`episodes`]: R2R and REVERIE loaders and named splits.
+//! - [`stats`]: the rules planner's object statistics from the training scans, and the
+//!   file `sfco-sim stats` writes for the cloud and the robot.
 //! - [`env::EpisodeSim`]: one episode: `observe` (shared `Detections`/`Candidates`, agent
 //!   frame) and `apply` (shared `ActionKind`), trajectory and V-Time.
 //! - [`eval`]: official-semantics metrics and the result files.
@@ -21,6 +24,7 @@
 pub mod agents;
 pub mod cli;
 pub mod config;
+pub mod data;
 pub mod detector;
 pub mod env;
 pub mod episodes;
@@ -32,6 +36,7 @@ pub mod report;
 pub mod scan;
 pub mod serve;
 pub mod sfco;
+pub mod stats;
 pub mod sweep;
 pub mod world;
 

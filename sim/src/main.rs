@@ -4,6 +4,6 @@ use clap::Parser;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    sfco_sim::cli::init_tracing();
+    sfco_net::init_tracing();
     sfco_sim::cli::run(sfco_sim::cli::Cli::parse()).await
 }

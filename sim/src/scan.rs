@@ -3,10 +3,10 @@
 //! those boxes. Built once per scan (see [`crate::world::World`]) and then read-only.
 
 use crate::config::WorldConfig;
+use crate::data::{self, BoxObject, ConnectivityEntry, ScanBoxes};
 use crate::error::SimError;
 use crate::geom::{self, direction, elevation_of, heading_of, wrap_rad};
 use nalgebra::{Matrix3, Vector3};
-use sfco_shared::data::{self, BoxObject, ConnectivityEntry, ScanBoxes};
 use sfco_shared::labels;
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};

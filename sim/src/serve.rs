@@ -10,8 +10,8 @@ use crate::eval;
 use crate::sfco::{drive_episode_recorded, DriveConfig, RobotLink};
 use crate::world::World;
 use anyhow::{anyhow, Context};
+use sfco_net::NetArgs;
 use sfco_shared::keys;
-use sfco_shared::net::NetArgs;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -53,15 +53,13 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         .find(|e| e.instr_id == args.episode)
         .ok_or_else(|| anyhow!("no episode {:?} in split {}", args.episode, args.split))?
         .clone();
-    let session = sfco_shared::net::open(&args.net)
-        .await
-        .map_err(|e| anyhow!(e))?;
+    let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let link = RobotLink::new(session.clone(), &args.robot).await?;
 
     // Wait for the edge.
     let alive = keys::edge_alive(&args.robot)?;
     let wait = Duration::from_secs(args.wait_edge_s);
-    if !sfco_shared::net::wait_for_token(&session, &alive, wait)
+    if !sfco_net::wait_for_token(&session, &alive, wait)
         .await
         .map_err(|e| anyhow!(e))?
     {

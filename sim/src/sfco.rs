@@ -10,15 +10,17 @@
 use crate::config::DetectorConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::Episode;
+use crate::stats::train_stats;
 use crate::world::World;
 use anyhow::{anyhow, Context};
-use sfco_cloud::planner::Planner;
 use sfco_cloud::service::{self, ServeStats, ServiceConfig};
+use sfco_cloud::Backend;
 use sfco_edge::client::{ClientConfig, PlanClient};
 use sfco_edge::core::CoreConfig;
 use sfco_edge::recorder::Recorder;
+use sfco_net as net;
 use sfco_shared::msg::{Action, ActionKind, EpisodeReport, Task};
-use sfco_shared::{keys, net, wire};
+use sfco_shared::{keys, wire};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -348,9 +350,9 @@ pub struct RunConfig {
     /// External zenoh endpoints (an external `sfco-cloud` or router); empty: embedded.
     pub connect: Vec<String>,
     /// The planner of the embedded cloud (ignored with `connect`).
-    pub planner: Option<Arc<dyn Planner>>,
+    pub planner: Option<Arc<dyn Backend>>,
     /// The edge's fallback planner.
-    pub fallback: Option<Arc<dyn Planner>>,
+    pub fallback: Option<Arc<dyn sfco_planner::Planner>>,
     /// Rerun recording of the whole run (simulator, edges and embedded cloud log into it);
     /// None: off.
     pub recorder: Option<Recorder>,
@@ -709,12 +711,19 @@ impl SfcoArgs {
             }
             cloud.record = self.record.clone().or(cloud.record);
             cloud.replay = self.replay.clone().or(cloud.replay);
-            cloud.data = Some(data.to_path_buf());
             cloud.validate().map_err(|e| anyhow!(e))?;
-            planner = Some(cloud.planner()?);
+            let stats = match (cloud.planner, &cloud.stats) {
+                // A statistics file named in the cloud config wins; else the training scans.
+                (sfco_cloud::config::PlannerKind::Rules, None) => Some(train_stats(data)?),
+                _ => None,
+            };
+            planner = Some(cloud.planner_with(stats)?);
         }
-        let fallback = if edge.client.fallback {
-            Some(sfco_edge::fallback_planner(Some(data))?)
+        let fallback: Option<Arc<dyn sfco_planner::Planner>> = if edge.client.fallback {
+            Some(Arc::new(sfco_planner::RulesPlanner::new(
+                train_stats(data)?,
+                sfco_planner::RulesConfig::default(),
+            )?))
         } else {
             None
         };

@@ -29,10 +29,7 @@ impl World {
 
     /// Resolves the data folder (`--data` > `SFCO_DATA` > `../shared/data`).
     pub fn open(data_dir: Option<&Path>, cfg: WorldConfig) -> Result<World, SimError> {
-        Ok(World::new(
-            sfco_shared::data::resolve_data_dir(data_dir)?,
-            cfg,
-        ))
+        Ok(World::new(crate::data::resolve_data_dir(data_dir)?, cfg))
     }
 
     pub fn data_dir(&self) -> &Path {

@@ -1,9 +1,9 @@
 //! Tests against the real benchmark data in `../shared/data`.
 
-use sfco_shared::data::resolve_data_dir;
 use sfco_shared::msg::ActionKind;
 use sfco_sim::agents::{run_baseline, AgentKind};
 use sfco_sim::config::{DetectorConfig, EvalConfig, WorldConfig};
+use sfco_sim::data::resolve_data_dir;
 use sfco_sim::episodes::{load_split, scans_of, SplitSpec};
 use sfco_sim::eval::score;
 use sfco_sim::geom::{dist, heading_of, wrap_rad};

@@ -5,7 +5,7 @@
 
 use sfco_edge::client::ClientConfig;
 use sfco_edge::core::CoreConfig;
-use sfco_shared::net;
+use sfco_net as net;
 use sfco_sim::config::{DetectorConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, SplitSpec};
 use sfco_sim::sfco::{run, DriveConfig, RunConfig};
@@ -17,7 +17,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-fn cloud(hub: u16) -> Child {
+/// The planner statistics as the file `sfco-sim stats` writes (what a robot carries).
+fn stats_file(data: &Path) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("sfco-loss-stats-{}.json", std::process::id()));
+    sfco_sim::stats::train_stats(data)
+        .unwrap()
+        .save(&path)
+        .unwrap();
+    path
+}
+
+fn cloud(hub: u16, stats: &Path) -> Child {
     let bin = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name("sfco-cloud");
     assert!(
         bin.exists(),
@@ -32,6 +42,8 @@ fn cloud(hub: u16) -> Child {
             "--listen",
             "tcp/127.0.0.1:0",
         ])
+        .arg("--stats")
+        .arg(stats)
         .arg("--connect")
         .arg(format!("tcp/127.0.0.1:{hub}"))
         .env("RUST_LOG", "warn")
@@ -46,7 +58,7 @@ const RESTART_AT: usize = 8;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() {
-    let data = sfco_shared::data::resolve_data_dir(None).unwrap();
+    let data = sfco_sim::data::resolve_data_dir(None).unwrap();
     let world = Arc::new(World::new(&data, WorldConfig::default()));
     let episodes: Vec<_> = load_split(&data, &SplitSpec::Named("r2r_val_seen".into()))
         .unwrap()
@@ -60,7 +72,8 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
         .await
         .unwrap();
-    let first = Arc::new(Mutex::new(Some(cloud(hub_port))));
+    let stats = stats_file(&data);
+    let first = Arc::new(Mutex::new(Some(cloud(hub_port, &stats))));
     let second: Arc<Mutex<Option<Child>>> = Arc::new(Mutex::new(None));
     assert!(net::wait_for_token(
         &hub,
@@ -70,8 +83,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     .await
     .unwrap());
 
-    let data_dir = data.clone();
-    let fallback = sfco_edge::fallback_planner(Some(&data_dir)).unwrap();
+    let fallback = sfco_edge::fallback_planner(&stats).unwrap();
     let cfg = RunConfig {
         robots: 1,
         core: CoreConfig::default(),
@@ -92,6 +104,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     };
     let done = Arc::new(AtomicUsize::new(0));
     let (f, s, d) = (first.clone(), second.clone(), done.clone());
+    let stats_again = stats.clone();
     let on_done = move |_: &sfco_sim::episodes::Episode, _: &sfco_sim::sfco::Driven| {
         let n = d.fetch_add(1, Ordering::SeqCst) + 1;
         if n == KILL_AT {
@@ -101,7 +114,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
             }
         }
         if n == RESTART_AT {
-            *s.lock().unwrap() = Some(cloud(hub_port));
+            *s.lock().unwrap() = Some(cloud(hub_port, &stats_again));
             // Give the new process time to load its statistics and announce itself.
             std::thread::sleep(Duration::from_secs(5));
         }

@@ -3,9 +3,9 @@
 //!
 //! Needs `python3` with `networkx` (`pip install networkx`); fails, not skips, without.
 
-use sfco_shared::data::resolve_data_dir;
 use sfco_sim::agents::{run_baseline, AgentKind};
 use sfco_sim::config::{DetectorConfig, EvalConfig, WorldConfig};
+use sfco_sim::data::resolve_data_dir;
 use sfco_sim::episodes::{load_split, SplitSpec};
 use sfco_sim::eval::{score, write_outputs};
 use sfco_sim::World;

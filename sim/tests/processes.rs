@@ -75,6 +75,22 @@ fn terminate(guard: &mut Guard) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("not a JSON line {line:?}: {e}"))
 }
 
+/// `sfco-sim stats --out FILE`: the planner statistics the cloud and the robot load.
+fn make_stats(dir: &Path) -> PathBuf {
+    let path = dir.join("planner-stats.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args(["stats", "--out"])
+        .arg(&path)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "sfco-sim stats: {out:?}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["format"], "sfco-planner-stats", "{summary}");
+    assert!(summary["labels"].as_u64().unwrap() > 300, "{summary}");
+    path
+}
+
 #[test]
 fn cloud_edge_and_simulator_as_three_processes() {
     let port = free_port();
@@ -82,6 +98,8 @@ fn cloud_edge_and_simulator_as_three_processes() {
     let common = ["--no-multicast", "--listen"];
     let robot = format!("proc{}", std::process::id());
     let dir = std::env::temp_dir().join(format!("sfco-proc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let stats = make_stats(&dir);
 
     let mut cloud = Guard(Some(
         Command::new(sibling("sfco-cloud"))
@@ -92,6 +110,8 @@ fn cloud_edge_and_simulator_as_three_processes() {
                 "--listen",
                 &hub,
             ])
+            .arg("--stats")
+            .arg(&stats)
             .env("RUST_LOG", "warn")
             .stdout(Stdio::piped())
             .spawn()
@@ -146,5 +166,77 @@ fn cloud_edge_and_simulator_as_three_processes() {
     let cloud_stats = terminate(&mut cloud);
     assert_eq!(cloud_stats["served"].as_u64(), Some(calls), "{cloud_stats}");
     assert_eq!(cloud_stats["errors"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A robot with no cloud and no benchmark data: only the statistics file. The edge runs
+/// in an empty folder with `SFCO_DATA` pointing nowhere, plans every request with its
+/// local fallback, and drives the episode to the end.
+#[test]
+fn edge_falls_back_with_only_the_statistics_file() {
+    let port = free_port();
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let robot = format!("lone{}", std::process::id());
+    let dir = std::env::temp_dir().join(format!("sfco-lone-{}", std::process::id()));
+    let robot_dir = dir.join("robot");
+    std::fs::create_dir_all(&robot_dir).unwrap();
+    let stats = robot_dir.join("planner-stats.json");
+    std::fs::rename(make_stats(&dir), &stats).unwrap();
+
+    // Without the file the edge refuses to start, naming the command that makes it.
+    let missing = Command::new(sibling("sfco-edge"))
+        .args(["--robot", &robot, "--no-multicast", "--stats", "nope.json"])
+        .current_dir(&robot_dir)
+        .env("SFCO_DATA", "/nonexistent")
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(err.contains("sfco-sim stats"), "{err}");
+
+    let mut edge = Guard(Some(
+        Command::new(sibling("sfco-edge"))
+            .args(["--robot", &robot, "--no-multicast", "--listen", &hub])
+            .args(["--plan-timeout-ms", "200", "--stats", "planner-stats.json"])
+            .current_dir(&robot_dir)
+            .env("SFCO_DATA", "/nonexistent")
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let episode = "5593_0";
+    let out = dir.join("run");
+    let mut sim = Guard(Some(
+        Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+            .args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
+            .args(["--episode", episode, "--connect", &hub, "--no-multicast"])
+            .args(["--listen", "tcp/127.0.0.1:0", "--out"])
+            .arg(&out)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    let status = wait_with_timeout(sim.0.as_mut().unwrap(), Duration::from_secs(120));
+    sim.0 = None;
+    assert!(status.success(), "sfco-sim serve failed: {status:?}");
+    let line = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
+    let ep: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    let record = &ep["record"];
+    let fallbacks = record["fallbacks"].as_u64().expect("fallbacks");
+    assert!(fallbacks >= 1, "every plan came from the fallback: {ep}");
+    assert_eq!(record["planner_calls"].as_u64(), Some(fallbacks), "{ep}");
+    assert!(
+        record["trajectory"].as_array().unwrap().len() >= 2,
+        "the robot moved on fallback plans: {ep}"
+    );
+    let edge_stats = terminate(&mut edge);
+    assert_eq!(
+        edge_stats["fallbacks"].as_u64(),
+        Some(fallbacks),
+        "{edge_stats}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

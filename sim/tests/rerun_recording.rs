@@ -1,6 +1,5 @@
 //! A recorded SFCo-Nav episode, read back with rerun's own decoder.
 
-use sfco_cloud::rules::RulesPlanner;
 use sfco_edge::client::ClientConfig;
 use sfco_edge::core::CoreConfig;
 use sfco_edge::recorder::{RecordArgs, Recorder};
@@ -14,11 +13,15 @@ use std::sync::Arc;
 use std::time::Duration;
 
 fn data() -> PathBuf {
-    sfco_shared::data::resolve_data_dir(None).expect("benchmark data in ../shared/data")
+    sfco_sim::data::resolve_data_dir(None).expect("benchmark data in ../shared/data")
 }
 
 fn config(recorder: Option<Recorder>) -> RunConfig {
-    let rules = RulesPlanner::from_data_dir(&data(), Default::default()).expect("rules");
+    let rules = sfco_cloud::rules_backend(
+        sfco_sim::stats::train_stats(&data()).unwrap(),
+        Default::default(),
+    )
+    .expect("rules");
     RunConfig {
         robots: 1,
         core: CoreConfig::default(),

@@ -1,42 +1,66 @@
-//! The one trait every planner implements, and its error type.
+//! What the Zenoh service asks for a plan, and its error type.
 //!
-//! A planner turns a [`PlanRequest`] into a [`Plan`] (Final Object Identifier, Policy
+//! A backend turns a [`PlanRequest`] into a [`Plan`] (Final Object Identifier, Policy
 //! Analyzer, Subgoal Chain Generator). The trait is object safe and returns boxed futures,
-//! so the Zenoh service can hold a `Box<dyn Planner>` chosen at start-up; offline planners
-//! answer with a ready future.
+//! because the `openai` backend waits on HTTP; a pure [`sfco_planner::Planner`] becomes a
+//! backend through [`Local`], which answers with a ready future, measures the planner's
+//! latency and counts its tokens with o200k ([`crate::tokens`]).
 
-use crate::reply::ReplyError;
+use serde::{Deserialize, Serialize};
+use sfco_planner::prompt::ChatMessage;
+use sfco_planner::reply::ReplyError;
+use sfco_planner::TokenCounter;
 use sfco_shared::msg::{Plan, PlanRequest};
 use std::future::Future;
 use std::path::PathBuf;
 use std::pin::Pin;
 use std::sync::Arc;
+use std::time::Instant;
 use thiserror::Error;
 
 /// A boxed, sendable future resolving to `Result<T, PlanError>`.
 pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = Result<T, PlanError>> + Send + 'a>>;
 
-/// What [`Planner::plan`] returns.
+/// What [`Backend::plan`] returns.
 pub type PlanFuture<'a> = BoxFuture<'a, Plan>;
+
+/// Token usage as reported by a model provider.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct ProviderUsage {
+    #[serde(default)]
+    pub prompt_tokens: u64,
+    #[serde(default)]
+    pub completion_tokens: u64,
+    #[serde(default)]
+    pub total_tokens: u64,
+}
+
+impl ProviderUsage {
+    pub fn add(&mut self, other: ProviderUsage) {
+        self.prompt_tokens += other.prompt_tokens;
+        self.completion_tokens += other.completion_tokens;
+        self.total_tokens += other.total_tokens;
+    }
+}
 
 /// One planner exchange: the plan together with what was (or would have been) sent and
 /// received. [`crate::record::Recording`] writes these down.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Exchange {
     pub plan: Plan,
-    /// The prompt of the request ([`crate::prompt::build_messages`]); the request hash is
-    /// computed over it.
-    pub messages: Vec<crate::prompt::ChatMessage>,
+    /// The prompt of the request ([`sfco_planner::prompt::build_messages`]); the request
+    /// hash is computed over it.
+    pub messages: Vec<ChatMessage>,
     /// The raw reply text the plan was parsed from (for `rules`: the JSON reply the plan
     /// corresponds to).
     pub reply: String,
     /// Token usage as reported by the provider, summed over all calls, when it reported
     /// any.
-    pub provider_usage: Option<crate::openai::ProviderUsage>,
+    pub provider_usage: Option<ProviderUsage>,
 }
 
-/// A slow planner.
-pub trait Planner: Send + Sync {
+/// A slow planner as the service sees it.
+pub trait Backend: Send + Sync {
     /// Name for logs and for [`Plan::planner`], e.g. `rules` or `openai:gpt-4o`.
     fn name(&self) -> String;
 
@@ -50,8 +74,8 @@ pub trait Planner: Send + Sync {
         Box::pin(async move {
             let plan = self.plan(req).await?;
             Ok(Exchange {
-                messages: crate::prompt::build_messages(req),
-                reply: crate::reply::render_reply(&plan),
+                messages: sfco_planner::prompt::build_messages(req),
+                reply: sfco_planner::reply::render_reply(&plan),
                 provider_usage: None,
                 plan,
             })
@@ -59,7 +83,7 @@ pub trait Planner: Send + Sync {
     }
 }
 
-impl<P: Planner + ?Sized> Planner for Box<P> {
+impl<P: Backend + ?Sized> Backend for Box<P> {
     fn name(&self) -> String {
         (**self).name()
     }
@@ -71,7 +95,7 @@ impl<P: Planner + ?Sized> Planner for Box<P> {
     }
 }
 
-impl<P: Planner + ?Sized> Planner for Arc<P> {
+impl<P: Backend + ?Sized> Backend for Arc<P> {
     fn name(&self) -> String {
         (**self).name()
     }
@@ -80,6 +104,42 @@ impl<P: Planner + ?Sized> Planner for Arc<P> {
     }
     fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
         (**self).plan_exchange(req)
+    }
+}
+
+/// A pure planner served on the spot: its latency measured around the call, its tokens
+/// counted by `tokens` (o200k in the cloud).
+pub struct Local<P> {
+    planner: P,
+    tokens: Arc<dyn TokenCounter>,
+}
+
+impl<P: sfco_planner::Planner> Local<P> {
+    pub fn new(planner: P, tokens: Arc<dyn TokenCounter>) -> Self {
+        Self { planner, tokens }
+    }
+
+    /// The plan for `req`, with usage and the measured latency.
+    pub fn plan_now(&self, req: &PlanRequest) -> Result<Plan, PlanError> {
+        let t0 = Instant::now();
+        let body = self.planner.plan(req)?;
+        let mut plan = sfco_planner::finish(body, req, self.planner.name(), &*self.tokens);
+        plan.usage.latency_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(plan)
+    }
+
+    pub fn inner(&self) -> &P {
+        &self.planner
+    }
+}
+
+impl<P: sfco_planner::Planner> Backend for Local<P> {
+    fn name(&self) -> String {
+        self.planner.name().to_owned()
+    }
+
+    fn plan<'a>(&'a self, req: &'a PlanRequest) -> PlanFuture<'a> {
+        Box::pin(std::future::ready(self.plan_now(req)))
     }
 }
 
@@ -141,12 +201,9 @@ pub enum PlanError {
     /// The planner configuration is invalid.
     #[error("invalid planner config: {0}")]
     Config(String),
-    /// The data a planner needs could not be loaded.
-    #[error("cannot load planner data: {0}")]
-    Data(#[from] sfco_shared::data::DataError),
-    /// The request cannot be planned for (e.g. an empty instruction).
-    #[error("invalid plan request: {0}")]
-    InvalidRequest(String),
+    /// The pure planner refused (an empty instruction, a bad config, no statistics).
+    #[error(transparent)]
+    Planner(#[from] sfco_planner::PlanError),
 }
 
 impl PlanError {
@@ -165,8 +222,7 @@ impl PlanError {
             | PlanError::Record { .. }
             | PlanError::MissingApiKey { .. }
             | PlanError::Config(_)
-            | PlanError::Data(_)
-            | PlanError::InvalidRequest(_) => false,
+            | PlanError::Planner(_) => false,
         }
     }
 

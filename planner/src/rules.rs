@@ -26,23 +26,18 @@
 //!    landmarks) the top-k co-occurring objects, star edges from node 0; for rooms, the
 //!    room's typical objects.
 //!
-//! Usage: prompt tokens are those of the prompt [`crate::prompt`] would send, completion
-//! tokens those of the JSON reply the plan corresponds to, `calls = 0`.
+//! It returns the plan's body; [`crate::finish`] adds the usage (the tokens of the prompt
+//! [`crate::prompt`] would send and of the JSON reply the plan corresponds to).
 
-use crate::planner::{PlanError, PlanFuture, Planner};
-use crate::prompt::build_messages;
-use crate::reply::{
-    render_reply, star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS,
-};
+use crate::lexicon::Lexicon;
+use crate::reply::{star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS};
 use crate::stats::ObjectStats;
-use crate::tokens::{count_messages, count_text};
+use crate::{PlanError, Planner};
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
-use sfco_shared::msg::{Plan, PlanRequest, Skill, Subgoal, Usage};
+use sfco_shared::msg::{PlanRequest, Skill, Subgoal};
 use std::collections::HashMap;
-use std::path::Path;
 use std::sync::Arc;
-use std::time::Instant;
 
 /// Configuration of the rules planner.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,248 +76,6 @@ impl RulesConfig {
         Ok(())
     }
 }
-
-/// Vocabulary labels that are never landmarks (parts, positions, adjectives, verbs).
-const NOT_LANDMARKS: &[&str] = &[
-    "area", "back", "bottom", "case", "center", "corner", "cross", "edge", "end", "entry", "frame",
-    "front", "glass", "left", "level", "machine", "middle", "right", "room", "set", "side",
-    "stand", "top", "way", "wood",
-];
-
-/// Room words (normalised) -> key of the room table in [`ObjectStats`].
-const ROOM_WORDS: &[(&str, &str)] = &[
-    ("balcony", "porch"),
-    ("basement", "game room"),
-    ("bath room", "bathroom"),
-    ("bathroom", "bathroom"),
-    ("bed room", "bedroom"),
-    ("bedroom", "bedroom"),
-    ("billiard room", "game room"),
-    ("closet", "closet"),
-    ("deck", "porch"),
-    ("den", "living room"),
-    ("dining area", "dining room"),
-    ("dining room", "dining room"),
-    ("dinning room", "dining room"),
-    ("entrance hall", "entryway"),
-    ("entryway", "entryway"),
-    ("exercise room", "gym"),
-    ("family room", "living room"),
-    ("foyer", "entryway"),
-    ("game room", "game room"),
-    ("garage", "garage"),
-    ("guest bedroom", "bedroom"),
-    ("guest room", "bedroom"),
-    ("gym", "gym"),
-    ("hallway", "hallway"),
-    ("kitchen", "kitchen"),
-    ("landing", "stairs"),
-    ("laundry", "laundry room"),
-    ("laundry room", "laundry room"),
-    ("library", "library"),
-    ("living area", "living room"),
-    ("living room", "living room"),
-    ("lobby", "entryway"),
-    ("lounge", "living room"),
-    ("massage room", "spa"),
-    ("master bathroom", "bathroom"),
-    ("master bedroom", "bedroom"),
-    ("media room", "theater"),
-    ("movie room", "theater"),
-    ("office", "office"),
-    ("pantry", "pantry"),
-    ("passage", "hallway"),
-    ("passageway", "hallway"),
-    ("pathway", "hallway"),
-    ("patio", "porch"),
-    ("porch", "porch"),
-    ("powder room", "bathroom"),
-    ("restroom", "bathroom"),
-    ("sitting area", "living room"),
-    ("sitting room", "living room"),
-    ("spa", "spa"),
-    ("study", "office"),
-    ("terrace", "porch"),
-    ("theater", "theater"),
-    ("theatre", "theater"),
-    ("tv room", "living room"),
-    ("veranda", "porch"),
-    ("walkway", "hallway"),
-    ("washroom", "bathroom"),
-    ("workout room", "gym"),
-];
-
-/// Extra phrases (normalised) -> vocabulary label.
-const PHRASES: &[(&str, &str)] = &[
-    ("banister", "railing"),
-    ("door frame", "doorway"),
-    ("double doorway", "doorway"),
-    ("entrance", "doorway"),
-    ("entrance way", "doorway"),
-    ("glass doorway", "doorway"),
-    ("opening", "doorway"),
-    ("set of stairs", "stairs"),
-    ("sliding doorway", "doorway"),
-];
-
-/// Turn verbs: "left" / "right" after one of these is a turn, whatever follows.
-const STRONG_TURN_CUES: &[&str] = &[
-    "turn", "turning", "turns", "make", "making", "makes", "take", "taking", "takes", "veer",
-    "veering", "bear", "bearing", "hang", "swing",
-];
-/// Other words that make a following "left" / "right" a turn ("go left", "slightly right").
-const TURN_CUES: &[&str] = &[
-    "slight", "slightly", "sharp", "hard", "go", "head", "walk", "step", "to", "towards", "toward",
-    "curve", "quick",
-];
-const RIGHT_ADVERB_NEXT: &[&str] = &[
-    "next", "in", "at", "before", "after", "away", "there", "here", "now", "up", "by", "beside",
-    "outside", "inside", "behind", "into", "on", "of",
-];
-const FORWARD_CUES: &[&str] = &["past", "pass", "passing", "passed", "passes", "beyond"];
-const THROUGH_CUES: &[&str] = &[
-    "through", "thru", "into", "enter", "entering", "enters", "inside", "across", "cross",
-    "crossing", "along", "onto",
-];
-const EXIT_CUES: &[&str] = &[
-    "exit", "exits", "exiting", "leave", "leaving", "leaves", "out",
-];
-const STOP_CUES: &[&str] = &[
-    "stop", "stopping", "stops", "wait", "waiting", "stand", "standing", "halt", "stay", "remain",
-];
-const APPROACH_CUES: &[&str] = &[
-    "to",
-    "towards",
-    "toward",
-    "reach",
-    "reaching",
-    "approach",
-    "approaching",
-    "at",
-    "after",
-    "before",
-    "until",
-    "find",
-];
-const UP_CUES: &[&str] = &["up", "climb", "climbing", "ascend", "ascending"];
-const DOWN_CUES: &[&str] = &["down", "descend", "descending"];
-const RELATIONAL: &[&str] = &[
-    "with",
-    "next",
-    "near",
-    "beside",
-    "by",
-    "on",
-    "under",
-    "behind",
-    "between",
-    "in",
-    "of",
-    "from",
-    "above",
-    "below",
-    "opposite",
-    "against",
-    "underneath",
-    "beneath",
-    "containing",
-    "has",
-    "have",
-    "that",
-    "which",
-];
-const ACT_VERBS: &[&str] = &[
-    "adjust",
-    "arrange",
-    "bring",
-    "carry",
-    "check",
-    "clean",
-    "close",
-    "dust",
-    "empty",
-    "examine",
-    "feed",
-    "fetch",
-    "fix",
-    "flip",
-    "fluff",
-    "fold",
-    "grab",
-    "inspect",
-    "lift",
-    "lower",
-    "move",
-    "open",
-    "organize",
-    "pick",
-    "place",
-    "plug",
-    "polish",
-    "pull",
-    "push",
-    "put",
-    "raise",
-    "remove",
-    "replace",
-    "retrieve",
-    "rotate",
-    "scrub",
-    "shut",
-    "sit",
-    "spray",
-    "straighten",
-    "sweep",
-    "switch",
-    "tidy",
-    "touch",
-    "tuck",
-    "unplug",
-    "vacuum",
-    "wash",
-    "water",
-    "wipe",
-];
-/// An act verb after one of these is an adjective or a noun ("the open door", "through
-/// open doors", "a water fountain").
-const NOT_ACT_BEFORE: &[&str] = &[
-    "a", "an", "the", "this", "that", "through", "thru", "into", "past", "by", "near", "of",
-    "with", "towards", "toward", "at", "large", "big", "small", "wide", "two", "double",
-];
-/// "move" before one of these is motion ("move forward", "move through the hall").
-const MOVE_MOTION_NEXT: &[&str] = &[
-    "forward", "foward", "ahead", "onward", "onwards", "straight", "to", "towards", "toward",
-    "through", "into", "past", "pass", "down", "up", "along", "across", "around", "behind", "back",
-    "just", "in", "out", "left", "right", "closer", "away", "over", "on",
-];
-/// An act verb before one of these is an adjective or a noun ("open area", "empty room",
-/// "water fountain").
-const ADJECTIVE_NEXT: &[&str] = &[
-    "room", "area", "space", "doorway", "doorways", "door", "doors", "fountain", "hallway",
-    "floor", "plan", "entry", "entryway", "archway", "closet", "kitchen", "bedroom", "hall",
-];
-
-/// "step" before one of these is the verb.
-const STEP_VERB_NEXT: &[&str] = &[
-    "into", "in", "inside", "out", "outside", "through", "onto", "forward", "foward", "ahead",
-    "over", "past", "back", "off", "to", "towards", "toward", "left", "right", "just", "around",
-];
-
-const ORDINALS: &[&str] = &[
-    "first", "second", "third", "fourth", "fifth", "last", "next",
-];
-const COUNT_WORDS: &[&str] = &[
-    "a", "one", "two", "three", "four", "five", "few", "couple", "several", "some", "small",
-];
-/// Words after which `and` starts a new clause.
-const CLAUSE_VERBS: &[&str] = &[
-    "walk", "go", "turn", "take", "head", "continue", "enter", "exit", "stop", "wait", "make",
-    "proceed", "move", "climb", "pass", "veer", "bear", "keep", "follow", "leave", "descend",
-    "ascend", "cross", "stand", "step", "travel", "hang", "get", "come", "approach", "reach",
-    "you", "look", "face", "then", "walking", "going", "exiting", "entering", "turning", "stay",
-    "halt", "find", "once", "when", "after", "before",
-];
-const CLAUSE_BREAKS: &[&str] = &["then", "until", "when", "once", "where", "while"];
 
 /// What a landmark refers to.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -380,7 +133,7 @@ struct Step {
     context: Vec<String>,
 }
 
-fn tokenize(text: &str) -> Vec<Vec<Vec<String>>> {
+fn tokenize(text: &str, lex: &Lexicon) -> Vec<Vec<Vec<String>>> {
     // sentences -> clauses -> words
     let mut sentences: Vec<Vec<Vec<String>>> = vec![vec![vec![]]];
     let mut word = String::new();
@@ -418,8 +171,8 @@ fn tokenize(text: &str) -> Vec<Vec<Vec<String>>> {
                 let mut cur: Vec<String> = Vec::new();
                 for (i, w) in clause.iter().enumerate() {
                     let next = clause.get(i + 1).map(String::as_str).unwrap_or("");
-                    let split = CLAUSE_BREAKS.contains(&w.as_str())
-                        || ((w == "and" || w == "but") && CLAUSE_VERBS.contains(&next));
+                    let split = lex.clauses.breaks.contains(&w.as_str())
+                        || ((w == "and" || w == "but") && lex.clauses.verbs.contains(&next));
                     if split {
                         if !cur.is_empty() {
                             out.push(std::mem::take(&mut cur));
@@ -445,6 +198,7 @@ fn tokenize(text: &str) -> Vec<Vec<Vec<String>>> {
 #[derive(Debug, Clone)]
 pub struct RulesPlanner {
     stats: Arc<ObjectStats>,
+    lex: Arc<Lexicon>,
     cfg: RulesConfig,
     /// Normalised phrase -> target.
     lexicon: HashMap<String, Target>,
@@ -454,27 +208,34 @@ pub struct RulesPlanner {
 }
 
 impl RulesPlanner {
-    /// Builds the planner on statistics already loaded.
+    /// Builds the planner on statistics already loaded, with the shipped lexicon.
     pub fn new(stats: Arc<ObjectStats>, cfg: RulesConfig) -> Result<Self, PlanError> {
+        Self::with_lexicon(stats, cfg, Arc::new(Lexicon::builtin().clone()))
+    }
+
+    /// Builds the planner on statistics already loaded and a lexicon of its own.
+    pub fn with_lexicon(
+        stats: Arc<ObjectStats>,
+        cfg: RulesConfig,
+        lex: Arc<Lexicon>,
+    ) -> Result<Self, PlanError> {
         cfg.validate().map_err(PlanError::Config)?;
-        // Build the tokenizer now rather than on the first request.
-        let _ = count_text("warm up");
         let mut lexicon = HashMap::new();
         for (label, _) in stats.vocabulary() {
-            if !NOT_LANDMARKS.contains(&label) {
+            if !lex.landmarks.not_landmarks.contains(label) {
                 lexicon.insert(label.to_owned(), Target::Object(label.to_owned()));
             }
         }
-        for (phrase, label) in PHRASES {
+        for (phrase, label) in &lex.landmarks.phrases {
             if stats.contains(label) {
-                lexicon.insert(normalize(phrase), Target::Object((*label).to_owned()));
+                lexicon.insert(normalize(phrase), Target::Object(label.clone()));
             }
         }
-        for (word, room) in ROOM_WORDS {
+        for (word, room) in &lex.landmarks.rooms {
             let key = normalize(word);
             // A vocabulary object of that name (closet, pantry, landing) stays an object.
             if stats.room_objects(room).is_some() && !lexicon.contains_key(&key) {
-                lexicon.insert(key, Target::Room((*room).to_owned()));
+                lexicon.insert(key, Target::Room(room.clone()));
             }
         }
         let max_words = lexicon
@@ -494,17 +255,12 @@ impl RulesPlanner {
         };
         Ok(Self {
             stats,
+            lex,
             cfg,
             lexicon,
             max_words,
             fallback,
         })
-    }
-
-    /// Builds the planner from a data folder (statistics of the R2R training scans,
-    /// computed once per process).
-    pub fn from_data_dir(data: &Path, cfg: RulesConfig) -> Result<Self, PlanError> {
-        Self::new(ObjectStats::train(data)?, cfg)
     }
 
     pub fn stats(&self) -> &ObjectStats {
@@ -528,8 +284,8 @@ impl RulesPlanner {
                     let prev = if i > 0 { words[i - 1].as_str() } else { "" };
                     let next = words.get(i + 1).map(String::as_str).unwrap_or("");
                     let verb = matches!(prev, "" | "and" | "then" | "to" | "please")
-                        && STEP_VERB_NEXT.contains(&next);
-                    if verb || COUNT_WORDS.contains(&prev) {
+                        && self.lex.acts.step_verb_next.contains(&next);
+                    if verb || self.lex.clauses.count_words.contains(&prev) {
                         return None;
                     }
                 }
@@ -549,7 +305,7 @@ impl RulesPlanner {
 
     fn events(&self, instruction: &str) -> Vec<Event> {
         let mut events = Vec::new();
-        for (si, sentence) in tokenize(instruction).iter().enumerate() {
+        for (si, sentence) in tokenize(instruction, &self.lex).iter().enumerate() {
             for (ci, words) in sentence.iter().enumerate() {
                 self.clause_events(words, si, ci, &mut events);
             }
@@ -611,11 +367,15 @@ impl RulesPlanner {
                 let window = &words[start..i];
                 let strong = window
                     .iter()
-                    .any(|x| STRONG_TURN_CUES.contains(&x.as_str()));
-                let cued = strong || window.iter().any(|x| TURN_CUES.contains(&x.as_str()));
+                    .any(|x| self.lex.cues.strong_turn.contains(&x.as_str()));
+                let cued = strong
+                    || window
+                        .iter()
+                        .any(|x| self.lex.cues.turn.contains(&x.as_str()));
                 let on = window.iter().any(|x| x == "on");
                 // "right at the door" is "exactly at", unless a turn verb says turn.
-                let adverb = w == "right" && RIGHT_ADVERB_NEXT.contains(&next) && !strong;
+                let adverb =
+                    w == "right" && self.lex.cues.right_adverb_next.contains(&next) && !strong;
                 // "past the left side of the table", "to the left of the stairs": where,
                 // not a turn (unless a turn verb says so).
                 let positional = matches!(next, "side" | "of" | "hand") && !strong;
@@ -665,22 +425,22 @@ impl RulesPlanner {
                 i += 1;
                 continue;
             }
-            if UP_CUES.contains(&w) && next != "to" {
+            if self.lex.cues.up.contains(&w) && next != "to" {
                 vertical = Some(Skill::Up);
-            } else if DOWN_CUES.contains(&w) {
+            } else if self.lex.cues.down.contains(&w) {
                 vertical = Some(Skill::Down);
             }
-            if ORDINALS.contains(&w) {
+            if self.lex.clauses.ordinals.contains(&w) {
                 note = Some(w.to_owned());
             }
             // Cues (a cue word is never the start of a one-word landmark).
-            let new_cue = if FORWARD_CUES.contains(&w) {
+            let new_cue = if self.lex.cues.forward.contains(&w) {
                 Some(Cue::Forward)
-            } else if EXIT_CUES.contains(&w) && !(w == "out" && next == "to") {
+            } else if self.lex.cues.exit.contains(&w) && !(w == "out" && next == "to") {
                 Some(Cue::Exit)
-            } else if THROUGH_CUES.contains(&w) {
+            } else if self.lex.cues.through.contains(&w) {
                 Some(Cue::Through)
-            } else if STOP_CUES.contains(&w) {
+            } else if self.lex.cues.stop.contains(&w) {
                 Some(Cue::Stop)
             } else if self.is_act(words, i)
                 || (w == "turn" && (next == "on" || next == "off"))
@@ -708,7 +468,7 @@ impl RulesPlanner {
                 Some(Cue::Act)
             } else if after_turn && matches!(w, "at" | "after" | "by") && last_mention.is_none() {
                 Some(Cue::TurnAt)
-            } else if APPROACH_CUES.contains(&w) {
+            } else if self.lex.cues.approach.contains(&w) {
                 // "stop at", "walk past the sofa to": keep a stronger cue that has not been
                 // used yet.
                 match cue {
@@ -731,7 +491,7 @@ impl RulesPlanner {
                 i += 1;
                 continue;
             }
-            if RELATIONAL.contains(&w) && last_mention.is_some() {
+            if self.lex.cues.relational.contains(&w) && last_mention.is_some() {
                 relational = true;
             }
             if let Some((target, n)) = self.match_at(words, i) {
@@ -816,13 +576,14 @@ impl RulesPlanner {
     /// "move forward", "the empty room" or "close to the sofa".
     fn is_act(&self, words: &[String], i: usize) -> bool {
         let w = words[i].as_str();
-        if !ACT_VERBS.contains(&w) {
+        if !self.lex.acts.verbs.contains(&w) {
             return false;
         }
         let prev = if i > 0 { words[i - 1].as_str() } else { "" };
         let next = words.get(i + 1).map(String::as_str).unwrap_or("");
-        let adjective = NOT_ACT_BEFORE.contains(&prev) || ADJECTIVE_NEXT.contains(&next);
-        let motion = (w == "move" && MOVE_MOTION_NEXT.contains(&next))
+        let adjective = self.lex.acts.not_before.contains(&prev)
+            || self.lex.acts.adjective_next.contains(&next);
+        let motion = (w == "move" && self.lex.acts.move_motion_next.contains(&next))
             || (w == "close" && matches!(next, "to" | "by"));
         !adjective && !motion
     }
@@ -1266,27 +1027,15 @@ impl RulesPlanner {
             chain,
         })
     }
-
-    /// A complete plan with usage; `latency_ms` is the measured wall time.
-    pub fn plan_now(&self, req: &PlanRequest) -> Result<Plan, PlanError> {
-        let t0 = Instant::now();
-        let body = self.plan_body(req)?;
-        let mut plan = body.into_plan(Usage::default(), "rules");
-        plan.usage.prompt_tokens = count_messages(&build_messages(req));
-        plan.usage.completion_tokens = count_text(&render_reply(&plan));
-        plan.usage.calls = 0;
-        plan.usage.latency_ms = t0.elapsed().as_secs_f64() * 1e3;
-        Ok(plan)
-    }
 }
 
 impl Planner for RulesPlanner {
-    fn name(&self) -> String {
-        "rules".into()
+    fn name(&self) -> &str {
+        "rules"
     }
 
-    fn plan<'a>(&'a self, req: &'a PlanRequest) -> PlanFuture<'a> {
-        Box::pin(std::future::ready(self.plan_now(req)))
+    fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
+        self.plan_body(req)
     }
 }
 
@@ -1294,16 +1043,221 @@ impl Planner for RulesPlanner {
 mod tests {
     use super::*;
 
+    use sfco_shared::msg::{PlanOptions, Trigger};
+    use std::collections::BTreeSet;
+    use Skill::*;
+
+    /// A hand-made house: each group of labels is seen together from six viewpoints.
+    fn tiny_stats() -> ObjectStats {
+        let groups: &[&[&str]] = &[
+            &["sofa", "coffee table", "tv", "armchair"],
+            &["refrigerator", "kitchen cabinet", "stove", "sink"],
+            &["bed", "nightstand", "lamp", "pillow"],
+            &["toilet", "sink", "towel", "bathtub"],
+            &["stairs", "railing"],
+            &["doorway", "picture"],
+            &["desk", "office chair", "bookshelf"],
+            &["plant", "bench"],
+            &["dining table", "chair", "chandelier"],
+            &["window", "curtain"],
+            &["treadmill", "mirror"],
+        ];
+        let mut vps = Vec::new();
+        for g in groups {
+            for _ in 0..6 {
+                vps.push(g.iter().map(|s| (*s).to_owned()).collect::<BTreeSet<_>>());
+            }
+        }
+        ObjectStats::from_viewpoints(vps, 1)
+    }
+
+    fn tiny() -> RulesPlanner {
+        RulesPlanner::new(Arc::new(tiny_stats()), RulesConfig::default()).unwrap()
+    }
+
+    fn request(instruction: &str) -> PlanRequest {
+        PlanRequest {
+            robot: "r".into(),
+            episode: "e".into(),
+            request_id: 1,
+            step: 0,
+            trigger: Trigger::Initial,
+            instruction: instruction.into(),
+            history: vec![],
+            perceived: vec![],
+            options: PlanOptions::default(),
+        }
+    }
+
+    fn body(instruction: &str) -> PlanBody {
+        tiny().plan(&request(instruction)).unwrap()
+    }
+
+    fn chain(instruction: &str) -> Vec<(Skill, String)> {
+        body(instruction)
+            .chain
+            .into_iter()
+            .map(|s| (s.skill, s.object))
+            .collect()
+    }
+
+    fn has(c: &[(Skill, String)], skill: Skill, object: &str) -> bool {
+        c.iter().any(|(s, o)| *s == skill && o == object)
+    }
+
+    #[test]
+    fn landmarks_phrases_and_rooms() {
+        // landmarks.not_landmarks: "corner" is never a landmark; the sofa is.
+        let c = chain("Walk to the corner of the sofa.");
+        assert!(!c.iter().any(|(_, o)| o == "corner"), "{c:?}");
+        assert!(has(&c, Approach, "sofa"), "{c:?}");
+        // landmarks.phrases: "entrance" names the doorway.
+        let c = chain("Walk through the entrance and stop at the plant.");
+        assert_eq!(c[0], (Through, "doorway".into()), "{c:?}");
+        // landmarks.rooms: a room word becomes its anchor object.
+        let c = chain("Go into the kitchen and stop at the sofa.");
+        assert_eq!(c[0].1, "kitchen cabinet", "{c:?}");
+        let b = body("Go into the kitchen and stop at the sofa.");
+        assert!(b.reasoning.contains("kitchen"), "{}", b.reasoning);
+    }
+
+    #[test]
+    fn cue_words_choose_the_skill() {
+        // cues.strong_turn and cues.turn.
+        assert!(has(
+            &chain("Turn left and stop at the bed."),
+            TurnLeft,
+            "bed"
+        ));
+        assert!(chain("Go right and stop at the bed.")
+            .iter()
+            .any(|(s, _)| *s == TurnRight));
+        // cues.right_adverb_next: "right next to" is a place, not a turn.
+        let c = chain("Stop right next to the bed.");
+        assert!(!c.iter().any(|(s, _)| *s == TurnRight), "{c:?}");
+        // cues.forward.
+        assert_eq!(
+            chain("Walk past the sofa and stop at the bed.")[0],
+            (Forward, "sofa".into())
+        );
+        // cues.through.
+        assert_eq!(
+            chain("Go through the doorway and stop at the bed.")[0],
+            (Through, "doorway".into())
+        );
+        // cues.exit: an unnamed room is left through a doorway.
+        assert_eq!(
+            chain("Exit the room and stop at the plant.")[0],
+            (Through, "doorway".into())
+        );
+        // cues.stop: the final stop.
+        assert_eq!(
+            chain("Wait by the plant.").last(),
+            Some(&(Stop, "plant".into()))
+        );
+        // cues.approach.
+        assert_eq!(
+            chain("Walk towards the desk. Stop.")[0],
+            (Approach, "desk".into())
+        );
+        // cues.up and cues.down.
+        assert_eq!(
+            chain("Go up the stairs and stop at the bed.")[0],
+            (Up, "stairs".into())
+        );
+        assert_eq!(
+            chain("Go down the stairs and stop at the bed.")[0],
+            (Down, "stairs".into())
+        );
+    }
+
+    #[test]
+    fn relational_words_describe_the_previous_landmark() {
+        // cues.relational: the lamp describes the bed and joins its imagined graph.
+        let b = body("Stop at the bed with the lamp.");
+        let last = b.chain.last().unwrap();
+        assert_eq!((last.skill, last.object.as_str()), (Stop, "bed"));
+        assert!(last.imagined.nodes.iter().any(|n| n == "lamp"), "{last:?}");
+        assert!(!b.chain.iter().any(|s| s.object == "lamp"), "{:?}", b.chain);
+    }
+
+    #[test]
+    fn act_verbs_name_the_goal_unless_they_are_adjectives_or_motion() {
+        // acts.verbs: the object acted on is the goal.
+        assert_eq!(body("Go to the bedroom and clean the sink.").goal, "sink");
+        // acts.not_before: "the open door" is a doorway, not an act.
+        let b = body("Go through the open door and wait by the plant.");
+        assert_eq!(b.goal, "plant");
+        // acts.adjective_next: "an empty room" is not an act.
+        assert_eq!(
+            body("Walk into the empty room and stop at the desk.").goal,
+            "desk"
+        );
+        // acts.move_motion_next: "move forward" is motion.
+        assert_eq!(
+            body("Move forward to the sofa and stop at the bed.").goal,
+            "bed"
+        );
+    }
+
+    #[test]
+    fn clause_words_split_and_annotate() {
+        // clauses.breaks and clauses.verbs.
+        let t = tokenize("walk past the sofa then stop", Lexicon::builtin());
+        assert_eq!(t[0].len(), 2, "{t:?}");
+        let t = tokenize("walk past the sofa and turn left", Lexicon::builtin());
+        assert_eq!(t[0].len(), 2, "{t:?}");
+        // acts.step_verb_next and clauses.count_words: "step into" is the verb, "a few
+        // steps" a count, neither is the stairs.
+        let c = chain("Step into the bedroom, take a few steps and stop at the desk.");
+        assert!(!c.iter().any(|(_, o)| o == "stairs"), "{c:?}");
+        // clauses.ordinals: kept as a note in the reasoning.
+        let b = body("Walk to the second doorway and stop at the plant.");
+        assert!(b.reasoning.contains("second"), "{}", b.reasoning);
+    }
+
+    #[test]
+    fn a_lexicon_of_its_own_changes_the_rules() {
+        // Without "veer" among the strong turn cues, "veer left" is no longer a turn.
+        let text = crate::lexicon::BUILTIN_TOML.replacen("\"veer\", ", "", 1);
+        let lex = Lexicon::from_toml(&text).unwrap();
+        assert!(!lex.cues.strong_turn.contains("veer"));
+        let p = RulesPlanner::with_lexicon(
+            Arc::new(tiny_stats()),
+            RulesConfig::default(),
+            Arc::new(lex),
+        )
+        .unwrap();
+        let own = p.plan(&request("Veer left and stop at the bed.")).unwrap();
+        let shipped = body("Veer left and stop at the bed.");
+        assert!(
+            shipped.chain.iter().any(|s| s.skill == TurnLeft),
+            "{:?}",
+            shipped.chain
+        );
+        assert!(
+            !own.chain.iter().any(|s| s.skill == TurnLeft),
+            "{:?}",
+            own.chain
+        );
+    }
+
     #[test]
     fn tokenizes_sentences_and_clauses() {
-        let t = tokenize("Walk past the sofa, turn left and go up the stairs. Stop at the fridge.");
+        let t = tokenize(
+            "Walk past the sofa, turn left and go up the stairs. Stop at the fridge.",
+            Lexicon::builtin(),
+        );
         assert_eq!(t.len(), 2);
         assert_eq!(t[0].len(), 3, "{t:?}");
         assert_eq!(t[0][1], ["turn", "left"]);
         assert_eq!(t[0][2], ["go", "up", "the", "stairs"]);
         assert_eq!(t[1][0], ["stop", "at", "the", "fridge"]);
         // "and" before a noun does not split.
-        let t = tokenize("walk past the table and chairs then stop");
+        let t = tokenize(
+            "walk past the table and chairs then stop",
+            Lexicon::builtin(),
+        );
         assert_eq!(t[0].len(), 2, "{t:?}");
         assert_eq!(t[0][0], ["walk", "past", "the", "table", "and", "chairs"]);
     }

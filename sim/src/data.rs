@@ -1,7 +1,7 @@
 //! Readers of the benchmark data files (`../shared/data`, see its README).
 //!
-//! Only file formats live here: the simulator builds graphs and detectors on top, and the
-//! offline planner its object statistics. Every error names the file.
+//! Only file formats live here: the simulator builds graphs and detectors on top, and
+//! [`crate::stats`] the offline planner's object statistics. Every error names the file.
 //!
 //! Data folder precedence: `--data DIR` > `SFCO_DATA` > `../shared/data` next to the
 //! workspace root (where this crate was built) > `../shared/data` from the current folder.

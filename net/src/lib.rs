@@ -1,9 +1,30 @@
-//! Zenoh session configuration shared by every binary (feature `net`).
+//! `sfco-net`: the process plumbing every SFCo-Nav binary shares: the Zenoh session
+//! from the command line, SIGINT/SIGTERM, tracing, liveliness waits, free ports for tests.
 //!
-//! Precedence: zenoh's defaults < the json5 file (`--zenoh-config FILE`, else
-//! `ZENOH_CONFIG`) < `--mode`, `--listen`, `--connect` and `--no-multicast` flags.
+//! Zenoh settings precedence: zenoh's defaults < the json5 file (`--zenoh-config FILE`,
+//! else `ZENOH_CONFIG`) < `--mode`, `--listen`, `--connect` and `--no-multicast` flags.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why a session could not be configured or opened.
+#[derive(Debug, Error)]
+pub enum NetError {
+    #[error("zenoh config {path}: {message}")]
+    File { path: PathBuf, message: String },
+    #[error("--mode must be peer or client, got {0:?}")]
+    Mode(String),
+    #[error("zenoh config {key} = {value}: {message}")]
+    Setting {
+        key: String,
+        value: String,
+        message: String,
+    },
+    #[error("cannot open zenoh session: {0}")]
+    Open(String),
+    #[error("liveliness query {key}: {message}")]
+    Liveliness { key: String, message: String },
+}
 
 /// Connection settings every binary accepts on its command line.
 #[derive(Debug, Clone, Default, PartialEq, clap::Args)]
@@ -30,7 +51,7 @@ fn json_list(items: &[String]) -> String {
 }
 
 /// Builds the zenoh config for `args`.
-pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, String> {
+pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, NetError> {
     let mut cfg = match &args.zenoh_config {
         Some(path) => load(path)?,
         None => match std::env::var_os("ZENOH_CONFIG") {
@@ -40,11 +61,15 @@ pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, String> {
     };
     let set = |cfg: &mut zenoh::Config, key: &str, value: String| {
         cfg.insert_json5(key, &value)
-            .map_err(|e| format!("zenoh config {key} = {value}: {e}"))
+            .map_err(|e| NetError::Setting {
+                key: key.to_owned(),
+                message: e.to_string(),
+                value,
+            })
     };
     if let Some(mode) = &args.mode {
         if !matches!(mode.as_str(), "peer" | "client") {
-            return Err(format!("--mode must be peer or client, got {mode:?}"));
+            return Err(NetError::Mode(mode.clone()));
         }
         set(&mut cfg, "mode", format!("{mode:?}"))?;
     }
@@ -60,13 +85,16 @@ pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, String> {
     Ok(cfg)
 }
 
-fn load(path: &Path) -> Result<zenoh::Config, String> {
-    zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))
+fn load(path: &Path) -> Result<zenoh::Config, NetError> {
+    zenoh::Config::from_file(path).map_err(|e| NetError::File {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 /// A loopback-only peer config: listens on `listen` (if any), connects to `connect`,
 /// no multicast, no gossip beyond the given links. For tests and the in-process eval.
-pub fn loopback(listen: Option<u16>, connect: &[u16]) -> Result<zenoh::Config, String> {
+pub fn loopback(listen: Option<u16>, connect: &[u16]) -> Result<zenoh::Config, NetError> {
     zenoh_config(&NetArgs {
         zenoh_config: None,
         mode: Some("peer".into()),
@@ -88,11 +116,11 @@ pub fn free_port() -> std::io::Result<u16> {
 }
 
 /// Opens a zenoh session for `args`.
-pub async fn open(args: &NetArgs) -> Result<zenoh::Session, String> {
+pub async fn open(args: &NetArgs) -> Result<zenoh::Session, NetError> {
     let cfg = zenoh_config(args)?;
     zenoh::open(cfg)
         .await
-        .map_err(|e| format!("cannot open zenoh session: {e}"))
+        .map_err(|e| NetError::Open(e.to_string()))
 }
 
 /// Resolves on SIGINT or SIGTERM.
@@ -135,7 +163,7 @@ pub async fn wait_for_token(
     session: &zenoh::Session,
     key: &str,
     timeout: std::time::Duration,
-) -> Result<bool, String> {
+) -> Result<bool, NetError> {
     let deadline = tokio::time::Instant::now() + timeout;
     loop {
         let replies = session
@@ -143,7 +171,10 @@ pub async fn wait_for_token(
             .get(key)
             .timeout(std::time::Duration::from_millis(500))
             .await
-            .map_err(|e| format!("liveliness query {key}: {e}"))?;
+            .map_err(|e| NetError::Liveliness {
+                key: key.to_owned(),
+                message: e.to_string(),
+            })?;
         if let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
             if reply.result().is_ok() {
                 return Ok(true);

@@ -3,7 +3,7 @@
 //! One chat exchange carries the three stages of the paper's slow planner: the Final
 //! Object Identifier (`goal`), the Policy Analyzer (`reasoning`, whose first subgoal is
 //! `(o_t, sk_t)`) and the Subgoal Chain Generator (`chain`), answered as ONE JSON object
-//! that follows `cloud/plan.schema.json`.
+//! that follows `planner/plan.schema.json`.
 //!
 //! The prompt holds only what planning depends on (instruction, history, perceived
 //! objects, trigger kind, options), never robot, episode or request ids, so the request

@@ -2,7 +2,7 @@
 //!
 //! A reply is ONE JSON object (a surrounding ```json fence is tolerated):
 //! `{"goal": str, "reasoning": str, "chain": [{"object": str, "skill": str,
-//! "imagined": [str, ...]}]}`, as published in `cloud/plan.schema.json` (a test checks
+//! "imagined": [str, ...]}]}`, as published in `planner/plan.schema.json` (a test checks
 //! that the schema and the constants below agree). Every label goes through
 //! [`normalize`]. Errors say exactly what is wrong, since they are sent back to the model
 //! in the repair re-ask. Unknown extra fields are ignored.

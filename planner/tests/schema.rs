@@ -1,7 +1,7 @@
-//! `cloud/plan.schema.json` agrees with the Rust side.
+//! `planner/plan.schema.json` agrees with the Rust side.
 
 use serde_json::Value;
-use sfco_cloud::reply::{
+use sfco_planner::reply::{
     parse_reply, MAX_CHAIN, MAX_IMAGINED, MAX_LABEL_CHARS, MAX_REASONING_CHARS, REQUIRED_FIELDS,
     REQUIRED_SUBGOAL_FIELDS,
 };

@@ -1,22 +1,66 @@
-//! Object statistics of the R2R training scans (never other scans).
+//! Object statistics of the R2R training scans (never other scans), as a small
+//! versioned file.
 //!
-//! Built from the `reverie/bbox` boxes of the scans listed in `r2r/R2R_train.json`:
+//! What they hold:
 //! - the label vocabulary: normalised labels with the number of viewpoints that see them;
 //! - per-viewpoint co-occurrence counts (two labels seen from the same viewpoint);
 //! - a room table: room words mapped to typical objects, seeded by hand and expanded and
 //!   ranked with the co-occurrence statistics.
 //!
+//! `sfco-sim stats --out planner-stats.json` builds them from the benchmark's boxes
+//! ([`ObjectStats::from_viewpoints`] over per-viewpoint label sets cleaned by
+//! [`clean_label`]) and writes the file; planners load it by path with
+//! [`ObjectStats::load`], so neither the cloud nor the robot reads the benchmark. The file
+//! carries a format name and a version; another version is refused with the command
+//! that makes a current one.
+//!
 //! Raw Matterport labels are cleaned before [`normalize`]: `door /otherroom` becomes
 //! `door` (-> `doorway`), and labels that name no object (`unknown object`, `misc`,
 //! `wall`, `floor`, ...) or are seen from a single viewpoint only (typos) are dropped.
-//! Loading takes well under a second in release builds; [`ObjectStats::train`] computes
-//! once per data folder and process.
 
-use sfco_shared::data::{load_boxes, load_r2r, DataError};
+use crate::lexicon::Lexicon;
+use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock};
+use thiserror::Error;
+
+/// The `format` field of a statistics file.
+pub const STATS_FORMAT: &str = "sfco-planner-stats";
+/// The version of the statistics file this build reads and writes.
+pub const STATS_VERSION: u32 = 1;
+/// The command that makes a statistics file.
+pub const STATS_COMMAND: &str = "sfco-sim stats --out planner-stats.json";
+
+/// Why a statistics file cannot be used.
+#[derive(Debug, Error)]
+pub enum StatsError {
+    #[error("the planner statistics file {path} does not exist; make it with `{STATS_COMMAND}`")]
+    Missing { path: PathBuf },
+    #[error("cannot read the planner statistics file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(
+        "{path} is not a planner statistics file ({message}); make one with `{STATS_COMMAND}`"
+    )]
+    Malformed { path: PathBuf, message: String },
+    #[error(
+        "{path} is a planner statistics file of version {found}, this build reads version \
+         {STATS_VERSION}; make a new one with `{STATS_COMMAND}`"
+    )]
+    Version { path: PathBuf, found: u32 },
+    #[error("the planner statistics in {path} are inconsistent: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("cannot write the planner statistics file {path}: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
 
 /// Labels seen from fewer viewpoints than this are dropped (mostly typos).
 pub const MIN_VIEWPOINTS: u32 = 2;
@@ -29,155 +73,6 @@ pub const MIN_COOCCURRENCE_SHARE: f64 = 0.05;
 /// Objects kept per room in the room table.
 pub const ROOM_OBJECTS: usize = 10;
 
-/// Words that mark a label as not an object.
-const NOT_OBJECT_WORDS: &[&str] = &[
-    "unknown",
-    "unkown",
-    "misc",
-    "miscellaneous",
-    "junk",
-    "clutter",
-    "object",
-    "stuff",
-    "wall",
-    "floor",
-    "ceiling",
-    "roof",
-];
-
-/// Hand-made seeds of the room table: room -> typical objects, most typical first (the
-/// first one in the vocabulary becomes the room's anchor object).
-const ROOM_SEEDS: &[(&str, &[&str])] = &[
-    (
-        "bathroom",
-        &[
-            "toilet",
-            "bathtub",
-            "sink",
-            "shower",
-            "towel",
-            "bath cabinet",
-            "toilet paper",
-            "mirror",
-            "shower curtain",
-        ],
-    ),
-    (
-        "bedroom",
-        &[
-            "bed",
-            "nightstand",
-            "dresser",
-            "pillow",
-            "wardrobe",
-            "blanket",
-            "lamp",
-        ],
-    ),
-    (
-        "closet",
-        &["closet", "clothes", "clothes hanger", "shelf", "wardrobe"],
-    ),
-    (
-        "dining room",
-        &[
-            "dining table",
-            "dining chair",
-            "chandelier",
-            "table",
-            "chair",
-        ],
-    ),
-    (
-        "entryway",
-        &["doorway", "rug", "bench", "coat rack", "mirror", "stairs"],
-    ),
-    ("garage", &["garage door", "car", "box", "shelf"]),
-    (
-        "gym",
-        &[
-            "treadmill",
-            "exercise machine",
-            "exercise equipment",
-            "mirror",
-        ],
-    ),
-    ("hallway", &["doorway", "picture", "light", "rug", "arch"]),
-    (
-        "kitchen",
-        &[
-            "kitchen cabinet",
-            "refrigerator",
-            "stove",
-            "kitchen counter",
-            "oven",
-            "microwave",
-            "kitchen island",
-            "sink",
-            "dishwasher",
-        ],
-    ),
-    (
-        "laundry room",
-        &[
-            "washing machine",
-            "clothes dryer",
-            "cabinet",
-            "sink",
-            "shelf",
-        ],
-    ),
-    ("library", &["bookshelf", "book", "armchair", "desk"]),
-    (
-        "living room",
-        &[
-            "sofa",
-            "coffee table",
-            "armchair",
-            "tv",
-            "fireplace",
-            "cushion",
-            "rug",
-        ],
-    ),
-    (
-        "office",
-        &[
-            "desk",
-            "office chair",
-            "monitor",
-            "keyboard",
-            "bookshelf",
-            "computer",
-        ],
-    ),
-    ("pantry", &["pantry", "shelf", "box", "cabinet"]),
-    (
-        "porch",
-        &[
-            "plant",
-            "bench",
-            "lounge chair",
-            "umbrella",
-            "column",
-            "railing",
-        ],
-    ),
-    ("spa", &["massage table", "towel", "bathtub"]),
-    (
-        "stairs",
-        &[
-            "stairs",
-            "railing",
-            "staircase railing",
-            "banister",
-            "landing",
-        ],
-    ),
-    ("theater", &["screen", "tv", "sofa", "armchair"]),
-    ("game room", &["pool table", "bar", "stool", "tv"]),
-];
-
 /// Strips Matterport's `/ other room` style suffixes, then normalises; empty when the
 /// label names no object.
 pub fn clean_label(raw: &str) -> String {
@@ -188,14 +83,30 @@ pub fn clean_label(raw: &str) -> String {
         .unwrap_or_default()
         .replace(['?', '\''], "");
     let norm = normalize(&head);
-    if norm.split(' ').any(|w| NOT_OBJECT_WORDS.contains(&w)) {
+    let not_object = &Lexicon::builtin().labels.not_object_words;
+    if norm.split(' ').any(|w| not_object.contains(w)) {
         return String::new();
     }
     norm
 }
 
+/// The on-disk form of [`ObjectStats`].
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StatsFile {
+    format: String,
+    version: u32,
+    scans: usize,
+    viewpoints: usize,
+    labels: Vec<String>,
+    counts: Vec<u32>,
+    /// Per label: (other label's index, co-occurrence count), index ascending.
+    cooccurrence: Vec<Vec<(u32, u32)>>,
+    rooms: BTreeMap<String, Vec<String>>,
+}
+
 /// Vocabulary, co-occurrence and room statistics.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ObjectStats {
     /// Sorted labels.
     labels: Vec<String>,
@@ -211,55 +122,127 @@ pub struct ObjectStats {
 }
 
 impl ObjectStats {
-    /// The statistics of the R2R training scans of a data folder, computed once per folder
-    /// and process.
-    pub fn train(data: &Path) -> Result<Arc<Self>, DataError> {
-        static CACHE: OnceLock<Mutex<HashMap<PathBuf, Arc<ObjectStats>>>> = OnceLock::new();
-        let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-        let key = data.to_path_buf();
-        if let Some(s) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
-            return Ok(s);
-        }
-        let stats = Arc::new(Self::load_train(data)?);
-        if let Ok(mut c) = cache.lock() {
-            c.entry(key).or_insert_with(|| stats.clone());
-        }
-        Ok(stats)
-    }
-
-    /// The scan ids of the R2R training split.
-    pub fn train_scans(data: &Path) -> Result<Vec<String>, DataError> {
-        let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
-        let scans: BTreeSet<String> = train.into_iter().map(|p| p.scan).collect();
-        Ok(scans.into_iter().collect())
-    }
-
-    /// Loads the statistics of the R2R training scans (no caching).
-    pub fn load_train(data: &Path) -> Result<Self, DataError> {
-        let scans = Self::train_scans(data)?;
-        Self::from_scans(data, &scans)
-    }
-
-    /// Loads the statistics of the given scans.
-    pub fn from_scans(data: &Path, scans: &[String]) -> Result<Self, DataError> {
-        let mut clean: HashMap<String, String> = HashMap::new();
-        let mut per_viewpoint: Vec<BTreeSet<String>> = Vec::new();
-        for scan in scans {
-            let boxes = load_boxes(data, scan)?;
-            for objects in boxes.values() {
-                let mut set = BTreeSet::new();
-                for o in objects.values() {
-                    let label = clean
-                        .entry(o.name.clone())
-                        .or_insert_with(|| clean_label(&o.name));
-                    if !label.is_empty() {
-                        set.insert(label.clone());
-                    }
+    /// Loads a statistics file made by `sfco-sim stats` (see the module docs).
+    pub fn load(path: &Path) -> Result<Self, StatsError> {
+        let bytes = std::fs::read(path).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::NotFound {
+                StatsError::Missing {
+                    path: path.to_path_buf(),
                 }
-                per_viewpoint.push(set);
+            } else {
+                StatsError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            }
+        })?;
+        Self::from_json(&bytes, path)
+    }
+
+    /// Parses the bytes of a statistics file; `path` names it in errors.
+    pub fn from_json(bytes: &[u8], path: &Path) -> Result<Self, StatsError> {
+        let malformed = |message: String| StatsError::Malformed {
+            path: path.to_path_buf(),
+            message,
+        };
+        #[derive(Deserialize)]
+        struct Header {
+            format: Option<String>,
+            version: Option<u32>,
+        }
+        let header: Header =
+            serde_json::from_slice(bytes).map_err(|e| malformed(format!("not JSON: {e}")))?;
+        if header.format.as_deref() != Some(STATS_FORMAT) {
+            return Err(malformed(format!(
+                "its format is {:?}, not {STATS_FORMAT:?}",
+                header.format
+            )));
+        }
+        match header.version {
+            Some(STATS_VERSION) => {}
+            Some(found) => {
+                return Err(StatsError::Version {
+                    path: path.to_path_buf(),
+                    found,
+                })
+            }
+            None => return Err(malformed("it has no version".into())),
+        }
+        let file: StatsFile =
+            serde_json::from_slice(bytes).map_err(|e| malformed(e.to_string()))?;
+        Self::from_file(file).map_err(|message| StatsError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    /// The statistics as the JSON of a statistics file.
+    pub fn to_json(&self) -> Vec<u8> {
+        let file = StatsFile {
+            format: STATS_FORMAT.to_owned(),
+            version: STATS_VERSION,
+            scans: self.scans,
+            viewpoints: self.viewpoints,
+            labels: self.labels.clone(),
+            counts: self.counts.clone(),
+            cooccurrence: self.cooc.clone(),
+            rooms: self.rooms.clone(),
+        };
+        // A struct of strings, integers and maps always serialises.
+        serde_json::to_vec(&file).unwrap_or_default()
+    }
+
+    /// Writes a statistics file.
+    pub fn save(&self, path: &Path) -> Result<(), StatsError> {
+        std::fs::write(path, self.to_json()).map_err(|source| StatsError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+
+    fn from_file(f: StatsFile) -> Result<Self, String> {
+        let n = f.labels.len();
+        if f.counts.len() != n || f.cooccurrence.len() != n {
+            return Err(format!(
+                "{n} labels but {} counts and {} co-occurrence rows",
+                f.counts.len(),
+                f.cooccurrence.len()
+            ));
+        }
+        if f.labels.windows(2).any(|w| w[0] >= w[1]) {
+            return Err("the labels are not sorted and distinct".into());
+        }
+        for (a, row) in f.cooccurrence.iter().enumerate() {
+            if row.windows(2).any(|w| w[0].0 >= w[1].0) {
+                return Err(format!("co-occurrence row {a} is not sorted"));
+            }
+            if let Some(&(b, _)) = row
+                .iter()
+                .find(|(b, _)| *b as usize >= n || *b as usize == a)
+            {
+                return Err(format!("co-occurrence row {a} names label {b}"));
             }
         }
-        Ok(Self::from_viewpoints(per_viewpoint, scans.len()))
+        let index: HashMap<String, u32> = f
+            .labels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.clone(), i as u32))
+            .collect();
+        for (room, objects) in &f.rooms {
+            if let Some(o) = objects.iter().find(|o| !index.contains_key(*o)) {
+                return Err(format!("room {room:?} lists {o:?}, which is not a label"));
+            }
+        }
+        Ok(Self {
+            labels: f.labels,
+            index,
+            counts: f.counts,
+            cooc: f.cooccurrence,
+            rooms: f.rooms,
+            scans: f.scans,
+            viewpoints: f.viewpoints,
+        })
     }
 
     /// Builds the statistics from per-viewpoint label sets (normalised labels).
@@ -324,8 +307,10 @@ impl ObjectStats {
 
     fn build_rooms(&self) -> BTreeMap<String, Vec<String>> {
         let mut rooms = BTreeMap::new();
-        for (room, seeds) in ROOM_SEEDS {
-            let seeds: Vec<u32> = seeds
+        for seed in &Lexicon::builtin().room_seeds {
+            let room = &seed.room;
+            let seeds: Vec<u32> = seed
+                .objects
                 .iter()
                 .filter_map(|s| self.index.get(&normalize(s)).copied())
                 .collect();
@@ -356,7 +341,7 @@ impl ObjectStats {
             }
             objects.truncate(ROOM_OBJECTS);
             if !objects.is_empty() {
-                rooms.insert((*room).to_owned(), objects);
+                rooms.insert(room.clone(), objects);
             }
         }
         rooms

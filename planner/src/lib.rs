@@ -1,0 +1,86 @@
+//! `sfco-planner`: the slow planner's logic, pure and synchronous.
+//!
+//! - [`Planner`]: the one trait: a [`PlanRequest`] in, a [`PlanBody`] out, no clock, no
+//!   I/O. The caller measures latency and counts tokens ([`finish`]).
+//! - [`rules::RulesPlanner`]: the offline, deterministic planner; its word lists are data
+//!   ([`lexicon`]).
+//! - [`stats::ObjectStats`]: the object statistics the rules planner imagines with, a
+//!   small versioned file made by `sfco-sim stats` and loaded by path.
+//! - [`prompt`] and [`reply`]: the chat prompt every model planner sends and the
+//!   validator of its replies (the JSON Schema is `planner/plan.schema.json`).
+//! - [`tokens`]: token counting behind a trait, so the cloud counts with o200k and the
+//!   robot's fallback links no tokenizer.
+//!
+//! Nothing here opens a socket, reads the benchmark or looks at the time.
+
+pub mod lexicon;
+pub mod prompt;
+pub mod reply;
+pub mod rules;
+pub mod stats;
+pub mod tokens;
+
+pub use reply::{PlanBody, ReplyError};
+pub use rules::{RulesConfig, RulesPlanner};
+pub use stats::{ObjectStats, StatsError};
+pub use tokens::{NoTokens, TokenCounter};
+
+use sfco_shared::msg::{Plan, PlanRequest, Usage};
+use thiserror::Error;
+
+/// A synchronous slow planner.
+pub trait Planner: Send + Sync {
+    /// Name for logs and for [`Plan::planner`], e.g. `rules`.
+    fn name(&self) -> &str;
+
+    /// Plans for one request (deterministic for a deterministic planner).
+    fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError>;
+}
+
+impl<P: Planner + ?Sized> Planner for std::sync::Arc<P> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
+        (**self).plan(req)
+    }
+}
+
+impl<P: Planner + ?Sized> Planner for Box<P> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
+        (**self).plan(req)
+    }
+}
+
+/// Why a pure planner could not plan.
+#[derive(Debug, Error)]
+pub enum PlanError {
+    /// The request cannot be planned for (e.g. an empty instruction).
+    #[error("invalid plan request: {0}")]
+    InvalidRequest(String),
+    /// The planner configuration is invalid.
+    #[error("invalid planner config: {0}")]
+    Config(String),
+    /// The statistics the planner needs could not be loaded.
+    #[error(transparent)]
+    Stats(#[from] StatsError),
+}
+
+/// A complete [`Plan`] from a planner's body: tokens of the prompt [`prompt`] would send
+/// and of the JSON reply the plan corresponds to, counted by `counter`; `calls = 0` (no
+/// model was called) and `latency_ms = 0` (the caller measures it).
+pub fn finish(
+    body: PlanBody,
+    req: &PlanRequest,
+    planner: &str,
+    counter: &dyn TokenCounter,
+) -> Plan {
+    let mut plan = body.into_plan(Usage::default(), planner);
+    plan.usage.prompt_tokens = counter.count_messages(&prompt::build_messages(req));
+    plan.usage.completion_tokens = counter.count_text(&reply::render_reply(&plan));
+    plan.usage.calls = 0;
+    plan
+}

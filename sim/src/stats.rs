@@ -1,0 +1,58 @@
+//! The rules planner's object statistics, built from the benchmark (`sfco-sim stats`).
+//!
+//! The statistics come from the `reverie/bbox` boxes of the scans listed in
+//! `r2r/R2R_train.json`, never other scans. [`train_stats`] computes them once per data
+//! folder and process (the in-process eval uses them directly); `sfco-sim stats --out
+//! FILE` writes them as the versioned file that `sfco-cloud` and `sfco-edge` load
+//! ([`sfco_planner::stats`]), so neither of them reads the benchmark.
+
+use crate::data::{load_boxes, load_r2r, DataError};
+use sfco_planner::stats::{clean_label, ObjectStats};
+use std::collections::{BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// The statistics of the R2R training scans of a data folder, computed once per folder
+/// and process.
+pub fn train_stats(data: &Path) -> Result<Arc<ObjectStats>, DataError> {
+    static CACHE: OnceLock<Mutex<HashMap<PathBuf, Arc<ObjectStats>>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    let key = data.to_path_buf();
+    if let Some(s) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        return Ok(s);
+    }
+    let stats = Arc::new(stats_of_scans(data, &train_scans(data)?)?);
+    if let Ok(mut c) = cache.lock() {
+        c.entry(key).or_insert_with(|| stats.clone());
+    }
+    Ok(stats)
+}
+
+/// The scan ids of the R2R training split, sorted.
+pub fn train_scans(data: &Path) -> Result<Vec<String>, DataError> {
+    let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
+    let scans: BTreeSet<String> = train.into_iter().map(|p| p.scan).collect();
+    Ok(scans.into_iter().collect())
+}
+
+/// The statistics of the given scans.
+pub fn stats_of_scans(data: &Path, scans: &[String]) -> Result<ObjectStats, DataError> {
+    let mut clean: HashMap<String, String> = HashMap::new();
+    let mut per_viewpoint: Vec<BTreeSet<String>> = Vec::new();
+    for scan in scans {
+        let boxes = load_boxes(data, scan)?;
+        for objects in boxes.values() {
+            let mut set = BTreeSet::new();
+            for o in objects.values() {
+                let label = clean
+                    .entry(o.name.clone())
+                    .or_insert_with(|| clean_label(&o.name));
+                if !label.is_empty() {
+                    set.insert(label.clone());
+                }
+            }
+            per_viewpoint.push(set);
+        }
+    }
+    Ok(ObjectStats::from_viewpoints(per_viewpoint, scans.len()))
+}
