@@ -51,6 +51,7 @@ struct RobotResult {
     lost: u64,
 }
 
+#[allow(clippy::too_many_arguments)]
 async fn robot(
     r: usize,
     port: u16,

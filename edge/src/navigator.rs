@@ -694,7 +694,7 @@ impl Navigator {
                     .map(|o| o.label.as_str());
                 let bearing = local[1].atan2(local[0]);
                 let objects = &mut self.map.objects().iter().map(|o| o.position_m);
-                forward * bearing.cos() + each_label_once(near, &weight) - clutter(objects, p)
+                forward * bearing.cos() + each_label_once(near, weight) - clutter(objects, p)
             });
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
@@ -706,7 +706,7 @@ impl Navigator {
                 .map(|o| o.label.as_str())
                 .chain(c.view_labels.iter().map(String::as_str));
             let objects = &mut g.objects.iter().map(|o| o.position_m);
-            forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
+            forward * c.bearing_rad.cos() + each_label_once(labels, weight)
                 - clutter(objects, c.position_m)
         })
     }

@@ -426,7 +426,7 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
         .iter()
         .map(|r| r.summary.sr.max(r.summary.spl))
         .fold(0.0_f64, f64::max);
-    let y1 = (y1 + 10.0).min(100.0).max(10.0);
+    let y1 = (y1 + 10.0).clamp(10.0, 100.0);
 
     let mut svg = String::new();
     {
