@@ -481,3 +481,25 @@ fn a_room_is_reached_a_hallway_gone_through() {
     let p = plan("Go through the doorway and stop at the sink.");
     assert_eq!(chain(&p)[0], (Through, "doorway"), "{:?}", chain(&p));
 }
+
+#[test]
+fn the_statistics_file_plans_exactly_like_the_training_scans() {
+    let stats = train_stats(&data()).unwrap();
+    let path = std::env::temp_dir().join(format!("sfco-stats-rt-{}.json", std::process::id()));
+    stats.save(&path).unwrap();
+    let loaded = sfco_planner::ObjectStats::load(&path).unwrap();
+    assert_eq!(&loaded, stats.as_ref());
+    let from_file = RulesPlanner::new(std::sync::Arc::new(loaded), RulesConfig::default()).unwrap();
+    let d = data();
+    let r2r = load_r2r(&d.join("r2r/R2R_val_seen.json")).unwrap();
+    for p in r2r.iter().take(50) {
+        let r = req(&p.instructions[0]);
+        assert_eq!(
+            sfco_planner::Planner::plan(&from_file, &r).unwrap(),
+            sfco_planner::Planner::plan(planner().inner(), &r).unwrap()
+        );
+    }
+    let bytes = std::fs::metadata(&path).unwrap().len();
+    assert!(bytes < 4 << 20, "the statistics file is {bytes} bytes");
+    std::fs::remove_file(&path).ok();
+}

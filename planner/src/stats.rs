@@ -460,4 +460,57 @@ mod tests {
         assert_eq!(s.room_objects("bedroom").unwrap()[0], "bed");
         assert_eq!(s.sources(), (1, 10));
     }
+
+    fn sample() -> ObjectStats {
+        let vp = |ls: &[&str]| ls.iter().map(|s| (*s).to_owned()).collect::<BTreeSet<_>>();
+        let mut vps = Vec::new();
+        for _ in 0..6 {
+            vps.push(vp(&["bed", "pillow", "nightstand"]));
+            vps.push(vp(&["toilet", "sink", "towel"]));
+        }
+        ObjectStats::from_viewpoints(vps, 2)
+    }
+
+    #[test]
+    fn the_file_round_trips_exactly() {
+        let s = sample();
+        let path = Path::new("stats.json");
+        let back = ObjectStats::from_json(&s.to_json(), path).unwrap();
+        assert_eq!(back, s);
+        assert_eq!(back.room_objects("bedroom").unwrap()[0], "bed");
+        assert_eq!(back.top_cooccurring("bed", 3), s.top_cooccurring("bed", 3));
+    }
+
+    #[test]
+    fn a_missing_foreign_or_old_file_names_the_command_that_makes_one() {
+        let missing = std::env::temp_dir().join(format!("no-stats-{}.json", std::process::id()));
+        let e = ObjectStats::load(&missing).unwrap_err();
+        assert!(matches!(e, StatsError::Missing { .. }), "{e}");
+        assert!(e.to_string().contains(STATS_COMMAND), "{e}");
+
+        let p = Path::new("x.json");
+        let e = ObjectStats::from_json(b"[1, 2]", p).unwrap_err();
+        assert!(e.to_string().contains(STATS_COMMAND), "{e}");
+        let e = ObjectStats::from_json(br#"{"format": "other", "version": 1}"#, p).unwrap_err();
+        assert!(matches!(e, StatsError::Malformed { .. }), "{e}");
+
+        let old = String::from_utf8(sample().to_json())
+            .unwrap()
+            .replace(&format!("\"version\":{STATS_VERSION}"), "\"version\":0");
+        let e = ObjectStats::from_json(old.as_bytes(), p).unwrap_err();
+        assert!(matches!(e, StatsError::Version { found: 0, .. }), "{e}");
+        assert!(e.to_string().contains(STATS_COMMAND), "{e}");
+    }
+
+    #[test]
+    fn an_inconsistent_file_is_refused() {
+        let mut v: serde_json::Value = serde_json::from_slice(&sample().to_json()).unwrap();
+        v["counts"].as_array_mut().unwrap().pop();
+        let e = ObjectStats::from_json(v.to_string().as_bytes(), Path::new("x.json")).unwrap_err();
+        assert!(matches!(e, StatsError::Invalid { .. }), "{e}");
+        let mut v: serde_json::Value = serde_json::from_slice(&sample().to_json()).unwrap();
+        v["rooms"]["bedroom"][0] = "unicorn".into();
+        let e = ObjectStats::from_json(v.to_string().as_bytes(), Path::new("x.json")).unwrap_err();
+        assert!(e.to_string().contains("unicorn"), "{e}");
+    }
 }
