@@ -152,6 +152,116 @@ async fn requests_spread_over_live_replicas_and_fail_over() {
     }
 }
 
+/// The fallback planner as a robot has it.
+fn fallback() -> Arc<dyn sfco_planner::Planner> {
+    let data = sfco_sim::data::resolve_data_dir(None).unwrap();
+    Arc::new(
+        RulesPlanner::new(
+            sfco_sim::stats::train_stats(&data).unwrap(),
+            Default::default(),
+        )
+        .unwrap(),
+    )
+}
+
+/// Degraded mode: with no replica alive the request goes to the fallback without an
+/// attempt or a backoff; the first request after a replica appears goes to it; and when
+/// it goes away again, the fallback answers at once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn no_replica_alive_means_the_fallback_at_once_and_a_returning_replica_is_used() {
+    let hub_port = net::free_port().unwrap();
+    let hub = peer(Some(hub_port), &[]).await;
+    let edge = peer(None, &[hub_port]).await;
+    // Long backoffs: a request that waited through them would show as attempts > 0.
+    let cfg = ClientConfig {
+        fallback: true,
+        backoff_ms: 5_000,
+        backoff_max_ms: 5_000,
+        ..client_cfg(2_000, 3)
+    };
+    let client = PlanClient::new(edge.clone(), cfg, Some(fallback()))
+        .await
+        .unwrap();
+    assert!(client.live_replicas().is_empty());
+    for id in 0..5 {
+        let out = bounded("request", client.request(&request(id))).await;
+        assert_eq!(out.source, PlanSource::Fallback, "{:?}", out.result);
+        assert_eq!(out.attempts, 0, "no attempt while nobody is alive");
+        assert!(out.result.is_ok(), "{:?}", out.result);
+        assert!(
+            out.rtt < Duration::from_secs(5),
+            "no backoff: {:?}",
+            out.rtt
+        );
+    }
+
+    let cloud = replica(hub_port, "back", rules()).await;
+    assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
+    let out = bounded("request", client.request(&request(10))).await;
+    assert_eq!(out.source, PlanSource::Cloud, "{:?}", out.result);
+    assert_eq!(out.replica.as_deref(), Some("back"));
+
+    let stats = cloud.stop().await;
+    assert_eq!(stats.served, 1);
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    while !client.live_replicas().is_empty() {
+        assert!(tokio::time::Instant::now() < deadline, "the token stayed");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let out = bounded("request", client.request(&request(11))).await;
+    assert_eq!((out.source, out.attempts), (PlanSource::Fallback, 0));
+    drop(client);
+    for s in [edge, hub] {
+        bounded("close", s.close()).await.unwrap();
+    }
+}
+
+/// A reply that answers another request is not taken for this one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_reply_to_another_request_is_refused() {
+    let hub_port = net::free_port().unwrap();
+    let hub = peer(Some(hub_port), &[]).await;
+    let liar = peer(None, &[hub_port]).await;
+    let _token = liar
+        .liveliness()
+        .declare_token(keys::planner_alive("liar").unwrap())
+        .await
+        .unwrap();
+    let queryable = liar
+        .declare_queryable(keys::planner("liar").unwrap())
+        .await
+        .unwrap();
+    let answer = tokio::spawn(async move {
+        while let Ok(q) = queryable.recv_async().await {
+            let req: PlanRequest =
+                wire::decode(&q.payload().map(|p| p.to_bytes()).unwrap_or_default()).unwrap();
+            let plan = rules().plan(&req).await.unwrap();
+            let reply = sfco_shared::msg::PlanReply {
+                request_id: req.request_id + 1000,
+                replica: "liar".into(),
+                result: Ok(plan),
+            };
+            let _ = q
+                .reply(q.key_expr().clone(), wire::encode(&reply).unwrap())
+                .await;
+        }
+    });
+    let edge = peer(None, &[hub_port]).await;
+    let client = PlanClient::new(edge.clone(), client_cfg(2_000, 1), None)
+        .await
+        .unwrap();
+    assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
+    let out = bounded("request", client.request(&request(7))).await;
+    let err = out.result.expect_err("the wrong reply is refused");
+    assert!(err.to_string().contains("instead of 7"), "{err}");
+    assert_eq!(out.attempts, 2);
+    answer.abort();
+    drop(client);
+    for s in [edge, liar, hub] {
+        bounded("close", s.close()).await.unwrap();
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_replica_that_never_answers_is_skipped_by_the_retry() {
     let hub_port = net::free_port().unwrap();
@@ -246,12 +356,12 @@ async fn garbage_on_every_key_leaves_edge_and_cloud_serving() {
         (vec![], false),
         (vec![0xff; 7], false),
         (frame[..frame.len() / 2].to_vec(), false),
-        (b"{\"version\": 1, \"robot\": 3}".to_vec(), true),
+        (b"{\"version\": 2, \"robot\": 3}".to_vec(), true),
         (b"not json at all".to_vec(), true),
         (b"{\"version\": 99}".to_vec(), true),
         (vec![0u8; wire::MAX_FRAME_BYTES + 10], false),
     ];
-    frame[0] = 2; // another protocol version
+    frame[0] = (sfco_shared::PROTOCOL_VERSION + 1) as u8; // another protocol version
     payloads.push((frame, false));
     let mut s = 0x1234_5678_9abc_def0u64;
     for _ in 0..40 {

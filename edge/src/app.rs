@@ -27,6 +27,9 @@ pub struct EdgeStats {
     /// Messages that could not be decoded (logged, then dropped).
     pub bad_messages: u32,
     pub rejected_detections: u32,
+    pub rejected_candidates: u32,
+    /// Plan replies that answered a request no longer pending.
+    pub stale_replies: u32,
 }
 
 fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
@@ -181,6 +184,8 @@ pub async fn run_recorded(
                 stats.planner_calls += report.planner_calls;
                 stats.fallbacks += report.fallbacks;
                 stats.rejected_detections += report.rejected_detections;
+                stats.rejected_candidates += report.rejected_candidates;
+                stats.stale_replies += report.stale_replies;
                 tracing::info!(episode = report.episode, steps = report.steps, calls = report.planner_calls, stop = ?report.stop, "episode done");
                 let (bytes, enc) = encode_out(&report, json_outputs)?;
                 report_pub.put(bytes).encoding(enc).await.map_err(z)?;

@@ -4,9 +4,19 @@
 //! Zenoh's `BestMatching` target always picks the nearest queryable, so replicas have keys
 //! of their own (`sfco/planner/{replica}/plan`) and announce themselves with liveliness
 //! tokens; this client tracks the live set and spreads requests over it round-robin,
-//! moving on to the next replica when one times out or disappears. After `retries + 1`
-//! failed attempts (with exponential backoff between them) the request goes to the local
-//! fallback planner, so the robot never stalls.
+//! moving on to the next replica when one times out or disappears.
+//!
+//! Liveliness is authoritative about who is there:
+//! - **Degraded mode.** While no replica is alive, a request goes to the local fallback
+//!   planner at once, without an attempt or a backoff; the watcher keeps following the
+//!   tokens, and the first request after a replica reappears goes to it.
+//! - **Retries** are for replicas that are alive but fail (timeouts, error replies):
+//!   after `retries + 1` failed attempts, with exponential backoff between them, the
+//!   request goes to the fallback, so the robot never stalls. Should the last replica
+//!   vanish meanwhile, the request falls back without waiting out the backoff.
+//!
+//! A reply must answer the request it was sent for (`request_id`); one that does not is
+//! treated as a bad reply from that replica.
 
 use crate::core::PlanSource;
 use anyhow::anyhow;
@@ -21,6 +31,9 @@ use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 use zenoh::sample::SampleKind;
 use zenoh::Session;
+
+/// How long start-up waits for the replicas already alive to answer, milliseconds.
+const SEED_TIMEOUT_MS: u64 = 500;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -133,6 +146,22 @@ impl PlanClient {
             .history(true)
             .await
             .map_err(|e| anyhow!("liveliness subscriber: {e}"))?;
+        // Seed the live set with the replicas already alive, so that requests right after
+        // start-up do not fall back while the subscriber's history is on its way.
+        if let Ok(replies) = session
+            .liveliness()
+            .get(keys::planner_alive_any())
+            .timeout(Duration::from_millis(SEED_TIMEOUT_MS))
+            .await
+        {
+            while let Ok(reply) = replies.recv_async().await {
+                if let Ok(sample) = reply.result() {
+                    if let Some(replica) = keys::replica_of_alive(sample.key_expr().as_str()) {
+                        replicas.update(replica, true);
+                    }
+                }
+            }
+        }
         let r = replicas.clone();
         let watcher = tokio::spawn(async move {
             while let Ok(sample) = sub.recv_async().await {
@@ -182,7 +211,12 @@ impl PlanClient {
     }
 
     /// One attempt against one replica.
-    async fn attempt(&self, replica: &str, payload: &[u8]) -> Result<Plan, (String, bool)> {
+    async fn attempt(
+        &self,
+        replica: &str,
+        request_id: u64,
+        payload: &[u8],
+    ) -> Result<Plan, (String, bool)> {
         let timeout = Duration::from_millis(self.cfg.timeout_ms);
         let key = keys::planner(replica).map_err(|e| (e.to_string(), false))?;
         let replies = self
@@ -209,6 +243,15 @@ impl PlanClient {
         };
         let reply: PlanReply = wire::decode(&sample.payload().to_bytes())
             .map_err(|e| (format!("{replica}: bad reply: {e}"), true))?;
+        if reply.request_id != request_id {
+            return Err((
+                format!(
+                    "{replica}: the reply answers request {} instead of {request_id}",
+                    reply.request_id
+                ),
+                true,
+            ));
+        }
         reply
             .result
             .map_err(|f| (format!("{replica}: {}", f.message), f.retryable))
@@ -226,20 +269,28 @@ impl PlanClient {
         let attempts = self.cfg.retries + 1;
         for attempt in 0..attempts {
             if attempt > 0 {
-                tokio::time::sleep(backoff).await;
+                // Back off, unless the last replica vanishes meanwhile: then fall back now.
+                let gone = async {
+                    loop {
+                        let changed = self.replicas.changed.notified();
+                        if self.replicas.snapshot().is_empty() {
+                            return;
+                        }
+                        changed.await;
+                    }
+                };
+                tokio::select! {
+                    () = tokio::time::sleep(backoff) => {}
+                    () = gone => {}
+                }
                 backoff = (backoff * 2).min(Duration::from_millis(self.cfg.backoff_max_ms));
             }
-            let mut live = self.replicas.snapshot();
-            if live.is_empty() {
-                // Liveliness is authoritative: give a replica one backoff to appear, then
-                // count the attempt as failed (the robot must not wait a full timeout).
-                self.wait_for_replicas(1, backoff).await;
-                live = self.replicas.snapshot();
-            }
+            let live = self.replicas.snapshot();
+            // Degraded mode: nobody is alive, so nobody can answer.
             let Some(replica) = self.pick(&live) else {
-                continue;
+                return self.fail_over(req, start, attempt, last_error).await;
             };
-            match self.attempt(&replica, &payload).await {
+            match self.attempt(&replica, req.request_id, &payload).await {
                 Ok(plan) => {
                     return Outcome {
                         request_id: req.request_id,

@@ -18,6 +18,7 @@
 use crate::navigator::{Decision, Navigator, NavigatorConfig, ObjectGoalConfig};
 use serde::{Deserialize, Serialize};
 use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
+use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{
     Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanOptions, PlanRequest,
@@ -258,9 +259,15 @@ impl EpisodeCore {
     }
 
     /// Bridge, trigger rule, then act (or hold for the plan just requested).
-    fn process(&mut self, det: &Detections, cands: Candidates, fx: &mut Effects) {
+    fn process(&mut self, det: &Detections, mut cands: Candidates, fx: &mut Effects) {
         let (graph, rejected) = PerceivedGraph::from_detections(det);
         self.report.rejected_detections += rejected.len() as u32;
+        let (valid, rejected) = candidates::sanitize(std::mem::take(&mut cands.candidates));
+        if !rejected.is_empty() {
+            tracing::debug!(step = det.step, ?rejected, "invalid candidates dropped");
+        }
+        self.report.rejected_candidates += rejected.len() as u32;
+        cands.candidates = valid;
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 
@@ -301,7 +308,10 @@ impl EpisodeCore {
     ) -> Effects {
         let mut fx = Effects::default();
         if self.done || self.pending != Some(request_id) {
-            return fx; // stale reply
+            // A reply to a request that is no longer pending: an older request, or one
+            // this episode never sent.
+            self.report.stale_replies += 1;
+            return fx;
         }
         self.pending = None;
         self.report.planner_calls += 1;

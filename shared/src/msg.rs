@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
@@ -400,4 +400,8 @@ pub struct EpisodeReport {
     pub trigger_rtt_ms: Vec<f32>,
     /// Detections dropped as invalid.
     pub rejected_detections: u32,
+    /// Candidates dropped as invalid ([`crate::candidates`]).
+    pub rejected_candidates: u32,
+    /// Plan replies dropped because they answered a request that is no longer pending.
+    pub stale_replies: u32,
 }

@@ -7,7 +7,7 @@
 //! number, so a length prefix inside a small frame cannot make it allocate more.
 //!
 //! Robots that do not speak bincode may send JSON instead ([`decode_json`]): the message's
-//! fields plus `"version": 1` at the top level.
+//! fields plus `"version": 2` (the protocol version) at the top level.
 
 use crate::msg::{Message, PROTOCOL_VERSION};
 use thiserror::Error;
@@ -198,7 +198,7 @@ mod tests {
         other.extend(bincode::serde::encode_to_vec(task(), config()).unwrap());
         assert!(matches!(
             decode::<Task>(&other),
-            Err(WireError::Version { got: 2, .. })
+            Err(WireError::Version { got, .. }) if got == PROTOCOL_VERSION + 1
         ));
         let huge = vec![0u8; MAX_FRAME_BYTES + 1];
         assert!(matches!(
@@ -210,7 +210,7 @@ mod tests {
 
     #[test]
     fn a_length_prefix_cannot_force_a_huge_allocation() {
-        // version 1, then a string length of 2^40 and nothing else.
+        // the version, then a string length of 2^40 and nothing else.
         let mut bytes = bincode::serde::encode_to_vec(PROTOCOL_VERSION, config()).unwrap();
         bytes.extend(bincode::serde::encode_to_vec(1u64 << 40, config()).unwrap());
         assert!(decode::<Task>(&bytes).is_err());
@@ -220,10 +220,10 @@ mod tests {
     fn json_needs_a_version() {
         let err = decode_json::<Task>(br#"{"robot":"r","episode":"e","instruction":"i"}"#);
         assert!(matches!(err, Err(WireError::JsonVersion { .. })));
-        let ok = decode_json::<Task>(
-            br#"{"version":1,"robot":"r","episode":"e","instruction":"i","extra":3}"#,
-        )
-        .unwrap();
+        let text = format!(
+            r#"{{"version":{PROTOCOL_VERSION},"robot":"r","episode":"e","instruction":"i","extra":3}}"#
+        );
+        let ok = decode_json::<Task>(text.as_bytes()).unwrap();
         assert_eq!(ok.kind, TaskKind::R2r);
     }
 }

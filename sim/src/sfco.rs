@@ -616,6 +616,17 @@ pub fn describe(out: &RunOutput, extra: &mut serde_json::Map<String, serde_json:
         "rejected_detections_per_episode".into(),
         (f64::from(rejected) / n).into(),
     );
+    let total = |f: fn(&EpisodeReport) -> u32| -> u64 {
+        out.driven
+            .iter()
+            .map(|(_, d)| u64::from(f(&d.report)))
+            .sum()
+    };
+    extra.insert(
+        "rejected_candidates".into(),
+        total(|r| r.rejected_candidates).into(),
+    );
+    extra.insert("stale_replies".into(), total(|r| r.stale_replies).into());
     if let Some(cloud) = &out.cloud {
         if let Ok(v) = serde_json::to_value(cloud) {
             extra.insert("cloud".into(), v);
