@@ -50,6 +50,8 @@ pub struct OpenAiConfig {
     /// `max_tokens` of the completion.
     pub max_tokens: u32,
     pub temperature: f32,
+    /// Largest response body read, bytes; a longer one is refused unread.
+    pub max_response_bytes: usize,
 }
 
 impl Default for OpenAiConfig {
@@ -64,6 +66,7 @@ impl Default for OpenAiConfig {
             backoff_max_ms: 8_000,
             max_tokens: 1024,
             temperature: 0.0,
+            max_response_bytes: 1 << 20,
         }
     }
 }
@@ -71,6 +74,12 @@ impl Default for OpenAiConfig {
 impl OpenAiConfig {
     /// Checks the values (pure).
     pub fn validate(&self) -> Result<(), String> {
+        if self.max_response_bytes < 1024 {
+            return Err(format!(
+                "max_response_bytes = {} is too small for a chat completion (at least 1024)",
+                self.max_response_bytes
+            ));
+        }
         if !(self.base_url.starts_with("http://") || self.base_url.starts_with("https://")) {
             return Err(format!(
                 "base_url {:?} must start with http:// or https://",
@@ -255,7 +264,7 @@ impl OpenAiPlanner {
             .and_then(|v| v.trim().parse::<f64>().ok())
             .filter(|s| s.is_finite() && *s >= 0.0)
             .map(Duration::from_secs_f64);
-        let text = resp.text().await.map_err(|e| self.transport(e))?;
+        let text = self.read_body(resp).await?;
         if !status.is_success() {
             let excerpt: String = text.chars().take(300).collect();
             return Err(Failure {
@@ -289,6 +298,31 @@ impl OpenAiPlanner {
             content: content.to_owned(),
             usage,
         })
+    }
+
+    /// The response body, read in chunks up to `max_response_bytes` (a server that sends
+    /// more is refused, whatever its `Content-Length` says).
+    async fn read_body(&self, mut resp: reqwest::Response) -> Result<String, Failure> {
+        let max = self.cfg.max_response_bytes;
+        let too_large = |bytes: u64| Failure {
+            error: PlanError::BadResponse {
+                url: self.url.clone(),
+                message: format!("the response body is over {max} bytes ({bytes} or more)"),
+            },
+            sent: true,
+            retry_after: None,
+        };
+        if let Some(n) = resp.content_length().filter(|&n| n > max as u64) {
+            return Err(too_large(n));
+        }
+        let mut body: Vec<u8> = Vec::new();
+        while let Some(chunk) = resp.chunk().await.map_err(|e| self.transport(e))? {
+            if body.len() + chunk.len() > max {
+                return Err(too_large((body.len() + chunk.len()) as u64));
+            }
+            body.extend_from_slice(&chunk);
+        }
+        Ok(String::from_utf8_lossy(&body).into_owned())
     }
 
     fn backoff(&self, retry: u32, retry_after: Option<Duration>) -> Duration {

@@ -4,8 +4,11 @@
 //! `sfco/alive/planner/{replica}`, so edges can find it and spread load over replicas.
 //! At most `max_concurrency` requests are planned at once (others wait in Zenoh's queue).
 //! A payload that does not decode is answered with a Zenoh error reply and counted; it
-//! never stops the service. Shutdown stops taking queries, lets in-flight ones finish
-//! (bounded by `drain_ms`), drops the token and returns the totals.
+//! never stops the service. A request over the [`RequestLimits`] (instruction, history,
+//! perceived list) is answered with a non-retryable failure before any tokenising, and
+//! counted. Shutdown stops taking queries, lets in-flight ones finish (bounded by
+//! `drain_ms`), drops the token and returns the totals. Latency statistics live in a
+//! fixed-size histogram, so a replica's memory does not grow with the requests it serves.
 
 use crate::backend::Backend;
 use anyhow::anyhow;
@@ -30,16 +33,130 @@ pub struct ServeStats {
     pub errors: u64,
     /// Of the errors: payloads that were not a valid PlanRequest.
     pub bad_requests: u64,
+    /// Of the errors: requests over the limits, refused unplanned.
+    pub over_limits: u64,
     pub prompt_tokens: u64,
     pub completion_tokens: u64,
     pub latency_ms_p50: f64,
     pub latency_ms_p99: f64,
 }
 
-#[derive(Default)]
 struct Tally {
     stats: ServeStats,
-    latencies_ms: Vec<f64>,
+    latency: Latency,
+}
+
+/// Latency samples in a fixed-size histogram: 1 us to 1 h, 3 significant digits.
+pub struct Latency(Option<hdrhistogram::Histogram<u64>>);
+
+impl Default for Latency {
+    fn default() -> Self {
+        // Constant bounds that hdrhistogram accepts; None would only record nothing.
+        Latency(hdrhistogram::Histogram::new_with_bounds(1, 3_600_000_000, 3).ok())
+    }
+}
+
+impl Latency {
+    pub fn record_ms(&mut self, ms: f64) {
+        let us = (ms * 1e3).round().clamp(1.0, 3.6e9) as u64;
+        if let Some(h) = &mut self.0 {
+            h.saturating_record(us);
+        }
+    }
+
+    /// The `p`-th percentile in milliseconds; 0 when empty.
+    pub fn percentile_ms(&self, p: f64) -> f64 {
+        match &self.0 {
+            Some(h) if !h.is_empty() => h.value_at_quantile(p / 100.0) as f64 / 1e3,
+            _ => 0.0,
+        }
+    }
+
+    pub fn len(&self) -> u64 {
+        self.0.as_ref().map_or(0, |h| h.len())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What a replica accepts in one request; checked before planning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RequestLimits {
+    /// Characters of the instruction.
+    pub max_instruction_chars: usize,
+    /// Subgoals in the history.
+    pub max_history: usize,
+    /// Objects in the perceived list.
+    pub max_perceived: usize,
+    /// Characters of one label (history entry or perceived object).
+    pub max_label_chars: usize,
+}
+
+impl Default for RequestLimits {
+    fn default() -> Self {
+        RequestLimits {
+            max_instruction_chars: 4_000,
+            max_history: 64,
+            max_perceived: 64,
+            max_label_chars: 64,
+        }
+    }
+}
+
+/// A request over the [`RequestLimits`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OverLimit {
+    #[error("the instruction has {chars} characters, more than the {max} accepted")]
+    Instruction { chars: usize, max: usize },
+    #[error("the history has {len} subgoals, more than the {max} accepted")]
+    History { len: usize, max: usize },
+    #[error("the perceived list has {len} objects, more than the {max} accepted")]
+    Perceived { len: usize, max: usize },
+    #[error("a label has {chars} characters, more than the {max} accepted")]
+    Label { chars: usize, max: usize },
+}
+
+impl RequestLimits {
+    /// Checks a request against the limits (pure; nothing is tokenised).
+    pub fn check(&self, req: &PlanRequest) -> Result<(), OverLimit> {
+        let chars = req.instruction.chars().count();
+        if chars > self.max_instruction_chars {
+            return Err(OverLimit::Instruction {
+                chars,
+                max: self.max_instruction_chars,
+            });
+        }
+        if req.history.len() > self.max_history {
+            return Err(OverLimit::History {
+                len: req.history.len(),
+                max: self.max_history,
+            });
+        }
+        if req.perceived.len() > self.max_perceived {
+            return Err(OverLimit::Perceived {
+                len: req.perceived.len(),
+                max: self.max_perceived,
+            });
+        }
+        let labels = req
+            .history
+            .iter()
+            .map(String::as_str)
+            .chain(req.perceived.iter().map(|p| p.label.as_str()));
+        if let Some(chars) = labels
+            .map(|l| l.chars().count())
+            .find(|&n| n > self.max_label_chars)
+        {
+            return Err(OverLimit::Label {
+                chars,
+                max: self.max_label_chars,
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Percentile (nearest rank) of unsorted samples; 0 when empty.
@@ -62,6 +179,8 @@ pub struct ServiceConfig {
     pub max_concurrency: usize,
     /// Time in-flight requests get to finish at shutdown, milliseconds.
     pub drain_ms: u64,
+    /// What one request may hold.
+    pub limits: RequestLimits,
 }
 
 impl Default for ServiceConfig {
@@ -70,6 +189,7 @@ impl Default for ServiceConfig {
             replica: "cloud1".into(),
             max_concurrency: 64,
             drain_ms: 5_000,
+            limits: RequestLimits::default(),
         }
     }
 }
@@ -177,7 +297,7 @@ pub async fn serve_recorded(
             planner: planner.name(),
             ..ServeStats::default()
         },
-        latencies_ms: Vec::new(),
+        latency: Latency::default(),
     }));
     let permits = Arc::new(Semaphore::new(cfg.max_concurrency));
     tokio::pin!(shutdown);
@@ -200,6 +320,7 @@ pub async fn serve_recorded(
         let tally = tally.clone();
         let replica = cfg.replica.clone();
         let rec = rec.clone();
+        let limits = cfg.limits.clone();
         tokio::spawn(async move {
             let _permit = permit;
             let bytes = query
@@ -218,6 +339,30 @@ pub async fn serve_recorded(
                     return;
                 }
             };
+            if let Err(e) = limits.check(&req) {
+                tracing::warn!(robot = req.robot, request = req.request_id, %e, "request over the limits");
+                {
+                    let mut t = lock(&tally);
+                    t.stats.errors += 1;
+                    t.stats.over_limits += 1;
+                }
+                let reply = PlanReply {
+                    request_id: req.request_id,
+                    replica,
+                    result: Err(PlanFailure {
+                        message: e.to_string(),
+                        retryable: false,
+                    }),
+                };
+                let sent = match wire::encode(&reply) {
+                    Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
+                    Err(e) => query.reply_err(e.to_string()).await,
+                };
+                if let Err(e) = sent {
+                    tracing::warn!(%e, "reply failed");
+                }
+                return;
+            }
             let span = tracing::info_span!("plan", robot = req.robot, request = req.request_id);
             let start = Instant::now();
             let result = planner.plan(&req).instrument(span).await;
@@ -227,7 +372,7 @@ pub async fn serve_recorded(
             }
             {
                 let mut t = lock(&tally);
-                t.latencies_ms.push(ms);
+                t.latency.record_ms(ms);
                 match &result {
                     Ok(plan) => {
                         t.stats.served += 1;
@@ -271,8 +416,8 @@ pub async fn serve_recorded(
     queryable.undeclare().await.map_err(z)?;
     let t = lock(&tally);
     let mut stats = t.stats.clone();
-    stats.latency_ms_p50 = percentile(&t.latencies_ms, 50.0);
-    stats.latency_ms_p99 = percentile(&t.latencies_ms, 99.0);
+    stats.latency_ms_p50 = t.latency.percentile_ms(50.0);
+    stats.latency_ms_p99 = t.latency.percentile_ms(99.0);
     Ok(stats)
 }
 
@@ -292,6 +437,77 @@ mod tests {
         assert_eq!(percentile(&v, 100.0), 100.0);
         assert_eq!(percentile(&[], 50.0), 0.0);
         assert_eq!(percentile(&[3.0], 99.0), 3.0);
+    }
+
+    #[test]
+    fn latency_histogram_is_fixed_size_and_close_to_exact() {
+        let mut h = Latency::default();
+        assert_eq!(h.percentile_ms(50.0), 0.0);
+        for i in 1..=1000 {
+            h.record_ms(f64::from(i) * 0.01);
+        }
+        assert_eq!(h.len(), 1000);
+        assert!(
+            (h.percentile_ms(50.0) - 5.0).abs() < 0.01,
+            "{}",
+            h.percentile_ms(50.0)
+        );
+        assert!(
+            (h.percentile_ms(99.0) - 9.9).abs() < 0.02,
+            "{}",
+            h.percentile_ms(99.0)
+        );
+        // Out-of-range samples saturate instead of failing.
+        h.record_ms(f64::NAN);
+        h.record_ms(1e12);
+        assert_eq!(h.len(), 1002);
+    }
+
+    #[test]
+    fn limits_name_what_is_over() {
+        let req = |instruction: &str, history: usize, perceived: usize| PlanRequest {
+            robot: "r".into(),
+            episode: "e".into(),
+            request_id: 1,
+            step: 0,
+            trigger: sfco_shared::msg::Trigger::Initial,
+            instruction: instruction.into(),
+            history: vec!["sofa".into(); history],
+            perceived: vec![
+                sfco_shared::msg::SeenObject {
+                    label: "chair".into(),
+                    dist_m: 1.0,
+                    bearing_rad: 0.0,
+                };
+                perceived
+            ],
+            options: Default::default(),
+        };
+        let l = RequestLimits::default();
+        assert!(l.check(&req("walk", 64, 64)).is_ok());
+        let long = "x".repeat(4001);
+        assert_eq!(
+            l.check(&req(&long, 0, 0)),
+            Err(OverLimit::Instruction {
+                chars: 4001,
+                max: 4000
+            })
+        );
+        assert!(matches!(
+            l.check(&req("w", 65, 0)),
+            Err(OverLimit::History { len: 65, .. })
+        ));
+        assert!(matches!(
+            l.check(&req("w", 0, 65)),
+            Err(OverLimit::Perceived { len: 65, .. })
+        ));
+        let mut r = req("w", 1, 0);
+        r.history[0] = "y".repeat(65);
+        assert!(l
+            .check(&r)
+            .unwrap_err()
+            .to_string()
+            .contains("65 characters"));
     }
 
     #[test]

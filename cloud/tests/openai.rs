@@ -37,6 +37,8 @@ enum Script {
     /// Answers the Authorization header back in a 401 body.
     EchoAuth,
     Hang(Duration),
+    /// A 200 whose body is this many bytes of JSON padding.
+    Huge(usize),
 }
 
 #[derive(Default)]
@@ -102,6 +104,11 @@ async fn handler(State(m): State<Mock>, headers: HeaderMap, Json(body): Json<Val
             tokio::time::sleep(d).await;
             Json(completion(GOOD)).into_response()
         }
+        Script::Huge(n) => {
+            let mut v = completion(GOOD);
+            v["padding"] = Value::String("x".repeat(n));
+            Json(v).into_response()
+        }
     }
 }
 
@@ -134,6 +141,7 @@ fn config(base_url: &str, key_env: &str) -> OpenAiConfig {
         backoff_max_ms: 50,
         max_tokens: 256,
         temperature: 0.0,
+        max_response_bytes: 64 * 1024,
     }
 }
 
@@ -252,6 +260,22 @@ async fn client_errors_are_not_retried() {
     let p = planner(&url, "SFCO_TEST_KEY_400", "k-400");
     let e = bounded(p.plan(&req())).await.unwrap_err();
     assert!(matches!(e, PlanError::Http { status: 400, .. }), "{e}");
+    assert!(!e.retryable());
+    assert_eq!(mock.seen.lock().unwrap().bodies.len(), 1);
+}
+
+#[tokio::test]
+async fn an_oversized_response_body_is_refused() {
+    // Just under the cap: served.
+    let (url, _) = bounded(serve(vec![Script::Huge(60 * 1024)])).await;
+    let p = planner(&url, "SFCO_TEST_KEY_BIG_OK", "k");
+    assert!(bounded(p.plan(&req())).await.is_ok());
+    // Over it: a clear, non-retryable error, whatever the model said.
+    let (url, mock) = bounded(serve(vec![Script::Huge(2 << 20)])).await;
+    let p = planner(&url, "SFCO_TEST_KEY_BIG", "k");
+    let e = bounded(p.plan(&req())).await.unwrap_err();
+    assert!(matches!(e, PlanError::BadResponse { .. }), "{e}");
+    assert!(e.to_string().contains("over 65536 bytes"), "{e}");
     assert!(!e.retryable());
     assert_eq!(mock.seen.lock().unwrap().bodies.len(), 1);
 }
