@@ -4,45 +4,49 @@
 //! Pure and deterministic: no I/O, no clock, no randomness. Ties are broken by candidate
 //! id so the same inputs always give the same action.
 //!
-//! Per skill:
-//! - `approach o` / `through o`: when `o` is perceived, move to the candidate that brings
-//!   the agent nearest to it; the subgoal is reached (and popped) within `reach_m`
-//!   (`through` also takes one more step past it);
-//! - `turn_left` / `turn_right`: take the candidate whose bearing is nearest 90 degrees
-//!   to that side, then pop;
-//! - `turn_around`: take the candidate nearest straight behind, then pop;
-//! - `forward`: take the candidate nearest straight ahead (past `o` when it is given);
-//! - `up` / `down`: take the steepest candidate upwards / downwards while there is one;
-//! - `stop`: approach `o` if it is perceived beyond `reach_m`, then stop;
-//! - the object unseen: explore towards the candidate whose view (detections within
-//!   `view_half_angle_rad` of its bearing) holds the most imagined objects, avoiding
-//!   revisits.
+//! # One decision, four stages
+//! [`Navigator::decide`] runs the same stages at every step, the first one included:
 //!
-//! - exploring scores each candidate by the labels in its view (each label once: the
-//!   subgoal object 2, its imagined graph `imagined_weight`, later subgoals' objects
-//!   `lookahead_weight` halved per subgoal), plus `forward_weight * cos(bearing)` (paths rarely double back),
-//!   minus the revisit penalty;
-//! - a re-plan that keeps the active subgoal keeps its move count (`keep_progress`), so
-//!   a planner called every step cannot hold the agent on one subgoal;
-//! - only the last `stop` of a chain ends the episode (`stop_only_at_end`); it may search
-//!   `search_moves` moves for a goal not perceived yet.
+//! 1. **Bookkeeping.** Count the visit to the current waypoint, add the observation to
+//!    the episode's topological memory ([`TopoMap`], with `memory`), and stop at the
+//!    step cap (`max_steps`).
+//! 2. **Subgoal selection.** Give up the subgoals that have used their move budget
+//!    (`max_moves_per_subgoal`; with `pace_moves`, their share of the moves left, so the
+//!    chain ends in its final stop, where the robot stops on purpose, rather than at the
+//!    step cap). The final `stop` is never given up. A chain that has run out ends the
+//!    episode.
+//! 3. **Skill policy.** The active subgoal's skill moves, stops, or declares the subgoal
+//!    done; a done subgoal is popped and stage 2 runs again for the next one, so every
+//!    step ends after at most one pass per subgoal.
+//!    - `approach o` / `through o`: with `o` in view, move to the candidate nearest to
+//!      it; within `reach_m` it is reached (`through` first takes one more step past it).
+//!    - `turn_left` / `turn_right`: the candidate whose bearing is nearest 90 degrees to
+//!      that side; `turn_around`: the one nearest straight behind. One move, then done.
+//!    - `forward`: the candidate nearest straight ahead, or towards `o` while it is in
+//!      view beyond `reach_m`; done after a move once `o` is out of view.
+//!    - `up` / `down`: the steepest candidate upwards / downwards while there is one.
+//!    - `stop`: go to the goal object and end the episode there (see
+//!      [`Navigator::decide`] for the rules). Only the last `stop` of the chain ends the
+//!      episode (`stop_only_at_end`): an earlier one acts as `approach`.
+//!    - The object not in view (or a `stop` searching `search_moves` moves for a goal
+//!      not seen yet, or no stairs in sight): stage 4.
+//! 4. **Exploration.** An [`ExploreScorer`] scores each way on, the best one is taken.
+//!    With `memory` the ways on are the frontiers of the map (waypoints seen, not yet
+//!    visited), reached by the first hop of the known path; without it, or when no
+//!    frontier is reachable through a current candidate, they are the current
+//!    candidates. The scores of the last decision come back in [`Step::scores`].
 //!
-//! - with `memory` (the default), a [`TopoMap`] of the episode: exploring goes to the best
-//!   frontier anywhere on the known graph (its score: the labels remembered within
-//!   `frontier_radius_m` of it, the same weights as above, plus the forward bias, minus
-//!   `frontier_cost_per_m` per metre of path), and the final `stop` ends at the known
-//!   waypoint nearest the goal object, seen now or remembered (moving while one is
-//!   `stop_closer_m` nearer);
-//! - a subgoal before the final `stop` gets a share of `pace_moves` (the chain is paced
-//!   to end in a planned stop, not at the step cap), and the first exploring move
-//!   avoids candidates cluttered with objects (`first_move_clutter`);
-//! - object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
+//! # State carried between steps
+//! - The moves made on the active subgoal. A re-plan that keeps the active subgoal keeps
+//!   them (`keep_progress`), so a planner called every step cannot hold the robot on one
+//!   subgoal.
+//! - The visits per waypoint (for the revisit penalty) and the [`TopoMap`].
 //!
-//! The episode stops when the chain is done or at `max_steps`.
+//! Object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
 
-use crate::topo::{planar, MapObject, TopoMap};
+use crate::topo::{planar, Frontier, MapObject, TopoMap};
 use serde::{Deserialize, Serialize};
-use sfco_shared::graph::{wrap_angle, PerceivedGraph};
+use sfco_shared::graph::{wrap_angle, PerceivedGraph, PerceivedObject};
 use sfco_shared::msg::{Candidate, Plan, Skill, StopReason, Subgoal};
 use std::collections::HashMap;
 use std::f32::consts::FRAC_PI_2;
@@ -95,15 +99,17 @@ pub struct NavigatorConfig {
     /// best frontier anywhere on the known graph (not only the current candidates), and
     /// go back to the final stop's object when it was seen earlier but is out of view now.
     pub memory: bool,
-    /// With `memory`: path length cost of reaching a frontier, score per metre.
+    /// With `memory`: path length cost of reaching a frontier, score per metre, once
+    /// the robot has moved ([`Outset::Underway`]).
     pub frontier_cost_per_m: f32,
     /// With `memory`: a remembered object this close to a frontier counts in its view,
     /// metres.
     pub frontier_radius_m: f32,
-    /// The first exploring move: score lost per object within `near_candidate_m` of a
-    /// candidate. The way on from the start is through free floor, not into the
-    /// furniture around the robot. Later moves do not use it: their frontiers were seen
-    /// from different places, so their object counts do not compare.
+    /// Exploring before the first move ([`Outset::Start`]): score lost per object
+    /// within `near_candidate_m` of a way on. The way on from the start is through free
+    /// floor, not into the furniture around the robot. Once the robot has moved it is
+    /// not used: the frontiers were seen from different places, so their object counts
+    /// do not compare.
     pub first_move_clutter: f32,
 }
 
@@ -262,6 +268,183 @@ pub struct Step {
     pub decision: Decision,
     /// Subgoal objects reached (popped) during this step, in order.
     pub reached: Vec<String>,
+    /// When this step explored (stage 4): every way on it scored, by id, in the order
+    /// scored; the frontiers' waypoint ids when it explored the memory, the candidates'
+    /// ids otherwise. Empty when it did not explore. For inspection only: the decision
+    /// does not read it.
+    pub scores: Vec<(String, f32)>,
+}
+
+/// Weight of the active subgoal's own object in a way on's view.
+pub const TARGET_WEIGHT: f32 = 2.0;
+
+/// Where the robot explores from. Two terms of the exploration score depend on it (see
+/// [`ExploreScorer::new`]); the rest of the decision does not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outset {
+    /// No move made yet this episode: the robot stands where it started, and every way
+    /// on it knows of is one of the candidates in front of it.
+    Start,
+    /// At least one move made.
+    Underway,
+}
+
+impl Outset {
+    /// The outset after `moves` moves.
+    pub fn after(moves: u32) -> Self {
+        if moves == 0 {
+            Outset::Start
+        } else {
+            Outset::Underway
+        }
+    }
+}
+
+/// One way on, as the exploration scorer sees it: a current candidate, or (with
+/// `memory`) a frontier of the map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WayOn<'a> {
+    /// Direction from the robot, radians (left positive, 0 straight ahead).
+    pub bearing_rad: f32,
+    /// Labels seen in its view; a label seen more than once counts once.
+    pub labels: Vec<&'a str>,
+    /// Objects within `near_candidate_m` of it.
+    pub clutter: usize,
+    /// Length of the known path to it, metres (0 for a current candidate).
+    pub path_m: f32,
+    /// Earlier visits of it.
+    pub visits: u32,
+}
+
+/// Scores the ways on when the active subgoal's object is not in view. It owns every
+/// weight of the score, which is, for a way on,
+///
+/// `forward_weight * cos(bearing)` (paths rarely double back)
+/// `+` the weights of the distinct labels in its view (ten pictures are no better a
+///     sign than one): the subgoal's object [`TARGET_WEIGHT`], its imagined objects
+///     `imagined_weight`, the later subgoals' objects `lookahead_weight`, halved per
+///     subgoal further down the chain
+/// `- clutter_weight * clutter - path_cost_per_m * path_m - revisit_penalty * visits`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExploreScorer {
+    forward_weight: f32,
+    /// The active subgoal's object, normalised.
+    target: String,
+    /// The active subgoal's imagined objects, normalised.
+    imagined: Vec<String>,
+    imagined_weight: f32,
+    /// The later subgoals' objects (normalised, each once, not the target) with their
+    /// weights.
+    ahead: Vec<(String, f32)>,
+    clutter_weight: f32,
+    path_cost_per_m: f32,
+    revisit_penalty: f32,
+}
+
+impl ExploreScorer {
+    /// The scorer for exploring on `active`, with the `later` subgoals of the chain after
+    /// it, from `outset`.
+    ///
+    /// Two rules tie weights to the outset, because what the ways on are differs:
+    /// - **Path cost only underway.** At the start every frontier is a candidate one hop
+    ///   away, so a path cost would only rank them by edge length, against the long ones.
+    ///   Once the robot has moved, frontiers lie at different depths of the map and the
+    ///   walk to each is weighed (`frontier_cost_per_m`).
+    /// - **Clutter only at the start.** The way on from the start is through free floor,
+    ///   not into the furniture around the robot (`first_move_clutter`). Underway the
+    ///   frontiers were seen from different places, so their object counts do not
+    ///   compare.
+    ///
+    /// Neither follows from the ways on alone (a frontier one hop away also pays its
+    /// path once the robot has moved), so they are stated here, once.
+    pub fn new(cfg: &NavigatorConfig, active: &Subgoal, later: &[Subgoal], outset: Outset) -> Self {
+        let normalize = sfco_shared::labels::normalize;
+        let target = normalize(&active.object);
+        let imagined = active.imagined.nodes.iter().map(|n| normalize(n)).collect();
+        let mut ahead: Vec<(String, f32)> = Vec::new();
+        if cfg.lookahead_weight > 0.0 {
+            let mut w = cfg.lookahead_weight;
+            for sg in later {
+                let l = normalize(&sg.object);
+                if !l.is_empty() && l != target && !ahead.iter().any(|(x, _)| *x == l) {
+                    ahead.push((l, w));
+                }
+                w *= 0.5;
+            }
+        }
+        let (path_cost_per_m, clutter_weight) = match outset {
+            Outset::Start => (0.0, cfg.first_move_clutter),
+            Outset::Underway => (cfg.frontier_cost_per_m, 0.0),
+        };
+        ExploreScorer {
+            forward_weight: cfg.forward_weight,
+            target,
+            imagined,
+            imagined_weight: cfg.imagined_weight,
+            ahead,
+            clutter_weight,
+            path_cost_per_m,
+            revisit_penalty: cfg.revisit_penalty,
+        }
+    }
+
+    /// The weight of one label seen in a way on's view.
+    pub fn label_weight(&self, label: &str) -> f32 {
+        if label == self.target {
+            TARGET_WEIGHT
+        } else if self.imagined.iter().any(|i| i == label) {
+            self.imagined_weight
+        } else {
+            (self.ahead.iter())
+                .find(|(l, _)| l == label)
+                .map_or(0.0, |(_, w)| *w)
+        }
+    }
+
+    /// Whether the clutter term counts (its weight is not 0).
+    pub fn counts_clutter(&self) -> bool {
+        self.clutter_weight != 0.0
+    }
+
+    /// The score of one way on (higher is better).
+    pub fn score(&self, way: &WayOn<'_>) -> f32 {
+        self.forward_weight * way.bearing_rad.cos()
+            + each_label_once(way.labels.iter().copied(), |l| self.label_weight(l))
+            - self.clutter_weight * way.clutter as f32
+            - self.path_cost_per_m * way.path_m
+            - self.revisit_penalty * way.visits as f32
+    }
+}
+
+/// The subgoal stage 2 selected, as the skill policies read it.
+#[derive(Debug, Clone)]
+struct Active {
+    subgoal: Subgoal,
+    /// Its object, normalised ("" for none).
+    target: String,
+    /// The skill acted on: with `stop_only_at_end`, a `stop` before the end of the chain
+    /// acts as `approach`.
+    skill: Skill,
+}
+
+/// What a skill policy (stage 3) decided for the active subgoal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Action {
+    /// Move to `candidates[index]`.
+    Move(usize),
+    /// The subgoal is done (reached, passed, turned, or nothing more to do): pop it and
+    /// decide for the next one.
+    Done,
+    /// End the episode here, as the active `stop` plans.
+    Stop,
+    /// There is no candidate to move to.
+    Stuck,
+}
+
+impl Action {
+    fn move_to(index: Option<usize>) -> Self {
+        index.map_or(Action::Stuck, Action::Move)
+    }
 }
 
 /// Navigator state over one episode.
@@ -277,6 +460,8 @@ pub struct Navigator {
     passing: bool,
     visits: HashMap<String, u32>,
     map: TopoMap,
+    /// The exploration scores of the step being decided (see [`Step::scores`]).
+    scores: Vec<(String, f32)>,
 }
 
 impl Navigator {
@@ -291,6 +476,7 @@ impl Navigator {
             passing: false,
             visits: HashMap::new(),
             map: TopoMap::new(),
+            scores: Vec::new(),
         }
     }
 
@@ -339,6 +525,70 @@ impl Navigator {
         &self.goal
     }
 
+    /// Decides the action for one observation; `at` is where the agent is.
+    ///
+    /// The stages are those of the module doc. The `stop` policy (stage 3) goes to the
+    /// goal object and ends the episode there:
+    /// - with `memory`, at the known waypoint nearest to the object, seen now or
+    ///   remembered, moving while one is `stop_closer_m` nearer to it than the robot is.
+    ///   Only the stop's own object is recalled: an earlier landmark seen before and out
+    ///   of view now has most likely been passed, and walking back to it undoes the
+    ///   route;
+    /// - without it, towards the object while it is in view beyond `reach_m`, then to an
+    ///   unvisited candidate `stop_closer_m` nearer to it, if any;
+    /// - an object not seen (nor remembered) is searched for `search_moves` moves;
+    /// - when the subgoal before the stop turned or went on from the stop's own object,
+    ///   that object was left behind on purpose, and the robot stops where it is.
+    pub fn decide(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) -> Step {
+        // Stage 1: bookkeeping.
+        self.scores.clear();
+        *self.visits.entry(at.to_owned()).or_default() += 1;
+        if self.cfg.memory {
+            self.map.observe(at, g, cands);
+        }
+        let mut reached = Vec::new();
+        if self.steps >= self.cfg.max_steps {
+            return self.step(Decision::Stop(StopReason::StepCap), reached);
+        }
+        // Each pass pops one subgoal or ends the step, so this ends.
+        loop {
+            // Stage 2: subgoal selection.
+            let Some(active) = self.select_subgoal(&mut reached) else {
+                let reason = if self.goal_in_reach(g) || reached.contains(&self.goal) {
+                    StopReason::GoalReached
+                } else {
+                    StopReason::ChainDone
+                };
+                return self.step(Decision::Stop(reason), reached);
+            };
+            // Stages 3 and 4: the skill policy, exploring when its object is not in view.
+            match self.policy(&active, g, cands) {
+                Action::Done => self.pop(&mut reached),
+                Action::Stop => {
+                    self.pop(&mut reached);
+                    return self.step(Decision::Stop(StopReason::Planned), reached);
+                }
+                Action::Move(index) => {
+                    self.steps += 1;
+                    self.moves_on_subgoal += 1;
+                    if self.cfg.memory {
+                        self.map.moved(&cands[index]);
+                    }
+                    return self.step(Decision::Move { index }, reached);
+                }
+                Action::Stuck => return self.step(Decision::Stop(StopReason::ChainDone), reached),
+            }
+        }
+    }
+
+    fn step(&mut self, decision: Decision, reached: Vec<String>) -> Step {
+        Step {
+            decision,
+            reached,
+            scores: std::mem::take(&mut self.scores),
+        }
+    }
+
     fn pop(&mut self, reached: &mut Vec<String>) {
         if let Some(sg) = self.chain.get(self.idx) {
             if !sg.object.is_empty() {
@@ -350,192 +600,30 @@ impl Navigator {
         self.passing = false;
     }
 
-    /// Decides the action for one observation; `at` is where the agent is.
-    pub fn decide(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) -> Step {
-        *self.visits.entry(at.to_owned()).or_default() += 1;
-        if self.cfg.memory {
-            self.map.observe(at, g, cands);
-        }
-        let mut reached = Vec::new();
-        if self.steps >= self.cfg.max_steps {
-            return Step {
-                decision: Decision::Stop(StopReason::StepCap),
-                reached,
-            };
-        }
-        // Each iteration either returns or pops one subgoal, so this ends.
+    // ---- Stage 2: subgoal selection ----
+
+    /// The subgoal to act on, after giving up (popping) those that have used their move
+    /// budget; `None` when the chain has run out.
+    fn select_subgoal(&mut self, reached: &mut Vec<String>) -> Option<Active> {
         loop {
-            let Some(sg) = self.chain.get(self.idx).cloned() else {
-                let reason = if self.goal_in_reach(g) || reached.contains(&self.goal) {
-                    StopReason::GoalReached
-                } else {
-                    StopReason::ChainDone
-                };
-                return Step {
-                    decision: Decision::Stop(reason),
-                    reached,
-                };
-            };
-            let final_stop = sg.skill == Skill::Stop && self.idx + 1 == self.chain.len();
+            let subgoal = self.chain.get(self.idx)?.clone();
+            let last = self.idx + 1 == self.chain.len();
+            // The final stop is where the episode ends on purpose: never given up.
+            let final_stop = subgoal.skill == Skill::Stop && last;
             if self.moves_on_subgoal >= self.move_budget() && !final_stop {
-                self.pop(&mut reached);
+                self.pop(reached);
                 continue;
             }
-            let target = sfco_shared::labels::normalize(&sg.object);
-            let seen = (!target.is_empty()).then(|| g.nearest(&target)).flatten();
-            let last = self.idx + 1 == self.chain.len();
-            let skill = if sg.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
+            let skill = if subgoal.skill == Skill::Stop && self.cfg.stop_only_at_end && !last {
                 Skill::Approach
             } else {
-                sg.skill
+                subgoal.skill
             };
-            // "Turn right at the sofa and wait", "walk past the table and stop": the final
-            // stop's object was left behind by the subgoal before it, so the robot stops
-            // where it is rather than walking back to it.
-            let behind = skill == Skill::Stop
-                && self.idx > 0
-                && self.chain.get(self.idx - 1).is_some_and(|p| {
-                    p.object == sg.object
-                        && matches!(
-                            p.skill,
-                            Skill::TurnLeft | Skill::TurnRight | Skill::TurnAround | Skill::Forward
-                        )
-                });
-            if behind {
-                return self.planned_stop(reached);
-            }
-            let choice = match skill {
-                // With memory: stop at the known waypoint nearest to the goal object, seen
-                // now or remembered. Only the stop's object is recalled: an earlier
-                // landmark seen before and out of view now has most likely been passed,
-                // and walking back to it undoes the route (R2R val-seen SR +1.2, train
-                // +0.6, REVERIE +1.1 against recalling every subgoal's object).
-                Skill::Stop if self.cfg.memory => {
-                    let goal_at = match seen {
-                        Some(o) => Some(self.map.to_odom(o.position_m)),
-                        None if !target.is_empty() => {
-                            self.map.nearest_object(&target).map(|m| m.position_m)
-                        }
-                        None => None,
-                    };
-                    let next = match goal_at {
-                        Some(p) => self
-                            .map
-                            .hop_towards(p, self.cfg.stop_closer_m)
-                            .and_then(|id| cands.iter().position(|c| c.id == id)),
-                        None if !target.is_empty()
-                            && self.moves_on_subgoal < self.cfg.search_moves =>
-                        {
-                            self.explore(&sg, g, cands)
-                        }
-                        None => None,
-                    };
-                    if next.is_none() {
-                        return self.planned_stop(reached);
-                    }
-                    next
-                }
-                Skill::Stop => match seen {
-                    Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
-                    // The goal not seen yet: search for it a little before stopping.
-                    None if !target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves => {
-                        self.explore(&sg, g, cands)
-                    }
-                    _ => match seen.and_then(|o| self.closer(o.position_m, cands)) {
-                        Some(i) => Some(i),
-                        None => return self.planned_stop(reached),
-                    },
-                },
-                Skill::Approach | Skill::Through => match seen {
-                    Some(o) if o.dist_m <= self.cfg.reach_m => {
-                        if skill == Skill::Through && !self.passing {
-                            self.passing = true;
-                            self.beyond(o.position_m, cands)
-                        } else {
-                            self.pop(&mut reached);
-                            continue;
-                        }
-                    }
-                    Some(o) => self.towards(o.position_m, cands),
-                    None if self.passing => {
-                        self.pop(&mut reached);
-                        continue;
-                    }
-                    None => self.explore(&sg, g, cands),
-                },
-                Skill::TurnLeft | Skill::TurnRight => {
-                    if self.moves_on_subgoal > 0 {
-                        self.pop(&mut reached);
-                        continue;
-                    }
-                    let side = if sg.skill == Skill::TurnLeft {
-                        1.0
-                    } else {
-                        -1.0
-                    };
-                    self.best(cands, |c| {
-                        -(wrap_angle(c.bearing_rad - side * FRAC_PI_2)).abs()
-                    })
-                }
-                Skill::TurnAround => {
-                    if self.moves_on_subgoal > 0 {
-                        self.pop(&mut reached);
-                        continue;
-                    }
-                    self.best(cands, |c| c.bearing_rad.abs())
-                }
-                Skill::Forward => match seen {
-                    Some(o) if o.dist_m > self.cfg.reach_m => self.towards(o.position_m, cands),
-                    _ if self.moves_on_subgoal > 0 && seen.is_none() => {
-                        self.pop(&mut reached);
-                        continue;
-                    }
-                    _ => self.best(cands, |c| -c.bearing_rad.abs()),
-                },
-                Skill::Up | Skill::Down => {
-                    let sign = if sg.skill == Skill::Up { 1.0 } else { -1.0 };
-                    let thr = self.cfg.stairs_elevation_rad;
-                    let stairs: Vec<usize> = (0..cands.len())
-                        .filter(|&i| sign * cands[i].elevation_rad > thr)
-                        .collect();
-                    if stairs.is_empty() {
-                        if self.moves_on_subgoal > 0 {
-                            self.pop(&mut reached);
-                            continue;
-                        }
-                        self.explore(&sg, g, cands)
-                    } else {
-                        self.best_of(&stairs, cands, |c| sign * c.elevation_rad)
-                    }
-                }
-            };
-            return match choice {
-                Some(index) => {
-                    self.steps += 1;
-                    self.moves_on_subgoal += 1;
-                    if self.cfg.memory {
-                        self.map.moved(&cands[index]);
-                    }
-                    Step {
-                        decision: Decision::Move { index },
-                        reached,
-                    }
-                }
-                // No candidate at all: nowhere to go.
-                None => Step {
-                    decision: Decision::Stop(StopReason::ChainDone),
-                    reached,
-                },
-            };
-        }
-    }
-
-    /// Ends the episode at the active `stop` subgoal, as planned.
-    fn planned_stop(&mut self, mut reached: Vec<String>) -> Step {
-        self.pop(&mut reached);
-        Step {
-            decision: Decision::Stop(StopReason::Planned),
-            reached,
+            return Some(Active {
+                target: sfco_shared::labels::normalize(&subgoal.object),
+                skill,
+                subgoal,
+            });
         }
     }
 
@@ -551,13 +639,167 @@ impl Navigator {
         moves_left.div_ceil(before_stop).clamp(1, cap)
     }
 
+    // ---- Stage 3: skill policies ----
+
+    fn policy(&mut self, a: &Active, g: &PerceivedGraph, cands: &[Candidate]) -> Action {
+        if self.stop_object_left_behind(a) {
+            return Action::Stop;
+        }
+        let seen = (!a.target.is_empty())
+            .then(|| g.nearest(&a.target))
+            .flatten();
+        match a.skill {
+            Skill::Stop if self.cfg.memory => self.stop_with_memory(a, seen, g, cands),
+            Skill::Stop => self.stop_in_view(a, seen, g, cands),
+            Skill::Approach | Skill::Through => self.approach(a, seen, g, cands),
+            Skill::TurnLeft | Skill::TurnRight | Skill::TurnAround => self.turn(a.skill, cands),
+            Skill::Forward => self.forward(seen, cands),
+            Skill::Up | Skill::Down => self.stairs(a, g, cands),
+        }
+    }
+
+    /// The rule for "turn right at the sofa and wait", "walk past the table and stop":
+    /// when the subgoal before the active `stop` turned or went on from the stop's own
+    /// object, that object was left behind on purpose, so the robot stops where it is
+    /// rather than walking back to it.
+    fn stop_object_left_behind(&self, a: &Active) -> bool {
+        a.skill == Skill::Stop
+            && self.idx > 0
+            && self.chain.get(self.idx - 1).is_some_and(|p| {
+                p.object == a.subgoal.object
+                    && matches!(
+                        p.skill,
+                        Skill::TurnLeft | Skill::TurnRight | Skill::TurnAround | Skill::Forward
+                    )
+            })
+    }
+
+    /// Whether a `stop` whose object is not in view still searches for it.
+    fn searching(&self, a: &Active) -> bool {
+        !a.target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves
+    }
+
+    /// `stop` with `memory`: to the known waypoint nearest to the goal object, seen now
+    /// or remembered; stop when none is `stop_closer_m` nearer.
+    fn stop_with_memory(
+        &mut self,
+        a: &Active,
+        seen: Option<&PerceivedObject>,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Action {
+        let goal_at = match seen {
+            Some(o) => Some(self.map.to_odom(o.position_m)),
+            None if !a.target.is_empty() => {
+                self.map.nearest_object(&a.target).map(|m| m.position_m)
+            }
+            None => None,
+        };
+        let next = match goal_at {
+            Some(p) => (self.map)
+                .hop_towards(p, self.cfg.stop_closer_m)
+                .and_then(|id| cands.iter().position(|c| c.id == id)),
+            None if self.searching(a) => self.explore(a, g, cands),
+            None => None,
+        };
+        next.map_or(Action::Stop, Action::Move)
+    }
+
+    /// `stop` without memory: towards the goal object while it is in view beyond
+    /// `reach_m`, then to an unvisited candidate `stop_closer_m` nearer to it, if any.
+    fn stop_in_view(
+        &mut self,
+        a: &Active,
+        seen: Option<&PerceivedObject>,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Action {
+        match seen {
+            Some(o) if o.dist_m > self.cfg.reach_m => {
+                Action::move_to(self.towards(o.position_m, cands))
+            }
+            None if self.searching(a) => Action::move_to(self.explore(a, g, cands)),
+            _ => seen
+                .and_then(|o| self.closer(o.position_m, cands))
+                .map_or(Action::Stop, Action::Move),
+        }
+    }
+
+    /// `approach` / `through`: towards the object in view; within `reach_m` it is
+    /// reached, and `through` takes one more step past it first.
+    fn approach(
+        &mut self,
+        a: &Active,
+        seen: Option<&PerceivedObject>,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Action {
+        match seen {
+            Some(o) if o.dist_m <= self.cfg.reach_m => {
+                if a.skill == Skill::Through && !self.passing {
+                    self.passing = true;
+                    Action::move_to(self.beyond(o.position_m, cands))
+                } else {
+                    Action::Done
+                }
+            }
+            Some(o) => Action::move_to(self.towards(o.position_m, cands)),
+            None if self.passing => Action::Done,
+            None => Action::move_to(self.explore(a, g, cands)),
+        }
+    }
+
+    /// `turn_left` / `turn_right` / `turn_around`: one move to the side named, then done.
+    fn turn(&self, skill: Skill, cands: &[Candidate]) -> Action {
+        if self.moves_on_subgoal > 0 {
+            return Action::Done;
+        }
+        Action::move_to(match skill {
+            Skill::TurnLeft => self.best(cands, |c| -(wrap_angle(c.bearing_rad - FRAC_PI_2)).abs()),
+            Skill::TurnRight => {
+                self.best(cands, |c| -(wrap_angle(c.bearing_rad + FRAC_PI_2)).abs())
+            }
+            // turn_around
+            _ => self.best(cands, |c| c.bearing_rad.abs()),
+        })
+    }
+
+    /// `forward`: towards the object while it is in view beyond `reach_m`, otherwise
+    /// straight ahead; done after a move once the object is out of view.
+    fn forward(&self, seen: Option<&PerceivedObject>, cands: &[Candidate]) -> Action {
+        match seen {
+            Some(o) if o.dist_m > self.cfg.reach_m => {
+                Action::move_to(self.towards(o.position_m, cands))
+            }
+            None if self.moves_on_subgoal > 0 => Action::Done,
+            _ => Action::move_to(self.best(cands, |c| -c.bearing_rad.abs())),
+        }
+    }
+
+    /// `up` / `down`: the steepest candidate that way while there is one; explore for
+    /// stairs before the first move, done after.
+    fn stairs(&mut self, a: &Active, g: &PerceivedGraph, cands: &[Candidate]) -> Action {
+        let sign = if a.skill == Skill::Up { 1.0 } else { -1.0 };
+        let thr = self.cfg.stairs_elevation_rad;
+        let stairs: Vec<usize> = (0..cands.len())
+            .filter(|&i| sign * cands[i].elevation_rad > thr)
+            .collect();
+        if !stairs.is_empty() {
+            Action::move_to(self.best_of(&stairs, cands, |c| sign * c.elevation_rad))
+        } else if self.moves_on_subgoal > 0 {
+            Action::Done
+        } else {
+            Action::move_to(self.explore(a, g, cands))
+        }
+    }
+
     fn goal_in_reach(&self, g: &PerceivedGraph) -> bool {
         g.nearest(&self.goal)
             .is_some_and(|o| o.dist_m <= self.cfg.reach_m)
     }
 
-    fn visits(&self, c: &Candidate) -> f32 {
-        self.visits.get(&c.id).copied().unwrap_or(0) as f32
+    fn visit_count(&self, id: &str) -> u32 {
+        self.visits.get(id).copied().unwrap_or(0)
     }
 
     /// The candidate maximising `score - revisit_penalty * visits`; ties by id.
@@ -572,19 +814,12 @@ impl Navigator {
         cands: &[Candidate],
         score: impl Fn(&Candidate) -> f32,
     ) -> Option<usize> {
-        among
-            .iter()
-            .copied()
-            .map(|i| {
-                let c = &cands[i];
-                (score(c) - self.cfg.revisit_penalty * self.visits(c), i)
-            })
-            .filter(|(s, _)| s.is_finite())
-            .max_by(|(sa, ia), (sb, ib)| {
-                sa.total_cmp(sb)
-                    .then_with(|| cands[*ib].id.cmp(&cands[*ia].id))
-            })
-            .map(|(_, i)| i)
+        let scored = among.iter().map(|&i| {
+            let c = &cands[i];
+            let visits = self.visit_count(&c.id) as f32;
+            (score(c) - self.cfg.revisit_penalty * visits, i)
+        });
+        best_candidate(scored, cands)
     }
 
     /// The candidate nearest to a point of the agent frame.
@@ -607,7 +842,7 @@ impl Navigator {
         }
         let here = planar([0.0; 3], p);
         (0..cands.len())
-            .filter(|&i| self.visits(&cands[i]) == 0.0)
+            .filter(|&i| self.visit_count(&cands[i].id) == 0)
             .filter(|&i| planar(cands[i].position_m, p) < here - gain)
             .min_by(|&a, &b| {
                 planar(cands[a].position_m, p)
@@ -616,105 +851,138 @@ impl Navigator {
             })
     }
 
-    /// Whether a perceived object lies in a candidate's view: within
-    /// `view_half_angle_rad` of its bearing, or within `near_candidate_m` of it.
-    fn in_view(&self, o: &sfco_shared::graph::PerceivedObject, c: &Candidate) -> bool {
-        wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= self.cfg.view_half_angle_rad
-            || planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m
-    }
+    // ---- Stage 4: exploration ----
 
-    /// The candidate whose view holds the most imagined objects (the current subgoal's
-    /// object counting most, later subgoals' objects less), biased towards going on the
-    /// way the agent faces.
-    fn explore(&self, sg: &Subgoal, g: &PerceivedGraph, cands: &[Candidate]) -> Option<usize> {
-        let target = sfco_shared::labels::normalize(&sg.object);
-        let imagined: Vec<String> = sg
-            .imagined
-            .nodes
-            .iter()
-            .map(|n| sfco_shared::labels::normalize(n))
-            .collect();
-        // Objects of the later subgoals, with their weights.
-        let mut ahead: Vec<(String, f32)> = Vec::new();
-        if self.cfg.lookahead_weight > 0.0 {
-            let mut w = self.cfg.lookahead_weight;
-            for later in self.chain.iter().skip(self.idx + 1) {
-                let l = sfco_shared::labels::normalize(&later.object);
-                if !l.is_empty() && l != target && !ahead.iter().any(|(x, _)| *x == l) {
-                    ahead.push((l, w));
-                }
-                w *= 0.5;
-            }
-        }
-        let weight = |label: &str| -> f32 {
-            if label == target {
-                2.0
-            } else if imagined.iter().any(|i| i == label) {
-                self.cfg.imagined_weight
-            } else {
-                ahead
-                    .iter()
-                    .find(|(l, _)| l == label)
-                    .map_or(0.0, |(_, w)| *w)
-            }
-        };
-        let forward = self.cfg.forward_weight;
-        // Weight of the objects near a candidate or frontier: on the first move only.
-        let clutter_w = if self.steps == 0 {
-            self.cfg.first_move_clutter
-        } else {
-            0.0
-        };
-        // The clutter term of a point, given the objects' positions in the same frame.
-        let clutter = |objects: &mut dyn Iterator<Item = [f32; 3]>, p: [f32; 3]| -> f32 {
-            if clutter_w == 0.0 {
-                return 0.0;
-            }
-            let r = self.cfg.near_candidate_m;
-            clutter_w * objects.filter(|o| planar(*o, p) <= r).count() as f32
-        };
+    /// The candidate to move to when exploring on the active subgoal: towards the best
+    /// frontier of the map with `memory` (when one is reachable through a current
+    /// candidate), otherwise the best current candidate. Leaves the scores in
+    /// `self.scores`.
+    fn explore(&mut self, a: &Active, g: &PerceivedGraph, cands: &[Candidate]) -> Option<usize> {
+        let later = self.chain.get(self.idx + 1..).unwrap_or_default();
+        let scorer = ExploreScorer::new(&self.cfg, &a.subgoal, later, Outset::after(self.steps));
         if self.cfg.memory {
-            let r = self.cfg.frontier_radius_m;
-            // Only objects whose label weighs something can change a frontier's score.
-            let relevant: Vec<&MapObject> = (self.map.objects().iter())
-                .filter(|o| weight(&o.label) != 0.0)
-                .collect();
-            // At the first move every frontier is a candidate one hop away, so the path
-            // cost would only count edge lengths against the long ones: it is left out
-            // (R2R: val-seen SR +1.2, the first 3,000 train episodes +0.4).
-            let cost = if self.steps == 0 {
-                0.0
-            } else {
-                self.cfg.frontier_cost_per_m
-            };
-            let frontier = self.map.best_frontier(cost, |p, local| {
-                let near = relevant
-                    .iter()
-                    .filter(|o| planar(o.position_m, p) <= r)
-                    .map(|o| o.label.as_str());
-                let bearing = local[1].atan2(local[0]);
-                let objects = &mut self.map.objects().iter().map(|o| o.position_m);
-                forward * bearing.cos() + each_label_once(near, &weight) - clutter(objects, p)
-            });
-            if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
+            if let Some(i) = self.explore_frontiers(&scorer, cands) {
                 return Some(i);
             }
         }
-        self.best(cands, |c| {
-            let labels = (g.objects.iter())
-                .filter(|o| self.in_view(o, c))
-                .map(|o| o.label.as_str())
-                .chain(c.view_labels.iter().map(String::as_str));
-            let objects = &mut g.objects.iter().map(|o| o.position_m);
-            forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
-                - clutter(objects, c.position_m)
-        })
+        self.explore_candidates(&scorer, g, cands)
     }
+
+    /// The candidate of the first hop towards the best frontier, if it is a current
+    /// candidate. A frontier's view is the remembered objects within
+    /// `frontier_radius_m` of it; its clutter, those within `near_candidate_m`.
+    fn explore_frontiers(&mut self, scorer: &ExploreScorer, cands: &[Candidate]) -> Option<usize> {
+        let frontiers = self.map.frontiers();
+        let objects = self.map.objects();
+        // Only objects whose label weighs something can change a frontier's score.
+        let relevant: Vec<&MapObject> = (objects.iter())
+            .filter(|o| scorer.label_weight(&o.label) != 0.0)
+            .collect();
+        let (r, near) = (self.cfg.frontier_radius_m, self.cfg.near_candidate_m);
+        let scored: Vec<(f32, &Frontier)> = (frontiers.iter())
+            .map(|f| {
+                let way = WayOn {
+                    bearing_rad: f.local_m[1].atan2(f.local_m[0]),
+                    labels: (relevant.iter())
+                        .filter(|o| planar(o.position_m, f.position_m) <= r)
+                        .map(|o| o.label.as_str())
+                        .collect(),
+                    clutter: if scorer.counts_clutter() {
+                        (objects.iter())
+                            .filter(|o| planar(o.position_m, f.position_m) <= near)
+                            .count()
+                    } else {
+                        0
+                    },
+                    path_m: f.path_m,
+                    visits: self.visit_count(&f.id),
+                };
+                (scorer.score(&way), f)
+            })
+            .collect();
+        self.scores = (scored.iter()).map(|(s, f)| (f.id.clone(), *s)).collect();
+        let best = best_frontier(scored.into_iter())?;
+        cands.iter().position(|c| c.id == best.first_hop)
+    }
+
+    /// The best current candidate. A candidate's view is the perceived objects in it
+    /// (see `in_view`) and its own view labels; its clutter, the perceived
+    /// objects within `near_candidate_m` of it.
+    fn explore_candidates(
+        &mut self,
+        scorer: &ExploreScorer,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Option<usize> {
+        let near = self.cfg.near_candidate_m;
+        let scored: Vec<(f32, usize)> = (cands.iter().enumerate())
+            .map(|(i, c)| {
+                let way = WayOn {
+                    bearing_rad: c.bearing_rad,
+                    labels: (g.objects.iter())
+                        .filter(|o| self.in_view(o, c))
+                        .map(|o| o.label.as_str())
+                        .chain(c.view_labels.iter().map(String::as_str))
+                        .collect(),
+                    clutter: if scorer.counts_clutter() {
+                        (g.objects.iter())
+                            .filter(|o| planar(o.position_m, c.position_m) <= near)
+                            .count()
+                    } else {
+                        0
+                    },
+                    path_m: 0.0,
+                    visits: self.visit_count(&c.id),
+                };
+                (scorer.score(&way), i)
+            })
+            .collect();
+        self.scores = (scored.iter())
+            .map(|(s, i)| (cands[*i].id.clone(), *s))
+            .collect();
+        best_candidate(scored.into_iter(), cands)
+    }
+
+    /// Whether a perceived object lies in a candidate's view: within
+    /// `view_half_angle_rad` of its bearing, or within `near_candidate_m` of it.
+    fn in_view(&self, o: &PerceivedObject, c: &Candidate) -> bool {
+        wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= self.cfg.view_half_angle_rad
+            || planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m
+    }
+}
+
+/// The candidate index of the highest finite score; ties to the smaller candidate id.
+fn best_candidate(
+    scored: impl Iterator<Item = (f32, usize)>,
+    cands: &[Candidate],
+) -> Option<usize> {
+    scored
+        .filter(|(s, _)| s.is_finite())
+        .max_by(|(sa, ia), (sb, ib)| {
+            sa.total_cmp(sb)
+                .then_with(|| cands[*ib].id.cmp(&cands[*ia].id))
+        })
+        .map(|(_, i)| i)
+}
+
+/// The frontier of the highest finite score; ties to the smaller id.
+fn best_frontier<'f>(scored: impl Iterator<Item = (f32, &'f Frontier)>) -> Option<&'f Frontier> {
+    let mut best: Option<(f32, &Frontier)> = None;
+    for (s, f) in scored.filter(|(s, _)| s.is_finite()) {
+        let better = match best {
+            None => true,
+            Some((bs, bf)) => s > bs || (s == bs && f.id < bf.id),
+        };
+        if better {
+            best = Some((s, f));
+        }
+    }
+    best.map(|(_, f)| f)
 }
 
 /// The summed weight of the distinct labels: ten pictures are no better a sign than one.
 fn each_label_once<'a>(labels: impl Iterator<Item = &'a str>, weight: impl Fn(&str) -> f32) -> f32 {
-    let mut labels: Vec<&str> = labels.collect();
+    let mut labels: Vec<&'a str> = labels.collect();
     labels.sort_unstable();
     labels.dedup();
     labels.into_iter().map(weight).sum()

@@ -31,6 +31,20 @@ pub struct MapObject {
     pub position_m: [f32; 3],
 }
 
+/// A waypoint seen but not visited, and the known way to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frontier {
+    pub id: String,
+    /// Odometry frame, metres.
+    pub position_m: [f32; 3],
+    /// Agent frame (the robot's pose now), metres.
+    pub local_m: [f32; 3],
+    /// Length of the shortest known path from the robot, metres.
+    pub path_m: f32,
+    /// The candidate id of that path's first hop.
+    pub first_hop: String,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct Node {
     id: String,
@@ -212,39 +226,22 @@ impl TopoMap {
         out
     }
 
-    /// The frontier (a waypoint seen, not visited, reachable over known edges) that
-    /// maximises `value(position, agent-frame position) - cost_per_m * path length`, as
-    /// the candidate id of the first hop towards it. Ties go to the smaller id.
-    pub fn best_frontier(
-        &self,
-        cost_per_m: f32,
-        value: impl Fn([f32; 3], [f32; 3]) -> f32,
-    ) -> Option<(String, f32)> {
+    /// The frontiers: the waypoints seen but not visited that known edges reach, in the
+    /// order they were first seen.
+    pub fn frontiers(&self) -> Vec<Frontier> {
         let dist = self.distances();
-        let mut best: Option<(f32, usize, usize)> = None;
-        for (i, n) in self.nodes.iter().enumerate() {
-            if n.visited {
-                continue;
-            }
-            let (d, Some(hop)) = dist[i] else {
-                continue;
-            };
-            if !d.is_finite() {
-                continue;
-            }
-            let s = value(n.position_m, self.to_agent(n.position_m)) - cost_per_m * d;
-            if !s.is_finite() {
-                continue;
-            }
-            let better = match best {
-                None => true,
-                Some((bs, bi, _)) => s > bs || (s == bs && n.id < self.nodes[bi].id),
-            };
-            if better {
-                best = Some((s, i, hop));
-            }
-        }
-        best.map(|(s, _, hop)| (self.nodes[hop].id.clone(), s))
+        (self.nodes.iter().zip(dist))
+            .filter_map(|(n, (path_m, hop))| {
+                let hop = hop?;
+                (!n.visited && path_m.is_finite()).then(|| Frontier {
+                    id: n.id.clone(),
+                    position_m: n.position_m,
+                    local_m: self.to_agent(n.position_m),
+                    path_m,
+                    first_hop: self.nodes[hop].id.clone(),
+                })
+            })
+            .collect()
     }
 
     /// The first hop towards the known waypoint nearest to `p` (odometry frame) other
@@ -343,7 +340,7 @@ mod tests {
     }
 
     #[test]
-    fn the_best_frontier_is_reached_through_visited_waypoints() {
+    fn frontiers_are_reached_through_visited_waypoints() {
         let mut m = TopoMap::new();
         // a -- b (visited) -- c (frontier, next to a sink); a -- d (frontier, nothing).
         let b = cand("b", 2.0, 0.0);
@@ -361,11 +358,16 @@ mod tests {
             &graph(vec![]),
             &[cand("b", 2.0, 0.0), cand("d", 0.0, -2.0)],
         );
+        // c is reached through b (2 m + 2 m), d directly (2 m).
+        let f: Vec<_> = (m.frontiers().into_iter())
+            .map(|f| (f.id, f.first_hop, f.path_m))
+            .collect();
+        let f: Vec<_> = f
+            .iter()
+            .map(|(i, h, d)| (i.as_str(), h.as_str(), *d))
+            .collect();
+        assert_eq!(f, [("d", "d", 2.0), ("c", "b", 4.0)]);
         let sink = m.nearest_object("sink").unwrap().position_m;
-        let value = |p: [f32; 3], _: [f32; 3]| if planar(p, sink) < 1.5 { 10.0 } else { 0.0 };
-        assert_eq!(m.best_frontier(1.0, value).unwrap().0, "b");
-        // With nothing to go for, the nearest frontier wins.
-        assert_eq!(m.best_frontier(1.0, |_, _| 0.0).unwrap().0, "d");
         // Towards the sink: first hop b.
         assert_eq!(m.hop_towards(sink, 0.0).as_deref(), Some("b"));
     }
