@@ -312,19 +312,24 @@ pub struct WayOn<'a> {
     pub clutter: usize,
     /// Length of the known path to it, metres (0 for a current candidate).
     pub path_m: f32,
-    /// Earlier visits of it.
+    /// Earlier visits of it (0 for a frontier, which is unvisited by definition).
     pub visits: u32,
 }
 
 /// Scores the ways on when the active subgoal's object is not in view. It owns every
-/// weight of the score, which is, for a way on,
+/// weight of the score of a way on:
 ///
-/// `forward_weight * cos(bearing)` (paths rarely double back)
-/// `+` the weights of the distinct labels in its view (ten pictures are no better a
-///     sign than one): the subgoal's object [`TARGET_WEIGHT`], its imagined objects
-///     `imagined_weight`, the later subgoals' objects `lookahead_weight`, halved per
-///     subgoal further down the chain
-/// `- clutter_weight * clutter - path_cost_per_m * path_m - revisit_penalty * visits`.
+/// ```text
+/// forward_weight * cos(bearing)           paths rarely double back
+/// + label weights, each distinct label once  ten pictures are no better a sign than one
+/// - clutter_weight * clutter
+/// - path_cost_per_m * path_m
+/// - revisit_penalty * visits
+/// ```
+///
+/// A label weighs [`TARGET_WEIGHT`] when it is the subgoal's object, `imagined_weight`
+/// when it is one of the subgoal's imagined objects, and `lookahead_weight` when it is a
+/// later subgoal's object, halved per subgoal further down the chain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExploreScorer {
     forward_weight: f32,
@@ -1510,6 +1515,157 @@ mod tests {
         // Seen within reach now: stop there.
         let s = nav.decide("b", &graph(vec![obj("sink", 0.0, 1.0)]), &cands);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+    }
+
+    fn subgoal(object: &str, skill: Skill, imagined: &[&str]) -> Subgoal {
+        plan(&[(object, skill, imagined)]).chain.remove(0)
+    }
+
+    fn approx(a: f32, b: f32) -> bool {
+        (a - b).abs() < 1e-5
+    }
+
+    #[test]
+    fn the_explore_score_is_the_sum_of_its_terms() {
+        let cfg = NavigatorConfig {
+            imagined_weight: 1.0,
+            ..NavigatorConfig::default()
+        };
+        let active = subgoal("sofa", Skill::Approach, &["sofa", "cushion"]);
+        let later = [
+            subgoal("bed", Skill::Approach, &[]),
+            subgoal("sofa", Skill::Approach, &[]),
+            subgoal("lamp", Skill::Approach, &[]),
+            subgoal("lamp", Skill::Stop, &[]),
+        ];
+        let underway = ExploreScorer::new(&cfg, &active, &later, Outset::Underway);
+        // Lookahead: bed 0.5; the sofa is the target (skipped, the weight still halves);
+        // lamp 0.125, once.
+        let weights: Vec<f32> = ["sofa", "cushion", "bed", "lamp", "chair"]
+            .iter()
+            .map(|l| underway.label_weight(l))
+            .collect();
+        assert_eq!(weights, [2.0, 1.0, 0.5, 0.125, 0.0]);
+        let way = WayOn {
+            bearing_rad: 0.0,
+            labels: vec!["sofa", "chair", "sofa", "cushion", "bed"],
+            clutter: 3,
+            path_m: 4.0,
+            visits: 1,
+        };
+        // 1 (ahead) + 2 + 1 + 0.5 (each label once) - 0.5 * 4 m - 2 * 1 visit; no clutter.
+        assert_eq!(underway.score(&way), 0.5);
+        // At the start: no path cost, 1 per object of clutter.
+        let start = ExploreScorer::new(&cfg, &active, &later, Outset::Start);
+        assert_eq!(start.score(&way), 1.0 + 3.5 - 3.0 - 2.0);
+        // Straight behind: the forward term is -1.
+        let behind = WayOn {
+            bearing_rad: std::f32::consts::PI,
+            ..way
+        };
+        assert!(approx(underway.score(&behind), -1.5));
+        // No lookahead: the later subgoals' objects weigh nothing.
+        let no_lookahead = NavigatorConfig {
+            lookahead_weight: 0.0,
+            ..cfg
+        };
+        let s = ExploreScorer::new(&no_lookahead, &active, &later, Outset::Underway);
+        assert_eq!(s.label_weight("bed"), 0.0);
+        assert_eq!(Outset::after(0), Outset::Start);
+        assert_eq!(Outset::after(3), Outset::Underway);
+    }
+
+    #[test]
+    fn subgoal_selection_gives_up_spent_subgoals_but_never_the_final_stop() {
+        let mut nav = Navigator::new(NavigatorConfig {
+            max_moves_per_subgoal: 1,
+            pace_moves: 0,
+            ..NavigatorConfig::default()
+        });
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("Bed", Skill::Stop, &[]),
+        ]));
+        let mut reached = Vec::new();
+        let a = nav.select_subgoal(&mut reached).unwrap();
+        assert_eq!((a.target.as_str(), a.skill), ("sofa", Skill::Approach));
+        assert!(reached.is_empty());
+        // One move spent on the sofa: given up, the final stop is active.
+        nav.moves_on_subgoal = 1;
+        let a = nav.select_subgoal(&mut reached).unwrap();
+        assert_eq!((a.target.as_str(), a.skill), ("bed", Skill::Stop));
+        assert_eq!(reached, ["sofa"]);
+        // However long it searches, the final stop stays.
+        nav.moves_on_subgoal = 5;
+        let a = nav.select_subgoal(&mut reached).unwrap();
+        assert_eq!(a.skill, Skill::Stop);
+        assert_eq!(reached, ["sofa"]);
+        // A stop before the end acts as approach, unless any stop may end the episode.
+        for (stop_only_at_end, skill) in [(true, Skill::Approach), (false, Skill::Stop)] {
+            let mut nav = Navigator::new(NavigatorConfig {
+                stop_only_at_end,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&[
+                ("table", Skill::Stop, &[]),
+                ("bed", Skill::Stop, &[]),
+            ]));
+            assert_eq!(nav.select_subgoal(&mut Vec::new()).unwrap().skill, skill);
+        }
+        // The chain run out: nothing to act on.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        assert!(nav.select_subgoal(&mut Vec::new()).is_none());
+    }
+
+    #[test]
+    fn a_step_reports_the_scores_of_what_it_explored() {
+        let p = plan(&[("sofa", Skill::Approach, &[]), ("sofa", Skill::Stop, &[])]);
+        let cands = [cand("ahead", 0.0, 2.0, 0.0), cand("left", 1.0, 2.0, 0.0)];
+        // Without memory: the current candidates, by the forward term alone.
+        let mut nav = Navigator::new(NavigatorConfig {
+            memory: false,
+            ..NavigatorConfig::default()
+        });
+        nav.set_plan(&p);
+        let s = nav.decide("a", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        let ids: Vec<&str> = s.scores.iter().map(|(id, _)| id.as_str()).collect();
+        assert_eq!(ids, ["ahead", "left"]);
+        assert_eq!(s.scores[0].1, 1.0);
+        assert!(approx(s.scores[1].1, 1.0f32.cos()));
+        // Approaching a sofa in view explores nothing.
+        let on = [cand("b", 0.0, 2.0, 0.0), cand("c", 1.0, 2.0, 0.0)];
+        let s = nav.decide("ahead", &graph(vec![obj("sofa", 0.0, 5.0)]), &on);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        assert!(s.scores.is_empty());
+
+        // With memory: the frontiers. At the start they are the candidates, no path cost.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&p);
+        let s = nav.decide("a", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        assert_eq!(s.scores.len(), 2);
+        assert!(approx(s.scores[0].1, 1.0) && approx(s.scores[1].1, 1.0f32.cos()));
+        // At "ahead", 2 m on: "far" 2 m straight ahead scores 1 - 0.5 * 2 m = 0. "left"
+        // is 4 m away through a, and seen from here at cos(bearing) = -sin(0.5):
+        // -sin(0.5) - 0.5 * 4 m.
+        let s = nav.decide(
+            "ahead",
+            &graph(vec![]),
+            &[
+                cand("a", std::f32::consts::PI, 2.0, 0.0),
+                cand("far", 0.0, 2.0, 0.0),
+            ],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        assert_eq!(s.scores[0].0, "left");
+        assert!(
+            approx(s.scores[0].1, -(0.5f32.sin()) - 2.0),
+            "{:?}",
+            s.scores
+        );
+        assert_eq!(s.scores[1].0, "far");
+        assert!(approx(s.scores[1].1, 0.0), "{:?}", s.scores);
     }
 
     #[test]

@@ -315,7 +315,7 @@ mod tests {
         let mut m = TopoMap::new();
         // Start at a; b is 2 m to the left. Move there (now facing +y of the first frame).
         let b = cand("b", 0.0, 2.0);
-        m.observe("a", &graph(vec![]), &[b.clone()]);
+        m.observe("a", &graph(vec![]), std::slice::from_ref(&b));
         m.moved(&b);
         // At b, an object 1 m ahead is at (0, 3) in the first frame.
         m.observe(
