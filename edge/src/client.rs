@@ -13,7 +13,8 @@
 //! - **Retries** are for replicas that are alive but fail (timeouts, error replies):
 //!   after `retries + 1` failed attempts, with exponential backoff between them, the
 //!   request goes to the fallback, so the robot never stalls. Should the last replica
-//!   vanish meanwhile, the request falls back without waiting out the backoff.
+//!   vanish meanwhile, the request falls back without waiting out the backoff, and an
+//!   attempt stops waiting as soon as its replica's token goes away.
 //!
 //! A reply must answer the request it was sent for (`request_id`); one that does not is
 //! treated as a bad reply from that replica.
@@ -226,11 +227,24 @@ impl PlanClient {
             .timeout(timeout)
             .await
             .map_err(|e| (format!("query to {replica}: {e}"), true))?;
-        let reply = match tokio::time::timeout(timeout, replies.recv_async()).await {
-            Err(_) | Ok(Err(_)) => {
-                return Err((format!("{replica}: no reply within {timeout:?}"), true))
+        // A replica whose token goes away will not answer: stop waiting for it then.
+        let gone = async {
+            loop {
+                let changed = self.replicas.changed.notified();
+                if !self.replicas.snapshot().iter().any(|r| r == replica) {
+                    return;
+                }
+                changed.await;
             }
-            Ok(Ok(reply)) => reply,
+        };
+        let reply = tokio::select! {
+            r = tokio::time::timeout(timeout, replies.recv_async()) => match r {
+                Err(_) | Ok(Err(_)) => {
+                    return Err((format!("{replica}: no reply within {timeout:?}"), true))
+                }
+                Ok(Ok(reply)) => reply,
+            },
+            () = gone => return Err((format!("{replica} went away before it answered"), true)),
         };
         let sample = match reply.result() {
             Ok(sample) => sample,

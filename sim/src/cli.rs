@@ -23,7 +23,7 @@ use std::time::Instant;
 )]
 pub struct Cli {
     /// Data folder holding mp3d/, r2r/ and reverie/ [default: $SFCO_DATA, else
-    /// ../shared/data next to the workspace]
+    /// ../shared/data from the current folder]
     #[arg(long, global = true, value_name = "DIR")]
     pub data: Option<PathBuf>,
     /// Settings file [default: config/sim.toml when present]
@@ -149,9 +149,13 @@ pub struct EvalArgs {
     /// REVERIE instruction list [default: from the config, short]
     #[arg(long, value_enum)]
     pub instructions: Option<InstructionsArg>,
-    /// Run only the first N episodes
+    /// Run only the first N episodes (after --skip)
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
+    /// Skip the first N episodes of the split (with --limit, a slice: --skip 5000 --limit
+    /// 1000 runs episodes 5,000-5,999)
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub skip: usize,
     /// Agent to run
     #[arg(long, value_enum, default_value = "shortest")]
     pub agent: AgentChoice,
@@ -271,6 +275,7 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     };
     let mut episodes =
         episodes::load_split_with(world.data_dir(), &spec, cfg.eval.reverie_instructions)?;
+    episodes.drain(..args.skip.min(episodes.len()));
     if let Some(n) = args.limit {
         episodes.truncate(n);
     }

@@ -215,14 +215,10 @@ impl SimConfig {
     }
 }
 
-/// `config/sim.toml` of the workspace this crate was built in, else of the current folder.
+/// `config/sim.toml` of the current folder, when there is one (its values are the
+/// built-in defaults unless someone edited it).
 pub fn default_config_file() -> Option<PathBuf> {
-    [
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim.toml"),
-        PathBuf::from("config/sim.toml"),
-    ]
-    .into_iter()
-    .find(|p| p.is_file())
+    Some(PathBuf::from("config/sim.toml")).filter(|p| p.is_file())
 }
 
 #[cfg(test)]

@@ -3,8 +3,10 @@
 //! Only file formats live here: the simulator builds graphs and detectors on top, and
 //! [`crate::stats`] the offline planner's object statistics. Every error names the file.
 //!
-//! Data folder precedence: `--data DIR` > `SFCO_DATA` > `../shared/data` next to the
-//! workspace root (where this crate was built) > `../shared/data` from the current folder.
+//! Data folder precedence: `--data DIR` (or `data` in `config/sim.toml`) > `SFCO_DATA` >
+//! `../shared/data` from the current folder. Nothing of the machine that built the binary
+//! is looked at; `cargo run` and `cargo test` set `SFCO_DATA` to the workspace's
+//! `../shared/data` (`.cargo/config.toml`).
 
 use serde::{Deserialize, Deserializer};
 use std::collections::BTreeMap;
@@ -43,7 +45,6 @@ pub fn resolve_data_dir(cli: Option<&Path>) -> Result<PathBuf, DataError> {
     } else if let Some(p) = std::env::var_os("SFCO_DATA") {
         candidates.push(PathBuf::from(p));
     } else {
-        candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
         candidates.push(PathBuf::from("../shared/data"));
     }
     for c in candidates {

@@ -674,9 +674,7 @@ pub struct SfcoArgs {
 }
 
 fn default_file(name: &str) -> Option<std::path::PathBuf> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../config")
-        .join(name);
+    let p = std::path::Path::new("config").join(name);
     p.exists().then_some(p)
 }
 

@@ -173,3 +173,139 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     );
     hub.close().await.unwrap();
 }
+
+/// Runs `episodes` against an external cloud at `hub`; with `kill_after`, the cloud is
+/// SIGKILLed that long into the run. Returns the wall time and the episodes that fell back.
+async fn timed_run(
+    world: Arc<World>,
+    episodes: Vec<sfco_sim::episodes::Episode>,
+    hub_port: u16,
+    stats: &Path,
+    kill_after: Option<Duration>,
+) -> (Duration, usize) {
+    let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
+        .await
+        .unwrap();
+    let replica = format!("timed{}", hub_port);
+    let mut cloud =
+        Command::new(Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name("sfco-cloud"))
+            .args([
+                "--replica",
+                &replica,
+                "--no-multicast",
+                "--listen",
+                "tcp/127.0.0.1:0",
+            ])
+            .arg("--stats")
+            .arg(stats)
+            .arg("--connect")
+            .arg(format!("tcp/127.0.0.1:{hub_port}"))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+    assert!(net::wait_for_token(
+        &hub,
+        &sfco_shared::keys::planner_alive(&replica).unwrap(),
+        Duration::from_secs(30)
+    )
+    .await
+    .unwrap());
+    let cfg = RunConfig {
+        robots: 8,
+        core: CoreConfig::default(),
+        client: ClientConfig::default(),
+        drive: DriveConfig::default(),
+        detector: DetectorConfig::default(),
+        seed: 1,
+        connect: vec![format!("tcp/127.0.0.1:{hub_port}")],
+        planner: None,
+        fallback: Some(sfco_edge::fallback_planner(stats).unwrap()),
+        recorder: None,
+    };
+    let pid = cloud.id();
+    let killer = kill_after.map(|after| {
+        std::thread::spawn(move || {
+            std::thread::sleep(after);
+            let _ = Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .status();
+        })
+    });
+    let t0 = std::time::Instant::now();
+    let out = tokio::time::timeout(
+        Duration::from_secs(600),
+        run(world, episodes, cfg, |_, _| {}),
+    )
+    .await
+    .expect("run finished in time")
+    .expect("run succeeded");
+    let wall = t0.elapsed();
+    if let Some(k) = killer {
+        k.join().unwrap();
+    }
+    let _ = cloud.kill();
+    let _ = cloud.wait();
+    hub.close().await.unwrap();
+    assert!(out
+        .driven
+        .iter()
+        .all(|(_, d)| d.report_received && !d.timed_out));
+    let fell_back = out
+        .driven
+        .iter()
+        .filter(|(_, d)| d.report.fallbacks > 0)
+        .count();
+    (wall, fell_back)
+}
+
+/// Degraded mode costs no time: a run whose cloud is SIGKILLed early takes at most twice
+/// the wall time of the same run with a healthy cloud (the fallback answers at once while
+/// liveliness shows no replica, instead of waiting through backoffs). The episode count
+/// can be raised with `SFCO_DEGRADED_EPISODES` (the README's figure uses 2,000).
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
+    let n: usize = std::env::var("SFCO_DEGRADED_EPISODES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let data = sfco_sim::data::resolve_data_dir(None).unwrap();
+    let world = Arc::new(World::new(&data, WorldConfig::default()));
+    let episodes: Vec<_> = load_split(&data, &SplitSpec::Named("r2r_train".into()))
+        .unwrap()
+        .into_iter()
+        .take(n)
+        .collect();
+    let stats = stats_file(&data);
+    let (healthy, healthy_fb) = timed_run(
+        world.clone(),
+        episodes.clone(),
+        net::free_port().unwrap(),
+        &stats,
+        None,
+    )
+    .await;
+    let kill_after = (healthy / 5).max(Duration::from_millis(300));
+    let (killed, killed_fb) = timed_run(
+        world,
+        episodes,
+        net::free_port().unwrap(),
+        &stats,
+        Some(kill_after),
+    )
+    .await;
+    let ratio = killed.as_secs_f64() / healthy.as_secs_f64();
+    eprintln!(
+        "{n} episodes: healthy {healthy:?} ({healthy_fb} fell back), cloud killed after \
+         {kill_after:?}: {killed:?} ({killed_fb} fell back), ratio {ratio:.2}"
+    );
+    assert_eq!(healthy_fb, 0, "the healthy run never fell back");
+    assert!(
+        killed_fb > n / 2,
+        "most episodes ran after the kill: {killed_fb}"
+    );
+    assert!(
+        ratio <= 2.0,
+        "degraded run {killed:?} vs healthy {healthy:?}: x{ratio:.2}"
+    );
+}

@@ -240,3 +240,23 @@ fn edge_falls_back_with_only_the_statistics_file() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A binary carries no path of the machine that built it: without --data, SFCO_DATA or
+/// ../shared/data where it runs, it says how to give the data.
+#[test]
+fn without_data_the_error_says_how_to_give_it() {
+    let dir = std::env::temp_dir().join(format!("sfco-nodata-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args(["stats", "--out", "x.json"])
+        .current_dir(&dir)
+        .env_remove("SFCO_DATA")
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--data") && err.contains("SFCO_DATA"), "{err}");
+    assert!(!dir.join("x.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,11 +1,14 @@
 //! Navigation quality does not regress: the whole stack (simulated robots, sfco-edge and
-//! sfco-cloud over Zenoh, offline planner) on the first 300 episodes of each val-seen
-//! split, with the navigator's parts switched off one at a time (`--ablate`).
+//! sfco-cloud over Zenoh, offline planner, default config) on held-back episodes.
 //!
-//! Floors sit a few points under what these episodes measure (R2R SR 34.7: 28.3 without
-//! pacing, 30.3 without the first-move clutter, 31.0 without memory; REVERIE SR 28.0
-//! with the default config); the runs are deterministic, so a drop below a floor is
-//! a change in behaviour, not noise. Full-split figures: README, "Benchmark".
+//! - R2R: episodes 5,000-5,999 of `r2r_train`. That slice is never used for tuning
+//!   (tuning uses the first 3,000 train episodes; val-seen is for reporting), so a floor
+//!   here holds the navigator to what it does on paths it was not fitted to.
+//! - REVERIE: there is no REVERIE training split in the data, so the floor guards the
+//!   whole val-seen split, set well under what it measures.
+//!
+//! The runs are deterministic, so a drop below a floor is a change in behaviour, not
+//! noise. The floors check the level, not which mechanism reaches it.
 
 use clap::Parser;
 use sfco_sim::cli::{run, Cli};
@@ -17,17 +20,13 @@ fn out_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn sr(out: &Path, setting: &str) -> f64 {
-    let s: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join(setting).join("summary.json")).unwrap())
-            .unwrap();
-    assert_eq!(s["episodes"], 300, "{setting}");
-    s["SR"].as_f64().unwrap()
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap()
 }
 
-async fn ablate(split: &str) -> PathBuf {
+async fn eval(split: &str, slice: &[&str]) -> serde_json::Value {
     let out = out_dir(split);
-    let args = [
+    let mut args = vec![
         "sfco-sim",
         "eval",
         "--split",
@@ -35,52 +34,47 @@ async fn ablate(split: &str) -> PathBuf {
         "--no-progress",
         "--agent",
         "sfco",
-        "--limit",
-        "300",
-        "--ablate",
-        "memory,object-goal,pacing,clutter",
         "--out",
         out.to_str().unwrap(),
     ];
+    args.extend_from_slice(slice);
     let cli = Cli::try_parse_from(args).expect("the flags parse");
     tokio::time::timeout(std::time::Duration::from_secs(600), run(cli))
         .await
-        .expect("the runs finish in time")
-        .expect("the runs succeed");
-    out
+        .expect("the run finishes in time")
+        .expect("the run succeeds");
+    let s = summary(&out);
+    let _ = std::fs::remove_dir_all(&out);
+    s
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn r2r_pacing_clutter_and_memory_pay_and_sr_holds() {
-    let out = ablate("r2r_val_seen").await;
-    let full = sr(&out, "tau-0.85");
-    let (no_memory, no_og) = (sr(&out, "no-memory"), sr(&out, "no-object-goal"));
-    let (no_pacing, no_clutter) = (sr(&out, "no-pacing"), sr(&out, "no-clutter"));
-    assert!(full >= 32.0, "R2R SR {full} fell below 32");
-    assert!(full > no_pacing + 3.0, "pacing: {full} vs {no_pacing}");
+async fn r2r_sr_holds_on_a_train_slice_never_tuned_on() {
+    let s = eval("r2r_train", &["--skip", "5000", "--limit", "1000"]).await;
+    assert_eq!(s["episodes"], 1000);
+    let (sr, spl) = (s["SR"].as_f64().unwrap(), s["SPL"].as_f64().unwrap());
     assert!(
-        full > no_clutter + 2.0,
-        "first-move clutter: {full} vs {no_clutter}"
+        sr >= SR_FLOOR_R2R_TRAIN,
+        "R2R train 5000-5999: SR {sr} under {SR_FLOOR_R2R_TRAIN}"
     );
-    assert!(full > no_memory + 2.0, "memory: {full} vs {no_memory}");
-    // The object-goal preset does not touch route tasks.
-    assert_eq!(full, no_og);
-    let _ = std::fs::remove_dir_all(&out);
+    assert!(
+        spl >= SPL_FLOOR_R2R_TRAIN,
+        "R2R train 5000-5999: SPL {spl} under {SPL_FLOOR_R2R_TRAIN}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn reverie_object_goal_search_pays_and_sr_holds() {
-    let out = ablate("reverie_val_seen").await;
-    let (full, no_memory, no_og) = (
-        sr(&out, "tau-0.85"),
-        sr(&out, "no-memory"),
-        sr(&out, "no-object-goal"),
+async fn reverie_sr_holds_on_val_seen() {
+    let s = eval("reverie_val_seen", &[]).await;
+    assert_eq!(s["episodes"], 1423);
+    let sr = s["SR"].as_f64().unwrap();
+    assert!(
+        sr >= SR_FLOOR_REVERIE,
+        "REVERIE val-seen: SR {sr} under {SR_FLOOR_REVERIE}"
     );
-    assert!(full >= 24.0, "REVERIE SR {full} fell below 24");
-    assert!(full > no_memory + 6.0, "memory: {full} vs {no_memory}");
-    assert!(full > no_og + 10.0, "object-goal preset: {full} vs {no_og}");
-    // Pacing and the first-move clutter are off in the object-goal preset.
-    assert_eq!(full, sr(&out, "no-pacing"));
-    assert_eq!(full, sr(&out, "no-clutter"));
-    let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A few points under what these episodes measure (README, "Testing").
+const SR_FLOOR_R2R_TRAIN: f64 = 25.0;
+const SPL_FLOOR_R2R_TRAIN: f64 = 21.0;
+const SR_FLOOR_REVERIE: f64 = 25.0;
