@@ -883,8 +883,7 @@ impl RulesPlanner {
             ),
             // "Walk into the bedroom", "through the kitchen": a room is reached at its anchor
             // object (the bed, the kitchen cabinet); going one step past that object, as
-            // `through` does, overshoots (R2R val-seen SR 28.31 -> 28.99, train 23.30 ->
-            // 23.40). A hallway is still gone through.
+            // `through` does, overshoots the room. A hallway is still gone through.
             Cue::Through if matches!(&m.target, Target::Room(r) if r != "hallway") => push(
                 Skill::Approach,
                 format!("go into {what}"),
