@@ -94,7 +94,7 @@ impl Cli {
     /// The effective config: defaults < file < env < flags.
     pub fn config(&self) -> anyhow::Result<CloudConfig> {
         let mut cfg = match &self.config {
-            Some(p) => CloudConfig::load(p).map_err(|e| anyhow!(e))?,
+            Some(p) => CloudConfig::load(p)?,
             None => CloudConfig::default(),
         };
         if let Some(r) = &self.replica {

@@ -13,6 +13,7 @@ use sfco_planner::stats::STATS_COMMAND;
 use sfco_planner::{ObjectStats, RulesConfig};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use thiserror::Error;
 
 /// Which planner answers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -25,15 +26,36 @@ pub enum PlannerKind {
     Openai,
 }
 
+/// A planner name that is not one of [`PlannerKind`]'s.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown planner {0:?}: expected rules or openai")]
+pub struct UnknownPlanner(pub String);
+
 impl std::str::FromStr for PlannerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownPlanner;
+    fn from_str(s: &str) -> Result<Self, UnknownPlanner> {
         match s {
             "rules" => Ok(PlannerKind::Rules),
             "openai" => Ok(PlannerKind::Openai),
-            _ => Err(format!("unknown planner {s:?}: expected rules or openai")),
+            _ => Err(UnknownPlanner(s.to_owned())),
         }
     }
+}
+
+/// Why a config file cannot be loaded.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Not TOML, or not a cloud config (unknown fields, wrong types).
+    #[error("{path}: {error}")]
+    Parse {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,10 +88,16 @@ impl Default for CloudConfig {
 }
 
 impl CloudConfig {
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    /// Reads a TOML config file (no validation).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        toml::from_str(&text).map_err(|error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -134,6 +162,21 @@ mod tests {
         let cfg = CloudConfig::load(&path).unwrap();
         cfg.validate().unwrap();
         assert_eq!(cfg, CloudConfig::default());
+    }
+
+    #[test]
+    fn planner_names_parse_or_name_the_choices() {
+        assert_eq!("openai".parse::<PlannerKind>(), Ok(PlannerKind::Openai));
+        let e = "gpt".parse::<PlannerKind>().unwrap_err();
+        assert_eq!(e, UnknownPlanner("gpt".into()));
+        assert_eq!(
+            e.to_string(),
+            "unknown planner \"gpt\": expected rules or openai"
+        );
+        let missing = Path::new("/nonexistent/sfco-cloud.toml");
+        let e = CloudConfig::load(missing).unwrap_err();
+        assert!(matches!(e, ConfigError::Read { .. }), "{e}");
+        assert!(e.to_string().contains("sfco-cloud.toml"), "{e}");
     }
 
     #[test]

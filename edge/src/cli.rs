@@ -10,6 +10,7 @@ use sfco_net::NetArgs;
 use sfco_shared::align::BoundKind;
 use std::path::PathBuf;
 use std::sync::Arc;
+use thiserror::Error;
 
 /// The robot side of SFCo-Nav: ingests detections and navigable candidates, runs the
 /// confidence bridge and the fast navigator, asks the cloud planner for a plan only when
@@ -73,21 +74,30 @@ pub struct RunArgs {
     pub net: NetArgs,
 }
 
-pub fn parse_bound(s: &str) -> Result<BoundKind, String> {
+/// A command-line value that is not one of the choices.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum FlagError {
+    #[error("unknown bound {0:?}: expected paper or psi")]
+    UnknownBound(String),
+    #[error("unknown pending policy {0:?}: expected wait or continue")]
+    UnknownPending(String),
+}
+
+/// `--bound paper|psi`.
+pub fn parse_bound(s: &str) -> Result<BoundKind, FlagError> {
     match s {
         "paper" => Ok(BoundKind::Paper),
         "psi" => Ok(BoundKind::Psi),
-        _ => Err(format!("unknown bound {s:?}: expected paper or psi")),
+        _ => Err(FlagError::UnknownBound(s.to_owned())),
     }
 }
 
-fn parse_pending(s: &str) -> Result<PendingPolicy, String> {
+/// `--pending wait|continue`.
+fn parse_pending(s: &str) -> Result<PendingPolicy, FlagError> {
     match s {
         "wait" => Ok(PendingPolicy::Wait),
         "continue" => Ok(PendingPolicy::Continue),
-        _ => Err(format!(
-            "unknown pending policy {s:?}: expected wait or continue"
-        )),
+        _ => Err(FlagError::UnknownPending(s.to_owned())),
     }
 }
 
@@ -95,7 +105,7 @@ impl RunArgs {
     /// The effective config: defaults < file < env < flags.
     pub fn config(&self) -> anyhow::Result<EdgeConfig> {
         let mut cfg = match &self.config {
-            Some(path) => EdgeConfig::load(path).map_err(|e| anyhow!(e))?,
+            Some(path) => EdgeConfig::load(path)?,
             None => EdgeConfig::default(),
         };
         if let Some(r) = &self.robot {
@@ -161,4 +171,28 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     println!("{}", serde_json::to_string(&stats)?);
     session.close().await.map_err(|e| anyhow!(e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flag_values_parse_or_name_the_choices() {
+        assert_eq!(parse_bound("psi"), Ok(BoundKind::Psi));
+        assert_eq!(parse_pending("continue"), Ok(PendingPolicy::Continue));
+        let e = parse_bound("tight").unwrap_err();
+        assert_eq!(e, FlagError::UnknownBound("tight".into()));
+        assert_eq!(
+            e.to_string(),
+            "unknown bound \"tight\": expected paper or psi"
+        );
+        let e = parse_pending("stall").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown pending policy \"stall\": expected wait or continue"
+        );
+        let cli = Cli::try_parse_from(["sfco-edge", "--bound", "tight"]).unwrap_err();
+        assert!(cli.to_string().contains("expected paper or psi"), "{cli}");
+    }
 }

@@ -23,12 +23,14 @@ use crate::core::PlanSource;
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
 use sfco_planner::{NoTokens, Planner};
-use sfco_shared::msg::{Plan, PlanReply, PlanRequest};
-use sfco_shared::{keys, wire};
+use sfco_shared::keys::{self, KeyError};
+use sfco_shared::msg::{Plan, PlanFailure, PlanReply, PlanRequest};
+use sfco_shared::wire::{self, WireError};
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use thiserror::Error;
 use tokio::sync::Notify;
 use zenoh::sample::SampleKind;
 use zenoh::Session;
@@ -75,11 +77,84 @@ impl ClientConfig {
     }
 }
 
+/// Why the cloud gave no plan: the last failed attempt.
+#[derive(Debug, Error)]
+pub enum CloudError {
+    /// No replica was alive for any attempt.
+    #[error("no planner replica alive")]
+    NoReplica,
+    /// The request could not be encoded.
+    #[error(transparent)]
+    Encode(WireError),
+    /// The replica's name makes no key.
+    #[error(transparent)]
+    Key(KeyError),
+    #[error("query to {replica}: {error}")]
+    Query {
+        replica: String,
+        error: zenoh::Error,
+    },
+    #[error("{replica}: no reply within {timeout:?}")]
+    Timeout { replica: String, timeout: Duration },
+    /// The replica's liveliness token went away before it answered.
+    #[error("{replica} went away before it answered")]
+    Gone { replica: String },
+    /// An error reply (Zenoh's own timeout, or a request the replica cannot decode).
+    #[error("{replica} answered with an error: {message}")]
+    ErrorReply { replica: String, message: String },
+    #[error("{replica}: bad reply: {error}")]
+    BadReply { replica: String, error: WireError },
+    /// A reply to another request.
+    #[error("{replica}: the reply answers request {got} instead of {expected}")]
+    WrongRequest {
+        replica: String,
+        expected: u64,
+        got: u64,
+    },
+    /// The replica's planner answered that it cannot plan.
+    #[error("{replica}: {}", failure.message)]
+    Refused {
+        replica: String,
+        failure: PlanFailure,
+    },
+}
+
+impl CloudError {
+    /// True when another attempt (maybe on another replica) may succeed.
+    pub fn retryable(&self) -> bool {
+        match self {
+            CloudError::Encode(_) | CloudError::Key(_) => false,
+            CloudError::Refused { failure, .. } => failure.retryable,
+            CloudError::NoReplica
+            | CloudError::Query { .. }
+            | CloudError::Timeout { .. }
+            | CloudError::Gone { .. }
+            | CloudError::ErrorReply { .. }
+            | CloudError::BadReply { .. }
+            | CloudError::WrongRequest { .. } => true,
+        }
+    }
+}
+
+/// Why a plan request ended without a plan, after the retries and the fallback.
+#[derive(Debug, Error)]
+pub enum NoPlan {
+    /// The cloud could not answer and there is no fallback planner.
+    #[error("{0}")]
+    Cloud(CloudError),
+    /// The cloud could not answer, and neither could the fallback planner.
+    #[error("{cloud}; fallback failed too: {fallback}")]
+    FallbackFailed {
+        cloud: CloudError,
+        fallback: sfco_planner::PlanError,
+    },
+}
+
 /// The result of one plan request, after retries and fallback.
 #[derive(Debug)]
 pub struct Outcome {
     pub request_id: u64,
-    pub result: Result<Plan, String>,
+    pub result: Result<Plan, NoPlan>,
     pub source: PlanSource,
     /// Replica that answered (None for the fallback).
     pub replica: Option<String>,
@@ -217,16 +292,19 @@ impl PlanClient {
         replica: &str,
         request_id: u64,
         payload: &[u8],
-    ) -> Result<Plan, (String, bool)> {
+    ) -> Result<Plan, CloudError> {
         let timeout = Duration::from_millis(self.cfg.timeout_ms);
-        let key = keys::planner(replica).map_err(|e| (e.to_string(), false))?;
+        let key = keys::planner(replica).map_err(CloudError::Key)?;
         let replies = self
             .session
             .get(key)
             .payload(payload.to_vec())
             .timeout(timeout)
             .await
-            .map_err(|e| (format!("query to {replica}: {e}"), true))?;
+            .map_err(|error| CloudError::Query {
+                replica: replica.to_owned(),
+                error,
+            })?;
         // A replica whose token goes away will not answer: stop waiting for it then.
         let gone = async {
             loop {
@@ -240,35 +318,46 @@ impl PlanClient {
         let reply = tokio::select! {
             r = tokio::time::timeout(timeout, replies.recv_async()) => match r {
                 Err(_) | Ok(Err(_)) => {
-                    return Err((format!("{replica}: no reply within {timeout:?}"), true))
+                    return Err(CloudError::Timeout {
+                        replica: replica.to_owned(),
+                        timeout,
+                    })
                 }
                 Ok(Ok(reply)) => reply,
             },
-            () = gone => return Err((format!("{replica} went away before it answered"), true)),
+            () = gone => {
+                return Err(CloudError::Gone {
+                    replica: replica.to_owned(),
+                })
+            }
         };
         let sample = match reply.result() {
             Ok(sample) => sample,
             // Zenoh's own timeout arrives as an error reply too, and a replica of another
             // protocol version refuses what another replica may take: try the next one.
             Err(err) => {
-                let msg = String::from_utf8_lossy(&err.payload().to_bytes()).into_owned();
-                return Err((format!("{replica} answered with an error: {msg}"), true));
+                return Err(CloudError::ErrorReply {
+                    replica: replica.to_owned(),
+                    message: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+                });
             }
         };
-        let reply: PlanReply = wire::decode(&sample.payload().to_bytes())
-            .map_err(|e| (format!("{replica}: bad reply: {e}"), true))?;
+        let reply: PlanReply =
+            wire::decode(&sample.payload().to_bytes()).map_err(|error| CloudError::BadReply {
+                replica: replica.to_owned(),
+                error,
+            })?;
         if reply.request_id != request_id {
-            return Err((
-                format!(
-                    "{replica}: the reply answers request {} instead of {request_id}",
-                    reply.request_id
-                ),
-                true,
-            ));
+            return Err(CloudError::WrongRequest {
+                replica: replica.to_owned(),
+                expected: request_id,
+                got: reply.request_id,
+            });
         }
-        reply
-            .result
-            .map_err(|f| (format!("{replica}: {}", f.message), f.retryable))
+        reply.result.map_err(|failure| CloudError::Refused {
+            replica: replica.to_owned(),
+            failure,
+        })
     }
 
     /// Asks the cloud for a plan; falls back to the local planner after the retries.
@@ -276,10 +365,10 @@ impl PlanClient {
         let start = Instant::now();
         let payload = match wire::encode(req) {
             Ok(p) => p,
-            Err(e) => return self.fail_over(req, start, 0, e.to_string()).await,
+            Err(e) => return self.fail_over(req, start, 0, CloudError::Encode(e)).await,
         };
         let mut backoff = Duration::from_millis(self.cfg.backoff_ms);
-        let mut last_error = String::from("no planner replica alive");
+        let mut last_error = CloudError::NoReplica;
         let attempts = self.cfg.retries + 1;
         for attempt in 0..attempts {
             if attempt > 0 {
@@ -315,9 +404,10 @@ impl PlanClient {
                         rtt: start.elapsed(),
                     }
                 }
-                Err((msg, retryable)) => {
-                    tracing::warn!(request = req.request_id, attempt, %msg, "plan attempt failed");
-                    last_error = msg;
+                Err(e) => {
+                    tracing::warn!(request = req.request_id, attempt, msg = %e, "plan attempt failed");
+                    let retryable = e.retryable();
+                    last_error = e;
                     if !retryable {
                         return self.fail_over(req, start, attempt + 1, last_error).await;
                     }
@@ -332,7 +422,7 @@ impl PlanClient {
         req: &PlanRequest,
         start: Instant,
         attempts: u32,
-        error: String,
+        error: CloudError,
     ) -> Outcome {
         let result = match &self.fallback {
             Some(planner) => {
@@ -346,9 +436,12 @@ impl PlanClient {
                         plan.usage.latency_ms = t0.elapsed().as_secs_f64() * 1e3;
                         plan
                     })
-                    .map_err(|e| format!("{error}; fallback failed too: {e}"))
+                    .map_err(|fallback| NoPlan::FallbackFailed {
+                        cloud: error,
+                        fallback,
+                    })
             }
-            None => Err(error),
+            None => Err(NoPlan::Cloud(error)),
         };
         Outcome {
             request_id: req.request_id,

@@ -7,7 +7,8 @@
 
 use serde::Deserialize;
 use sfco_shared::align::{compute, BoundKind, Bridge, BridgeReport};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -16,21 +17,50 @@ struct History {
     imagined: Vec<Vec<String>>,
 }
 
-/// Reads a history file and returns the bridge's report at its last step.
-pub fn from_file(path: &Path, kind: BoundKind) -> Result<BridgeReport, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    from_str(&text, kind).map_err(|e| format!("{}: {e}", path.display()))
+/// Why a history is not one the bridge can run.
+#[derive(Debug, Error)]
+pub enum HistoryError {
+    #[error("malformed input: {0}")]
+    Malformed(serde_json::Error),
+    #[error(
+        "\"perceived\" has {perceived} steps but \"imagined\" has {imagined}; they must be \
+         the same length"
+    )]
+    UnequalLengths { perceived: usize, imagined: usize },
 }
 
-pub fn from_str(text: &str, kind: BoundKind) -> Result<BridgeReport, String> {
-    let h: History = serde_json::from_str(text).map_err(|e| format!("malformed input: {e}"))?;
+/// Why a history file gives no report.
+#[derive(Debug, Error)]
+pub enum ConfidenceError {
+    #[error("cannot read {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{path}: {error}")]
+    History { path: PathBuf, error: HistoryError },
+}
+
+/// Reads a history file and returns the bridge's report at its last step.
+pub fn from_file(path: &Path, kind: BoundKind) -> Result<BridgeReport, ConfidenceError> {
+    let text = std::fs::read_to_string(path).map_err(|error| ConfidenceError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    from_str(&text, kind).map_err(|error| ConfidenceError::History {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+/// The bridge's report at the last step of the history `text` (JSON).
+pub fn from_str(text: &str, kind: BoundKind) -> Result<BridgeReport, HistoryError> {
+    let h: History = serde_json::from_str(text).map_err(HistoryError::Malformed)?;
     if h.perceived.len() != h.imagined.len() {
-        return Err(format!(
-            "\"perceived\" has {} steps but \"imagined\" has {}; they must be the same length",
-            h.perceived.len(),
-            h.imagined.len()
-        ));
+        return Err(HistoryError::UnequalLengths {
+            perceived: h.perceived.len(),
+            imagined: h.imagined.len(),
+        });
     }
     // The incremental bridge is what the robot runs; check it against Algorithm 1.
     let mut bridge = Bridge::new(kind);
@@ -52,9 +82,21 @@ mod tests {
             r#"{"perceived": [["a"]], "imagined": []}"#,
             BoundKind::Paper,
         );
-        assert!(e.unwrap_err().contains("same length"));
+        let e = e.unwrap_err();
+        assert!(
+            matches!(
+                e,
+                HistoryError::UnequalLengths {
+                    perceived: 1,
+                    imagined: 0
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("same length"), "{e}");
         assert!(from_str("{", BoundKind::Paper)
             .unwrap_err()
+            .to_string()
             .contains("malformed"));
         assert!(from_str(r#"{"perceived": []}"#, BoundKind::Paper).is_err());
     }

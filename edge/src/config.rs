@@ -8,6 +8,23 @@ use crate::client::ClientConfig;
 use crate::core::CoreConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why a config file cannot be loaded.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Not TOML, or not an edge config (unknown fields, wrong types).
+    #[error("{path}: {error}")]
+    Parse {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -37,10 +54,16 @@ impl Default for EdgeConfig {
 }
 
 impl EdgeConfig {
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    /// Reads a TOML config file (no validation).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        toml::from_str(&text).map_err(|error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -64,6 +87,25 @@ mod tests {
             EdgeConfig::default(),
             "config/edge.toml documents the defaults"
         );
+    }
+
+    #[test]
+    fn unreadable_and_malformed_files_name_the_file() {
+        let dir = std::env::temp_dir().join(format!("sfco-edge-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let missing = dir.join("missing.toml");
+        let e = EdgeConfig::load(&missing).unwrap_err();
+        assert!(matches!(e, ConfigError::Read { .. }), "{e}");
+        assert!(e.to_string().starts_with("cannot read "), "{e}");
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, "robto = \"x\"\n").unwrap();
+        let e = EdgeConfig::load(&bad).unwrap_err();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e}");
+        assert!(
+            e.to_string().contains("bad.toml") && e.to_string().contains("robto"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

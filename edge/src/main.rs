@@ -16,7 +16,7 @@ async fn main() -> ExitCode {
                     }
                     Err(e) => fail(&e.to_string()),
                 },
-                Err(e) => fail(&e),
+                Err(e) => fail(&e.to_string()),
             }
         }
         None => match sfco_edge::cli::run(cli.run).await {

@@ -170,10 +170,7 @@ impl ObjectStats {
         }
         let file: StatsFile =
             serde_json::from_slice(bytes).map_err(|e| malformed(e.to_string()))?;
-        Self::from_file(file).map_err(|message| StatsError::Invalid {
-            path: path.to_path_buf(),
-            message,
-        })
+        Self::from_file(file, path)
     }
 
     /// The statistics as the JSON of a statistics file.
@@ -200,27 +197,32 @@ impl ObjectStats {
         })
     }
 
-    fn from_file(f: StatsFile) -> Result<Self, String> {
+    /// Checks a parsed file of `path`: every index in range, every list sorted.
+    fn from_file(f: StatsFile, path: &Path) -> Result<Self, StatsError> {
+        let invalid = |message: String| StatsError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
         let n = f.labels.len();
         if f.counts.len() != n || f.cooccurrence.len() != n {
-            return Err(format!(
+            return Err(invalid(format!(
                 "{n} labels but {} counts and {} co-occurrence rows",
                 f.counts.len(),
                 f.cooccurrence.len()
-            ));
+            )));
         }
         if f.labels.windows(2).any(|w| w[0] >= w[1]) {
-            return Err("the labels are not sorted and distinct".into());
+            return Err(invalid("the labels are not sorted and distinct".into()));
         }
         for (a, row) in f.cooccurrence.iter().enumerate() {
             if row.windows(2).any(|w| w[0].0 >= w[1].0) {
-                return Err(format!("co-occurrence row {a} is not sorted"));
+                return Err(invalid(format!("co-occurrence row {a} is not sorted")));
             }
             if let Some(&(b, _)) = row
                 .iter()
                 .find(|(b, _)| *b as usize >= n || *b as usize == a)
             {
-                return Err(format!("co-occurrence row {a} names label {b}"));
+                return Err(invalid(format!("co-occurrence row {a} names label {b}")));
             }
         }
         let index: HashMap<String, u32> = f
@@ -231,7 +233,9 @@ impl ObjectStats {
             .collect();
         for (room, objects) in &f.rooms {
             if let Some(o) = objects.iter().find(|o| !index.contains_key(*o)) {
-                return Err(format!("room {room:?} lists {o:?}, which is not a label"));
+                return Err(invalid(format!(
+                    "room {room:?} lists {o:?}, which is not a label"
+                )));
             }
         }
         Ok(Self {

@@ -7,10 +7,15 @@
 use crate::agents::{self, AgentKind};
 use crate::config::{ReverieInstructions, SimConfig};
 use crate::episodes::{self, SplitSpec};
-use crate::eval::{self, EpisodeRecord};
+use crate::eval::{self, EpisodeRecord, RunContext};
+use crate::progress::episode_bar;
+use crate::report;
+use crate::sfco::RunFigures;
+use crate::sweep::{self, SweepInfo};
 use crate::world::World;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use serde::Serialize;
 use sfco_shared::msg::TaskKind;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -295,8 +300,7 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     let started = Instant::now();
     let bar = episode_bar(episodes.len(), cfg.eval.progress);
     bar.set_message(args.agent.name());
-    let mut extra = serde_json::Map::new();
-    let records = if args.agent == AgentChoice::Sfco {
+    let (records, figures) = if args.agent == AgentChoice::Sfco {
         let world = world.clone();
         let run_cfg = args.sfco.run_config(&cfg, world.data_dir())?;
         let tick = bar.clone();
@@ -306,27 +310,21 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
             run_cfg,
             move |_, _| tick.inc(1),
         ))?;
-        crate::sfco::describe(&out, &mut extra);
-        out.driven.iter().map(|(e, d)| d.record(e)).collect()
+        let records = out.driven.iter().map(|(e, d)| d.record(e)).collect();
+        (records, Some(crate::sfco::describe(&out)))
     } else {
-        run_agent(args.agent, &world, &episodes, &cfg, &|_| bar.inc(1))?
+        let records = run_agent(args.agent, &world, &episodes, &cfg, &|_| bar.inc(1))?;
+        (records, None)
     };
     bar.finish_and_clear();
     let (scores, summary) = eval::score(&world, &episodes, &records)?;
     let wall_s = started.elapsed().as_secs_f64();
 
-    extra.insert("split".into(), spec.name().into());
-    extra.insert(
-        "task".into(),
-        serde_json::to_value(task).context("task name")?,
-    );
-    extra.insert("agent".into(), args.agent.name().into());
-    extra.insert("seed".into(), cfg.eval.seed.into());
-    extra.insert(
-        "instructions".into(),
-        cfg.eval.reverie_instructions.field().into(),
-    );
-    extra.insert("wall_s".into(), wall_s.into());
+    let extra = eval::summary_fields(&EvalFields {
+        context: run_context(&cfg, args, &spec, task),
+        figures,
+        wall_s,
+    })?;
     eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
     println!(
         "{}",
@@ -342,8 +340,30 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// `sfco-sim eval --sweep ... / --ablate ...`: every setting over the same episodes, then
-/// the report (see [`crate::sweep`]).
+/// The `summary.json` fields of a single eval besides its [`eval::Summary`].
+#[derive(Serialize)]
+struct EvalFields {
+    #[serde(flatten)]
+    context: RunContext,
+    /// The full stack's figures (`--agent sfco` only).
+    #[serde(flatten)]
+    figures: Option<RunFigures>,
+    wall_s: f64,
+}
+
+/// What an eval runs on, for every `summary.json`.
+fn run_context(cfg: &SimConfig, args: &EvalArgs, spec: &SplitSpec, task: TaskKind) -> RunContext {
+    RunContext {
+        split: spec.name(),
+        task,
+        agent: args.agent.name(),
+        seed: cfg.eval.seed,
+        instructions: cfg.eval.reverie_instructions.field(),
+    }
+}
+
+/// `sfco-sim eval --sweep ... / --ablate ...`: every setting over the same episodes
+/// ([`sweep::run_settings`]), then the report ([`report::write_all`]).
 fn sweep_command(
     cfg: &SimConfig,
     args: &EvalArgs,
@@ -359,64 +379,48 @@ fn sweep_command(
         );
     }
     let base = args.sfco.run_config(cfg, world.data_dir())?;
-    let settings =
-        crate::sweep::settings(args.sweep.as_deref(), args.ablate.as_deref(), base.core.tau)?;
+    let settings = sweep::settings(args.sweep.as_deref(), args.ablate.as_deref(), base.core.tau)?;
     tracing::info!(
         split = %spec.name(),
         episodes = episodes.len(),
         settings = ?settings.iter().map(|s| s.name()).collect::<Vec<_>>(),
         "eval sweep"
     );
-    let mut common = serde_json::Map::new();
-    common.insert("split".into(), spec.name().into());
-    common.insert(
-        "task".into(),
-        serde_json::to_value(task).context("task name")?,
-    );
-    common.insert("agent".into(), args.agent.name().into());
-    common.insert("seed".into(), cfg.eval.seed.into());
-    common.insert(
-        "instructions".into(),
-        cfg.eval.reverie_instructions.field().into(),
-    );
-    let info = crate::sweep::SweepInfo {
+    let context = run_context(cfg, args, spec, task);
+    let mut info = SweepInfo {
         split: spec.name(),
         task,
         episodes: episodes.len(),
-        planner: crate::sweep::planner_name(&base),
+        planner: sweep::planner_name(&base),
         seed: cfg.eval.seed,
         robots: base.robots,
         base_tau: base.core.tau,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         wall_s: 0.0,
-        build: crate::sweep::build_profile(),
+        build: sweep::build_profile(),
     };
-    crate::sweep::run_settings(
+    let started = Instant::now();
+    let results = sweep::run_settings(
         world,
         episodes,
         &base,
         &settings,
-        &common,
-        info,
+        &context,
         cfg.eval.progress,
         &args.out,
     )?;
-    Ok(())
-}
-
-/// The progress bar of an eval over `len` episodes (hidden when `show` is false).
-pub fn episode_bar(len: usize, show: bool) -> indicatif::ProgressBar {
-    let bar = if show {
-        indicatif::ProgressBar::new(len as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
+    info.wall_s = started.elapsed().as_secs_f64();
+    let paths = report::write_all(&args.out, &info, &results)?;
+    println!(
+        "wrote {} settings under {} and {} in {:.2} s",
+        results.len(),
+        args.out.display(),
+        paths
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        info.wall_s
     );
-    bar
+    Ok(())
 }

@@ -5,7 +5,7 @@
 //! only) < command-line flags. Every section has `deny_unknown_fields`, so a typo in the
 //! file is an error, not a silently ignored setting.
 
-use crate::error::SimError;
+use crate::error::{ConfigFileError, SimError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -188,8 +188,8 @@ impl SimConfig {
     }
 
     /// Parses a TOML text (no validation).
-    pub fn from_toml(text: &str) -> Result<SimConfig, String> {
-        toml::from_str(text).map_err(|e| e.to_string())
+    pub fn from_toml(text: &str) -> Result<SimConfig, ConfigFileError> {
+        toml::from_str(text).map_err(ConfigFileError::Parse)
     }
 
     /// Reads `path`, or the default file when `path` is `None` (defaults when there is
@@ -204,10 +204,9 @@ impl SimConfig {
             Some(path) => {
                 let text = std::fs::read_to_string(&path).map_err(|e| SimError::ConfigFile {
                     path: path.clone(),
-                    message: e.to_string(),
+                    error: ConfigFileError::Read(e),
                 })?;
-                SimConfig::from_toml(&text)
-                    .map_err(|message| SimError::ConfigFile { path, message })?
+                SimConfig::from_toml(&text).map_err(|error| SimError::ConfigFile { path, error })?
             }
         };
         cfg.validate()?;
@@ -237,7 +236,8 @@ mod tests {
     #[test]
     fn unknown_fields_and_bad_values_are_errors() {
         let err = SimConfig::from_toml("[detector]\nfov = 90\n").unwrap_err();
-        assert!(err.contains("fov"), "{err}");
+        assert!(matches!(err, ConfigFileError::Parse(_)), "{err}");
+        assert!(err.to_string().contains("fov"), "{err}");
         let cfg = SimConfig::from_toml("[detector]\ndropout = 1.5\n").expect("parses");
         let err = cfg.validate().unwrap_err().to_string();
         assert!(err.contains("dropout"), "{err}");

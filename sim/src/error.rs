@@ -31,12 +31,27 @@ pub enum SimError {
     WorkerPanicked,
     #[error("invalid config: {0}")]
     Config(String),
-    #[error("cannot read config {path}: {message}")]
-    ConfigFile { path: PathBuf, message: String },
+    #[error("cannot read config {path}: {error}")]
+    ConfigFile {
+        path: PathBuf,
+        error: ConfigFileError,
+    },
+    #[error("cannot serialise the summary fields: {0}")]
+    SummaryFields(#[source] serde_json::Error),
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
+}
+
+/// Why a config file cannot be read.
+#[derive(Debug, Error)]
+pub enum ConfigFileError {
+    #[error("{0}")]
+    Read(std::io::Error),
+    /// Not TOML, or not a simulator config (unknown fields, wrong types).
+    #[error("{0}")]
+    Parse(toml::de::Error),
 }

@@ -287,6 +287,29 @@ fn to_json<T: Serialize + ?Sized>(value: &T, path: &Path) -> Result<Vec<u8>, Sim
     })
 }
 
+/// What an eval ran on, as `summary.json` fields.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunContext {
+    pub split: String,
+    pub task: TaskKind,
+    pub agent: &'static str,
+    pub seed: u64,
+    /// The REVERIE instruction list (`instructions` or `instructions_l`).
+    pub instructions: &'static str,
+}
+
+/// `fields` (a struct of named fields) as the extra fields of [`write_outputs`].
+pub fn summary_fields<T: Serialize>(
+    fields: &T,
+) -> Result<serde_json::Map<String, serde_json::Value>, SimError> {
+    match serde_json::to_value(fields).map_err(SimError::SummaryFields)? {
+        serde_json::Value::Object(map) => Ok(map),
+        other => Err(SimError::SummaryFields(serde::ser::Error::custom(format!(
+            "the summary fields must be an object, not {other}"
+        )))),
+    }
+}
+
 /// Writes `results.json` (official format), `summary.json` and `episodes.jsonl` into
 /// `out_dir` (created if missing). `extra` fields (split, agent, seed, wall time) are
 /// merged into the summary object.

@@ -16,6 +16,7 @@
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
+//! - [`progress`]: the progress bars of the eval commands.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
 //! The core is synchronous and pure apart from reading data files; angles follow the
@@ -32,6 +33,7 @@ pub mod error;
 pub mod eval;
 pub mod geom;
 pub mod par;
+pub mod progress;
 pub mod report;
 pub mod scan;
 pub mod serve;

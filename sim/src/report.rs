@@ -7,8 +7,10 @@
 //! GPT-4o's and its times include real LLM and detector latency, so only ratios between
 //! our rows compare with the paper's ratios, not the absolute figures.
 
+use crate::sfco::RunFigures;
 use crate::sweep::{Setting, SettingResult, SweepInfo};
 use anyhow::{anyhow, Context, Result};
+use sfco_shared::align::BoundKind;
 use sfco_shared::msg::TaskKind;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -105,9 +107,8 @@ fn find(results: &[SettingResult], s: Setting) -> Option<&SettingResult> {
 
 /// The chain / object-skill flags and bound of a result.
 fn flags(r: &SettingResult) -> (bool, bool, bool) {
-    let b = |k: &str| r.extra.get(k).and_then(|v| v.as_bool()).unwrap_or(false);
-    let psi = r.extra.get("bound").and_then(|v| v.as_str()) == Some("psi");
-    (!b("no_chain"), !b("no_object_skill"), psi)
+    let f = &r.facts;
+    (!f.no_chain, !f.no_object_skill, f.bound == BoundKind::Psi)
 }
 
 fn mark(on: bool) -> &'static str {
@@ -269,9 +270,9 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         for r in rows {
             let s = &r.summary;
             let (c, o, psi) = flags(r);
-            let nav = |k: &str| r.extra.get(k).and_then(|v| v.as_bool()).unwrap_or(true);
-            let (memory, object_goal) = (nav("memory"), nav("object_goal"));
-            let (pacing, clutter) = (nav("pacing"), nav("clutter"));
+            let f = &r.facts;
+            let (memory, object_goal) = (f.memory, f.object_goal);
+            let (pacing, clutter) = (f.pacing, f.clutter);
             let paper = PAPER_ABLATION.iter().find(|p| {
                 p.0 == c && p.1 == o && !psi && memory && object_goal && pacing && clutter
             });
@@ -314,10 +315,10 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
     );
     for r in results {
         // No samples (every step waited for a plan, as at tau 1.0): no figure.
-        let has = |k: &str| r.extra.get(k).and_then(|v| v.as_u64()) != Some(0);
-        let fig = |k: &str, samples: &str, digits: usize| {
-            if has(samples) {
-                format!("{:.*}", digits, r.figure(k))
+        let (p, run) = (&r.perf, &r.perf.run);
+        let fig = |x: f64, samples: usize, digits: usize| {
+            if samples != 0 {
+                format!("{x:.digits$}")
             } else {
                 "-".to_owned()
             }
@@ -326,13 +327,13 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             md,
             "| `{}` | {} | {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.3} |",
             r.setting.name(),
-            fig("edge_step_us_p50", "edge_step_samples", 0),
-            fig("edge_step_us_p99", "edge_step_samples", 0),
-            fig("trigger_rtt_ms_p50", "trigger_rtt_samples", 3),
-            fig("trigger_rtt_ms_p99", "trigger_rtt_samples", 3),
-            r.figure("episodes_per_s"),
-            r.figure("run_wall_s"),
-            r.figure("timed_out"),
+            fig(run.edge_step_us_p50, p.edge_step_samples, 0),
+            fig(run.edge_step_us_p99, p.edge_step_samples, 0),
+            fig(run.trigger_rtt_ms_p50, p.trigger_rtt_samples, 3),
+            fig(run.trigger_rtt_ms_p99, p.trigger_rtt_samples, 3),
+            run.episodes_per_s,
+            run.run_wall_s,
+            run.timed_out as f64,
             r.summary.fallbacks
         );
     }
@@ -368,20 +369,25 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             "- U-Tok / SR at tau 0.85 vs 1.0: not measured (the sweep needs both 1.0 and 0.85)\n",
         ),
     }
-    let worst = |k: &str| results.iter().map(|r| r.figure(k)).fold(0.0_f64, f64::max);
-    let step = worst("edge_step_us_p99");
+    let worst = |k: fn(&RunFigures) -> f64| {
+        results
+            .iter()
+            .map(|r| k(&r.perf.run))
+            .fold(0.0_f64, f64::max)
+    };
+    let step = worst(|f| f.edge_step_us_p99);
     let _ = writeln!(
         md,
         "- edge step p99 <= {TARGET_EDGE_STEP_P99_US} us (worst setting): {step:.0} us -> {}",
         verdict(step <= TARGET_EDGE_STEP_P99_US)
     );
-    let rtt = worst("trigger_rtt_ms_p99");
+    let rtt = worst(|f| f.trigger_rtt_ms_p99);
     let _ = writeln!(
         md,
         "- trigger round trip p99 <= {TARGET_TRIGGER_RTT_P99_MS} ms (worst setting): {rtt:.3} ms -> {}",
         verdict(rtt <= TARGET_TRIGGER_RTT_P99_MS)
     );
-    let slowest = worst("run_wall_s");
+    let slowest = worst(|f| f.run_wall_s);
     let eps = info.episodes.max(1) as f64;
     let _ = writeln!(
         md,
@@ -535,18 +541,19 @@ mod tests {
     use crate::eval::Summary;
 
     fn result(setting: Setting, sr: f64, u_tok: f64, step_p99: f64) -> SettingResult {
-        let mut extra = serde_json::Map::new();
         let mut core = sfco_edge::core::CoreConfig::default();
         setting.apply_core(&mut core);
-        extra.insert("no_chain".into(), core.options.no_chain.into());
-        extra.insert(
-            "no_object_skill".into(),
-            core.options.no_object_skill.into(),
-        );
-        extra.insert("bound".into(), serde_json::to_value(core.bound).unwrap());
-        extra.insert("edge_step_us_p99".into(), step_p99.into());
-        extra.insert("trigger_rtt_ms_p99".into(), 1.5.into());
-        extra.insert("run_wall_s".into(), 2.0.into());
+        let perf = crate::sweep::Performance {
+            run: RunFigures {
+                edge_step_us_p99: step_p99,
+                trigger_rtt_ms_p99: 1.5,
+                run_wall_s: 2.0,
+                ..RunFigures::default()
+            },
+            edge_step_samples: 100,
+            trigger_rtt_samples: 10,
+            ..Default::default()
+        };
         SettingResult {
             setting,
             summary: Summary {
@@ -558,7 +565,8 @@ mod tests {
                 planner_calls: u_tok / 700.0,
                 ..Summary::default()
             },
-            extra,
+            facts: crate::sweep::SettingFacts::from_core(&core, 4, "rules".into()),
+            perf,
         }
     }
 

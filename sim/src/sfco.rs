@@ -568,18 +568,36 @@ impl Driven {
     }
 }
 
-/// Adds the run's system figures to the summary's extra fields.
-pub fn describe(out: &RunOutput, extra: &mut serde_json::Map<String, serde_json::Value>) {
+/// The system figures of one run of the full stack, as `summary.json` fields.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RunFigures {
+    /// Wall time of the run, seconds.
+    pub run_wall_s: f64,
+    pub episodes_per_s: f64,
+    /// Episodes where the edge stopped answering.
+    pub timed_out: usize,
+    /// Actions the simulator refused, over all episodes.
+    pub invalid_actions: u32,
+    /// Edge step latency (detections in -> action out), microseconds; 0 without samples.
+    pub edge_step_us_p50: f64,
+    pub edge_step_us_p99: f64,
+    /// Plan request round trip edge -> cloud -> edge, milliseconds; 0 without samples.
+    pub trigger_rtt_ms_p50: f64,
+    pub trigger_rtt_ms_p99: f64,
+    pub rejected_detections_per_episode: f64,
+    /// Candidates the edge dropped as invalid, over all episodes.
+    pub rejected_candidates: u64,
+    /// Plan replies dropped because their request was no longer pending, over all
+    /// episodes.
+    pub stale_replies: u64,
+    /// The embedded cloud's totals (absent with an external cloud).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cloud: Option<ServeStats>,
+}
+
+/// The run's system figures.
+pub fn describe(out: &RunOutput) -> RunFigures {
     let n = out.driven.len().max(1) as f64;
-    extra.insert("run_wall_s".into(), out.wall_s.into());
-    extra.insert(
-        "episodes_per_s".into(),
-        (out.driven.len() as f64 / out.wall_s.max(1e-9)).into(),
-    );
-    let timed_out = out.driven.iter().filter(|(_, d)| d.timed_out).count();
-    extra.insert("timed_out".into(), timed_out.into());
-    let invalid: u32 = out.driven.iter().map(|(_, d)| d.invalid_actions).sum();
-    extra.insert("invalid_actions".into(), invalid.into());
     let steps_us: Vec<f64> = out
         .driven
         .iter()
@@ -590,47 +608,31 @@ pub fn describe(out: &RunOutput, extra: &mut serde_json::Map<String, serde_json:
         .iter()
         .flat_map(|(_, d)| d.report.trigger_rtt_ms.iter().map(|&m| f64::from(m)))
         .collect();
-    use sfco_cloud::service::percentile;
-    extra.insert(
-        "edge_step_us_p50".into(),
-        percentile(&steps_us, 50.0).into(),
-    );
-    extra.insert(
-        "edge_step_us_p99".into(),
-        percentile(&steps_us, 99.0).into(),
-    );
-    extra.insert(
-        "trigger_rtt_ms_p50".into(),
-        percentile(&rtt_ms, 50.0).into(),
-    );
-    extra.insert(
-        "trigger_rtt_ms_p99".into(),
-        percentile(&rtt_ms, 99.0).into(),
-    );
     let rejected: u32 = out
         .driven
         .iter()
         .map(|(_, d)| d.report.rejected_detections)
         .sum();
-    extra.insert(
-        "rejected_detections_per_episode".into(),
-        (f64::from(rejected) / n).into(),
-    );
     let total = |f: fn(&EpisodeReport) -> u32| -> u64 {
         out.driven
             .iter()
             .map(|(_, d)| u64::from(f(&d.report)))
             .sum()
     };
-    extra.insert(
-        "rejected_candidates".into(),
-        total(|r| r.rejected_candidates).into(),
-    );
-    extra.insert("stale_replies".into(), total(|r| r.stale_replies).into());
-    if let Some(cloud) = &out.cloud {
-        if let Ok(v) = serde_json::to_value(cloud) {
-            extra.insert("cloud".into(), v);
-        }
+    use sfco_cloud::service::percentile;
+    RunFigures {
+        run_wall_s: out.wall_s,
+        episodes_per_s: out.driven.len() as f64 / out.wall_s.max(1e-9),
+        timed_out: out.driven.iter().filter(|(_, d)| d.timed_out).count(),
+        invalid_actions: out.driven.iter().map(|(_, d)| d.invalid_actions).sum(),
+        edge_step_us_p50: percentile(&steps_us, 50.0),
+        edge_step_us_p99: percentile(&steps_us, 99.0),
+        trigger_rtt_ms_p50: percentile(&rtt_ms, 50.0),
+        trigger_rtt_ms_p99: percentile(&rtt_ms, 99.0),
+        rejected_detections_per_episode: f64::from(rejected) / n,
+        rejected_candidates: total(|r| r.rejected_candidates),
+        stale_replies: total(|r| r.stale_replies),
+        cloud: out.cloud.clone(),
     }
 }
 
@@ -690,7 +692,7 @@ impl SfcoArgs {
             .clone()
             .or_else(|| default_file("edge.toml"));
         let mut edge = match &edge_file {
-            Some(p) => sfco_edge::config::EdgeConfig::load(p).map_err(|e| anyhow!(e))?,
+            Some(p) => sfco_edge::config::EdgeConfig::load(p)?,
             None => sfco_edge::config::EdgeConfig::default(),
         };
         if let Some(t) = self.tau {
@@ -712,7 +714,7 @@ impl SfcoArgs {
                 .clone()
                 .or_else(|| default_file("cloud.toml"));
             let mut cloud = match &cloud_file {
-                Some(p) => sfco_cloud::config::CloudConfig::load(p).map_err(|e| anyhow!(e))?,
+                Some(p) => sfco_cloud::config::CloudConfig::load(p)?,
                 None => sfco_cloud::config::CloudConfig::default(),
             };
             if let Some(p) = self.planner {

@@ -18,16 +18,21 @@
 //!
 //! Every setting is derived from the same base [`RunConfig`] and runs over the same
 //! episodes, one after the other; each writes `DIR/<setting>/{summary.json,
-//! results.json, episodes.jsonl}`, then [`crate::report`] writes `DIR/report.md` and
-//! `DIR/tradeoff.svg`.
+//! results.json, episodes.jsonl}` and is returned as a typed [`SettingResult`]; the
+//! caller (`sfco-sim eval`) hands the results to the report module, which writes
+//! `DIR/report.md` and `DIR/tradeoff.svg`.
 
-use crate::eval::{self, Summary};
-use crate::sfco::RunConfig;
+use crate::episodes::Episode;
+use crate::eval::{self, RunContext, Summary};
+use crate::progress::episode_bar;
+use crate::sfco::{self, Driven, RunConfig, RunFigures};
+use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
+use serde::Serialize;
 use sfco_edge::core::CoreConfig;
 use sfco_edge::navigator::ObjectGoalConfig;
 use sfco_shared::align::BoundKind;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -174,20 +179,91 @@ pub fn settings(sweep: Option<&str>, ablate: Option<&str>, base_tau: f64) -> Res
     Ok(out)
 }
 
+/// The knobs a setting ran with, as `summary.json` fields.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SettingFacts {
+    pub tau: f64,
+    pub bound: BoundKind,
+    pub no_chain: bool,
+    pub no_object_skill: bool,
+    /// The navigator keeps its topological memory.
+    pub memory: bool,
+    /// Object-goal tasks run with the `[core.object_goal]` overrides.
+    pub object_goal: bool,
+    /// The chain is paced (`pace_moves > 0`).
+    pub pacing: bool,
+    /// The first exploring move weighs clutter (`first_move_clutter > 0`).
+    pub clutter: bool,
+    pub robots: usize,
+    /// The planner by name (see [`planner_name`]).
+    pub planner: String,
+}
+
+impl SettingFacts {
+    /// The knobs of the run settings `cfg`.
+    pub fn of(cfg: &RunConfig) -> SettingFacts {
+        SettingFacts::from_core(&cfg.core, cfg.robots, planner_name(cfg))
+    }
+
+    /// The knobs of an edge core run by `robots` robots with the named planner.
+    pub fn from_core(core: &CoreConfig, robots: usize, planner: String) -> SettingFacts {
+        let nav = &core.navigator;
+        SettingFacts {
+            tau: core.tau,
+            bound: core.bound,
+            no_chain: core.options.no_chain,
+            no_object_skill: core.options.no_object_skill,
+            memory: nav.memory,
+            object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
+            pacing: nav.pace_moves > 0,
+            clutter: nav.first_move_clutter > 0.0,
+            robots,
+            planner,
+        }
+    }
+}
+
+/// What a setting's run measured, as `summary.json` fields.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Performance {
+    #[serde(flatten)]
+    pub run: RunFigures,
+    /// Steps with an edge step latency (steps that waited for a plan have none; at tau
+    /// 1.0 under the `wait` policy: none).
+    pub edge_step_samples: usize,
+    /// Plan requests with a round trip.
+    pub trigger_rtt_samples: usize,
+    pub planner_calls_per_episode: f64,
+    /// Wall time of the setting (run and scoring), seconds.
+    pub wall_s: f64,
+    /// `debug` or `release` (see [`build_profile`]).
+    pub build: &'static str,
+}
+
 /// What one setting produced, for the report.
 #[derive(Debug, Clone)]
 pub struct SettingResult {
     pub setting: Setting,
     pub summary: Summary,
-    /// The extra fields of its `summary.json` (performance figures, tau, ...).
-    pub extra: serde_json::Map<String, serde_json::Value>,
+    pub facts: SettingFacts,
+    pub perf: Performance,
 }
 
-impl SettingResult {
-    /// A number from the extra fields (0 when missing).
-    pub fn figure(&self, key: &str) -> f64 {
-        self.extra.get(key).and_then(|v| v.as_f64()).unwrap_or(0.0)
-    }
+/// The fields of a setting's `summary.json` besides its [`Summary`].
+#[derive(Serialize)]
+struct SettingFields<'a> {
+    #[serde(serialize_with = "setting_name")]
+    setting: Setting,
+    #[serde(flatten)]
+    context: &'a RunContext,
+    #[serde(flatten)]
+    facts: &'a SettingFacts,
+    #[serde(flatten)]
+    perf: &'a Performance,
+}
+
+fn setting_name<S: serde::Serializer>(setting: &Setting, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&setting.name())
 }
 
 /// What the whole sweep ran on, for the report's header.
@@ -217,34 +293,6 @@ pub fn build_profile() -> &'static str {
     }
 }
 
-/// Fields every setting's `summary.json` gets besides [`crate::sfco::describe`]'s.
-pub fn setting_fields(
-    setting: Setting,
-    cfg: &RunConfig,
-    extra: &mut serde_json::Map<String, serde_json::Value>,
-) {
-    extra.insert("setting".into(), setting.name().into());
-    extra.insert("tau".into(), cfg.core.tau.into());
-    extra.insert(
-        "bound".into(),
-        serde_json::to_value(cfg.core.bound).unwrap_or_default(),
-    );
-    extra.insert("no_chain".into(), cfg.core.options.no_chain.into());
-    extra.insert(
-        "no_object_skill".into(),
-        cfg.core.options.no_object_skill.into(),
-    );
-    extra.insert("memory".into(), cfg.core.navigator.memory.into());
-    extra.insert(
-        "object_goal".into(),
-        (cfg.core.object_goal != ObjectGoalConfig::same_as(&cfg.core.navigator)).into(),
-    );
-    let nav = &cfg.core.navigator;
-    extra.insert("pacing".into(), (nav.pace_moves > 0).into());
-    extra.insert("clutter".into(), (nav.first_move_clutter > 0.0).into());
-    extra.insert("robots".into(), cfg.robots.into());
-}
-
 /// The planner a run uses, by name.
 pub fn planner_name(cfg: &RunConfig) -> String {
     match &cfg.planner {
@@ -253,31 +301,29 @@ pub fn planner_name(cfg: &RunConfig) -> String {
     }
 }
 
-/// Runs every setting over `episodes` and writes the per-setting outputs, `report.md`
-/// and `tradeoff.svg` into `out`. Call from a blocking thread inside a tokio runtime.
-#[allow(clippy::too_many_arguments)]
+/// Runs every setting over `episodes` and writes each one's outputs into
+/// `out/<setting>/`; the caller writes the report from the results. Call from a
+/// blocking thread inside a tokio runtime.
 pub fn run_settings(
-    world: Arc<crate::world::World>,
-    episodes: &[crate::episodes::Episode],
+    world: Arc<World>,
+    episodes: &[Episode],
     base: &RunConfig,
     settings: &[Setting],
-    common: &serde_json::Map<String, serde_json::Value>,
-    mut info: SweepInfo,
+    context: &RunContext,
     progress: bool,
     out: &Path,
 ) -> Result<Vec<SettingResult>> {
-    let started = Instant::now();
     let mut results = Vec::with_capacity(settings.len());
     for (k, &setting) in settings.iter().enumerate() {
         let cfg = setting.apply(base);
         let name = setting.name();
         tracing::info!(setting = name, k = k + 1, of = settings.len(), "setting");
-        let bar = crate::cli::episode_bar(episodes.len(), progress);
+        let bar = episode_bar(episodes.len(), progress);
         bar.set_message(format!("{name} ({}/{})", k + 1, settings.len()));
         let tick = bar.clone();
         let run_started = Instant::now();
         let run = tokio::runtime::Handle::current()
-            .block_on(crate::sfco::run(
+            .block_on(sfco::run(
                 world.clone(),
                 episodes.to_vec(),
                 cfg.clone(),
@@ -288,59 +334,137 @@ pub fn run_settings(
         let records: Vec<eval::EpisodeRecord> =
             run.driven.iter().map(|(e, d)| d.record(e)).collect();
         let (scores, summary) = eval::score(&world, episodes, &records)?;
-        let mut extra = common.clone();
-        crate::sfco::describe(&run, &mut extra);
-        let count = |f: &dyn Fn(&crate::sfco::Driven) -> usize| {
-            run.driven.iter().map(|(_, d)| f(d)).sum::<usize>()
+        let count =
+            |f: &dyn Fn(&Driven) -> usize| run.driven.iter().map(|(_, d)| f(d)).sum::<usize>();
+        let perf = Performance {
+            run: sfco::describe(&run),
+            edge_step_samples: count(&|d| d.report.step_us.len()),
+            trigger_rtt_samples: count(&|d| d.report.trigger_rtt_ms.len()),
+            planner_calls_per_episode: summary.planner_calls,
+            wall_s: run_started.elapsed().as_secs_f64(),
+            build: build_profile(),
         };
-        // Steps that waited for a plan have no edge step latency (at tau 1.0: all).
-        extra.insert(
-            "edge_step_samples".into(),
-            count(&|d| d.report.step_us.len()).into(),
-        );
-        extra.insert(
-            "trigger_rtt_samples".into(),
-            count(&|d| d.report.trigger_rtt_ms.len()).into(),
-        );
-        setting_fields(setting, &cfg, &mut extra);
-        extra.insert(
-            "planner_calls_per_episode".into(),
-            summary.planner_calls.into(),
-        );
-        extra.insert("planner".into(), planner_name(&cfg).into());
-        extra.insert("wall_s".into(), run_started.elapsed().as_secs_f64().into());
-        extra.insert("build".into(), build_profile().into());
+        let facts = SettingFacts::of(&cfg);
+        let extra = eval::summary_fields(&SettingFields {
+            setting,
+            context,
+            facts: &facts,
+            perf: &perf,
+        })?;
         let dir = out.join(&name);
         eval::write_outputs(&dir, &records, &scores, &summary, &extra)?;
         println!(
             "{}",
-            eval::summary_table(&format!("{} / {name}", info.split), &summary)
+            eval::summary_table(&format!("{} / {name}", context.split), &summary)
         );
         results.push(SettingResult {
             setting,
             summary,
-            extra,
+            facts,
+            perf,
         });
     }
-    info.wall_s = started.elapsed().as_secs_f64();
-    let paths = crate::report::write_all(out, &info, &results)?;
-    println!(
-        "wrote {} settings under {} and {} in {:.2} s",
-        results.len(),
-        out.display(),
-        paths
-            .iter()
-            .map(|p: &PathBuf| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
-        info.wall_s
-    );
     Ok(results)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fields a setting's `summary.json` had when they were a JSON map of string
+    /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
+    const SETTING_FIELDS: [&str; 33] = [
+        "agent",
+        "bound",
+        "build",
+        "cloud",
+        "clutter",
+        "edge_step_samples",
+        "edge_step_us_p50",
+        "edge_step_us_p99",
+        "episodes_per_s",
+        "instructions",
+        "invalid_actions",
+        "memory",
+        "no_chain",
+        "no_object_skill",
+        "object_goal",
+        "pacing",
+        "planner",
+        "planner_calls_per_episode",
+        "rejected_candidates",
+        "rejected_detections_per_episode",
+        "robots",
+        "run_wall_s",
+        "seed",
+        "setting",
+        "split",
+        "stale_replies",
+        "task",
+        "tau",
+        "timed_out",
+        "trigger_rtt_ms_p50",
+        "trigger_rtt_ms_p99",
+        "trigger_rtt_samples",
+        "wall_s",
+    ];
+
+    #[test]
+    fn typed_setting_fields_keep_the_summary_keys_and_values() {
+        let mut core = CoreConfig::default();
+        Setting::BoundPsi.apply_core(&mut core);
+        let facts = SettingFacts::from_core(&core, 4, "rules".into());
+        let perf = Performance {
+            run: RunFigures {
+                timed_out: 2,
+                edge_step_us_p99: 42.5,
+                cloud: Some(sfco_cloud::service::ServeStats::default()),
+                ..RunFigures::default()
+            },
+            edge_step_samples: 7,
+            build: "debug",
+            ..Performance::default()
+        };
+        let context = RunContext {
+            split: "r2r_val_seen".into(),
+            task: sfco_shared::msg::TaskKind::R2r,
+            agent: "sfco",
+            seed: 1,
+            instructions: "instructions",
+        };
+        let map = eval::summary_fields(&SettingFields {
+            setting: Setting::BoundPsi,
+            context: &context,
+            facts: &facts,
+            perf: &perf,
+        })
+        .unwrap();
+        let keys: Vec<&str> = map.keys().map(String::as_str).collect();
+        assert_eq!(keys, SETTING_FIELDS);
+        assert_eq!(map["setting"], "bound-psi");
+        assert_eq!(map["bound"], "psi");
+        assert_eq!(map["task"], "r2r");
+        assert_eq!(map["tau"], core.tau);
+        assert_eq!(map["no_chain"], false);
+        assert_eq!(map["memory"], true);
+        assert_eq!(map["timed_out"], 2);
+        assert!(map["timed_out"].is_u64() && map["edge_step_samples"].is_u64());
+        assert_eq!(map["edge_step_us_p99"], 42.5);
+        assert!(map["cloud"].is_object());
+        // Without an embedded cloud there is no `cloud` field, as before.
+        let perf = Performance {
+            run: RunFigures::default(),
+            ..perf
+        };
+        let map = eval::summary_fields(&SettingFields {
+            setting: Setting::BoundPsi,
+            context: &context,
+            facts: &facts,
+            perf: &perf,
+        })
+        .unwrap();
+        assert!(!map.contains_key("cloud") && map.len() == SETTING_FIELDS.len() - 1);
+    }
 
     #[test]
     fn sweep_lists_parse_into_named_settings() {

@@ -5,6 +5,62 @@ use clap::Parser;
 use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
+/// Every field of a setting's `summary.json` (embedded cloud).
+const SUMMARY_KEYS: [&str; 48] = [
+    // eval::Summary
+    "episodes",
+    "TL",
+    "NE",
+    "OSR",
+    "SR",
+    "SPL",
+    "planner_calls",
+    "fallbacks",
+    "L_Tok",
+    "V_Tok",
+    "U_Tok",
+    "L_Time",
+    "V_Time",
+    "T_Time",
+    "steps",
+    // the run
+    "split",
+    "task",
+    "agent",
+    "seed",
+    "instructions",
+    // the full stack's figures
+    "run_wall_s",
+    "episodes_per_s",
+    "timed_out",
+    "invalid_actions",
+    "edge_step_us_p50",
+    "edge_step_us_p99",
+    "trigger_rtt_ms_p50",
+    "trigger_rtt_ms_p99",
+    "rejected_detections_per_episode",
+    "rejected_candidates",
+    "stale_replies",
+    "cloud",
+    "edge_step_samples",
+    "trigger_rtt_samples",
+    // the setting
+    "setting",
+    "tau",
+    "bound",
+    "no_chain",
+    "no_object_skill",
+    "memory",
+    "object_goal",
+    "pacing",
+    "clutter",
+    "robots",
+    "planner_calls_per_episode",
+    "planner",
+    "wall_s",
+    "build",
+];
+
 fn out_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sfco-sweep-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -55,6 +111,19 @@ async fn a_small_sweep_writes_every_setting_the_report_and_the_plot() {
         ] {
             assert!(summary[key].is_number(), "{setting}: {key} missing");
         }
+        // Exactly the fields summary.json had when sweep handed report a map of string
+        // keys: the summary's, then the run's, the setting's and the figures.
+        let keys: Vec<&str> = summary
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut want = SUMMARY_KEYS.to_vec();
+        want.sort_unstable();
+        let mut got = keys.clone();
+        got.sort_unstable();
+        assert_eq!(got, want, "{setting}: summary.json fields");
         assert!(dir.join("results.json").exists() && dir.join("episodes.jsonl").exists());
         let lines = std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap();
         assert_eq!(lines.lines().count(), 3);
