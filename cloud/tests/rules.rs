@@ -503,3 +503,64 @@ fn the_statistics_file_plans_exactly_like_the_training_scans() {
     assert!(bytes < 4 << 20, "the statistics file is {bytes} bytes");
     std::fs::remove_file(&path).ok();
 }
+
+/// 1,000 plan requests of R2R val-seen (its instructions, with a growing history and a
+/// few perceived objects): the requests the cloud sees in a sweep, give or take.
+pub fn val_seen_requests(n: usize) -> Vec<PlanRequest> {
+    use sfco_shared::msg::SeenObject;
+    let r2r = load_r2r(&data().join("r2r/R2R_val_seen.json")).unwrap();
+    const SEEN: [&str; 8] = [
+        "door", "table", "chair", "sofa", "lamp", "picture", "stairs", "bed",
+    ];
+    r2r.iter()
+        .flat_map(|p| p.instructions.iter())
+        .take(n)
+        .enumerate()
+        .map(|(k, instruction)| PlanRequest {
+            request_id: k as u64 + 1,
+            step: (k % 7) as u32,
+            trigger: if k % 7 == 0 {
+                Trigger::Initial
+            } else {
+                Trigger::LowConfidence { confidence: 0.4 }
+            },
+            history: SEEN[..k % 4].iter().map(|s| (*s).to_owned()).collect(),
+            perceived: (0..k % 8)
+                .map(|i| SeenObject {
+                    label: SEEN[(k + i) % SEEN.len()].into(),
+                    dist_m: 1.0 + i as f32,
+                    bearing_rad: 0.3 * i as f32,
+                })
+                .collect(),
+            ..req(instruction)
+        })
+        .collect()
+}
+
+#[test]
+fn cached_counting_equals_a_full_recount_on_1000_val_seen_requests() {
+    use sfco_cloud::tokens::O200kUncached;
+    use sfco_planner::prompt::build_messages;
+    use sfco_planner::TokenCounter;
+    let requests = val_seen_requests(1_000);
+    assert_eq!(requests.len(), 1_000);
+    let cached = planner();
+    let uncached = Local::new(
+        cached.inner().clone(),
+        std::sync::Arc::new(O200kUncached),
+    );
+    for r in &requests {
+        let a = cached.plan_now(r).unwrap();
+        let b = uncached.plan_now(r).unwrap();
+        assert_eq!(a.usage.prompt_tokens, b.usage.prompt_tokens, "{}", r.instruction);
+        assert_eq!(a.usage.completion_tokens, b.usage.completion_tokens);
+        assert_eq!(
+            a.usage.prompt_tokens,
+            O200kUncached.count_messages(&build_messages(r))
+        );
+        assert_eq!(
+            a.usage.completion_tokens,
+            O200kUncached.count_text(&render_reply(&a))
+        );
+    }
+}

@@ -3,6 +3,9 @@
 //! wire codec on both sides (detections + candidates in, action out), at step 10 of an
 //! episode with a 5-subgoal plan, 20 detected objects and 6 candidates; `core_act` once
 //! more without the navigator's topological memory, for the ratio in one run.
+//!
+//! A counting global allocator gives the allocations of one step first (printed as
+//! `allocations per step`), measured on the same warmed core as the timings.
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use sfco_edge::core::{CoreConfig, EpisodeCore, PendingPolicy, PlanSource};
@@ -11,6 +14,45 @@ use sfco_shared::msg::{
     Task, TaskKind, Usage,
 };
 use sfco_shared::wire;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The system allocator, counting allocations (and reallocations) and their bytes.
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+static BYTES: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: every call is forwarded to `System` unchanged; the counters are only atomics.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        BYTES.fetch_add(layout.size() as u64, Ordering::Relaxed);
+        // SAFETY: the caller's contract is `System`'s.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        BYTES.fetch_add(new_size as u64, Ordering::Relaxed);
+        // SAFETY: as above.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations and bytes allocated by `f`.
+fn allocations<T>(f: impl FnOnce() -> T) -> (u64, u64, T) {
+    let (a0, b0) = (ALLOCS.load(Ordering::Relaxed), BYTES.load(Ordering::Relaxed));
+    let out = f();
+    let (a1, b1) = (ALLOCS.load(Ordering::Relaxed), BYTES.load(Ordering::Relaxed));
+    (a1 - a0, b1 - b0, out)
+}
 
 const LABELS: [&str; 20] = [
     "sofa", "table", "chair", "lamp", "door", "window", "picture", "plant", "cabinet", "shelf",
@@ -167,6 +209,27 @@ fn bench(c: &mut Criterion) {
         let mut core = warm(&trigger);
         let fx = core.on_observation(&det, cands.clone());
         assert!(fx.action.is_some() && fx.request.is_some());
+    }
+
+    // Allocations of one step (the input messages are built before, as the decoder
+    // builds them; the action and telemetry are what the step must produce).
+    for (name, cfg) in [("act", &act), ("trigger_and_act", &trigger)] {
+        let mut core = warm(cfg);
+        let cands = cands.clone();
+        let (n, bytes, fx) = allocations(|| core.on_observation(&det, cands));
+        println!("allocations per step: core_{name} {n} ({bytes} bytes)");
+        drop(fx);
+    }
+    {
+        let mut core = warm(&act);
+        let (n, bytes, out) = allocations(|| {
+            let det: Detections = wire::decode(&det_bytes).unwrap();
+            let cands: Candidates = wire::decode(&cand_bytes).unwrap();
+            let fx = core.on_observation(&det, cands);
+            wire::encode(fx.action.as_ref().unwrap()).unwrap()
+        });
+        println!("allocations per step: wire_core_wire_act {n} ({bytes} bytes)");
+        drop(out);
     }
 
     let mut g = c.benchmark_group("edge_step");

@@ -37,14 +37,25 @@ fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
     wire::decode_any(&sample.payload().to_bytes(), json)
 }
 
-/// Observations waiting for their other half, by step (bounded).
+/// Observations waiting for their other half, by step (bounded), each with the instant
+/// its message arrived (taken on receipt, before decoding).
 #[derive(Default)]
 struct Pairing {
     det: BTreeMap<u32, (Detections, Instant)>,
-    cands: BTreeMap<u32, Candidates>,
+    cands: BTreeMap<u32, (Candidates, Instant)>,
 }
 
 const MAX_UNPAIRED: usize = 8;
+
+/// A step whose two inputs are both in.
+struct Paired {
+    det: Detections,
+    cands: Candidates,
+    /// The arrival of the step's first input.
+    first: Instant,
+    /// The arrival of its last input: where the edge step starts.
+    last: Instant,
+}
 
 impl Pairing {
     fn trim(&mut self) {
@@ -56,17 +67,27 @@ impl Pairing {
         }
     }
 
-    fn take(&mut self, step: u32) -> Option<(Detections, Candidates, Instant)> {
+    fn take(&mut self, step: u32) -> Option<Paired> {
         if self.det.contains_key(&step) && self.cands.contains_key(&step) {
-            let (d, t) = self.det.remove(&step)?;
-            let c = self.cands.remove(&step)?;
+            let (det, td) = self.det.remove(&step)?;
+            let (cands, tc) = self.cands.remove(&step)?;
             // Anything older can never be used now.
             self.det.retain(|s, _| *s > step);
             self.cands.retain(|s, _| *s > step);
-            return Some((d, c, t));
+            return Some(Paired {
+                det,
+                cands,
+                first: td.min(tc),
+                last: td.max(tc),
+            });
         }
         None
     }
+}
+
+/// Microseconds from `from` to `to`, saturating at `u32::MAX`.
+fn micros(from: Instant, to: Instant) -> u32 {
+    u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)
 }
 
 /// Encodes an output message: JSON (`application/json`) for robots without bincode.
@@ -165,9 +186,10 @@ pub async fn run_recorded(
             if let Some(action) = &fx.action {
                 let (bytes, enc) = encode_out(action, json_outputs)?;
                 action_pub.put(bytes).encoding(enc).await.map_err(z)?;
-                let since: Option<Instant> = $since;
-                if let (Some(t), Some(c)) = (since, core.as_mut()) {
-                    c.record_step_latency(t.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+                // `$since`: the step's (first, last) input arrivals, for a fresh action.
+                let since: Option<(Instant, Instant)> = $since;
+                if let (Some((first, last)), Some(c)) = (since, core.as_mut()) {
+                    c.record_step_latency(micros(last, Instant::now()), micros(first, last));
                 }
             }
             if let Some(tel) = &fx.telemetry {
@@ -229,16 +251,18 @@ pub async fn run_recorded(
             }
             s = det_sub.recv_async() => {
                 let Ok(s) = s else { break };
+                let arrived = Instant::now();
                 match decode::<Detections>(&s) {
-                    Ok(d) => { pairing.det.insert(d.step, (d, Instant::now())); }
+                    Ok(d) => { pairing.det.insert(d.step, (d, arrived)); }
                     Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad detections"); continue }
                 }
                 pairing.trim();
             }
             s = cand_sub.recv_async() => {
                 let Ok(s) = s else { break };
+                let arrived = Instant::now();
                 match decode::<Candidates>(&s) {
-                    Ok(c) => { pairing.cands.insert(c.step, c); }
+                    Ok(c) => { pairing.cands.insert(c.step, (c, arrived)); }
                     Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad candidates"); continue }
                 }
                 pairing.trim();
@@ -276,10 +300,10 @@ pub async fn run_recorded(
             .copied()
             .find(|s| pairing.cands.contains_key(s));
         if let (Some(step), Some(c)) = (ready, core.as_mut()) {
-            if let Some((det, cands, since)) = pairing.take(step) {
-                let fx = c.on_observation(&det, cands);
+            if let Some(p) = pairing.take(step) {
+                let fx = c.on_observation(&p.det, p.cands);
                 let held = fx.action.is_none() || fx.resent;
-                apply!(fx, if held { None } else { Some(since) });
+                apply!(fx, if held { None } else { Some((p.first, p.last)) });
             }
         }
     }

@@ -331,9 +331,12 @@ impl EpisodeCore {
         fx
     }
 
-    /// Records the shell-measured latency of the step just acted on.
-    pub fn record_step_latency(&mut self, us: u32) {
-        self.report.step_us.push(us);
+    /// Records the shell-measured latency of the step just acted on (`step_us`, last
+    /// input in to action out) and how long its inputs took to come in (`input_wait_us`,
+    /// first input to last).
+    pub fn record_step_latency(&mut self, step_us: u32, input_wait_us: u32) {
+        self.report.step_us.push(step_us);
+        self.report.input_wait_us.push(input_wait_us);
     }
 
     /// Ends the episode early (a new task arrived, or shutdown).

@@ -50,8 +50,14 @@ impl ChatMessage {
     }
 }
 
-/// The system message: the three stages and the reply format.
+/// The system message: the three stages and the reply format (the same on every call:
+/// formatted once per process).
 pub fn system_prompt() -> String {
+    static SYSTEM: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    SYSTEM.get_or_init(format_system_prompt).clone()
+}
+
+fn format_system_prompt() -> String {
     let skills = Skill::ALL.map(Skill::as_str).join(", ");
     format!(
         "You are the slow planner of an indoor robot that follows navigation instructions.\n\

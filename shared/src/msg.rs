@@ -355,7 +355,8 @@ pub struct Telemetry {
     pub triggered: bool,
     /// The subgoal being executed, as `skill object`.
     pub subgoal: Option<String>,
-    /// Microseconds from the observation's arrival to the action's publication.
+    /// Always 0: telemetry goes out before the step's latency is known (it is in the
+    /// episode's [`EpisodeReport::step_us`]).
     pub step_us: u32,
 }
 
@@ -394,8 +395,12 @@ pub struct EpisodeReport {
     pub l_time_s: f64,
     /// V-Time: detector wall time reported by the detector, seconds.
     pub v_time_s: f64,
-    /// Edge step latency, observation complete to action published, microseconds.
+    /// Edge step latency, microseconds: from the arrival of the step's last input (its
+    /// detections or its candidates, whichever came second) to the action's publication.
     pub step_us: Vec<u32>,
+    /// The wait for the step's inputs, microseconds: from the arrival of its first input
+    /// to the arrival of its last (one per entry of `step_us`, same order).
+    pub input_wait_us: Vec<u32>,
     /// Trigger round trips edge -> cloud -> edge, milliseconds.
     pub trigger_rtt_ms: Vec<f32>,
     /// Detections dropped as invalid.

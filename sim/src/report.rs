@@ -304,14 +304,16 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
     // Performance.
     md.push_str("## Performance, measured in the same run\n\n");
     md.push_str(
-        "Edge step: detections in -> action out (bridge and navigator included), over \
+        "Edge step: the step's last input (detections or candidates) in -> action out \
+         (bridge and navigator included); input wait: the step's first input in -> its last \
+         in (the simulator sends candidates after detections). Both over \
          the steps that did not wait for a plan (`-`: every step waited, as at tau 1.0 under \
          the `wait` policy). Trigger round trip: plan request edge -> \
          cloud -> edge. Episodes/s: the whole stack over the setting's episodes.\n\n",
     );
     md.push_str(
-        "| Setting | edge step p50 [us] | edge step p99 [us] | trigger RTT p50 [ms] | trigger RTT p99 [ms] | episodes/s | run wall [s] | timed out | fallbacks/ep |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+        "| Setting | edge step p50 [us] | edge step p99 [us] | input wait p50 [us] | input wait p99 [us] | trigger RTT p50 [ms] | trigger RTT p99 [ms] | episodes/s | run wall [s] | timed out | fallbacks/ep |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in results {
         // No samples (every step waited for a plan, as at tau 1.0): no figure.
@@ -325,10 +327,12 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         };
         let _ = writeln!(
             md,
-            "| `{}` | {} | {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.3} |",
+            "| `{}` | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.3} |",
             r.setting.name(),
             fig(run.edge_step_us_p50, p.edge_step_samples, 0),
             fig(run.edge_step_us_p99, p.edge_step_samples, 0),
+            fig(run.edge_input_wait_us_p50, p.edge_step_samples, 0),
+            fig(run.edge_input_wait_us_p99, p.edge_step_samples, 0),
             fig(run.trigger_rtt_ms_p50, p.trigger_rtt_samples, 3),
             fig(run.trigger_rtt_ms_p99, p.trigger_rtt_samples, 3),
             run.episodes_per_s,

@@ -578,9 +578,14 @@ pub struct RunFigures {
     pub timed_out: usize,
     /// Actions the simulator refused, over all episodes.
     pub invalid_actions: u32,
-    /// Edge step latency (detections in -> action out), microseconds; 0 without samples.
+    /// Edge step latency (the step's last input in -> action out), microseconds; 0
+    /// without samples.
     pub edge_step_us_p50: f64,
     pub edge_step_us_p99: f64,
+    /// The edge's wait for a step's inputs (first of detections and candidates in -> the
+    /// other in), microseconds; 0 without samples.
+    pub edge_input_wait_us_p50: f64,
+    pub edge_input_wait_us_p99: f64,
     /// Plan request round trip edge -> cloud -> edge, milliseconds; 0 without samples.
     pub trigger_rtt_ms_p50: f64,
     pub trigger_rtt_ms_p99: f64,
@@ -602,6 +607,11 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         .driven
         .iter()
         .flat_map(|(_, d)| d.report.step_us.iter().map(|&u| f64::from(u)))
+        .collect();
+    let waits_us: Vec<f64> = out
+        .driven
+        .iter()
+        .flat_map(|(_, d)| d.report.input_wait_us.iter().map(|&u| f64::from(u)))
         .collect();
     let rtt_ms: Vec<f64> = out
         .driven
@@ -627,6 +637,8 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         invalid_actions: out.driven.iter().map(|(_, d)| d.invalid_actions).sum(),
         edge_step_us_p50: percentile(&steps_us, 50.0),
         edge_step_us_p99: percentile(&steps_us, 99.0),
+        edge_input_wait_us_p50: percentile(&waits_us, 50.0),
+        edge_input_wait_us_p99: percentile(&waits_us, 99.0),
         trigger_rtt_ms_p50: percentile(&rtt_ms, 50.0),
         trigger_rtt_ms_p99: percentile(&rtt_ms, 99.0),
         rejected_detections_per_episode: f64::from(rejected) / n,

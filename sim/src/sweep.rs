@@ -373,12 +373,14 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 33] = [
+    const SETTING_FIELDS: [&str; 35] = [
         "agent",
         "bound",
         "build",
         "cloud",
         "clutter",
+        "edge_input_wait_us_p50",
+        "edge_input_wait_us_p99",
         "edge_step_samples",
         "edge_step_us_p50",
         "edge_step_us_p99",

@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 48] = [
+const SUMMARY_KEYS: [&str; 50] = [
     // eval::Summary
     "episodes",
     "TL",
@@ -36,6 +36,8 @@ const SUMMARY_KEYS: [&str; 48] = [
     "invalid_actions",
     "edge_step_us_p50",
     "edge_step_us_p99",
+    "edge_input_wait_us_p50",
+    "edge_input_wait_us_p99",
     "trigger_rtt_ms_p50",
     "trigger_rtt_ms_p99",
     "rejected_detections_per_episode",
@@ -102,6 +104,8 @@ async fn a_small_sweep_writes_every_setting_the_report_and_the_plot() {
         for key in [
             "edge_step_us_p50",
             "edge_step_us_p99",
+            "edge_input_wait_us_p50",
+            "edge_input_wait_us_p99",
             "trigger_rtt_ms_p50",
             "trigger_rtt_ms_p99",
             "episodes_per_s",
