@@ -1,15 +1,20 @@
 //! Load bench: N simulated robots (default 32), each with its own Zenoh session on
 //! loopback, sending plan requests to one embedded `sfco-cloud` service with the rules
-//! planner, one request at a time per robot (closed loop, no think time: the worst case
+//! planner, through a Zenoh router (a session in `mode: router` inside the bench: the
+//! deployment the README recommends), one request at a time per robot (closed loop, no think time: the worst case
 //! of every robot replanning at once). Prints plan round-trip p50/p99/max over all
 //! requests and the lost ones (no valid reply within the timeout).
 //!
 //! ```text
-//! cargo bench -p sfco-cloud --bench load                # 32 robots x 50 requests
-//! SFCO_LOAD_ROBOTS=64 SFCO_LOAD_REQUESTS=100 SFCO_LOAD_GAP_MS=5 cargo bench -p sfco-cloud --bench load
+//! cargo bench --workspace --bench load                # 32 robots x 50 requests
+//! SFCO_LOAD_ROBOTS=64 SFCO_LOAD_REQUESTS=100 SFCO_LOAD_GAP_MS=5 cargo bench --workspace --bench load
 //! ```
-//! Robots are Zenoh clients of the cloud (`SFCO_LOAD_MODE=peer`: peers, which gossip
-//! and mesh with each other); each sends `SFCO_LOAD_WARMUP` (2) uncounted requests first.
+//! `SFCO_LOAD_MODE` is a comma-separated list of topologies, run one after the other in
+//! the same process (default `router,direct`): `router`, robots and cloud are clients
+//! of the router; `direct`, robots are clients of the cloud's peer session (the old
+//! bench); `peer`, robots are peers (gossip meshes them with each other).
+//! `SFCO_LOAD_COUNT=uncached` recounts the whole prompt on every call (the old path).
+//! Each robot sends `SFCO_LOAD_WARMUP` (2) uncounted requests first.
 //! Instructions are the first instructions of R2R val-seen (`../shared/data`, or
 //! `$SFCO_DATA`), so prompts and replies have realistic sizes.
 
@@ -60,13 +65,13 @@ async fn robot(
     timeout: Duration,
     instructions: Arc<Vec<String>>,
     start: Arc<tokio::sync::Barrier>,
-    peer: bool,
+    mode: Mode,
     warmup: u64,
     robots: usize,
 ) -> Result<RobotResult> {
     // Robots are Zenoh clients of the cloud (as behind a router): as peers, gossip would
     // mesh all N robots with each other (N^2 links), which no fleet deploys.
-    let cfg = if peer {
+    let cfg = if mode == Mode::Peer {
         net::loopback(None, &[port])
     } else {
         net::zenoh_config(&net::NetArgs {
@@ -159,24 +164,99 @@ async fn robot(
     Ok(out)
 }
 
+/// How robots reach the cloud.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// Robots and cloud are clients of a router.
+    Router,
+    /// Robots are clients of the cloud's peer session.
+    Direct,
+    /// Robots are peers.
+    Peer,
+}
+
+impl Mode {
+    fn parse(s: &str) -> Result<Self> {
+        match s.trim() {
+            "router" => Ok(Self::Router),
+            "direct" | "client" => Ok(Self::Direct),
+            "peer" => Ok(Self::Peer),
+            other => Err(anyhow!("SFCO_LOAD_MODE: unknown topology {other:?}")),
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Self::Router => "clients through a router",
+            Self::Direct => "clients of the cloud",
+            Self::Peer => "peers",
+        }
+    }
+}
+
+/// A session in `mode: router` listening on `port` (loopback only).
+fn router_config(port: u16) -> Result<zenoh::Config> {
+    let mut cfg = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"router\"".to_owned()),
+        ("listen/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ("scouting/multicast/enabled", "false".to_owned()),
+    ] {
+        cfg.insert_json5(k, &v).map_err(|e| anyhow!("{k}: {e}"))?;
+    }
+    Ok(cfg)
+}
+
 async fn run() -> Result<()> {
+    let modes = std::env::var("SFCO_LOAD_MODE").unwrap_or_else(|_| "router,direct".into());
+    for mode in modes.split(',') {
+        run_mode(Mode::parse(mode)?).await?;
+    }
+    Ok(())
+}
+
+async fn run_mode(mode: Mode) -> Result<()> {
     let robots = env_or("SFCO_LOAD_ROBOTS", 32) as usize;
     let requests = env_or("SFCO_LOAD_REQUESTS", 50);
     let gap = Duration::from_millis(env_or("SFCO_LOAD_GAP_MS", 0));
     let timeout = Duration::from_millis(env_or("SFCO_LOAD_TIMEOUT_MS", 2_000));
     let warmup = env_or("SFCO_LOAD_WARMUP", 2);
-    let peer = std::env::var("SFCO_LOAD_MODE").is_ok_and(|m| m == "peer");
+    let uncached = std::env::var("SFCO_LOAD_COUNT").is_ok_and(|m| m == "uncached");
     let data = sfco_sim::data::resolve_data_dir(None)?;
-    let planner = Arc::new(sfco_cloud::rules_backend(
-        sfco_sim::stats::train_stats(&data).unwrap(),
-        RulesConfig::default(),
-    )?);
+    let stats = sfco_sim::stats::train_stats(&data).unwrap();
+    let rules = sfco_planner::RulesPlanner::new(stats, RulesConfig::default())?;
+    let planner: Arc<dyn sfco_cloud::Backend> = if uncached {
+        Arc::new(sfco_cloud::Local::new(
+            rules,
+            Arc::new(sfco_cloud::tokens::O200kUncached),
+        ))
+    } else {
+        Arc::new(sfco_cloud::Local::new(
+            rules,
+            Arc::new(sfco_cloud::O200k::warmed()),
+        ))
+    };
     let instructions = Arc::new(instructions(&data, 200)?);
 
     let port = net::free_port()?;
-    let cloud = zenoh::open(net::loopback(Some(port), &[]).map_err(|e| anyhow!(e))?)
-        .await
+    let (router, cloud_cfg) = if mode == Mode::Router {
+        let router = zenoh::open(router_config(port)?)
+            .await
+            .map_err(|e| anyhow!(e))?;
+        let cfg = net::zenoh_config(&net::NetArgs {
+            mode: Some("client".into()),
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            no_multicast: true,
+            ..net::NetArgs::default()
+        })
         .map_err(|e| anyhow!(e))?;
+        (Some(router), cfg)
+    } else {
+        (
+            None,
+            net::loopback(Some(port), &[]).map_err(|e| anyhow!(e))?,
+        )
+    };
+    let cloud = zenoh::open(cloud_cfg).await.map_err(|e| anyhow!(e))?;
     let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
     let svc = tokio::spawn(service::serve(
         cloud.clone(),
@@ -201,7 +281,7 @@ async fn run() -> Result<()> {
                 timeout,
                 instructions.clone(),
                 barrier.clone(),
-                peer,
+                mode,
                 warmup,
                 robots,
             ))
@@ -220,13 +300,17 @@ async fn run() -> Result<()> {
     let _ = stop_tx.send(true);
     let stats = svc.await.map_err(|e| anyhow!(e))??;
     cloud.close().await.map_err(|e| anyhow!(e))?;
+    if let Some(router) = router {
+        router.close().await.map_err(|e| anyhow!(e))?;
+    }
 
     let total = robots as u64 * requests;
     println!(
-        "load: {robots} robots ({}) x {requests} requests after {warmup} warm-up (gap {} ms, timeout {} ms, {} build)",
-        if peer { "peers" } else { "clients" },
+        "load: {robots} robots ({}) x {requests} requests after {warmup} warm-up (gap {} ms, timeout {} ms, {} counting, {} build)",
+        mode.name(),
         gap.as_millis(),
         timeout.as_millis(),
+        if uncached { "uncached" } else { "cached" },
         if cfg!(debug_assertions) {
             "debug"
         } else {

@@ -47,13 +47,18 @@ fn recount(text: &str) -> u32 {
 fn fixed() -> &'static [(String, u32)] {
     static FIXED: OnceLock<Vec<(String, u32)>> = OnceLock::new();
     FIXED.get_or_init(|| {
-        [system_prompt(), "system".into(), "user".into(), "assistant".into()]
-            .into_iter()
-            .map(|t| {
-                let n = recount(&t);
-                (t, n)
-            })
-            .collect()
+        [
+            system_prompt(),
+            "system".into(),
+            "user".into(),
+            "assistant".into(),
+        ]
+        .into_iter()
+        .map(|t| {
+            let n = recount(&t);
+            (t, n)
+        })
+        .collect()
     })
 }
 

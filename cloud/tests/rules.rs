@@ -545,14 +545,15 @@ fn cached_counting_equals_a_full_recount_on_1000_val_seen_requests() {
     let requests = val_seen_requests(1_000);
     assert_eq!(requests.len(), 1_000);
     let cached = planner();
-    let uncached = Local::new(
-        cached.inner().clone(),
-        std::sync::Arc::new(O200kUncached),
-    );
+    let uncached = Local::new(cached.inner().clone(), std::sync::Arc::new(O200kUncached));
     for r in &requests {
         let a = cached.plan_now(r).unwrap();
         let b = uncached.plan_now(r).unwrap();
-        assert_eq!(a.usage.prompt_tokens, b.usage.prompt_tokens, "{}", r.instruction);
+        assert_eq!(
+            a.usage.prompt_tokens, b.usage.prompt_tokens,
+            "{}",
+            r.instruction
+        );
         assert_eq!(a.usage.completion_tokens, b.usage.completion_tokens);
         assert_eq!(
             a.usage.prompt_tokens,

@@ -48,9 +48,15 @@ static GLOBAL: Counting = Counting;
 
 /// Allocations and bytes allocated by `f`.
 fn allocations<T>(f: impl FnOnce() -> T) -> (u64, u64, T) {
-    let (a0, b0) = (ALLOCS.load(Ordering::Relaxed), BYTES.load(Ordering::Relaxed));
+    let (a0, b0) = (
+        ALLOCS.load(Ordering::Relaxed),
+        BYTES.load(Ordering::Relaxed),
+    );
     let out = f();
-    let (a1, b1) = (ALLOCS.load(Ordering::Relaxed), BYTES.load(Ordering::Relaxed));
+    let (a1, b1) = (
+        ALLOCS.load(Ordering::Relaxed),
+        BYTES.load(Ordering::Relaxed),
+    );
     (a1 - a0, b1 - b0, out)
 }
 

@@ -271,10 +271,10 @@ impl EpisodeCore {
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 
-        let imagined: Vec<String> = self.nav.imagined().to_vec();
-        let report = self
-            .bridge
-            .push(graph.labels(), imagined.iter().map(String::as_str));
+        let report = self.bridge.push(
+            graph.labels(),
+            self.nav.imagined().iter().map(String::as_str),
+        );
         let mut triggered = false;
         if self.pending.is_none() && report.confidence <= self.cfg.tau && self.nav.has_plan() {
             triggered = true;

@@ -119,25 +119,35 @@ pub fn singular(word: &str) -> std::borrow::Cow<'_, str> {
 
 /// The canonical form of a label; empty when the label holds no letters.
 pub fn normalize(raw: &str) -> String {
-    let mut cleaned = String::with_capacity(raw.len());
-    for c in raw.chars() {
-        match c {
-            '#' | '_' | '/' | '\\' | '-' | ' ' | '\t' => cleaned.push(' '),
-            c if c.is_alphabetic() => cleaned.extend(c.to_lowercase()),
-            _ => {}
+    // The cleaned text is scratch (one buffer per thread): the edge normalises every
+    // detected label of every step, and only the phrase is kept.
+    thread_local! {
+        static CLEANED: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+    }
+    CLEANED.with(|cleaned| {
+        let mut cleaned = cleaned.borrow_mut();
+        cleaned.clear();
+        for c in raw.chars() {
+            match c {
+                '#' | '_' | '/' | '\\' | '-' | ' ' | '\t' => cleaned.push(' '),
+                c if c.is_alphabetic() => cleaned.extend(c.to_lowercase()),
+                _ => {}
+            }
         }
-    }
-    let mut phrase = String::with_capacity(cleaned.len());
-    for word in cleaned.split_whitespace() {
-        if !phrase.is_empty() {
-            phrase.push(' ');
+        let mut phrase = String::with_capacity(cleaned.len());
+        for word in cleaned.split_whitespace() {
+            if !phrase.is_empty() {
+                phrase.push(' ');
+            }
+            phrase.push_str(&singular(word));
         }
-        phrase.push_str(&singular(word));
-    }
-    match SYNONYMS.binary_search_by(|(k, _)| (*k).cmp(phrase.as_str())) {
-        Ok(i) => SYNONYMS[i].1.to_owned(),
-        Err(_) => phrase,
-    }
+        if let Ok(i) = SYNONYMS.binary_search_by(|(k, _)| (*k).cmp(phrase.as_str())) {
+            // Reuses the phrase's buffer when the canonical form fits.
+            phrase.clear();
+            phrase.push_str(SYNONYMS[i].1);
+        }
+        phrase
+    })
 }
 
 #[cfg(test)]
