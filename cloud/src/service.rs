@@ -147,12 +147,28 @@ fn log_served(
     }
 }
 
+/// The recording a request of an episode goes to (None: that episode is not recorded):
+/// one stream for everything, or one per episode (`sfco-sim eval --rrd-dir`).
+pub type RecordingFor = Arc<dyn Fn(&str) -> Option<rerun::RecordingStream> + Send + Sync>;
+
 /// [`serve`], also logging each request to `rec` when it is `Some`.
 pub async fn serve_recorded(
     session: Session,
     cfg: ServiceConfig,
     planner: Arc<dyn Planner>,
     rec: Option<rerun::RecordingStream>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<ServeStats> {
+    let route = rec.map(|r| -> RecordingFor { Arc::new(move |_: &str| Some(r.clone())) });
+    serve_routed(session, cfg, planner, route, shutdown).await
+}
+
+/// [`serve`], logging each request to the recording `rec` gives for its episode.
+pub async fn serve_routed(
+    session: Session,
+    cfg: ServiceConfig,
+    planner: Arc<dyn Planner>,
+    rec: Option<RecordingFor>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
@@ -222,8 +238,8 @@ pub async fn serve_recorded(
             let start = Instant::now();
             let result = planner.plan(&req).instrument(span).await;
             let ms = start.elapsed().as_secs_f64() * 1e3;
-            if let Some(rec) = &rec {
-                log_served(rec, &replica, &req, ms, &result);
+            if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
+                log_served(&rec, &replica, &req, ms, &result);
             }
             {
                 let mut t = lock(&tally);

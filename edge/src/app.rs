@@ -169,7 +169,7 @@ pub async fn run_recorded(
             }
             if let Some(tel) = &fx.telemetry {
                 if let (Some(r), Some(c)) = (&recorder, core.as_ref()) {
-                    r.log_step(tel, cfg.tau, c.last_graph(), c.current_subgoal());
+                    r.log_step(tel, cfg.tau, c.last_graph(), c.current_subgoal(), c.last_trace());
                 }
                 let (bytes, enc) = encode_out(tel, json_outputs)?;
                 tele_pub.put(bytes).encoding(enc).await.map_err(z)?;
@@ -218,7 +218,11 @@ pub async fn run_recorded(
                 // Request ids keep increasing across episodes, so a late reply to the last
                 // episode can never be taken for one of this episode.
                 let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
-                let (c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
+                let recorded = recorder.as_ref().is_some_and(|r| r.records(&task.episode));
+                let (mut c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
+                if recorded {
+                    c.keep_trace();
+                }
                 core = Some(c);
                 apply!(fx, None);
             }

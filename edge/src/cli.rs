@@ -138,7 +138,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
         None
     };
     let client = Arc::new(PlanClient::new(session.clone(), cfg.client.clone(), fallback).await?);
-    let recorder = crate::recorder::Recorder::open(&args.record)?;
+    let recorder = crate::recorder::Recorder::open(&args.record, &cfg.recorder)?;
     let stats = app::run_recorded(
         cfg.robot.clone(),
         cfg.core.clone(),
@@ -150,7 +150,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     )
     .await?;
     if let Some(r) = recorder {
-        r.flush();
+        r.finish_run();
     }
     println!("{}", serde_json::to_string(&stats)?);
     session.close().await.map_err(|e| anyhow!(e))?;

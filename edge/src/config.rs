@@ -6,6 +6,7 @@
 
 use crate::client::ClientConfig;
 use crate::core::CoreConfig;
+use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -21,6 +22,8 @@ pub struct EdgeConfig {
     pub json_outputs: bool,
     pub core: CoreConfig,
     pub client: ClientConfig,
+    /// What Rerun recordings show (when `--rrd`, `--rrd-dir` or `--rerun` is on).
+    pub recorder: RecorderConfig,
 }
 
 impl Default for EdgeConfig {
@@ -31,6 +34,7 @@ impl Default for EdgeConfig {
             json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),
+            recorder: RecorderConfig::default(),
         }
     }
 }
@@ -45,6 +49,7 @@ impl EdgeConfig {
     pub fn validate(&self) -> Result<(), String> {
         sfco_shared::keys::validate_id(&self.robot).map_err(|e| format!("robot: {e}"))?;
         self.core.validate()?;
+        self.recorder.validate()?;
         self.client.validate()
     }
 }

@@ -131,6 +131,23 @@ pub struct EpisodeCore {
     report: EpisodeReport,
     /// `G^p_t` of the step acted on last (read by the recorder).
     last_graph: PerceivedGraph,
+    /// Recording only: the last decision's trace, kept once [`EpisodeCore::keep_trace`].
+    trace: Option<DecisionTrace>,
+    keep_trace: bool,
+}
+
+/// What the navigator weighed at the step acted on last (for the recorder).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DecisionTrace {
+    /// The step's candidates, as observed.
+    pub candidates: Vec<sfco_shared::msg::Candidate>,
+    /// The navigator's score per candidate id (see [`Navigator::take_scores`]); empty
+    /// when the step made no scored choice.
+    pub scores: Vec<(String, f32)>,
+    /// The candidate moved to; None: the episode stopped.
+    pub chosen: Option<String>,
+    /// Index in the plan's chain of the subgoal active after the decision.
+    pub active: Option<usize>,
 }
 
 impl EpisodeCore {
@@ -160,6 +177,8 @@ impl EpisodeCore {
             done: false,
             report,
             last_graph: PerceivedGraph::default(),
+            trace: None,
+            keep_trace: false,
         };
         let request = core.request(0, Trigger::Initial, &PerceivedGraph::default());
         (
@@ -191,6 +210,18 @@ impl EpisodeCore {
     /// The subgoal being executed now (after the last step's decision), if any.
     pub fn current_subgoal(&self) -> Option<&sfco_shared::msg::Subgoal> {
         self.nav.current()
+    }
+
+    /// Keep a [`DecisionTrace`] of every step from now on (the recorder asks; decisions
+    /// do not change).
+    pub fn keep_trace(&mut self) {
+        self.keep_trace = true;
+        self.nav.keep_scores(true);
+    }
+
+    /// The trace of the step acted on last (None unless [`Self::keep_trace`]).
+    pub fn last_trace(&self) -> Option<&DecisionTrace> {
+        self.trace.as_ref()
     }
 
     pub fn config(&self) -> &CoreConfig {
@@ -352,6 +383,7 @@ impl EpisodeCore {
         let decision = self
             .nav
             .decide(&held.cands.at, &held.graph, &held.cands.candidates);
+        let scores = self.keep_trace.then(|| self.nav.take_scores());
         self.history.extend(decision.reached.iter().cloned());
         let exhausted = decision.decision == Decision::Stop(StopReason::ChainDone);
         if exhausted
@@ -403,6 +435,17 @@ impl EpisodeCore {
                 objects = %serde_json::to_string(&held.graph.objects).unwrap_or_default(),
                 "obs"
             );
+        }
+        if let Some(scores) = scores {
+            self.trace = Some(DecisionTrace {
+                candidates: held.cands.candidates.clone(),
+                scores,
+                chosen: match decision.decision {
+                    Decision::Move { index } => Some(held.cands.candidates[index].id.clone()),
+                    Decision::Stop(_) => None,
+                },
+                active: self.nav.active_index(),
+            });
         }
         let kind = match decision.decision {
             Decision::Move { index } => {

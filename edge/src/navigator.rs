@@ -44,6 +44,7 @@ use crate::topo::{planar, MapObject, TopoMap};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Plan, Skill, StopReason, Subgoal};
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::f32::consts::FRAC_PI_2;
 
@@ -277,6 +278,9 @@ pub struct Navigator {
     passing: bool,
     visits: HashMap<String, u32>,
     map: TopoMap,
+    /// Recording only (see [`Navigator::keep_scores`]): off, nothing is kept.
+    keep_scores: bool,
+    scores: RefCell<Vec<(String, f32)>>,
 }
 
 impl Navigator {
@@ -291,6 +295,8 @@ impl Navigator {
             passing: false,
             visits: HashMap::new(),
             map: TopoMap::new(),
+            keep_scores: false,
+            scores: RefCell::new(Vec::new()),
         }
     }
 
@@ -572,6 +578,15 @@ impl Navigator {
         cands: &[Candidate],
         score: impl Fn(&Candidate) -> f32,
     ) -> Option<usize> {
+        if self.keep_scores {
+            let penalty = |c: &Candidate| self.cfg.revisit_penalty * self.visits(c);
+            let mut kept = self.scores.borrow_mut();
+            kept.clear();
+            kept.extend(among.iter().map(|&i| {
+                let c = &cands[i];
+                (c.id.clone(), score(c) - penalty(c))
+            }));
+        }
         among
             .iter()
             .copied()
@@ -687,7 +702,9 @@ impl Navigator {
             } else {
                 self.cfg.frontier_cost_per_m
             };
-            let frontier = self.map.best_frontier(cost, |p, local| {
+            let mut kept = self.keep_scores.then(|| self.scores.borrow_mut());
+            let by_hop = kept.as_deref_mut();
+            let frontier = self.map.best_frontier_by_hop(cost, by_hop, |p, local| {
                 let near = relevant
                     .iter()
                     .filter(|o| planar(o.position_m, p) <= r)
@@ -696,6 +713,7 @@ impl Navigator {
                 let objects = &mut self.map.objects().iter().map(|o| o.position_m);
                 forward * bearing.cos() + each_label_once(near, &weight) - clutter(objects, p)
             });
+            drop(kept);
             if let Some(i) = frontier.and_then(|(id, _)| cands.iter().position(|c| c.id == id)) {
                 return Some(i);
             }
@@ -709,6 +727,29 @@ impl Navigator {
             forward * c.bearing_rad.cos() + each_label_once(labels, &weight)
                 - clutter(objects, c.position_m)
         })
+    }
+}
+
+/// What the recorder reads: the scores behind the last decision and the active subgoal.
+impl Navigator {
+    /// Keep, from now on, the score of every candidate the navigator weighs (off by
+    /// default: the recorder turns it on; it never changes a decision).
+    pub fn keep_scores(&mut self, on: bool) {
+        self.keep_scores = on;
+    }
+
+    /// The scores of the last choice among candidates, by candidate id, and clears them.
+    /// A move scored over candidates: `score - revisit_penalty * visits`, the figure the
+    /// navigator maximised; a frontier move: for each first hop, the best frontier score
+    /// (`value - frontier_cost_per_m * path length`) reachable through it. Empty when the
+    /// step made no scored choice (a known stop, a hop towards a remembered goal).
+    pub fn take_scores(&mut self) -> Vec<(String, f32)> {
+        std::mem::take(self.scores.get_mut())
+    }
+
+    /// Index in the chain of the subgoal being executed now (None: the chain is done).
+    pub fn active_index(&self) -> Option<usize> {
+        (self.idx < self.chain.len()).then_some(self.idx)
     }
 }
 

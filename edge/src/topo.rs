@@ -220,7 +220,22 @@ impl TopoMap {
         cost_per_m: f32,
         value: impl Fn([f32; 3], [f32; 3]) -> f32,
     ) -> Option<(String, f32)> {
+        self.best_frontier_by_hop(cost_per_m, None, value)
+    }
+
+    /// [`Self::best_frontier`]; with `by_hop`, also fills it with the best frontier score
+    /// reachable through each first hop (the candidate it is scored for), sorted by id.
+    pub fn best_frontier_by_hop(
+        &self,
+        cost_per_m: f32,
+        mut by_hop: Option<&mut Vec<(String, f32)>>,
+        value: impl Fn([f32; 3], [f32; 3]) -> f32,
+    ) -> Option<(String, f32)> {
         let dist = self.distances();
+        let mut hop_best: Vec<Option<f32>> = match by_hop {
+            Some(_) => vec![None; self.nodes.len()],
+            None => Vec::new(),
+        };
         let mut best: Option<(f32, usize, usize)> = None;
         for (i, n) in self.nodes.iter().enumerate() {
             if n.visited {
@@ -236,6 +251,9 @@ impl TopoMap {
             if !s.is_finite() {
                 continue;
             }
+            if let Some(h) = hop_best.get_mut(hop) {
+                *h = Some(h.map_or(s, |b: f32| b.max(s)));
+            }
             let better = match best {
                 None => true,
                 Some((bs, bi, _)) => s > bs || (s == bs && n.id < self.nodes[bi].id),
@@ -243,6 +261,14 @@ impl TopoMap {
             if better {
                 best = Some((s, i, hop));
             }
+        }
+        if let Some(out) = by_hop.as_deref_mut() {
+            out.clear();
+            out.extend(
+                (hop_best.iter().enumerate())
+                    .filter_map(|(i, s)| Some((self.nodes[i].id.clone(), (*s)?))),
+            );
+            out.sort_by(|a, b| a.0.cmp(&b.0));
         }
         best.map(|(s, _, hop)| (self.nodes[hop].id.clone(), s))
     }

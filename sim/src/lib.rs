@@ -11,6 +11,7 @@
 //! - [`sfco`]: the SFCo-Nav agent: simulated robots driven over Zenoh for `sfco-edge`
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
+//! - [`route`]: where a trajectory leaves the reference path (marked in recordings).
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`cli`]: the `sfco-sim` command line.
@@ -29,6 +30,7 @@ pub mod eval;
 pub mod geom;
 pub mod par;
 pub mod report;
+pub mod route;
 pub mod scan;
 pub mod serve;
 pub mod sfco;

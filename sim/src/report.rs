@@ -453,6 +453,9 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
             .draw()
             .map_err(|e| anyhow!("tradeoff plot: {e}"))?;
         let series = [("SR", BLUE, true), ("SPL", RED, false)];
+        // Labels are placed after every marker is drawn, all together, so that none
+        // lands on another label or on a marker (see `place_labels`).
+        let mut pending: Vec<((f64, f64), String)> = Vec::new();
         for (label, color, is_sr) in series {
             let pts: Vec<(f64, f64)> = sweep
                 .iter()
@@ -469,18 +472,12 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
             chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
                 .map_err(|e| anyhow!("tradeoff plot: {e}"))?;
-            let labels: Vec<((f64, f64), String)> = sweep
-                .iter()
-                .zip(&pts)
-                .map(|((t, _), &p)| (p, format!("tau {t:?}")))
-                .collect();
-            chart
-                .draw_series(
-                    labels
-                        .into_iter()
-                        .map(|(p, s)| Text::new(s, p, ("sans-serif", 12).into_font())),
-                )
-                .map_err(|e| anyhow!("tradeoff plot: {e}"))?;
+            pending.extend(
+                sweep
+                    .iter()
+                    .zip(&pts)
+                    .map(|((t, _), &p)| (p, format!("tau {t:?}"))),
+            );
             let abl: Vec<((f64, f64), String)> = others
                 .iter()
                 .map(|r| {
@@ -497,13 +494,43 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
                     .map_err(|e| anyhow!("tradeoff plot: {e}"))?
                     .label(format!("{label} (ablations)"))
                     .legend(move |(x, y)| Cross::new((x + 10, y), 5, color.stroke_width(2)));
-                chart
-                    .draw_series(
-                        abl.into_iter()
-                            .map(|(p, s)| Text::new(s, p, ("sans-serif", 12).into_font())),
-                    )
-                    .map_err(|e| anyhow!("tradeoff plot: {e}"))?;
+                pending.extend(abl);
             }
+        }
+        let anchors: Vec<(f64, f64)> = pending
+            .iter()
+            .map(|(p, _)| {
+                let (x, y) = chart.backend_coord(p);
+                (f64::from(x), f64::from(y))
+            })
+            .collect();
+        let (xr, yr) = chart.plotting_area().get_pixel_range();
+        let area = LabelBox {
+            x: f64::from(xr.start),
+            y: f64::from(yr.start),
+            w: f64::from(xr.end - xr.start),
+            h: f64::from(yr.end - yr.start),
+        };
+        let texts: Vec<&str> = pending.iter().map(|(_, s)| s.as_str()).collect();
+        let boxes = place_labels(&anchors, &texts, area);
+        for ((&(ax, ay), text), b) in anchors.iter().zip(&texts).zip(&boxes) {
+            // A leader line when the label had to move away from its marker.
+            let (cx, cy) = (b.x + b.w / 2.0, b.y + b.h / 2.0);
+            if (cx - ax).hypot(cy - ay) > b.w / 2.0 + LABEL_GAP_PX * 3.0 {
+                // The point of the box nearest to the marker.
+                let near = (ax.clamp(b.x, b.x + b.w), ay.clamp(b.y, b.y + b.h));
+                root.draw(&PathElement::new(
+                    vec![(ax as i32, ay as i32), (near.0 as i32, near.1 as i32)],
+                    BLACK.mix(0.4),
+                ))
+                .map_err(e)?;
+            }
+            root.draw(&Text::new(
+                text.to_string(),
+                (b.x.round() as i32, b.y.round() as i32),
+                ("sans-serif", LABEL_FONT_PX).into_font(),
+            ))
+            .map_err(e)?;
         }
         chart
             .configure_series_labels()
@@ -515,6 +542,101 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
         root.present().map_err(e)?;
     }
     Ok(svg)
+}
+
+/// Font size of the point labels of `tradeoff.svg`, pixels.
+const LABEL_FONT_PX: u32 = 12;
+/// Gap between a marker and its label, pixels.
+const LABEL_GAP_PX: f64 = 6.0;
+/// Half size of the box a marker takes, pixels.
+const MARKER_HALF_PX: f64 = 5.0;
+
+/// A box in pixels: top-left corner and size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelBox {
+    pub x: f64,
+    pub y: f64,
+    pub w: f64,
+    pub h: f64,
+}
+
+impl LabelBox {
+    pub fn overlap(&self, o: &LabelBox) -> f64 {
+        let w = (self.x + self.w).min(o.x + o.w) - self.x.max(o.x);
+        let h = (self.y + self.h).min(o.y + o.h) - self.y.max(o.y);
+        if w > 0.0 && h > 0.0 {
+            w * h
+        } else {
+            0.0
+        }
+    }
+
+    fn outside(&self, area: &LabelBox) -> f64 {
+        self.w * self.h - self.overlap(area)
+    }
+}
+
+/// The box a label of `text` takes at the font size of the plot (an estimate: sans-serif
+/// characters average about 0.6 em).
+pub fn label_size(text: &str) -> (f64, f64) {
+    let em = f64::from(LABEL_FONT_PX);
+    (0.6 * em * text.chars().count() as f64, em + 2.0)
+}
+
+/// Places one label per anchor (marker centre, pixels) so that no label covers another
+/// label or any marker and each stays inside `area`: the first free spot among those
+/// around its marker (right, left, above, below, the diagonals, then the same further
+/// out), earlier labels first. When no spot is free the least covered one is taken.
+pub fn place_labels(anchors: &[(f64, f64)], texts: &[&str], area: LabelBox) -> Vec<LabelBox> {
+    let markers: Vec<LabelBox> = anchors
+        .iter()
+        .map(|&(x, y)| LabelBox {
+            x: x - MARKER_HALF_PX,
+            y: y - MARKER_HALF_PX,
+            w: 2.0 * MARKER_HALF_PX,
+            h: 2.0 * MARKER_HALF_PX,
+        })
+        .collect();
+    let mut placed: Vec<LabelBox> = Vec::with_capacity(anchors.len());
+    for (&(ax, ay), text) in anchors.iter().zip(texts) {
+        let (w, h) = label_size(text);
+        let g = LABEL_GAP_PX + MARKER_HALF_PX;
+        let mut spots = Vec::new();
+        for ring in 0..8 {
+            let d = f64::from(ring) * (h + 2.0);
+            spots.extend([
+                (ax + g + d, ay - h / 2.0),
+                (ax - g - d - w, ay - h / 2.0),
+                (ax - w / 2.0, ay - g - d - h),
+                (ax - w / 2.0, ay + g + d),
+                (ax + g + d, ay - g - d - h),
+                (ax + g + d, ay + g + d),
+                (ax - g - d - w, ay - g - d - h),
+                (ax - g - d - w, ay + g + d),
+            ]);
+        }
+        let cost = |b: &LabelBox| {
+            let on_labels: f64 = placed.iter().map(|p| p.overlap(b)).sum();
+            let on_markers: f64 = markers.iter().map(|m| m.overlap(b)).sum();
+            on_labels + on_markers + b.outside(&area)
+        };
+        let boxes = spots.into_iter().map(|(x, y)| LabelBox { x, y, w, h });
+        let mut best: Option<(f64, LabelBox)> = None;
+        for b in boxes {
+            let c = cost(&b);
+            if c == 0.0 {
+                best = Some((c, b));
+                break;
+            }
+            if best.is_none_or(|(bc, _)| c < bc) {
+                best = Some((c, b));
+            }
+        }
+        if let Some((_, b)) = best {
+            placed.push(b);
+        }
+    }
+    placed
 }
 
 /// Writes `report.md` and `tradeoff.svg` into `out`; returns their paths.
@@ -644,5 +766,92 @@ mod tests {
         // An empty sweep still gives a valid (empty) chart, not an error.
         let svg = tradeoff_svg(&info(), &[]).unwrap();
         assert!(svg.contains("</svg>"));
+    }
+
+    fn no_overlaps(boxes: &[LabelBox]) {
+        for (i, a) in boxes.iter().enumerate() {
+            for b in &boxes[i + 1..] {
+                assert_eq!(a.overlap(b), 0.0, "{a:?} overlaps {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn labels_of_coinciding_points_are_placed_apart_off_the_markers() {
+        let area = LabelBox {
+            x: 0.0,
+            y: 0.0,
+            w: 800.0,
+            h: 500.0,
+        };
+        // Four markers on almost one spot (tau 1.0 and bound-psi, SR and SPL close), one
+        // near the right edge.
+        let anchors = [
+            (400.0, 200.0),
+            (401.0, 201.0),
+            (400.0, 212.0),
+            (402.0, 213.0),
+            (795.0, 100.0),
+        ];
+        let texts = ["tau 1.0", "bound-psi", "tau 1.0", "bound-psi", "tau 0.4"];
+        let boxes = place_labels(&anchors, &texts, area);
+        assert_eq!(boxes.len(), anchors.len());
+        no_overlaps(&boxes);
+        for b in &boxes {
+            assert_eq!(b.outside(&area), 0.0, "{b:?} leaves the plot");
+            for &(x, y) in &anchors {
+                let m = LabelBox {
+                    x: x - MARKER_HALF_PX,
+                    y: y - MARKER_HALF_PX,
+                    w: 2.0 * MARKER_HALF_PX,
+                    h: 2.0 * MARKER_HALF_PX,
+                };
+                assert_eq!(b.overlap(&m), 0.0, "{b:?} covers the marker at {x},{y}");
+            }
+        }
+        // A label with room stays right next to its marker.
+        assert!(boxes[0].x > 400.0 && boxes[0].x < 420.0, "{:?}", boxes[0]);
+        // The one at the right edge goes to the left of its marker.
+        assert!(boxes[4].x + boxes[4].w < 795.0, "{:?}", boxes[4]);
+    }
+
+    /// The `(x, y, text)` of every `<text>` element of an SVG.
+    fn svg_texts(svg: &str) -> Vec<(f64, f64, String)> {
+        let attr = |tag: &str, name: &str| -> Option<f64> {
+            let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+            tag[at..].split('"').next()?.parse().ok()
+        };
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let (tag, rest) = t.split_once('>')?;
+                let text = rest.split("</text>").next()?.to_owned();
+                Some((attr(tag, "x")?, attr(tag, "y")?, text))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_plot_draws_coinciding_labels_apart() {
+        // The case of the issue: tau 1.0 and bound-psi at the same U-Tok and SR.
+        let results = vec![
+            result(Setting::Tau(1.0), 40.0, 10_000.0, 80.0),
+            result(Setting::Tau(0.85), 38.0, 4_000.0, 80.0),
+            result(Setting::BoundPsi, 40.0, 10_000.0, 80.0),
+        ];
+        let svg = tradeoff_svg(&info(), &results).unwrap();
+        let labels: Vec<(f64, f64, String)> = svg_texts(&svg)
+            .into_iter()
+            .filter(|(_, _, t)| t.starts_with("tau ") || t == "bound-psi")
+            .collect();
+        assert_eq!(labels.len(), 6, "{labels:?}");
+        let boxes: Vec<LabelBox> = labels
+            .iter()
+            .map(|(x, y, t)| {
+                let (w, h) = label_size(t);
+                LabelBox { x: *x, y: *y, w, h }
+            })
+            .collect();
+        no_overlaps(&boxes);
     }
 }

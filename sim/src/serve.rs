@@ -81,10 +81,13 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         max_steps: cfg.eval.max_steps + 1,
         ..DriveConfig::default()
     };
-    let recorder = sfco_edge::recorder::Recorder::open(&args.record)?;
+    let recorder = sfco_edge::recorder::Recorder::open(
+        &args.record,
+        &sfco_edge::recorder::RecorderConfig::default(),
+    )?;
     let driven = drive_episode_recorded(&link, sim, &episode, &drive, recorder.as_ref()).await?;
     if let Some(r) = recorder {
-        r.flush();
+        r.finish_run();
     }
     let records = vec![driven.record(&episode)];
     let episodes = vec![episode];

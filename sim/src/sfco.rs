@@ -10,6 +10,7 @@
 use crate::config::DetectorConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::Episode;
+use crate::route::RouteWatch;
 use crate::world::World;
 use anyhow::{anyhow, Context};
 use sfco_cloud::planner::Planner;
@@ -120,8 +121,9 @@ fn positions_f32(scan: &crate::scan::Scan) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// The static `world/*` entities of an episode: nav graph, goal, reference path.
-fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) {
+/// The static `world/*` entities of an episode (nav graph, goal, reference path), and a
+/// watch on its reference route.
+fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) -> RouteWatch {
     let scan = sim.scan();
     let pos = positions_f32(scan);
     let edges: Vec<[usize; 2]> = scan
@@ -149,17 +151,42 @@ fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) {
         goal,
         &reference,
     );
+    rec.log_event(
+        &episode.instr_id,
+        0,
+        &format!("episode start: {}", episode.instruction),
+    );
+    let reference_m: Vec<[f64; 3]> = (episode.reference_path.iter())
+        .filter_map(|v| scan.index_of(v))
+        .map(|i| scan.positions_m[i])
+        .collect();
+    RouteWatch::new(reference_m, crate::route::OFF_ROUTE_M)
 }
 
-/// The agent's path so far and (with `det`) the objects detected at `step`.
+/// The agent's path so far, its pose, its distance from the route and (with `det`) the
+/// objects detected at `step`.
 fn log_world_step(
     rec: &Recorder,
+    route: &mut RouteWatch,
     sim: &EpisodeSim,
     episode: &Episode,
     step: u32,
     det: Option<&sfco_shared::msg::Detections>,
 ) {
     let scan = sim.scan();
+    let here = scan.positions_m[sim.at()];
+    let here_f32 = here.map(|v| v as f32);
+    rec.log_agent(&episode.instr_id, step, here_f32, sim.heading_rad());
+    let (off_m, left) = route.observe(step, here);
+    if off_m.is_finite() {
+        rec.log_route(
+            &episode.instr_id,
+            step,
+            off_m,
+            route.limit_m(),
+            left.then_some(here_f32),
+        );
+    }
     let path: Vec<[f32; 3]> = sim
         .trajectory()
         .iter()
@@ -199,9 +226,9 @@ pub async fn drive_episode_recorded(
         instruction: episode.instruction.clone(),
         kind: episode.kind,
     };
-    if let Some(r) = rec {
-        log_world(r, &sim, episode);
-    }
+    // Recording only: the episode's own recorder (None when it is not recorded).
+    let rec = rec.filter(|r| r.records(&episode.instr_id));
+    let mut route = rec.map(|r| log_world(r, &sim, episode));
     link.put(keys::task(robot)?, &task).await?;
 
     let mut invalid_actions = 0;
@@ -210,8 +237,8 @@ pub async fn drive_episode_recorded(
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(robot, step);
-        if let Some(r) = rec {
-            log_world_step(r, &sim, episode, step, Some(&det));
+        if let (Some(r), Some(route)) = (rec, route.as_mut()) {
+            log_world_step(r, route, &sim, episode, step, Some(&det));
         }
         let det_bytes = wire::encode(&det)?;
         let cand_bytes = wire::encode(&cands)?;
@@ -259,9 +286,9 @@ pub async fn drive_episode_recorded(
         }
         step += 1;
     }
-    if let Some(r) = rec {
+    if let (Some(r), Some(route)) = (rec, route.as_mut()) {
         // Where the last action took the agent.
-        log_world_step(r, &sim, episode, step, None);
+        log_world_step(r, route, &sim, episode, step, None);
     }
     let (report, report_received) = if timed_out {
         (EpisodeReport::default(), false)
@@ -283,6 +310,11 @@ pub async fn drive_episode_recorded(
             }
         }
     };
+    if let (Some(r), Some(route)) = (rec, route.as_ref()) {
+        // How the episode ended; after the edge's report, so that the edge has logged
+        // its last step before the episode's own file is completed.
+        log_outcome(r, route, &sim, episode, step);
+    }
     Ok(Driven {
         trajectory: sim.trajectory().to_vec(),
         report,
@@ -292,6 +324,38 @@ pub async fn drive_episode_recorded(
         timed_out,
         wall_s: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The episode's outcome text (official metrics of its trajectory), then its layout.
+fn log_outcome(rec: &Recorder, route: &RouteWatch, sim: &EpisodeSim, episode: &Episode, step: u32) {
+    match crate::eval::score_episode(sim.scan(), episode, sim.trajectory()) {
+        Ok(s) => {
+            let success_rule = match episode.kind {
+                sfco_shared::msg::TaskKind::R2r => {
+                    format!("NE < {} m", crate::eval::SUCCESS_RADIUS_M)
+                }
+                sfco_shared::msg::TaskKind::Reverie => {
+                    "the final viewpoint sees the target object".to_owned()
+                }
+            };
+            rec.log_outcome(
+                &episode.instr_id,
+                step,
+                &sfco_edge::recorder::Outcome {
+                    instruction: episode.instruction.clone(),
+                    success: s.success,
+                    success_rule,
+                    final_dist_m: s.ne_m,
+                    path_m: s.tl_m,
+                    steps: sim.steps(),
+                    left_route: route.left(),
+                    off_route_limit_m: route.limit_m(),
+                },
+            );
+        }
+        Err(e) => tracing::warn!(%e, episode = episode.instr_id, "no outcome to record"),
+    }
+    rec.finish_episode(&episode.instr_id);
 }
 
 async fn next_action(
@@ -418,11 +482,14 @@ pub async fn run(
             replica: format!("embedded-{}", std::process::id()),
             ..ServiceConfig::default()
         };
-        cloud_task = Some(tokio::spawn(service::serve_recorded(
+        let route = cfg.recorder.clone().map(|r| -> service::RecordingFor {
+            Arc::new(move |episode: &str| r.stream_for(episode))
+        });
+        cloud_task = Some(tokio::spawn(service::serve_routed(
             session.clone(),
             svc,
             planner,
-            cfg.recorder.as_ref().map(|r| r.stream().clone()),
+            route,
             stopped(stop_rx.clone()),
         )));
         cloud_session = Some(session);
@@ -527,7 +594,7 @@ pub async fn run(
     }
     sim_session.close().await.map_err(z)?;
     if let Some(r) = &cfg.recorder {
-        r.flush();
+        r.finish_run();
     }
     if let Some(e) = first_err {
         return Err(e);
@@ -655,7 +722,8 @@ pub struct SfcoArgs {
     /// [sfco] No local fallback planner on the edge
     #[arg(long)]
     pub no_fallback: bool,
-    /// [sfco] Rerun recording of the run: --rrd FILE, --rerun ADDR, --recording-id ID
+    /// [sfco] Rerun recording of the run: --rrd FILE, --rrd-dir DIR, --rrd-episodes ID,..,
+    /// --rerun ADDR, --recording-id ID
     #[command(flatten)]
     pub rerun_rec: sfco_edge::recorder::RecordArgs,
 }
@@ -731,7 +799,7 @@ impl SfcoArgs {
             connect: self.connect.clone(),
             planner,
             fallback,
-            recorder: Recorder::open(&self.rerun_rec)?,
+            recorder: Recorder::open(&self.rerun_rec, &edge.recorder)?,
         })
     }
 }
