@@ -228,7 +228,7 @@ impl TopoMap {
     pub fn best_frontier_by_hop(
         &self,
         cost_per_m: f32,
-        mut by_hop: Option<&mut Vec<(String, f32)>>,
+        by_hop: Option<&mut Vec<(String, f32)>>,
         value: impl Fn([f32; 3], [f32; 3]) -> f32,
     ) -> Option<(String, f32)> {
         let dist = self.distances();
@@ -262,7 +262,7 @@ impl TopoMap {
                 best = Some((s, i, hop));
             }
         }
-        if let Some(out) = by_hop.as_deref_mut() {
+        if let Some(out) = by_hop {
             out.clear();
             out.extend(
                 (hop_best.iter().enumerate())
@@ -344,7 +344,7 @@ mod tests {
         let mut m = TopoMap::new();
         // Start at a; b is 2 m to the left. Move there (now facing +y of the first frame).
         let b = cand("b", 0.0, 2.0);
-        m.observe("a", &graph(vec![]), &[b.clone()]);
+        m.observe("a", &graph(vec![]), std::slice::from_ref(&b));
         m.moved(&b);
         // At b, an object 1 m ahead is at (0, 3) in the first frame.
         m.observe(

@@ -426,7 +426,7 @@ pub fn tradeoff_svg(info: &SweepInfo, results: &[SettingResult]) -> Result<Strin
         .iter()
         .map(|r| r.summary.sr.max(r.summary.spl))
         .fold(0.0_f64, f64::max);
-    let y1 = (y1 + 10.0).min(100.0).max(10.0);
+    let y1 = (y1 + 10.0).clamp(10.0, 100.0);
 
     let mut svg = String::new();
     {
@@ -572,7 +572,15 @@ impl LabelBox {
     }
 
     fn outside(&self, area: &LabelBox) -> f64 {
-        self.w * self.h - self.overlap(area)
+        let inside = self.x >= area.x
+            && self.y >= area.y
+            && self.x + self.w <= area.x + area.w
+            && self.y + self.h <= area.y + area.h;
+        if inside {
+            0.0
+        } else {
+            (self.w * self.h - self.overlap(area)).max(f64::MIN_POSITIVE)
+        }
     }
 }
 
@@ -825,7 +833,7 @@ mod tests {
             .skip(1)
             .filter_map(|t| {
                 let (tag, rest) = t.split_once('>')?;
-                let text = rest.split("</text>").next()?.to_owned();
+                let text = rest.split("</text>").next()?.trim().to_owned();
                 Some((attr(tag, "x")?, attr(tag, "y")?, text))
             })
             .collect()

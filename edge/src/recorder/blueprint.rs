@@ -27,6 +27,7 @@
 use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::external::re_sdk_types::blueprint::archetypes as bp;
 use rerun::external::re_sdk_types::blueprint::components as bpc;
+use rerun::external::re_sdk_types::blueprint::datatypes as bpd;
 use rerun::external::re_sdk_types::{components, datatypes};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
 
@@ -49,7 +50,7 @@ pub struct EpisodeLayout {
 pub fn eye_for(min: [f32; 3], max: [f32; 3]) -> ([f32; 3], [f32; 3]) {
     let c = [0, 1, 2].map(|i| (min[i] + max[i]) / 2.0);
     let half = ((max[0] - min[0]).max(max[1] - min[1]) / 2.0).max(0.0);
-    let dist = 1.9 * half + 4.0;
+    let dist = 1.5 * half + 4.0;
     // Down 60 degrees, from the -y side, a little to the -x side for depth.
     let dir = [-0.25f32, -0.45, 0.86];
     let n = dir.iter().map(|d| d * d).sum::<f32>().sqrt();
@@ -111,7 +112,9 @@ pub fn send(rec: &RecordingStream, episodes: &[EpisodeLayout]) -> RecordingStrea
         "time_panel",
         &bp::TimePanelBlueprint::new()
             .with_state(bpc::PanelState::Collapsed)
-            .with_timeline(bpc::TimelineName::from(super::STEP)),
+            .with_timeline(bpc::TimelineName::from(super::STEP))
+            // Open at the end of the episode: the whole path and the outcome.
+            .with_play_state(bpc::PlayState::Following),
     )?;
     let msgs = storage.take();
     let Some(blueprint_id) = bp_rec.store_info().map(|i| i.store_id) else {
@@ -166,53 +169,33 @@ impl Builder<'_> {
             &[("EyeControls3D", &eye)],
         )?;
 
-        let no_force = |name: &'static str| -> (&'static str, Box<dyn AsComponents>) {
-            let off = bpc::Enabled::from(false);
-            let arch: Box<dyn AsComponents> = match name {
-                "ForceLink" => Box::new(bp::ForceLink::new().with_enabled(off)),
-                "ForceManyBody" => Box::new(bp::ForceManyBody::new().with_enabled(off)),
-                "ForcePosition" => Box::new(bp::ForcePosition::new().with_enabled(off)),
-                "ForceCollisionRadius" => {
-                    Box::new(bp::ForceCollisionRadius::new().with_enabled(off))
-                }
-                _ => Box::new(bp::ForceCenter::new().with_enabled(off)),
-            };
-            (name, arch)
-        };
-        // Node positions are laid out by the recorder (labels apart); no forces move them.
-        let forces: Vec<(&str, Box<dyn AsComponents>)> = [
-            "ForceLink",
-            "ForceManyBody",
-            "ForcePosition",
-            "ForceCollisionRadius",
-            "ForceCenter",
-        ]
-        .into_iter()
-        .map(no_force)
-        .collect();
-        let forces: Vec<(&str, &dyn AsComponents)> =
-            forces.iter().map(|(n, a)| (*n, a.as_ref())).collect();
+        // Node positions are laid out by the recorder (labels apart, see `graphs`); the
+        // viewer keeps nodes that have a position where they are, and shows a fixed box.
+        let [hx, hy] = super::graphs::VIEW_HALF;
+        let bounds = bp::VisualBounds2D::new(bpc::VisualBounds2D(datatypes::Range2D {
+            x_range: datatypes::Range1D([-f64::from(hx), f64::from(hx)]),
+            y_range: datatypes::Range1D([-f64::from(hy), f64::from(hy)]),
+        }));
         let perceived = self.view(
             ep,
             "Graph",
-            &format!(
-                "{ep} · perceived G^p_t: nearest {} objects (coloured: also imagined)",
-                e.perceived_max
-            ),
+            &format!("{ep} · perceived G^p_t, nearest {}", e.perceived_max),
             &at("graph/perceived"),
             &["+ $origin/**".to_owned()],
-            &forces,
+            &[("VisualBounds2D", &bounds)],
         )?;
         let imagined = self.view(
             ep,
             "Graph",
-            &format!("{ep} · imagined G^i of the active subgoal"),
+            &format!("{ep} · imagined G^i, active subgoal"),
             &at("graph/imagined"),
             &["+ $origin/**".to_owned()],
-            &forces,
+            &[("VisualBounds2D", &bounds)],
         )?;
 
         let axis = bp::ScalarAxis::new().with_range(components::Range1D::from([-0.02, 1.05]));
+        // Lower right: the series start low on the left and end high on the right.
+        let legend = bp::PlotLegend::new().with_corner(bpc::Corner2D::RightBottom);
         let confidence = self.view(
             ep,
             "TimeSeries",
@@ -223,7 +206,7 @@ impl Builder<'_> {
                 format!("+ {}", at("bridge/threshold")),
                 format!("+ {}", at("bridge/requests")),
             ],
-            &[("ScalarAxis", &axis)],
+            &[("ScalarAxis", &axis), ("PlotLegend", &legend)],
         )?;
         let route = self.view(
             ep,
@@ -235,7 +218,7 @@ impl Builder<'_> {
                 format!("+ {}", at("route/limit_m")),
                 format!("+ {}", at("route/left_at")),
             ],
-            &[],
+            &[("PlotLegend", &legend)],
         )?;
 
         let task = self.text(
@@ -254,13 +237,25 @@ impl Builder<'_> {
             &at("decision"),
         )?;
         let reasoning = self.text(ep, &format!("{ep} · reasoning"), &at("plan/reasoning"))?;
+        // The log of one episode: its entity paths would only repeat the episode id.
+        let column = |kind, visible: bool| {
+            bpc::TextLogColumn(bpd::TextLogColumn {
+                visible: visible.into(),
+                kind,
+            })
+        };
+        let columns = bp::TextLogColumns::new().with_text_log_columns([
+            column(bpd::TextLogColumnKind::EntityPath, false),
+            column(bpd::TextLogColumnKind::LogLevel, true),
+            column(bpd::TextLogColumnKind::Body, true),
+        ]);
         let log = self.view(
             ep,
             "TextLog",
             &format!("{ep} · log"),
             &root,
             &["+ $origin/**".to_owned()],
-            &[],
+            &[("TextLogColumns", &columns)],
         )?;
 
         let plots = self.container(

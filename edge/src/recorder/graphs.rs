@@ -9,8 +9,14 @@
 
 use sfco_shared::graph::PerceivedObject;
 
-/// Graph units per metre of the perceived star graph (forward is up).
-pub const PX_PER_M: f32 = 40.0;
+/// The perceived star graph: each object at its bearing (forward is up), from `RING`
+/// graph units away (the nearest, whatever its distance, so that its label clears the
+/// agent's) out to `RING_MAX` (the farthest shown), in proportion to distance.
+pub const RING: f32 = 55.0;
+pub const RING_MAX: f32 = 105.0;
+/// What the graph views show, in graph units (half width, half height): the layouts fit
+/// in it, so the views neither zoom nor jump from one step to the next.
+pub const VIEW_HALF: [f32; 2] = [215.0, 160.0];
 /// Estimated width of one label character and height of a label line, graph units.
 pub const CHAR_W: f32 = 7.5;
 pub const LINE_H: f32 = 18.0;
@@ -103,6 +109,10 @@ pub fn perceived(step: u32, objects: &[PerceivedObject], max: usize) -> Vec<Node
         }
     }
     nearest.truncate(max);
+    let (near, far) = match (nearest.first(), nearest.last()) {
+        (Some((a, _)), Some((b, _))) => (a.dist_m, b.dist_m),
+        _ => (0.0, 0.0),
+    };
     let agent = format!("t={step}");
     let mut wanted: Vec<([f32; 2], String)> = vec![([0.0, 0.0], agent.clone())];
     for (o, count) in &nearest {
@@ -112,7 +122,14 @@ pub fn perceived(step: u32, objects: &[PerceivedObject], max: usize) -> Vec<Node
             format!("{} {:.1} m", o.label, o.dist_m)
         };
         // Agent frame x forward, y left; graph view x right, y down.
-        let p = [-o.position_m[1] * PX_PER_M, -o.position_m[0] * PX_PER_M];
+        let t = if far > near {
+            (o.dist_m - near) / (far - near)
+        } else {
+            0.0
+        };
+        let r = RING + (RING_MAX - RING) * t;
+        let (s, c) = o.bearing_rad.sin_cos();
+        let p = [-s * r, -c * r];
         wanted.push((p, label));
     }
     let refs: Vec<([f32; 2], &str)> = wanted.iter().map(|(p, l)| (*p, l.as_str())).collect();
@@ -134,12 +151,26 @@ pub fn perceived(step: u32, objects: &[PerceivedObject], max: usize) -> Vec<Node
     nodes
 }
 
+/// The corners of the box around every node's label.
+pub fn extent(nodes: &[Node]) -> ([f32; 2], [f32; 2]) {
+    let mut lo = [0.0f32; 2];
+    let mut hi = [0.0f32; 2];
+    for n in nodes {
+        let b = label_box(&n.label, n.position);
+        for i in 0..2 {
+            lo[i] = lo[i].min(b.center[i] - b.half[i]);
+            hi[i] = hi[i].max(b.center[i] + b.half[i]);
+        }
+    }
+    (lo, hi)
+}
+
 /// An imagined graph: node 0 (the subgoal's object) at the centre, the others on a
 /// circle around it, labels apart.
 pub fn imagined(labels: &[String]) -> Vec<[f32; 2]> {
     let n = labels.len();
     let ring = (n.saturating_sub(1)).max(1) as f32;
-    let r = 70.0 + 12.0 * ring;
+    let r = (70.0 + 12.0 * ring).min(125.0);
     let wanted: Vec<([f32; 2], &str)> = labels
         .iter()
         .enumerate()
@@ -228,6 +259,48 @@ mod tests {
         no_overlap(&boxes);
         // Forward is up: an object ahead is above the agent (graph y grows down).
         assert!(nodes[1].position[1] < 0.0);
+        fits(&nodes);
+    }
+
+    fn fits(nodes: &[Node]) {
+        let (lo, hi) = extent(nodes);
+        for i in 0..2 {
+            assert!(
+                lo[i] >= -VIEW_HALF[i] && hi[i] <= VIEW_HALF[i],
+                "{lo:?} {hi:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn eight_objects_all_around_fit_the_view() {
+        let labels = [
+            "chair",
+            "table",
+            "lamp",
+            "plant",
+            "television",
+            "door",
+            "window",
+            "kitchen counter",
+        ];
+        let objects: Vec<PerceivedObject> = labels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let a = i as f32 * 0.8;
+                let d = 0.5 + 0.6 * i as f32;
+                obj(l, d * a.cos(), d * a.sin())
+            })
+            .collect();
+        let nodes = perceived(0, &objects, 8);
+        assert_eq!(nodes.len(), 9);
+        let boxes: Vec<LabelBox> = nodes
+            .iter()
+            .map(|n| label_box(&n.label, n.position))
+            .collect();
+        no_overlap(&boxes);
+        fits(&nodes);
     }
 
     #[test]
@@ -243,6 +316,14 @@ mod tests {
             .map(|(l, c)| label_box(l, *c))
             .collect();
         no_overlap(&boxes);
+        let (mut lo, mut hi) = ([0.0f32; 2], [0.0f32; 2]);
+        for b in &boxes {
+            for i in 0..2 {
+                lo[i] = lo[i].min(b.center[i] - b.half[i]);
+                hi[i] = hi[i].max(b.center[i] + b.half[i]);
+            }
+        }
+        assert!(hi[0] <= VIEW_HALF[0] && hi[1] <= VIEW_HALF[1] && lo[0] >= -VIEW_HALF[0]);
         assert!(imagined(&[]).is_empty());
     }
 }

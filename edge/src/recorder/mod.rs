@@ -313,8 +313,6 @@ impl PlanDoc {
 
 #[derive(Default)]
 struct EpisodeState {
-    /// Order of first appearance (tab order).
-    order: usize,
     /// `--rrd-dir`: the episode's own stream while it is open.
     stream: Option<RecordingStream>,
     finished: bool,
@@ -447,14 +445,8 @@ impl Recorder {
         }
         let (stream, first) = {
             let mut eps = self.episodes();
-            let n = eps.len();
             let first = !eps.contains_key(episode);
-            let e = eps
-                .entry(episode.to_owned())
-                .or_insert_with(|| EpisodeState {
-                    order: n,
-                    ..EpisodeState::default()
-                });
+            let e = eps.entry(episode.to_owned()).or_default();
             if e.finished || e.failed {
                 return None;
             }
@@ -524,11 +516,10 @@ impl Recorder {
     pub fn finish_run(&self) {
         match &self.inner.sinks {
             Sinks::One(rec) => {
+                // One tab per episode, by id.
                 let layouts: Vec<blueprint::EpisodeLayout> = {
                     let eps = self.episodes();
-                    let mut v: Vec<(&String, &EpisodeState)> = eps.iter().collect();
-                    v.sort_by_key(|(_, e)| e.order);
-                    v.into_iter().map(|(id, e)| self.layout(id, e)).collect()
+                    eps.iter().map(|(id, e)| self.layout(id, e)).collect()
                 };
                 if let Err(e) = blueprint::send(rec, &layouts) {
                     tracing::warn!(%e, "rerun blueprint failed");
@@ -681,59 +672,48 @@ impl Recorder {
             &rerun::GraphEdges::new(edges).with_undirected_edges(),
         );
 
-        // G^i of the subgoal active after this step's decision.
-        let (ids, labels, colors, edges) = match imagined {
-            Some(sg) => {
-                let g = &sg.imagined;
-                let ids: Vec<String> = g
-                    .nodes
-                    .iter()
-                    .enumerate()
-                    .map(|(i, l)| format!("{l}#{i}"))
-                    .collect();
-                let labels: Vec<String> = g
-                    .nodes
-                    .iter()
-                    .enumerate()
-                    .map(|(i, l)| {
-                        if i == 0 {
-                            format!("{} {}", sg.skill, l)
-                        } else {
-                            l.clone()
-                        }
-                    })
-                    .collect();
-                let colors: Vec<rerun::Color> = g.nodes.iter().map(|l| color(l)).collect();
-                let edges: Vec<(String, String)> = g
-                    .edges
-                    .iter()
-                    .filter_map(|[a, b]| {
-                        Some((
-                            ids.get(usize::from(*a))?.clone(),
-                            ids.get(usize::from(*b))?.clone(),
-                        ))
-                    })
-                    .collect();
-                (ids, labels, colors, edges)
-            }
-            None => Default::default(),
-        };
-        let positions = graphs::imagined(&labels);
-        log(
-            &rec,
-            ep,
-            "graph/imagined",
-            &rerun::GraphNodes::new(ids)
-                .with_labels(labels)
-                .with_colors(colors)
-                .with_positions(positions),
-        );
-        log(
-            &rec,
-            ep,
-            "graph/imagined",
-            &rerun::GraphEdges::new(edges).with_undirected_edges(),
-        );
+        // G^i of the subgoal active after this step's decision (once the chain is done,
+        // the last one stays on view).
+        if let Some(sg) = imagined {
+            let g = &sg.imagined;
+            let ids: Vec<String> = (g.nodes.iter().enumerate())
+                .map(|(i, l)| format!("{l}#{i}"))
+                .collect();
+            let labels: Vec<String> = (g.nodes.iter().enumerate())
+                .map(|(i, l)| {
+                    if i == 0 {
+                        format!("{} {}", sg.skill, l)
+                    } else {
+                        l.clone()
+                    }
+                })
+                .collect();
+            let colors: Vec<rerun::Color> = g.nodes.iter().map(|l| color(l)).collect();
+            let edges: Vec<(String, String)> = (g.edges.iter())
+                .filter_map(|[a, b]| {
+                    Some((
+                        ids.get(usize::from(*a))?.clone(),
+                        ids.get(usize::from(*b))?.clone(),
+                    ))
+                })
+                .collect();
+            let positions = graphs::imagined(&labels);
+            log(
+                &rec,
+                ep,
+                "graph/imagined",
+                &rerun::GraphNodes::new(ids)
+                    .with_labels(labels)
+                    .with_colors(colors)
+                    .with_positions(positions),
+            );
+            log(
+                &rec,
+                ep,
+                "graph/imagined",
+                &rerun::GraphEdges::new(edges).with_undirected_edges(),
+            );
+        }
 
         if let Some(trace) = trace {
             self.log_decision(&rec, tel, trace);
@@ -1069,11 +1049,21 @@ impl Recorder {
         scalar(&rec, episode, "route/limit_m", limit_m);
         if let Some(p) = left {
             scalar(&rec, episode, "route/left_at", off_path_m);
+            // A pin above the spot, so its label clears the agent's.
+            let top = [p[0], p[1], p[2] + 1.0];
+            log(
+                &rec,
+                episode,
+                "world/left_route/pin",
+                &rerun::LineStrips3D::new([vec![p, top]])
+                    .with_radii([0.03])
+                    .with_colors([red()]),
+            );
             log(
                 &rec,
                 episode,
                 "world/left_route",
-                &rerun::Points3D::new([p])
+                &rerun::Points3D::new([top])
                     .with_radii([0.35])
                     .with_colors([red()])
                     .with_labels([format!(
@@ -1131,7 +1121,7 @@ impl Recorder {
             ),
         };
         let md = format!(
-            "**{episode}**\n\n{}\n\n---\n\n**{}** ({}): ended **{:.1} m** from the goal after {} steps, {:.1} m walked.  \n{route}.\n",
+            "**{episode}**\n\n{}\n\n---\n\n**{}** (success: {}): ended **{:.1} m** from the goal after {} steps, {:.1} m walked.  \n{route}.\n",
             o.instruction,
             verdict.to_uppercase(),
             o.success_rule,
@@ -1175,7 +1165,10 @@ impl Recorder {
             &rerun::Points3D::new(objects.iter().map(|(p, _)| *p))
                 .with_radii([0.12])
                 .with_colors(objects.iter().map(|(_, l)| label_color(l)))
-                .with_labels(objects.iter().map(|(_, l)| l.clone())),
+                .with_labels(objects.iter().map(|(_, l)| l.clone()))
+                // Dozens of names on top of each other: the perceived graph names
+                // them (same colours); hovering shows one.
+                .with_show_labels(false),
         );
     }
 }
