@@ -273,6 +273,11 @@ pub struct Step {
     /// ids otherwise. Empty when it did not explore. For inspection only: the decision
     /// does not read it.
     pub scores: Vec<(String, f32)>,
+    /// The same scores as the robot's candidates see them, by candidate id: each
+    /// candidate's own score when the step explored the candidates, and the best frontier
+    /// score reachable through each first-hop candidate when it explored the memory
+    /// (sorted by id). For inspection only.
+    pub candidate_scores: Vec<(String, f32)>,
 }
 
 /// Weight of the active subgoal's own object in a way on's view.
@@ -467,6 +472,8 @@ pub struct Navigator {
     map: TopoMap,
     /// The exploration scores of the step being decided (see [`Step::scores`]).
     scores: Vec<(String, f32)>,
+    /// Those scores by candidate (see [`Step::candidate_scores`]).
+    candidate_scores: Vec<(String, f32)>,
 }
 
 impl Navigator {
@@ -482,6 +489,7 @@ impl Navigator {
             visits: HashMap::new(),
             map: TopoMap::new(),
             scores: Vec::new(),
+            candidate_scores: Vec::new(),
         }
     }
 
@@ -547,6 +555,7 @@ impl Navigator {
     pub fn decide(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) -> Step {
         // Stage 1: bookkeeping.
         self.scores.clear();
+        self.candidate_scores.clear();
         *self.visits.entry(at.to_owned()).or_default() += 1;
         if self.cfg.memory {
             self.map.observe(at, g, cands);
@@ -591,7 +600,13 @@ impl Navigator {
             decision,
             reached,
             scores: std::mem::take(&mut self.scores),
+            candidate_scores: std::mem::take(&mut self.candidate_scores),
         }
+    }
+
+    /// Index in the chain of the subgoal being carried out now (None: the chain is done).
+    pub fn active_index(&self) -> Option<usize> {
+        (self.idx < self.chain.len()).then_some(self.idx)
     }
 
     fn pop(&mut self, reached: &mut Vec<String>) {
@@ -906,6 +921,15 @@ impl Navigator {
             })
             .collect();
         self.scores = (scored.iter()).map(|(s, f)| (f.id.clone(), *s)).collect();
+        let mut by_hop: std::collections::BTreeMap<&str, f32> = std::collections::BTreeMap::new();
+        for (s, f) in &scored {
+            let e = by_hop.entry(f.first_hop.as_str()).or_insert(*s);
+            *e = e.max(*s);
+        }
+        self.candidate_scores = by_hop
+            .into_iter()
+            .map(|(id, s)| (id.to_owned(), s))
+            .collect();
         let best = best_frontier(scored.into_iter())?;
         cands.iter().position(|c| c.id == best.first_hop)
     }
@@ -945,6 +969,7 @@ impl Navigator {
         self.scores = (scored.iter())
             .map(|(s, i)| (cands[*i].id.clone(), *s))
             .collect();
+        self.candidate_scores = self.scores.clone();
         best_candidate(scored.into_iter(), cands)
     }
 

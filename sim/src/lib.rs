@@ -14,6 +14,7 @@
 //! - [`sfco`]: the SFCo-Nav agent: simulated robots driven over Zenoh for `sfco-edge`
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
+//! - [`route`]: where a trajectory leaves the reference path (marked in recordings).
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`progress`]: the progress bars of the eval commands.
@@ -35,6 +36,7 @@ pub mod geom;
 pub mod par;
 pub mod progress;
 pub mod report;
+pub mod route;
 pub mod scan;
 pub mod serve;
 pub mod sfco;
