@@ -27,6 +27,9 @@ pub struct EdgeStats {
     /// Messages that could not be decoded (logged, then dropped).
     pub bad_messages: u32,
     pub rejected_detections: u32,
+    /// The ROS 2 side's counts, when `--ros2` is on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<crate::ros2::Ros2Stats>,
 }
 
 fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
@@ -98,6 +101,33 @@ pub async fn run_recorded(
     recorder: Option<Recorder>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<EdgeStats> {
+    run_with(
+        robot,
+        cfg,
+        json_outputs,
+        session,
+        client,
+        recorder,
+        None,
+        shutdown,
+    )
+    .await
+}
+
+/// [`run_recorded`], also speaking ROS 2 (rmw_zenoh) through `ros2` when it is `Some`:
+/// its inputs drive the same episodes as the native keys, and every action, step and
+/// report also goes out on its topics.
+#[allow(clippy::too_many_arguments)]
+pub async fn run_with(
+    robot: String,
+    cfg: CoreConfig,
+    json_outputs: bool,
+    session: Session,
+    client: Arc<PlanClient>,
+    recorder: Option<Recorder>,
+    mut ros2: Option<crate::ros2::node::EdgeNode>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<EdgeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
     let key = |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
     let z = |e: zenoh::Error| anyhow!(e);
@@ -162,6 +192,9 @@ pub async fn run_recorded(
             if let Some(action) = &fx.action {
                 let (bytes, enc) = encode_out(action, json_outputs)?;
                 action_pub.put(bytes).encoding(enc).await.map_err(z)?;
+                if let Some(n) = ros2.as_mut() {
+                    n.on_action(action).await?;
+                }
                 let since: Option<Instant> = $since;
                 if let (Some(t), Some(c)) = (since, core.as_mut()) {
                     c.record_step_latency(t.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
@@ -173,6 +206,9 @@ pub async fn run_recorded(
                 }
                 let (bytes, enc) = encode_out(tel, json_outputs)?;
                 tele_pub.put(bytes).encoding(enc).await.map_err(z)?;
+                if let Some(n) = ros2.as_mut() {
+                    n.on_telemetry(tel).await?;
+                }
             }
             if let Some(report) = fx.report {
                 let report: EpisodeReport = report;
@@ -184,7 +220,33 @@ pub async fn run_recorded(
                 tracing::info!(episode = report.episode, steps = report.steps, calls = report.planner_calls, stop = ?report.stop, "episode done");
                 let (bytes, enc) = encode_out(&report, json_outputs)?;
                 report_pub.put(bytes).encoding(enc).await.map_err(z)?;
+                if let Some(n) = ros2.as_mut() {
+                    n.on_report(&report).await?;
+                }
             }
+        }};
+    }
+
+    // Starts the episode of a task (from the native key or from ROS 2).
+    macro_rules! start {
+        ($task:expr) => {{
+            let task: Task = $task;
+            if let Some(old) = core.as_mut() {
+                let fx = old.cancel();
+                apply!(fx, None);
+            }
+            // The last report goes out before the new episode starts.
+            tracing::info!(episode = task.episode, "episode start");
+            pairing = Pairing::default();
+            if let Some(r) = &recorder {
+                r.log_task(&task);
+            }
+            // Request ids keep increasing across episodes, so a late reply to the last
+            // episode can never be taken for one of this episode.
+            let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
+            let (c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
+            core = Some(c);
+            apply!(fx, None);
         }};
     }
 
@@ -205,22 +267,17 @@ pub async fn run_recorded(
                     tracing::warn!(robot = task.robot, "task for another robot ignored");
                     continue;
                 }
-                if let Some(old) = core.as_mut() {
-                    let fx = old.cancel();
-                    apply!(fx, None);
+                start!(task);
+            }
+            Some(input) = crate::ros2::node::recv(ros2.as_mut()) => {
+                use crate::ros2::node::Input;
+                match input {
+                    Input::Task(task) => { start!(task); continue }
+                    Input::Detections(d) => { pairing.det.insert(d.step, (d, Instant::now())); }
+                    Input::Candidates(c) => { pairing.cands.insert(c.step, c); }
+                    Input::Dropped => { stats.bad_messages += 1; continue }
                 }
-                // The last report goes out before the new episode starts.
-                tracing::info!(episode = task.episode, "episode start");
-                pairing = Pairing::default();
-                if let Some(r) = &recorder {
-                    r.log_task(&task);
-                }
-                // Request ids keep increasing across episodes, so a late reply to the last
-                // episode can never be taken for one of this episode.
-                let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
-                let (c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
-                core = Some(c);
-                apply!(fx, None);
+                pairing.trim();
             }
             s = det_sub.recv_async() => {
                 let Ok(s) = s else { break };
@@ -282,5 +339,6 @@ pub async fn run_recorded(
         let fx = c.cancel();
         apply!(fx, None);
     }
+    stats.ros2 = ros2.as_ref().map(|n| n.stats().clone());
     Ok(stats)
 }

@@ -65,6 +65,19 @@ pub struct RunArgs {
     /// Publish actions, telemetry and reports as JSON (application/json).
     #[arg(long)]
     pub json_outputs: bool,
+    /// Also speak ROS 2 over rmw_zenoh: Detection3DArray, PoseArray and String in,
+    /// PoseStamped goals and String status out (config [ros2]).
+    #[arg(long)]
+    pub ros2: bool,
+    /// ROS 2 distro of the robot, for the keys' type hashes: jazzy or humble.
+    #[arg(long, value_name = "DISTRO", value_parser = parse_distro)]
+    pub ros2_distro: Option<crate::ros2::Distro>,
+    /// ROS 2 domain id (ROS_DOMAIN_ID).
+    #[arg(long, value_name = "ID", env = "ROS_DOMAIN_ID")]
+    pub ros2_domain_id: Option<u32>,
+    /// ROS 2 namespace of the node and its relative topics, e.g. /robot1.
+    #[arg(long, value_name = "NS")]
+    pub ros2_namespace: Option<String>,
     /// Rerun recording: --rrd FILE, --rerun ADDR, --recording-id ID (off by default).
     #[command(flatten)]
     pub record: crate::recorder::RecordArgs,
@@ -78,6 +91,10 @@ pub fn parse_bound(s: &str) -> Result<BoundKind, String> {
         "psi" => Ok(BoundKind::Psi),
         _ => Err(format!("unknown bound {s:?}: expected paper or psi")),
     }
+}
+
+fn parse_distro(s: &str) -> Result<crate::ros2::Distro, String> {
+    s.parse().map_err(|e: crate::ros2::Ros2Error| e.to_string())
 }
 
 fn parse_pending(s: &str) -> Result<PendingPolicy, String> {
@@ -121,6 +138,18 @@ impl RunArgs {
         if self.no_fallback {
             cfg.client.fallback = false;
         }
+        if self.ros2 {
+            cfg.ros2.enabled = true;
+        }
+        if let Some(d) = self.ros2_distro {
+            cfg.ros2.distro = d;
+        }
+        if let Some(d) = self.ros2_domain_id {
+            cfg.ros2.domain_id = d;
+        }
+        if let Some(ns) = &self.ros2_namespace {
+            cfg.ros2.namespace = ns.clone();
+        }
         cfg.validate().map_err(|e| anyhow!(e))?;
         Ok(cfg)
     }
@@ -139,13 +168,23 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     };
     let client = Arc::new(PlanClient::new(session.clone(), cfg.client.clone(), fallback).await?);
     let recorder = crate::recorder::Recorder::open(&args.record)?;
-    let stats = app::run_recorded(
+    let ros2 = if cfg.ros2.enabled {
+        Some(
+            crate::ros2::node::EdgeNode::declare(&session, &cfg.robot, &cfg.ros2)
+                .await
+                .context("ros2 node")?,
+        )
+    } else {
+        None
+    };
+    let stats = app::run_with(
         cfg.robot.clone(),
         cfg.core.clone(),
         cfg.json_outputs,
         session.clone(),
         client,
         recorder.clone(),
+        ros2,
         sfco_shared::net::shutdown_signal(),
     )
     .await?;

@@ -21,6 +21,8 @@ pub struct EdgeConfig {
     pub json_outputs: bool,
     pub core: CoreConfig,
     pub client: ClientConfig,
+    /// ROS 2 over rmw_zenoh (`--ros2`), beside the native keys.
+    pub ros2: crate::ros2::Ros2Config,
 }
 
 impl Default for EdgeConfig {
@@ -31,6 +33,7 @@ impl Default for EdgeConfig {
             json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),
+            ros2: crate::ros2::Ros2Config::default(),
         }
     }
 }
@@ -45,6 +48,7 @@ impl EdgeConfig {
     pub fn validate(&self) -> Result<(), String> {
         sfco_shared::keys::validate_id(&self.robot).map_err(|e| format!("robot: {e}"))?;
         self.core.validate()?;
+        self.ros2.validate().map_err(|e| e.to_string())?;
         self.client.validate()
     }
 }

@@ -6,6 +6,7 @@
 //! - [`app`]: the async event loop of one robot;
 //! - [`config`]: the edge's configuration;
 //! - [`recorder`]: Rerun recordings (`--rrd`, `--rerun`), off by default;
+//! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node;
 //! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
 
 pub mod app;
@@ -16,6 +17,7 @@ pub mod config;
 pub mod core;
 pub mod navigator;
 pub mod recorder;
+pub mod ros2;
 pub mod topo;
 
 use std::path::Path;

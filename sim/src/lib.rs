@@ -11,6 +11,7 @@
 //! - [`sfco`]: the SFCo-Nav agent: simulated robots driven over Zenoh for `sfco-edge`
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
+//! - [`serve_ros2`]: `sfco-sim serve --ros2`, that robot as a ROS 2 node on rmw_zenoh.
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`cli`]: the `sfco-sim` command line.
@@ -31,6 +32,7 @@ pub mod par;
 pub mod report;
 pub mod scan;
 pub mod serve;
+pub mod serve_ros2;
 pub mod sfco;
 pub mod sweep;
 pub mod world;

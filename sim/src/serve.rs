@@ -36,6 +36,9 @@ pub struct ServeArgs {
     /// --recording-id ID (the edge's id merges both into one recording)
     #[command(flatten)]
     pub record: sfco_edge::recorder::RecordArgs,
+    /// --ros2: play the robot on ROS 2 (rmw_zenoh) topics instead of the native keys
+    #[command(flatten)]
+    pub ros2: crate::serve_ros2::Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -56,10 +59,18 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     let session = sfco_shared::net::open(&args.net)
         .await
         .map_err(|e| anyhow!(e))?;
+    let ros2 = args.ros2.config()?;
+    let mut ros2_robot = match ros2.enabled {
+        true => Some(crate::serve_ros2::Ros2Robot::new(&session, &ros2).await?),
+        false => None,
+    };
     let link = RobotLink::new(session.clone(), &args.robot).await?;
 
-    // Wait for the edge.
-    let alive = keys::edge_alive(&args.robot)?;
+    // Wait for the edge (on ROS 2: a node subscribed to the waypoints).
+    let alive = match &ros2_robot {
+        Some(r) => r.edge_key()?,
+        None => keys::edge_alive(&args.robot)?,
+    };
     let wait = Duration::from_secs(args.wait_edge_s);
     if !sfco_shared::net::wait_for_token(&session, &alive, wait)
         .await
@@ -82,7 +93,10 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         ..DriveConfig::default()
     };
     let recorder = sfco_edge::recorder::Recorder::open(&args.record)?;
-    let driven = drive_episode_recorded(&link, sim, &episode, &drive, recorder.as_ref()).await?;
+    let driven = match ros2_robot.as_mut() {
+        Some(r) => crate::serve_ros2::drive_episode(r, sim, &episode, &drive).await?,
+        None => drive_episode_recorded(&link, sim, &episode, &drive, recorder.as_ref()).await?,
+    };
     if let Some(r) = recorder {
         r.flush();
     }
@@ -92,6 +106,9 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     let mut extra = serde_json::Map::new();
     extra.insert("split".into(), args.split.clone().into());
     extra.insert("agent".into(), "sfco-external".into());
+    if ros2.enabled {
+        extra.insert("link".into(), "ros2".into());
+    }
     extra.insert("robot".into(), args.robot.clone().into());
     eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
     println!(

@@ -1,0 +1,236 @@
+//! `sfco-edge --ros2`: the edge as an rmw_zenoh ROS 2 node, so a ROS 2 robot
+//! (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`) talks to it with no relay.
+//!
+//! | topic (default) | type | direction |
+//! |---|---|---|
+//! | `sfco/task` | `std_msgs/msg/String` | robot / operator -> edge |
+//! | `sfco/detections` | `vision_msgs/msg/Detection3DArray` | detector -> edge |
+//! | `sfco/waypoints` | `geometry_msgs/msg/PoseArray` | waypoint generator -> edge |
+//! | `goal_pose` | `geometry_msgs/msg/PoseStamped` | edge -> Nav2 |
+//! | `sfco/status` | `std_msgs/msg/String` (JSON) | edge -> anyone |
+//!
+//! Relative names resolve under `[ros2] namespace`. The native `sfco/robot/<id>/*` keys
+//! keep working beside these. Modules:
+//! - [`cdr`]: the CDR codec; [`msgs`]: the messages and their RIHS01 type hashes;
+//! - [`keys`]: rmw_zenoh's topic keys, liveliness tokens and attachment;
+//! - [`convert`]: ROS messages <-> the edge's messages (pure: frames, step pairing,
+//!   waypoint ids);
+//! - [`node`]: the Zenoh side (subscribers, publishers, tokens).
+
+pub mod cdr;
+pub mod convert;
+pub mod keys;
+pub mod msgs;
+pub mod node;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The ROS 2 distribution the robot runs: it decides the type-hash field of every key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Distro {
+    /// Jazzy and later: `RIHS01_<sha256>` type hashes.
+    #[default]
+    Jazzy,
+    /// Humble: `TypeHashNotSupported`.
+    Humble,
+}
+
+impl std::str::FromStr for Distro {
+    type Err = Ros2Error;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "jazzy" => Ok(Distro::Jazzy),
+            "humble" => Ok(Distro::Humble),
+            _ => Err(Ros2Error::Distro(s.to_owned())),
+        }
+    }
+}
+
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum Ros2Error {
+    #[error("unknown ROS 2 distro {0:?}: expected jazzy or humble")]
+    Distro(String),
+    #[error("{what} {name:?} {why}")]
+    Name {
+        what: &'static str,
+        name: String,
+        why: String,
+    },
+    #[error("no type description for {0}")]
+    UnknownType(String),
+    #[error("rmw_zenoh attachment of {0} bytes is not 8 + 8 + 1 + 16 (GID length 16)")]
+    Attachment(usize),
+    #[error("[ros2] {0}")]
+    Config(String),
+}
+
+/// `[ros2]` in `config/edge.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2Config {
+    /// Speak rmw_zenoh beside the native keys (`--ros2`).
+    pub enabled: bool,
+    /// `ROS_DOMAIN_ID`.
+    pub domain_id: u32,
+    /// Namespace of the node and of relative topic names (`""`: the root).
+    pub namespace: String,
+    pub node_name: String,
+    pub distro: Distro,
+    /// REP-105 base frame: every input's `header.frame_id` must be this.
+    pub base_frame: String,
+    pub task_topic: String,
+    pub detections_topic: String,
+    pub waypoints_topic: String,
+    pub goal_topic: String,
+    pub status_topic: String,
+    /// A waypoint this close (metres, in the edge's odometry frame) to one seen before
+    /// gets that waypoint's id.
+    pub waypoint_match_m: f64,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Ros2Config {
+            enabled: false,
+            domain_id: 0,
+            namespace: String::new(),
+            node_name: "sfco_edge".into(),
+            distro: Distro::Jazzy,
+            base_frame: "base_link".into(),
+            task_topic: "sfco/task".into(),
+            detections_topic: "sfco/detections".into(),
+            waypoints_topic: "sfco/waypoints".into(),
+            goal_topic: "goal_pose".into(),
+            status_topic: "sfco/status".into(),
+            waypoint_match_m: 0.25,
+        }
+    }
+}
+
+/// The fully qualified topic names of one configuration.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topics {
+    pub task: String,
+    pub detections: String,
+    pub waypoints: String,
+    pub goal: String,
+    pub status: String,
+}
+
+impl Ros2Config {
+    /// Checks names and values (pure).
+    pub fn validate(&self) -> Result<(), Ros2Error> {
+        keys::namespace(&self.namespace)?;
+        keys::node_name(&self.node_name)?;
+        self.topics()?;
+        if self.base_frame.trim().is_empty() {
+            return Err(Ros2Error::Config("base_frame is empty".into()));
+        }
+        // ROS_DOMAIN_ID: 0..=232 is what DDS allows; rmw_zenoh takes any, keep it sane.
+        if self.domain_id > 232 {
+            return Err(Ros2Error::Config(format!(
+                "domain_id {} is over 232",
+                self.domain_id
+            )));
+        }
+        if !(self.waypoint_match_m.is_finite() && self.waypoint_match_m > 0.0) {
+            return Err(Ros2Error::Config(format!(
+                "waypoint_match_m {} must be a positive number of metres",
+                self.waypoint_match_m
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn topics(&self) -> Result<Topics, Ros2Error> {
+        let fq = |t: &str| keys::fully_qualified(&self.namespace, t);
+        Ok(Topics {
+            task: fq(&self.task_topic)?,
+            detections: fq(&self.detections_topic)?,
+            waypoints: fq(&self.waypoints_topic)?,
+            goal: fq(&self.goal_topic)?,
+            status: fq(&self.status_topic)?,
+        })
+    }
+}
+
+/// What the ROS 2 side counted over the edge's lifetime.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Ros2Stats {
+    /// Messages received on the three input topics.
+    pub received: u32,
+    /// Messages that did not decode (CDR, attachment, JSON task): dropped.
+    pub bad_messages: u32,
+    /// Messages in another frame than the base frame: dropped.
+    pub wrong_frame: u32,
+    /// Observations older than the step being played, or with an invalid stamp.
+    pub stale: u32,
+    /// Single detections dropped (no hypothesis, another frame).
+    pub rejected_detections: u32,
+    /// Waypoints dropped (NaN or infinite position).
+    pub rejected_waypoints: u32,
+    /// Inputs that came without an rmw_zenoh attachment (accepted).
+    pub no_attachment: u32,
+    pub goals: u32,
+    pub statuses: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_resolve() {
+        let c = Ros2Config::default();
+        c.validate().unwrap();
+        let t = c.topics().unwrap();
+        assert_eq!(t.goal, "/goal_pose");
+        assert_eq!(t.detections, "/sfco/detections");
+        let c = Ros2Config {
+            namespace: "/robot1".into(),
+            ..Ros2Config::default()
+        };
+        assert_eq!(c.topics().unwrap().goal, "/robot1/goal_pose");
+    }
+
+    #[test]
+    fn an_unknown_distro_is_a_clear_error() {
+        assert_eq!(
+            "foxy".parse::<Distro>().unwrap_err().to_string(),
+            "unknown ROS 2 distro \"foxy\": expected jazzy or humble"
+        );
+        assert_eq!("Humble".parse::<Distro>().unwrap(), Distro::Humble);
+        let e = toml::from_str::<Ros2Config>("distro = \"iron\"").unwrap_err();
+        assert!(e.to_string().contains("jazzy"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_are_refused() {
+        for c in [
+            Ros2Config {
+                namespace: "robot1".into(),
+                ..Ros2Config::default()
+            },
+            Ros2Config {
+                goal_topic: "goal/*".into(),
+                ..Ros2Config::default()
+            },
+            Ros2Config {
+                base_frame: " ".into(),
+                ..Ros2Config::default()
+            },
+            Ros2Config {
+                waypoint_match_m: f64::NAN,
+                ..Ros2Config::default()
+            },
+            Ros2Config {
+                domain_id: 1000,
+                ..Ros2Config::default()
+            },
+        ] {
+            assert!(c.validate().is_err(), "{c:?}");
+        }
+    }
+}
