@@ -1,0 +1,109 @@
+//! The same episode through the native keys and through ROS 2 (rmw_zenoh) gets the same
+//! trajectory and score: `sfco-cloud`, one `sfco-edge --ros2` and `sfco-sim serve`
+//! (once plain, once `--ros2`) as separate processes on loopback, multicast off.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn sibling(name: &str) -> PathBuf {
+    let path = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the workspace first (cargo test --workspace builds it)",
+        path.display()
+    );
+    path
+}
+
+/// Kills the process when the test ends, whatever happens.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn wait(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(Instant::now() < deadline, "process did not exit in {timeout:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn an_episode_through_ros2_matches_the_native_keys() {
+    let port = sfco_shared::net::free_port().unwrap();
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let robot = format!("ros{}", std::process::id());
+    let base = std::env::temp_dir().join(format!("sfco-ros2-{}", std::process::id()));
+    let _cloud = Guard(
+        Command::new(sibling("sfco-cloud"))
+            .args(["--replica", "ros2-cloud", "--no-multicast", "--listen", &hub])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let _edge = Guard(
+        Command::new(sibling("sfco-edge"))
+            .args(["--robot", &robot, "--no-fallback", "--ros2", "--connect", &hub])
+            .args(["--no-multicast", "--listen", "tcp/127.0.0.1:0"])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let episode = "5593_0";
+    let play = |ros2: bool| {
+        let out = base.join(if ros2 { "ros2" } else { "native" });
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sfco-sim"));
+        cmd.args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
+            .args(["--episode", episode, "--connect", &hub])
+            .args(["--no-multicast", "--listen", "tcp/127.0.0.1:0", "--out"])
+            .arg(&out)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null());
+        if ros2 {
+            cmd.arg("--ros2");
+        }
+        let mut sim = Guard(cmd.spawn().unwrap());
+        let status = wait(&mut sim.0, Duration::from_secs(120));
+        assert!(status.success(), "sfco-sim serve (ros2: {ros2}) failed: {status:?}");
+        out
+    };
+    let native = play(false);
+    let ros2 = play(true);
+
+    let results = |dir: &Path| read_json(&dir.join("results.json"));
+    assert_eq!(results(&native), results(&ros2), "the same official results");
+    let (a, b) = (
+        read_json(&native.join("summary.json")),
+        read_json(&ros2.join("summary.json")),
+    );
+    for metric in ["TL", "NE", "OSR", "SR", "SPL", "episodes", "planner_calls", "L_Tok"] {
+        assert!(a.get(metric).is_some(), "summary has {metric}: {a}");
+        assert_eq!(a[metric], b[metric], "{metric}");
+    }
+    let record = |dir: &Path| {
+        let line = std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+        v["record"].clone()
+    };
+    let (ra, rb) = (record(&native), record(&ros2));
+    assert_eq!(ra["trajectory"], rb["trajectory"]);
+    assert!(ra["trajectory"].as_array().unwrap().len() >= 2, "the robot moved");
+    assert_eq!(ra["planner_calls"], rb["planner_calls"]);
+    assert_eq!(rb["note"], serde_json::Value::Null, "the report came back over ROS 2");
+    std::fs::remove_dir_all(&base).ok();
+}
