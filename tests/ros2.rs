@@ -250,7 +250,13 @@ fn what_the_edge_writes_decodes_in_rosbags() {
     assert_eq!(d["results"][0]["hypothesis"]["class_id"], "sofa");
     assert_eq!(f(&d["results"][0]["hypothesis"]["score"]), 0.75);
     assert_eq!(f(&d["results"][0]["pose"]["pose"]["position"]["z"]), 3.0);
-    assert_eq!(d["results"][0]["pose"]["covariance"].as_array().unwrap().len(), 36);
+    assert_eq!(
+        d["results"][0]["pose"]["covariance"]
+            .as_array()
+            .unwrap()
+            .len(),
+        36
+    );
 }
 
 /// A Python eclipse-zenoh process posing as an rmw_zenoh robot drives an episode
@@ -349,8 +355,16 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
         ("MP", "%goal_pose", "geometry_msgs::msg::dds_::PoseStamped_"),
         ("MP", "%sfco%status", "std_msgs::msg::dds_::String_"),
         ("MS", "%sfco%task", "std_msgs::msg::dds_::String_"),
-        ("MS", "%sfco%detections", "vision_msgs::msg::dds_::Detection3DArray_"),
-        ("MS", "%sfco%waypoints", "geometry_msgs::msg::dds_::PoseArray_"),
+        (
+            "MS",
+            "%sfco%detections",
+            "vision_msgs::msg::dds_::Detection3DArray_",
+        ),
+        (
+            "MS",
+            "%sfco%waypoints",
+            "geometry_msgs::msg::dds_::PoseArray_",
+        ),
     ] {
         let part = format!("/{kind}/%/%/sfco_edge/{topic}/{ty}/");
         assert!(
@@ -358,9 +372,9 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
             "{part} in {tokens:?}"
         );
     }
-    assert!(tokens
-        .iter()
-        .any(|t| t.contains(&format!("%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/{goal_hash}/"))));
+    assert!(tokens.iter().any(|t| t.contains(&format!(
+        "%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/{goal_hash}/"
+    ))));
 
     // Goals: each one of the offered waypoints (or the stop), in base_link, with the
     // attachment and increasing sequence numbers from one GID.

@@ -5,8 +5,8 @@ use proptest::prelude::*;
 use sfco_edge::ros2::convert::Adapter;
 use sfco_edge::ros2::keys::Attachment;
 use sfco_edge::ros2::msgs::{
-    Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped,
-    RosMessage, StringMsg, Time,
+    Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped, RosMessage,
+    StringMsg, Time,
 };
 use sfco_edge::ros2::Ros2Config;
 

@@ -17,8 +17,8 @@ use crate::sfco::{DriveConfig, Driven};
 use anyhow::{anyhow, Context};
 use sfco_edge::ros2::keys;
 use sfco_edge::ros2::msgs::{
-    Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped,
-    RosMessage, StringMsg, Time,
+    Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped, RosMessage,
+    StringMsg, Time,
 };
 use sfco_edge::ros2::node::{decode_sample, RmwNode, RmwPublisher};
 use sfco_edge::ros2::{Distro, Ros2Config};
@@ -48,7 +48,8 @@ pub struct Ros2Args {
 }
 
 fn parse_distro(s: &str) -> Result<Distro, String> {
-    s.parse().map_err(|e: sfco_edge::ros2::Ros2Error| e.to_string())
+    s.parse()
+        .map_err(|e: sfco_edge::ros2::Ros2Error| e.to_string())
 }
 
 impl Ros2Args {
@@ -173,7 +174,9 @@ impl Ros2Robot {
         .await?;
         Ok(Ros2Robot {
             task: node.publisher::<StringMsg>(&topics.task).await?,
-            detections: node.publisher::<Detection3DArray>(&topics.detections).await?,
+            detections: node
+                .publisher::<Detection3DArray>(&topics.detections)
+                .await?,
             waypoints: node.publisher::<PoseArray>(&topics.waypoints).await?,
             goals: node.subscriber::<PoseStamped>(&topics.goal).await?,
             status: node.subscriber::<StringMsg>(&topics.status).await?,
@@ -291,7 +294,10 @@ pub async fn drive_episode(
             robot.detections.put(&dets).await?;
             robot.waypoints.put(&poses).await?;
             match robot
-                .next_goal(Time::from_ns(stamp_ns), Duration::from_millis(cfg.resend_ms))
+                .next_goal(
+                    Time::from_ns(stamp_ns),
+                    Duration::from_millis(cfg.resend_ms),
+                )
                 .await?
             {
                 Some(g) => break Some(g),

@@ -32,7 +32,10 @@ fn wait(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
         if let Some(status) = child.try_wait().unwrap() {
             return status;
         }
-        assert!(Instant::now() < deadline, "process did not exit in {timeout:?}");
+        assert!(
+            Instant::now() < deadline,
+            "process did not exit in {timeout:?}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -49,7 +52,13 @@ fn an_episode_through_ros2_matches_the_native_keys() {
     let base = std::env::temp_dir().join(format!("sfco-ros2-{}", std::process::id()));
     let _cloud = Guard(
         Command::new(sibling("sfco-cloud"))
-            .args(["--replica", "ros2-cloud", "--no-multicast", "--listen", &hub])
+            .args([
+                "--replica",
+                "ros2-cloud",
+                "--no-multicast",
+                "--listen",
+                &hub,
+            ])
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
             .spawn()
@@ -57,7 +66,14 @@ fn an_episode_through_ros2_matches_the_native_keys() {
     );
     let _edge = Guard(
         Command::new(sibling("sfco-edge"))
-            .args(["--robot", &robot, "--no-fallback", "--ros2", "--connect", &hub])
+            .args([
+                "--robot",
+                &robot,
+                "--no-fallback",
+                "--ros2",
+                "--connect",
+                &hub,
+            ])
             .args(["--no-multicast", "--listen", "tcp/127.0.0.1:0"])
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
@@ -79,19 +95,35 @@ fn an_episode_through_ros2_matches_the_native_keys() {
         }
         let mut sim = Guard(cmd.spawn().unwrap());
         let status = wait(&mut sim.0, Duration::from_secs(120));
-        assert!(status.success(), "sfco-sim serve (ros2: {ros2}) failed: {status:?}");
+        assert!(
+            status.success(),
+            "sfco-sim serve (ros2: {ros2}) failed: {status:?}"
+        );
         out
     };
     let native = play(false);
     let ros2 = play(true);
 
     let results = |dir: &Path| read_json(&dir.join("results.json"));
-    assert_eq!(results(&native), results(&ros2), "the same official results");
+    assert_eq!(
+        results(&native),
+        results(&ros2),
+        "the same official results"
+    );
     let (a, b) = (
         read_json(&native.join("summary.json")),
         read_json(&ros2.join("summary.json")),
     );
-    for metric in ["TL", "NE", "OSR", "SR", "SPL", "episodes", "planner_calls", "L_Tok"] {
+    for metric in [
+        "TL",
+        "NE",
+        "OSR",
+        "SR",
+        "SPL",
+        "episodes",
+        "planner_calls",
+        "L_Tok",
+    ] {
         assert!(a.get(metric).is_some(), "summary has {metric}: {a}");
         assert_eq!(a[metric], b[metric], "{metric}");
     }
@@ -102,8 +134,15 @@ fn an_episode_through_ros2_matches_the_native_keys() {
     };
     let (ra, rb) = (record(&native), record(&ros2));
     assert_eq!(ra["trajectory"], rb["trajectory"]);
-    assert!(ra["trajectory"].as_array().unwrap().len() >= 2, "the robot moved");
+    assert!(
+        ra["trajectory"].as_array().unwrap().len() >= 2,
+        "the robot moved"
+    );
     assert_eq!(ra["planner_calls"], rb["planner_calls"]);
-    assert_eq!(rb["note"], serde_json::Value::Null, "the report came back over ROS 2");
+    assert_eq!(
+        rb["note"],
+        serde_json::Value::Null,
+        "the report came back over ROS 2"
+    );
     std::fs::remove_dir_all(&base).ok();
 }

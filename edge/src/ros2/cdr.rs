@@ -240,7 +240,10 @@ mod tests {
         let mut r = Reader::new(&[0, 1, 0, 0, 2, 0, 0, 0, b'a', b'b']).unwrap();
         assert_eq!(r.string("s").unwrap_err(), CdrError::NoNul { what: "s" });
         let mut r = Reader::new(&[0, 1, 0, 0, 0, 0, 0, 0]).unwrap();
-        assert_eq!(r.string("s").unwrap_err(), CdrError::EmptyString { what: "s" });
+        assert_eq!(
+            r.string("s").unwrap_err(),
+            CdrError::EmptyString { what: "s" }
+        );
         let mut r = Reader::new(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff]).unwrap();
         assert!(matches!(
             r.seq_len("poses", 56),

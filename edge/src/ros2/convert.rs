@@ -98,7 +98,11 @@ impl Episode {
         if let Some(&s) = self.steps.get(&ns) {
             return Ok((s, ns));
         }
-        if self.steps.last_key_value().is_some_and(|(&last, _)| ns < last) {
+        if self
+            .steps
+            .last_key_value()
+            .is_some_and(|(&last, _)| ns < last)
+        {
             return Err(Rejection::Stale(stamp));
         }
         let s = self.next_step;
@@ -265,7 +269,10 @@ impl Adapter {
                 continue;
             }
             // The best hypothesis; the first one on ties.
-            let best = d.results.iter().reduce(|a, b| if b.score > a.score { b } else { a });
+            let best = d
+                .results
+                .iter()
+                .reduce(|a, b| if b.score > a.score { b } else { a });
             let Some(h) = best else {
                 self.stats.rejected_detections += 1;
                 continue;
@@ -578,7 +585,11 @@ mod tests {
             .unwrap();
         assert_eq!((t.episode.as_str(), t.kind), ("e9", TaskKind::Reverie));
         assert!(a.task(&StringMsg { data: "  ".into() }).is_err());
-        assert!(a.task(&StringMsg { data: "{oops".into() }).is_err());
+        assert!(a
+            .task(&StringMsg {
+                data: "{oops".into()
+            })
+            .is_err());
         assert_eq!(a.stats.bad_messages, 2);
     }
 }

@@ -49,12 +49,17 @@ fn check_name(what: &'static str, name: &str, absolute: bool) -> Result<(), Ros2
         why: why.to_owned(),
     };
     let body = if absolute {
-        name.strip_prefix('/').ok_or_else(|| bad("must start with '/'"))?
+        name.strip_prefix('/')
+            .ok_or_else(|| bad("must start with '/'"))?
     } else {
         name
     };
     if body.is_empty() {
-        return if absolute { Ok(()) } else { Err(bad("is empty")) };
+        return if absolute {
+            Ok(())
+        } else {
+            Err(bad("is empty"))
+        };
     }
     if name.len() > 255 {
         return Err(bad("is longer than 255 characters"));
@@ -66,7 +71,10 @@ fn check_name(what: &'static str, name: &str, absolute: bool) -> Result<(), Ros2
         if token.starts_with(|c: char| c.is_ascii_digit()) {
             return Err(bad("has a token starting with a digit"));
         }
-        if !token.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_') {
+        if !token
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_')
+        {
             return Err(bad("may only hold ASCII letters, digits, '_' and '/'"));
         }
     }

@@ -63,7 +63,12 @@ pub const TYPES: &[TypeDesc] = &[
     ),
     (
         "geometry_msgs/msg/Quaternion",
-        &[("x", FLOAT64), ("y", FLOAT64), ("z", FLOAT64), ("w", FLOAT64)],
+        &[
+            ("x", FLOAT64),
+            ("y", FLOAT64),
+            ("z", FLOAT64),
+            ("w", FLOAT64),
+        ],
     ),
     (
         "geometry_msgs/msg/Pose",
@@ -100,10 +105,7 @@ pub const TYPES: &[TypeDesc] = &[
     (
         "vision_msgs/msg/ObjectHypothesisWithPose",
         &[
-            (
-                "hypothesis",
-                Ty::Nested("vision_msgs/msg/ObjectHypothesis"),
-            ),
+            ("hypothesis", Ty::Nested("vision_msgs/msg/ObjectHypothesis")),
             ("pose", Ty::Nested("geometry_msgs/msg/PoseWithCovariance")),
         ],
     ),
@@ -582,10 +584,7 @@ mod tests {
     fn messages_round_trip() {
         let det = Detection3DArray {
             header: Header {
-                stamp: Time {
-                    sec: 3,
-                    nanosec: 7,
-                },
+                stamp: Time { sec: 3, nanosec: 7 },
                 frame_id: "base_link".into(),
             },
             detections: vec![Detection3D {
