@@ -200,6 +200,12 @@ def cmd_encode(_):
     ns = 1_765_650_000_123_456_789
     objects = [("couch", 0.87, (2.1, 0.4, -0.3), "t1"), ("fridge", 0.5, (-1.0, -2.0, 0.5), "")]
     samples = [
+        # The task first: it starts the episode the observations belong to.
+        {
+            "type": "std_msgs/msg/String",
+            "hex": m.cdr(m.string("Walk past the sofa and stop at the fridge.")).hex(),
+            "value": {"data": "Walk past the sofa and stop at the fridge."},
+        },
         {
             "type": "vision_msgs/msg/Detection3DArray",
             "hex": m.cdr(m.detections(ns, "base_link", objects)).hex(),
@@ -209,11 +215,6 @@ def cmd_encode(_):
             "type": "geometry_msgs/msg/PoseArray",
             "hex": m.cdr(m.poses(ns, "base_link", [((1.8, -0.2, 0.0), -0.11), ((0.1, 2.4, 0.9), 1.53)])).hex(),
             "value": {"stamp_ns": ns, "poses": [[1.8, -0.2, 0.0, -0.11], [0.1, 2.4, 0.9, 1.53]]},
-        },
-        {
-            "type": "std_msgs/msg/String",
-            "hex": m.cdr(m.string("Walk past the sofa and stop at the fridge.")).hex(),
-            "value": {"data": "Walk past the sofa and stop at the fridge."},
         },
     ]
     print(json.dumps(samples))
