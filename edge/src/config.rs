@@ -42,6 +42,8 @@ pub struct EdgeConfig {
     pub client: ClientConfig,
     /// What Rerun recordings show (when `--rrd`, `--rrd-dir` or `--rerun` is on).
     pub recorder: RecorderConfig,
+    /// ROS 2 over rmw_zenoh (`--ros2`), beside the native keys.
+    pub ros2: crate::ros2::Ros2Config,
 }
 
 impl Default for EdgeConfig {
@@ -53,6 +55,7 @@ impl Default for EdgeConfig {
             core: CoreConfig::default(),
             client: ClientConfig::default(),
             recorder: RecorderConfig::default(),
+            ros2: crate::ros2::Ros2Config::default(),
         }
     }
 }
@@ -74,6 +77,7 @@ impl EdgeConfig {
         sfco_shared::keys::validate_id(&self.robot).map_err(|e| format!("robot: {e}"))?;
         self.core.validate()?;
         self.recorder.validate()?;
+        self.ros2.validate().map_err(|e| e.to_string())?;
         self.client.validate()
     }
 }

@@ -15,6 +15,7 @@
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
 //! - [`route`]: where a trajectory leaves the reference path (marked in recordings).
+//! - [`serve_ros2`]: `sfco-sim serve --ros2`, that robot as a ROS 2 node on rmw_zenoh.
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`progress`]: the progress bars of the eval commands.
@@ -39,6 +40,7 @@ pub mod report;
 pub mod route;
 pub mod scan;
 pub mod serve;
+pub mod serve_ros2;
 pub mod sfco;
 pub mod stats;
 pub mod sweep;
