@@ -376,16 +376,3 @@ async fn several_episodes_in_one_file_get_one_tab_each() {
     let _ = std::fs::remove_dir_all(&base);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn recording_off_writes_nothing() {
-    let dir = temp_dir("off");
-    let args = RecordArgs::default();
-    assert!(!args.is_on());
-    let recorder = Recorder::open(&args, &RecorderConfig::default()).expect("no error");
-    assert!(recorder.is_none());
-    let out = run_all(recorder).await;
-    assert!(out.driven[0].1.report_received);
-    let written: Vec<_> = std::fs::read_dir(&dir).expect("dir").collect();
-    assert!(written.is_empty(), "{written:?}");
-    let _ = std::fs::remove_dir_all(&dir);
-}

@@ -303,6 +303,9 @@ struct Inner {
     episodes: Mutex<BTreeMap<String, EpisodeState>>,
 }
 
+/// Recorders made in this process ([`Recorder::made`]).
+static MADE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 /// A cheap handle on the run's recordings (clones share them).
 #[derive(Clone)]
 pub struct Recorder {
@@ -362,7 +365,13 @@ impl Recorder {
         Recorder::new(Sinks::One(rec), None, RecorderConfig::default())
     }
 
+    /// Recorders made so far in this process (a recording that is off makes none).
+    pub fn made() -> usize {
+        MADE.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     fn new(sinks: Sinks, only: Option<BTreeSet<String>>, cfg: RecorderConfig) -> Recorder {
+        MADE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         Recorder {
             inner: Arc::new(Inner {
                 sinks,
