@@ -375,4 +375,3 @@ async fn several_episodes_in_one_file_get_one_tab_each() {
     assert_eq!(rrd.containers(), 2 * CONTAINERS_PER_EPISODE + 1);
     let _ = std::fs::remove_dir_all(&base);
 }
-
