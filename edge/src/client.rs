@@ -190,6 +190,18 @@ impl Replicas {
         drop(g);
         self.changed.notify_waiters();
     }
+
+    /// Resolves once `holds` is true of the live set (at once if it already is).
+    async fn until(&self, holds: impl Fn(&[String]) -> bool) {
+        loop {
+            // Registered before the check, so a change in between is not missed.
+            let changed = self.changed.notified();
+            if holds(&self.snapshot()) {
+                return;
+            }
+            changed.await;
+        }
+    }
 }
 
 pub struct PlanClient {
@@ -265,17 +277,9 @@ impl PlanClient {
 
     /// Waits until at least `n` replicas are alive, or the timeout passes.
     pub async fn wait_for_replicas(&self, n: usize, timeout: Duration) -> bool {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let notified = self.replicas.changed.notified();
-            if self.replicas.snapshot().len() >= n {
-                return true;
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() || tokio::time::timeout(left, notified).await.is_err() {
-                return self.replicas.snapshot().len() >= n;
-            }
-        }
+        tokio::time::timeout(timeout, self.replicas.until(|live| live.len() >= n))
+            .await
+            .is_ok()
     }
 
     fn pick(&self, live: &[String]) -> Option<String> {
@@ -306,15 +310,9 @@ impl PlanClient {
                 error,
             })?;
         // A replica whose token goes away will not answer: stop waiting for it then.
-        let gone = async {
-            loop {
-                let changed = self.replicas.changed.notified();
-                if !self.replicas.snapshot().iter().any(|r| r == replica) {
-                    return;
-                }
-                changed.await;
-            }
-        };
+        let gone = self
+            .replicas
+            .until(|live| !live.iter().any(|r| r == replica));
         let reply = tokio::select! {
             r = tokio::time::timeout(timeout, replies.recv_async()) => match r {
                 Err(_) | Ok(Err(_)) => {
@@ -373,15 +371,7 @@ impl PlanClient {
         for attempt in 0..attempts {
             if attempt > 0 {
                 // Back off, unless the last replica vanishes meanwhile: then fall back now.
-                let gone = async {
-                    loop {
-                        let changed = self.replicas.changed.notified();
-                        if self.replicas.snapshot().is_empty() {
-                            return;
-                        }
-                        changed.await;
-                    }
-                };
+                let gone = self.replicas.until(<[String]>::is_empty);
                 tokio::select! {
                     () = tokio::time::sleep(backoff) => {}
                     () = gone => {}

@@ -52,7 +52,7 @@ impl Words {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Landmarks {
     pub not_landmarks: Words,
@@ -63,13 +63,13 @@ pub struct Landmarks {
     pub rooms: Vec<(String, String)>,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Labels {
     pub not_object_words: Words,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RoomSeed {
     pub room: String,
@@ -77,7 +77,7 @@ pub struct RoomSeed {
     pub objects: Vec<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Cues {
     pub strong_turn: Words,
@@ -93,7 +93,7 @@ pub struct Cues {
     pub relational: Words,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Acts {
     pub verbs: Words,
@@ -103,7 +103,7 @@ pub struct Acts {
     pub step_verb_next: Words,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Clauses {
     pub ordinals: Words,
@@ -113,7 +113,7 @@ pub struct Clauses {
 }
 
 /// Every word list of the rules planner.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Lexicon {
     pub landmarks: Landmarks,
@@ -131,7 +131,7 @@ impl Lexicon {
         static LEX: OnceLock<Lexicon> = OnceLock::new();
         // The embedded file is checked by a unit test; an empty lexicon would only plan
         // "approach the doorway".
-        LEX.get_or_init(|| Lexicon::from_toml(BUILTIN_TOML).unwrap_or_else(|_| Lexicon::empty()))
+        LEX.get_or_init(|| Lexicon::from_toml(BUILTIN_TOML).unwrap_or_default())
     }
 
     /// Reads a lexicon and checks that every single-word list holds single lower-case
@@ -177,46 +177,6 @@ impl Lexicon {
             ("clauses.verbs", &self.clauses.verbs),
             ("clauses.breaks", &self.clauses.breaks),
         ]
-    }
-
-    fn empty() -> Lexicon {
-        Lexicon {
-            landmarks: Landmarks {
-                not_landmarks: Words::default(),
-                phrases: Vec::new(),
-                rooms: Vec::new(),
-            },
-            labels: Labels {
-                not_object_words: Words::default(),
-            },
-            room_seeds: Vec::new(),
-            cues: Cues {
-                strong_turn: Words::default(),
-                turn: Words::default(),
-                right_adverb_next: Words::default(),
-                forward: Words::default(),
-                through: Words::default(),
-                exit: Words::default(),
-                stop: Words::default(),
-                approach: Words::default(),
-                up: Words::default(),
-                down: Words::default(),
-                relational: Words::default(),
-            },
-            acts: Acts {
-                verbs: Words::default(),
-                not_before: Words::default(),
-                adjective_next: Words::default(),
-                move_motion_next: Words::default(),
-                step_verb_next: Words::default(),
-            },
-            clauses: Clauses {
-                ordinals: Words::default(),
-                count_words: Words::default(),
-                verbs: Words::default(),
-                breaks: Words::default(),
-            },
-        }
     }
 }
 

@@ -28,6 +28,11 @@ fn stats_file(data: &Path) -> std::path::PathBuf {
 }
 
 fn cloud(hub: u16, stats: &Path) -> Child {
+    cloud_replica("lossy", hub, stats)
+}
+
+/// An external `sfco-cloud` process serving as `replica`, a client of the hub.
+fn cloud_replica(replica: &str, hub: u16, stats: &Path) -> Child {
     let bin = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name("sfco-cloud");
     assert!(
         bin.exists(),
@@ -37,7 +42,7 @@ fn cloud(hub: u16, stats: &Path) -> Child {
     Command::new(bin)
         .args([
             "--replica",
-            "lossy",
+            replica,
             "--no-multicast",
             "--listen",
             "tcp/127.0.0.1:0",
@@ -175,35 +180,21 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
 }
 
 /// Runs `episodes` against an external cloud at `hub`; with `kill_after`, the cloud is
-/// SIGKILLed that long into the run. Returns the wall time and the episodes that fell back.
+/// SIGKILLed once that many episodes are done (so the kill always falls inside the run,
+/// after the edge has seen the cloud). Returns the wall time and the episodes that fell
+/// back.
 async fn timed_run(
     world: Arc<World>,
     episodes: Vec<sfco_sim::episodes::Episode>,
     hub_port: u16,
     stats: &Path,
-    kill_after: Option<Duration>,
+    kill_after: Option<usize>,
 ) -> (Duration, usize) {
     let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
         .await
         .unwrap();
     let replica = format!("timed{}", hub_port);
-    let mut cloud =
-        Command::new(Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name("sfco-cloud"))
-            .args([
-                "--replica",
-                &replica,
-                "--no-multicast",
-                "--listen",
-                "tcp/127.0.0.1:0",
-            ])
-            .arg("--stats")
-            .arg(stats)
-            .arg("--connect")
-            .arg(format!("tcp/127.0.0.1:{hub_port}"))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap();
+    let mut cloud = cloud_replica(&replica, hub_port, stats);
     assert!(net::wait_for_token(
         &hub,
         &sfco_shared::keys::planner_alive(&replica).unwrap(),
@@ -224,26 +215,22 @@ async fn timed_run(
         recorder: None,
     };
     let pid = cloud.id();
-    let killer = kill_after.map(|after| {
-        std::thread::spawn(move || {
-            std::thread::sleep(after);
+    let done = AtomicUsize::new(0);
+    let on_done = move |_: &sfco_sim::episodes::Episode, _: &sfco_sim::sfco::Driven| {
+        let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+        if Some(n) == kill_after {
+            // SIGKILL: no goodbye.
             let _ = Command::new("kill")
                 .args(["-KILL", &pid.to_string()])
                 .status();
-        })
-    });
+        }
+    };
     let t0 = std::time::Instant::now();
-    let out = tokio::time::timeout(
-        Duration::from_secs(600),
-        run(world, episodes, cfg, |_, _| {}),
-    )
-    .await
-    .expect("run finished in time")
-    .expect("run succeeded");
+    let out = tokio::time::timeout(Duration::from_secs(600), run(world, episodes, cfg, on_done))
+        .await
+        .expect("run finished in time")
+        .expect("run succeeded");
     let wall = t0.elapsed();
-    if let Some(k) = killer {
-        k.join().unwrap();
-    }
     let _ = cloud.kill();
     let _ = cloud.wait();
     hub.close().await.unwrap();
@@ -285,7 +272,8 @@ async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
         None,
     )
     .await;
-    let kill_after = (healthy / 5).max(Duration::from_millis(300));
+    // Early in the run: after a tenth of the episodes.
+    let kill_after = (n / 10).max(1);
     let (killed, killed_fb) = timed_run(
         world,
         episodes,
@@ -297,7 +285,7 @@ async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
     let ratio = killed.as_secs_f64() / healthy.as_secs_f64();
     eprintln!(
         "{n} episodes: healthy {healthy:?} ({healthy_fb} fell back), cloud killed after \
-         {kill_after:?}: {killed:?} ({killed_fb} fell back), ratio {ratio:.2}"
+         {kill_after} episodes: {killed:?} ({killed_fb} fell back), ratio {ratio:.2}"
     );
     assert_eq!(healthy_fb, 0, "the healthy run never fell back");
     assert!(
