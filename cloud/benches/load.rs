@@ -289,6 +289,7 @@ async fn run_mode(mode: Mode) -> Result<()> {
         .collect();
     barrier.wait().await;
     let t0 = Instant::now();
+    let cpu0 = cpu_time_s();
     let mut rtt = Vec::new();
     let mut lost = 0;
     for t in tasks {
@@ -297,6 +298,7 @@ async fn run_mode(mode: Mode) -> Result<()> {
         lost += r.lost;
     }
     let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_time_s() - cpu0;
     let _ = stop_tx.send(true);
     let stats = svc.await.map_err(|e| anyhow!(e))??;
     cloud.close().await.map_err(|e| anyhow!(e))?;
@@ -332,7 +334,28 @@ async fn run_mode(mode: Mode) -> Result<()> {
         stats.served,
         stats.errors
     );
+    // Robots, router and cloud share this process: its CPU time over the measured window
+    // says whether the machine's cores, not the replica, set the pace.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!(
+        "cpu: {:.2} of {cores} cores busy over {:.3} s; {:.0} us of CPU per request (robots, router and cloud together); the planner call took {:.0} us p50 of wall time under this load",
+        cpu / wall.max(1e-9),
+        wall,
+        cpu / (rtt.len().max(1) as f64) * 1e6,
+        stats.latency_ms_p50 * 1e3,
+    );
     Ok(())
+}
+
+/// User plus system CPU time of this process so far, seconds.
+fn cpu_time_s() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own; RUSAGE_SELF is valid.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return 0.0;
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    s(u.ru_utime) + s(u.ru_stime)
 }
 
 fn main() -> Result<()> {

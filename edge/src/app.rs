@@ -30,9 +30,47 @@ pub struct EdgeStats {
     pub rejected_candidates: u32,
     /// Plan replies that answered a request no longer pending.
     pub stale_replies: u32,
+    /// The edge step (the step's last input in -> action published) over the latest
+    /// steps acted on at once ([`Recent::CAP`] at most), microseconds.
+    #[serde(default)]
+    pub step_us_p50: u32,
+    #[serde(default)]
+    pub step_us_p99: u32,
+    /// Of the same steps: the decision alone (bridge, trigger rule, navigator), without
+    /// decoding, pairing and publishing, microseconds.
+    #[serde(default)]
+    pub decide_us_p50: u32,
+    #[serde(default)]
+    pub decide_us_p99: u32,
     /// The ROS 2 side's counts, when `--ros2` is on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ros2: Option<crate::ros2::Ros2Stats>,
+}
+
+/// The latest samples of a per-step figure, bounded, for the exit line's percentiles.
+#[derive(Default)]
+struct Recent(std::collections::VecDeque<u32>);
+
+impl Recent {
+    const CAP: usize = 8192;
+
+    fn push(&mut self, v: u32) {
+        if self.0.len() == Self::CAP {
+            self.0.pop_front();
+        }
+        self.0.push_back(v);
+    }
+
+    /// Nearest-rank percentile (0 without samples).
+    fn percentile(&self, p: f64) -> u32 {
+        let mut v: Vec<u32> = self.0.iter().copied().collect();
+        if v.is_empty() {
+            return 0;
+        }
+        v.sort_unstable();
+        let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+        v[rank.clamp(1, v.len()) - 1]
+    }
 }
 
 fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
@@ -190,6 +228,7 @@ pub async fn run_with(
     let mut core: Option<EpisodeCore> = None;
     let mut pairing = Pairing::default();
     let mut stats = EdgeStats::default();
+    let (mut step_recent, mut decide_recent) = (Recent::default(), Recent::default());
     // Recording only: the step each outstanding request was made at.
     let mut request_steps: BTreeMap<u64, u32> = BTreeMap::new();
     tokio::pin!(shutdown);
@@ -219,7 +258,9 @@ pub async fn run_with(
                 // `$since`: the step's (first, last) input arrivals, for a fresh action.
                 let since: Option<(Instant, Instant)> = $since;
                 if let (Some((first, last)), Some(c)) = (since, core.as_mut()) {
-                    c.record_step_latency(micros(last, Instant::now()), micros(first, last));
+                    let step_us = micros(last, Instant::now());
+                    c.record_step_latency(step_us, micros(first, last));
+                    step_recent.push(step_us);
                 }
                 if let Some(n) = ros2.as_mut() {
                     n.on_action(action).await?;
@@ -362,8 +403,13 @@ pub async fn run_with(
             .find(|s| pairing.cands.contains_key(s));
         if let (Some(step), Some(c)) = (ready, core.as_mut()) {
             if let Some(p) = pairing.take(step) {
+                let decide_start = Instant::now();
                 let fx = c.on_observation(&p.det, p.cands);
+                let decide_us = micros(decide_start, Instant::now());
                 let held = fx.action.is_none() || fx.resent;
+                if !held {
+                    decide_recent.push(decide_us);
+                }
                 apply!(fx, if held { None } else { Some((p.first, p.last)) });
             }
         }
@@ -373,5 +419,9 @@ pub async fn run_with(
         apply!(fx, None);
     }
     stats.ros2 = ros2.as_ref().map(|n| n.stats().clone());
+    stats.step_us_p50 = step_recent.percentile(50.0);
+    stats.step_us_p99 = step_recent.percentile(99.0);
+    stats.decide_us_p50 = decide_recent.percentile(50.0);
+    stats.decide_us_p99 = decide_recent.percentile(99.0);
     Ok(stats)
 }

@@ -147,7 +147,13 @@ impl TopoMap {
                 break;
             }
             let p = self.to_odom(o.position_m);
-            let same = self.by_label.entry(o.label.clone()).or_default();
+            // Look up before inserting: most labels are known, and a key costs a copy.
+            if !self.by_label.contains_key(o.label.as_str()) {
+                self.by_label.insert(o.label.clone(), Vec::new());
+            }
+            let Some(same) = self.by_label.get_mut(o.label.as_str()) else {
+                continue;
+            };
             let known = same
                 .iter()
                 .any(|&i| planar(self.objects[i].position_m, p) < SAME_OBJECT_M);

@@ -1,19 +1,22 @@
 //! `sfco-sim serve`: the simulator plays one robot for an external `sfco-edge`.
 //!
-//! It publishes the episode's task, then per step the detections and candidates, applies
-//! the edge's actions, and finally scores the episode into `--out` like `eval` does.
+//! It publishes an episode's task, then per step the detections and candidates, applies
+//! the edge's actions, and finally scores the episodes into `--out` like `eval` does. One
+//! episode (`--episode`) or a stretch of the split (`--skip`, `--limit`), one after
+//! another; `summary.json` then also carries the run's system figures (the edge step as
+//! the edge measured it and as the simulator saw it across the process boundary).
 
 use crate::config::SimConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::{self, SplitSpec};
 use crate::eval;
-use crate::sfco::{drive_episode_recorded, DriveConfig, RobotLink};
+use crate::sfco::{describe, drive_episode_recorded, DriveConfig, RobotLink, RunOutput};
 use crate::world::World;
 use anyhow::{anyhow, Context};
 use sfco_net::NetArgs;
 use sfco_shared::keys;
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
@@ -23,9 +26,19 @@ pub struct ServeArgs {
     /// Named split holding the episode
     #[arg(long)]
     pub split: String,
-    /// Episode to play (instr_id, e.g. 4332_0)
-    #[arg(long, value_name = "INSTR_ID")]
-    pub episode: String,
+    /// Episode to play (instr_id, e.g. 4332_0); without it, the split's episodes from
+    /// --skip, at most --limit of them, one after another
+    #[arg(long, value_name = "INSTR_ID", conflicts_with_all = ["skip", "limit"])]
+    pub episode: Option<String>,
+    /// Without --episode: skip the split's first N episodes
+    #[arg(long, value_name = "N")]
+    pub skip: Option<usize>,
+    /// Without --episode: play at most N episodes
+    #[arg(long, value_name = "N")]
+    pub limit: Option<usize>,
+    /// Hide the progress bar
+    #[arg(long)]
+    pub no_progress: bool,
     /// Output folder for results.json, summary.json and episodes.jsonl
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -51,11 +64,27 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         &SplitSpec::Named(args.split.clone()),
         cfg.eval.reverie_instructions,
     )?;
-    let episode = eps
-        .iter()
-        .find(|e| e.instr_id == args.episode)
-        .ok_or_else(|| anyhow!("no episode {:?} in split {}", args.episode, args.split))?
-        .clone();
+    let episodes: Vec<_> = match &args.episode {
+        Some(id) => vec![eps
+            .iter()
+            .find(|e| &e.instr_id == id)
+            .ok_or_else(|| anyhow!("no episode {id:?} in split {}", args.split))?
+            .clone()],
+        None => eps
+            .iter()
+            .skip(args.skip.unwrap_or(0))
+            .take(args.limit.unwrap_or(usize::MAX))
+            .cloned()
+            .collect(),
+    };
+    if episodes.is_empty() {
+        return Err(anyhow!(
+            "no episodes to play: split {} has {} (--skip {})",
+            args.split,
+            eps.len(),
+            args.skip.unwrap_or(0)
+        ));
+    }
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let ros2 = args.ros2.config()?;
     let mut ros2_robot = match ros2.enabled {
@@ -82,10 +111,9 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     }
     tracing::info!(
         robot = args.robot,
-        episode = episode.instr_id,
+        episodes = episodes.len(),
         "edge found, playing"
     );
-    let sim = EpisodeSim::from_world(&world, &episode, &cfg.detector, cfg.eval.seed)?;
     let drive = DriveConfig {
         max_steps: cfg.eval.max_steps + 1,
         ..DriveConfig::default()
@@ -94,15 +122,30 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         &args.record,
         &sfco_edge::recorder::RecorderConfig::default(),
     )?;
-    let driven = match ros2_robot.as_mut() {
-        Some(r) => crate::serve_ros2::drive_episode(r, sim, &episode, &drive).await?,
-        None => drive_episode_recorded(&link, sim, &episode, &drive, recorder.as_ref()).await?,
-    };
+    let bar = crate::progress::episode_bar(episodes.len(), !args.no_progress && episodes.len() > 1);
+    bar.set_message(format!("serve {}", args.robot));
+    let started = Instant::now();
+    let mut driven = Vec::with_capacity(episodes.len());
+    for episode in &episodes {
+        let sim = EpisodeSim::from_world(&world, episode, &cfg.detector, cfg.eval.seed)?;
+        let d = match ros2_robot.as_mut() {
+            Some(r) => crate::serve_ros2::drive_episode(r, sim, episode, &drive).await?,
+            None => drive_episode_recorded(&link, sim, episode, &drive, recorder.as_ref()).await?,
+        };
+        driven.push((episode.clone(), d));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
     if let Some(r) = recorder {
         r.finish_run();
     }
-    let records = vec![driven.record(&episode)];
-    let episodes = vec![episode];
+    let run = RunOutput {
+        driven,
+        edges: Vec::new(),
+        cloud: None,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    let records: Vec<_> = run.driven.iter().map(|(e, d)| d.record(e)).collect();
     let (scores, summary) = eval::score(&world, &episodes, &records)?;
     let mut extra = serde_json::Map::new();
     extra.insert("split".into(), args.split.clone().into());
@@ -111,11 +154,15 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         extra.insert("link".into(), "ros2".into());
     }
     extra.insert("robot".into(), args.robot.clone().into());
+    if let serde_json::Value::Object(figures) = serde_json::to_value(describe(&run))? {
+        extra.extend(figures);
+    }
     eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
-    println!(
-        "{}",
-        eval::summary_table(&format!("{} / {}", args.split, args.episode), &summary)
-    );
+    let title = match &args.episode {
+        Some(id) => format!("{} / {id}", args.split),
+        None => format!("{} ({} episodes)", args.split, episodes.len()),
+    };
+    println!("{}", eval::summary_table(&title, &summary));
     session.close().await.map_err(|e| anyhow!(e))?;
     Ok(())
 }

@@ -350,6 +350,7 @@ pub async fn drive_episode(
         invalid_actions,
         timed_out,
         wall_s: start.elapsed().as_secs_f64(),
+        action_rtt_us: Vec::new(),
     })
 }
 

@@ -70,6 +70,10 @@ pub struct Driven {
     /// The edge stopped answering mid-episode.
     pub timed_out: bool,
     pub wall_s: f64,
+    /// Per step answered at the first send: the simulator's view of the edge step, from
+    /// its last input published (the candidates' put returned) to the action received,
+    /// microseconds. Across processes this includes both Zenoh hops.
+    pub action_rtt_us: Vec<u32>,
 }
 
 /// One simulated robot's Zenoh endpoints.
@@ -235,6 +239,7 @@ pub async fn drive_episode_recorded(
 
     let mut invalid_actions = 0;
     let mut timed_out = false;
+    let mut action_rtt_us = Vec::new();
     let mut step: u32 = 0;
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
@@ -245,7 +250,9 @@ pub async fn drive_episode_recorded(
         let det_bytes = wire::encode(&det)?;
         let cand_bytes = wire::encode(&cands)?;
         let step_start = Instant::now();
+        let mut sends = 0u32;
         let action = loop {
+            sends += 1;
             link.session
                 .put(keys::detections(robot)?, det_bytes.clone())
                 .await
@@ -254,6 +261,7 @@ pub async fn drive_episode_recorded(
                 .put(keys::candidates(robot)?, cand_bytes.clone())
                 .await
                 .map_err(|e| anyhow!(e))?;
+            let sent = Instant::now();
             match next_action(
                 link,
                 &episode.instr_id,
@@ -262,7 +270,12 @@ pub async fn drive_episode_recorded(
             )
             .await?
             {
-                Some(a) => break Some(a),
+                Some(a) => {
+                    if sends == 1 {
+                        action_rtt_us.push(micros(sent.elapsed()));
+                    }
+                    break Some(a);
+                }
                 None if step_start.elapsed() >= Duration::from_millis(cfg.step_timeout_ms) => {
                     break None
                 }
@@ -325,7 +338,13 @@ pub async fn drive_episode_recorded(
         invalid_actions,
         timed_out,
         wall_s: start.elapsed().as_secs_f64(),
+        action_rtt_us,
     })
+}
+
+/// A duration in whole microseconds, saturating.
+fn micros(d: Duration) -> u32 {
+    u32::try_from(d.as_micros()).unwrap_or(u32::MAX)
 }
 
 /// The episode's outcome text (official metrics of its trajectory), then its layout.
@@ -425,6 +444,8 @@ pub struct RunConfig {
 /// What a run produced, in episode order.
 pub struct RunOutput {
     pub driven: Vec<(Episode, Driven)>,
+    /// The in-process edges' totals (empty with an external edge).
+    pub edges: Vec<sfco_edge::app::EdgeStats>,
     /// The embedded cloud's totals (None with an external cloud).
     pub cloud: Option<ServeStats>,
     pub wall_s: f64,
@@ -578,9 +599,13 @@ pub async fn run(
         }
     }
     let _ = stop_tx.send(true);
+    let mut edge_stats = Vec::new();
     for e in edges {
         match e.await {
-            Ok(Ok(stats)) => tracing::debug!(?stats, "edge done"),
+            Ok(Ok(stats)) => {
+                tracing::debug!(?stats, "edge done");
+                edge_stats.push(stats);
+            }
             Ok(Err(e)) => tracing::warn!(%e, "edge failed"),
             Err(e) => tracing::warn!(%e, "edge task panicked"),
         }
@@ -605,6 +630,7 @@ pub async fn run(
     results.sort_by_key(|(i, _, _)| *i);
     Ok(RunOutput {
         driven: results.into_iter().map(|(_, e, d)| (e, d)).collect(),
+        edges: edge_stats,
         cloud,
         wall_s: start.elapsed().as_secs_f64(),
     })
@@ -653,6 +679,16 @@ pub struct RunFigures {
     /// other in), microseconds; 0 without samples.
     pub edge_input_wait_us_p50: f64,
     pub edge_input_wait_us_p99: f64,
+    /// The decision alone (bridge, trigger rule, navigator; no decoding or publishing)
+    /// of the steps in `edge_step_us_*`, microseconds, as the in-process edges measured
+    /// it (the slowest edge's percentile); 0 with an external edge.
+    pub edge_decide_us_p50: f64,
+    pub edge_decide_us_p99: f64,
+    /// The simulator's view of the edge step (its last input published -> the action
+    /// received; with the edge in its own process this crosses Zenoh twice),
+    /// microseconds; 0 without samples.
+    pub sim_action_rtt_us_p50: f64,
+    pub sim_action_rtt_us_p99: f64,
     /// Plan request round trip edge -> cloud -> edge, milliseconds; 0 without samples.
     pub trigger_rtt_ms_p50: f64,
     pub trigger_rtt_ms_p99: f64,
@@ -680,6 +716,11 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         .iter()
         .flat_map(|(_, d)| d.report.input_wait_us.iter().map(|&u| f64::from(u)))
         .collect();
+    let action_rtt_us: Vec<f64> = out
+        .driven
+        .iter()
+        .flat_map(|(_, d)| d.action_rtt_us.iter().map(|&u| f64::from(u)))
+        .collect();
     let rtt_ms: Vec<f64> = out
         .driven
         .iter()
@@ -697,6 +738,12 @@ pub fn describe(out: &RunOutput) -> RunFigures {
             .sum()
     };
     use sfco_cloud::service::percentile;
+    let worst_edge = |f: fn(&sfco_edge::app::EdgeStats) -> u32| -> f64 {
+        out.edges
+            .iter()
+            .map(|e| f64::from(f(e)))
+            .fold(0.0, f64::max)
+    };
     RunFigures {
         run_wall_s: out.wall_s,
         episodes_per_s: out.driven.len() as f64 / out.wall_s.max(1e-9),
@@ -706,6 +753,10 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         edge_step_us_p99: percentile(&steps_us, 99.0),
         edge_input_wait_us_p50: percentile(&waits_us, 50.0),
         edge_input_wait_us_p99: percentile(&waits_us, 99.0),
+        edge_decide_us_p50: worst_edge(|e| e.decide_us_p50),
+        edge_decide_us_p99: worst_edge(|e| e.decide_us_p99),
+        sim_action_rtt_us_p50: percentile(&action_rtt_us, 50.0),
+        sim_action_rtt_us_p99: percentile(&action_rtt_us, 99.0),
         trigger_rtt_ms_p50: percentile(&rtt_ms, 50.0),
         trigger_rtt_ms_p99: percentile(&rtt_ms, 99.0),
         rejected_detections_per_episode: f64::from(rejected) / n,

@@ -373,12 +373,14 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 35] = [
+    const SETTING_FIELDS: [&str; 39] = [
         "agent",
         "bound",
         "build",
         "cloud",
         "clutter",
+        "edge_decide_us_p50",
+        "edge_decide_us_p99",
         "edge_input_wait_us_p50",
         "edge_input_wait_us_p99",
         "edge_step_samples",
@@ -400,6 +402,8 @@ mod tests {
         "run_wall_s",
         "seed",
         "setting",
+        "sim_action_rtt_us_p50",
+        "sim_action_rtt_us_p99",
         "split",
         "stale_replies",
         "task",

@@ -232,12 +232,64 @@ fn edge_falls_back_with_only_the_statistics_file() {
         record["trajectory"].as_array().unwrap().len() >= 2,
         "the robot moved on fallback plans: {ep}"
     );
+
+    // A stretch of the split, one episode after another, to the same edge.
+    let stretch = dir.join("stretch");
+    let status = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
+        .args(["--skip", "3", "--limit", "3", "--no-progress"])
+        .args([
+            "--connect",
+            &hub,
+            "--no-multicast",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ])
+        .arg("--out")
+        .arg(&stretch)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(
+        status.success(),
+        "sfco-sim serve --limit 3 failed: {status:?}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(stretch.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 3, "{summary}");
+    assert_eq!(summary["timed_out"], 0, "{summary}");
+    for key in ["edge_step_us_p99", "sim_action_rtt_us_p99"] {
+        assert!(summary[key].as_f64().unwrap() > 0.0, "{key}: {summary}");
+    }
+    let ids: Vec<String> = std::fs::read_to_string(stretch.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["instr_id"].to_string())
+        .collect();
+    assert_eq!(ids.len(), 3);
+    assert!(!ids.iter().any(|id| id.contains(episode)), "{ids:?}");
+
+    // --episode and a stretch are one or the other.
+    let both = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
+        .args(["--episode", episode, "--limit", "2", "--out"])
+        .arg(&stretch)
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2), "{both:?}");
+
     let edge_stats = terminate(&mut edge);
-    assert_eq!(
-        edge_stats["fallbacks"].as_u64(),
-        Some(fallbacks),
+    assert_eq!(edge_stats["episodes"], 4, "{edge_stats}");
+    assert!(
+        edge_stats["fallbacks"].as_u64().unwrap() > fallbacks,
         "{edge_stats}"
     );
+    let (step, decide) = (
+        edge_stats["step_us_p99"].as_u64().unwrap(),
+        edge_stats["decide_us_p99"].as_u64().unwrap(),
+    );
+    assert!(decide > 0 && step >= decide, "{edge_stats}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

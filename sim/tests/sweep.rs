@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 50] = [
+const SUMMARY_KEYS: [&str; 54] = [
     // eval::Summary
     "episodes",
     "TL",
@@ -36,6 +36,8 @@ const SUMMARY_KEYS: [&str; 50] = [
     "invalid_actions",
     "edge_step_us_p50",
     "edge_step_us_p99",
+    "edge_decide_us_p50",
+    "edge_decide_us_p99",
     "edge_input_wait_us_p50",
     "edge_input_wait_us_p99",
     "trigger_rtt_ms_p50",
@@ -48,6 +50,8 @@ const SUMMARY_KEYS: [&str; 50] = [
     "trigger_rtt_samples",
     // the setting
     "setting",
+    "sim_action_rtt_us_p50",
+    "sim_action_rtt_us_p99",
     "tau",
     "bound",
     "no_chain",
