@@ -22,7 +22,7 @@ use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{
     Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanOptions, PlanRequest,
-    SeenObject, StopReason, Task, TaskKind, Telemetry, Trigger,
+    SeenObject, StepMark, StopReason, Task, TaskKind, Telemetry, Trigger, MAX_TRACE,
 };
 
 /// What the edge does while a plan request is outstanding.
@@ -52,6 +52,63 @@ pub struct CoreConfig {
     /// The navigator for object-goal instructions ([`TaskKind::Reverie`]), which name
     /// where to end but not how to get there.
     pub object_goal: ObjectGoalConfig,
+    /// What goes into the bridge's graphs, and when it may trigger.
+    pub bridge: BridgeConfig,
+}
+
+/// When the bridge's time nodes start over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Restart {
+    /// Never: the whole episode is one history (the paper).
+    #[default]
+    Episode,
+    /// At every plan received: the evidence is about the plan being followed.
+    Plan,
+    /// At every subgoal switch: the evidence is about the subgoal being walked to.
+    Subgoal,
+}
+
+/// The inputs of the bridge and the evidence the trigger needs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// Only perceived objects within this distance go into `G^p_t`, metres (0: all
+    /// that were detected).
+    pub perceived_within_m: f32,
+    /// When the history restarts.
+    pub restart: Restart,
+    /// What `G^i_t` holds.
+    pub imagined: ImaginedSource,
+    /// A low-confidence request needs at least this many steps seen by the bridge since
+    /// the last plan arrived (0: none). Right after a plan the bridge has one time node,
+    /// no pairs and `C_t = 0`: that says nothing about the plan. `tau = 1.0` (plan every
+    /// step, SF-Nav) ignores it.
+    pub min_evidence_steps: u32,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            perceived_within_m: 0.0,
+            restart: Restart::Episode,
+            min_evidence_steps: 0,
+            imagined: ImaginedSource::Subgoal,
+        }
+    }
+}
+
+/// Where the bridge's imagined graph comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImaginedSource {
+    /// The active subgoal's imagined graph (its object and the objects the planner
+    /// expects near it; the paper).
+    #[default]
+    Subgoal,
+    /// The landmarks still ahead: the objects of the active subgoal and of every later
+    /// one in the chain.
+    Chain,
 }
 
 impl Default for CoreConfig {
@@ -64,6 +121,7 @@ impl Default for CoreConfig {
             max_seen_in_request: 24,
             navigator: NavigatorConfig::default(),
             object_goal: ObjectGoalConfig::default(),
+            bridge: BridgeConfig::default(),
         }
     }
 }
@@ -72,6 +130,12 @@ impl CoreConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(0.0..=1.0).contains(&self.tau) {
             return Err(format!("tau must lie in [0, 1], got {}", self.tau));
+        }
+        let within = self.bridge.perceived_within_m;
+        if !(within.is_finite() && within >= 0.0) {
+            return Err(format!(
+                "bridge.perceived_within_m must be a distance >= 0, got {within}"
+            ));
         }
         self.navigator.validate()?;
         self.object_goal
@@ -115,6 +179,12 @@ pub struct EpisodeCore {
     cfg: CoreConfig,
     task: Task,
     bridge: Bridge,
+    /// Steps the bridge saw since the last plan arrived.
+    since_plan: u32,
+    /// The bridge starts over at its next step.
+    restart_due: bool,
+    /// The subgoal (chain position and object) the bridge's last step was made under.
+    bridge_subgoal: Option<(usize, String)>,
     nav: Navigator,
     history: Vec<String>,
     next_request: u64,
@@ -161,6 +231,9 @@ impl EpisodeCore {
         };
         let mut core = EpisodeCore {
             bridge: Bridge::new(cfg.bound),
+            since_plan: 0,
+            restart_due: false,
+            bridge_subgoal: None,
             nav: Navigator::new(match task.kind {
                 TaskKind::R2r => cfg.navigator.clone(),
                 TaskKind::Reverie => cfg.object_goal.apply(&cfg.navigator),
@@ -301,16 +374,49 @@ impl EpisodeCore {
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 
+        let subgoal = self
+            .nav
+            .active_index()
+            .zip(self.nav.current().map(|s| s.object.clone()));
+        if self.cfg.bridge.restart == Restart::Subgoal && subgoal != self.bridge_subgoal {
+            self.restart_due = true;
+        }
+        self.bridge_subgoal = subgoal;
+        if std::mem::take(&mut self.restart_due) {
+            self.bridge = Bridge::new(self.cfg.bound);
+        }
+        let within = self.cfg.bridge.perceived_within_m;
         let report = self.bridge.push(
-            graph.labels(),
-            self.nav.imagined().iter().map(String::as_str),
+            graph
+                .objects
+                .iter()
+                .filter(|o| within <= 0.0 || o.dist_m <= within)
+                .map(|o| o.label.as_str()),
+            match self.cfg.bridge.imagined {
+                ImaginedSource::Subgoal => self.nav.imagined().to_vec(),
+                ImaginedSource::Chain => self.nav.ahead().map(|s| s.object.clone()).collect(),
+            }
+            .iter()
+            .map(String::as_str),
         );
+        self.since_plan = self.since_plan.saturating_add(1);
         let mut triggered = false;
-        if self.pending.is_none() && report.confidence <= self.cfg.tau && self.nav.has_plan() {
+        if self.pending.is_none()
+            && report.confidence <= self.cfg.tau
+            && self.nav.has_plan()
+            && (self.cfg.tau >= 1.0 || self.since_plan >= self.cfg.bridge.min_evidence_steps)
+        {
             triggered = true;
             let confidence = report.confidence;
             fx.request =
                 Some(self.request(det.step, Trigger::LowConfidence { confidence }, &graph));
+        }
+        if self.report.trace.len() < MAX_TRACE {
+            self.report.trace.push(StepMark {
+                step: det.step,
+                confidence: report.confidence as f32,
+                requested: triggered,
+            });
         }
         let held = Held {
             graph,
@@ -344,6 +450,10 @@ impl EpisodeCore {
             return fx;
         }
         self.pending = None;
+        self.since_plan = 0;
+        if self.cfg.bridge.restart == Restart::Plan {
+            self.restart_due = true;
+        }
         self.report.planner_calls += 1;
         if source == PlanSource::Fallback {
             self.report.fallbacks += 1;
@@ -567,7 +677,9 @@ mod tests {
 
     #[test]
     fn waits_for_the_initial_plan_then_acts() {
-        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 7);
+        let mut cfg = CoreConfig::default();
+        cfg.bridge.min_evidence_steps = 2;
+        let (mut core, fx) = EpisodeCore::start(cfg, task(), 7);
         let req = fx.request.clone().expect("initial request");
         assert_eq!((req.request_id, req.trigger), (7, Trigger::Initial));
         let (d, c) = obs(0, &["sofa"]);
@@ -581,28 +693,62 @@ mod tests {
             .on_plan(99, &plan(), PlanSource::Cloud, 0.001)
             .action
             .is_none());
-        // The initial plan is in: step 0 is looked at now; C_0 = 0 triggers a replan.
+        // The initial plan is in: step 0 is looked at now. C_0 = 0, but one time node
+        // is no evidence about the plan, so no second request goes out.
         let fx = answer(&mut core, &fx).unwrap();
-        let req = fx
-            .request
-            .clone()
-            .expect("low-confidence request at step 0");
-        assert!(matches!(req.trigger, Trigger::LowConfidence { .. }));
-        assert_eq!(req.perceived[0].label, "sofa");
-        assert!(fx.action.is_none(), "wait: the action waits for that plan");
-        let fx = answer(&mut core, &fx).unwrap();
+        assert_eq!(core.bridge.last().confidence, 0.0);
+        assert!(
+            fx.request.is_none(),
+            "no request at step 0 but the initial one"
+        );
         let action = fx.action.expect("action once the plan is in");
         assert!(matches!(action.kind, ActionKind::MoveTo { .. }));
-        assert!(fx.telemetry.unwrap().triggered);
+        assert!(!fx.telemetry.unwrap().triggered);
+    }
+
+    #[test]
+    fn a_low_confidence_request_needs_evidence_since_the_last_plan() {
+        for min in [0, 1, 2, 3] {
+            let mut cfg = CoreConfig {
+                tau: 0.99,
+                ..CoreConfig::default()
+            };
+            cfg.bridge.min_evidence_steps = min;
+            let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+            let (d, c) = obs(0, &["chair"]);
+            core.on_observation(&d, c);
+            // Steps seen since the plan arrived, at the first request.
+            let mut fx = answer(&mut core, &fx).unwrap();
+            let mut first = fx.request.is_some().then_some(1);
+            for step in 1..6 {
+                if first.is_some() {
+                    break;
+                }
+                let (d, c) = obs(step, &["sofa", "table"]);
+                fx = core.on_observation(&d, c);
+                if fx.request.is_some() {
+                    first = Some(step + 1);
+                }
+            }
+            // Every C_t here is below 0.99: the evidence rule alone decides.
+            assert_eq!(first, Some(min.max(1)), "min_evidence_steps {min}");
+            // The wait starts over with every plan: the next step is the first seen
+            // since this one arrived.
+            answer(&mut core, &fx).unwrap();
+            let (d, c) = obs(10, &["sofa", "table"]);
+            let next = core.on_observation(&d, c);
+            assert_eq!(next.request.is_some(), min <= 1, "min {min}");
+        }
     }
 
     #[test]
     fn plans_exactly_when_confidence_is_at_most_tau() {
         for tau in [1.0, 0.0] {
-            let cfg = CoreConfig {
+            let mut cfg = CoreConfig {
                 tau,
                 ..CoreConfig::default()
             };
+            cfg.bridge.min_evidence_steps = 0;
             let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
             let (d, c) = obs(0, &["chair"]);
             core.on_observation(&d, c);

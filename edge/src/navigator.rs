@@ -605,6 +605,11 @@ impl Navigator {
     }
 
     /// Index in the chain of the subgoal being carried out now (None: the chain is done).
+    /// The active subgoal and every later one of the chain.
+    pub fn ahead(&self) -> impl Iterator<Item = &Subgoal> {
+        self.chain.iter().skip(self.idx)
+    }
+
     pub fn active_index(&self) -> Option<usize> {
         (self.idx < self.chain.len()).then_some(self.idx)
     }

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
@@ -409,4 +409,20 @@ pub struct EpisodeReport {
     pub rejected_candidates: u32,
     /// Plan replies dropped because they answered a request that is no longer pending.
     pub stale_replies: u32,
+    /// Per step the bridge looked at, in order (at most [`MAX_TRACE`]): its confidence
+    /// and whether a low-confidence request went out at that step.
+    pub trace: Vec<StepMark>,
+}
+
+/// Steps an [`EpisodeReport::trace`] holds at most (the first ones).
+pub const MAX_TRACE: usize = 512;
+
+/// One step of an [`EpisodeReport::trace`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct StepMark {
+    pub step: u32,
+    /// `C_t` at this step.
+    pub confidence: f32,
+    /// A low-confidence plan request went out at this step.
+    pub requested: bool,
 }

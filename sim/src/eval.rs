@@ -68,6 +68,68 @@ pub struct EpisodeRecord {
     /// Why the episode ended early, if it did (an agent error, the step cap).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// Per step the edge's bridge looked at (`--agent sfco` only): where the robot stood,
+    /// `C_t`, whether a low-confidence request went out, and how far the robot was
+    /// from the reference path (which only the simulator knows).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trace: Vec<StepRecord>,
+}
+
+/// One step of an [`EpisodeRecord::trace`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct StepRecord {
+    pub step: u32,
+    pub viewpoint: String,
+    /// `C_t` at this step.
+    pub confidence: f32,
+    /// A low-confidence plan request went out at this step.
+    pub requested: bool,
+    /// Distance to the nearest viewpoint of the reference path, metres
+    /// ([`crate::route::off_route_m`]); off the route above [`crate::route::OFF_ROUTE_M`].
+    pub route_m: f64,
+}
+
+/// How well `1 - C_t` predicts "off the route now" over the steps after step 0 of
+/// `records` (AUROC, ties counted half), with the share of those steps that are off the
+/// route; `None` without steps of both kinds.
+pub fn trigger_auroc(records: &[EpisodeRecord]) -> (Option<f64>, f64, usize) {
+    let mut marks: Vec<(f64, bool)> = records
+        .iter()
+        .flat_map(|r| r.trace.iter())
+        .filter(|t| t.step > 0)
+        .map(|t| {
+            (
+                1.0 - f64::from(t.confidence),
+                t.route_m > crate::route::OFF_ROUTE_M,
+            )
+        })
+        .collect();
+    let n = marks.len();
+    let pos = marks.iter().filter(|(_, off)| *off).count();
+    let neg = n - pos;
+    let share = if n == 0 {
+        0.0
+    } else {
+        100.0 * pos as f64 / n as f64
+    };
+    if pos == 0 || neg == 0 {
+        return (None, share, n);
+    }
+    // Mann-Whitney: the rank sum of the positives, with tied scores at their mean rank.
+    marks.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j < n && marks[j].0 == marks[i].0 {
+            j += 1;
+        }
+        let mean_rank = (i + 1 + j) as f64 / 2.0;
+        rank_sum += mean_rank * marks[i..j].iter().filter(|(_, off)| *off).count() as f64;
+        i = j;
+    }
+    let (p, q) = (pos as f64, neg as f64);
+    (Some((rank_sum - p * (p + 1.0) / 2.0) / (p * q)), share, n)
 }
 
 /// The metrics of one episode.
@@ -124,6 +186,15 @@ pub struct Summary {
     #[serde(rename = "T_Time")]
     pub t_time: f64,
     pub steps: f64,
+    /// AUROC of `1 - C_t` for "off the route now" over the steps after step 0
+    /// ([`trigger_auroc`]); null without a trace (baselines) or without steps of both
+    /// kinds.
+    #[serde(rename = "AUROC_off_route")]
+    pub auroc_off_route: Option<f64>,
+    /// Share of those steps off the route, percent.
+    pub off_route_steps: f64,
+    /// Steps in the AUROC.
+    pub trace_steps: usize,
 }
 
 /// Scores one trajectory (viewpoint ids, start first) of `episode` on `scan`.
@@ -239,6 +310,7 @@ pub fn summarize(scores: &[EpisodeScore], records: &[EpisodeRecord]) -> Summary 
     let v_tok = rmean(&|r| r.v_tok as f64);
     let l_time = rmean(&|r| r.l_time_s);
     let v_time = rmean(&|r| r.v_time_s);
+    let (auroc_off_route, off_route_steps, trace_steps) = trigger_auroc(records);
     Summary {
         episodes: n,
         tl: mean(&|s| s.tl_m),
@@ -255,6 +327,9 @@ pub fn summarize(scores: &[EpisodeScore], records: &[EpisodeRecord]) -> Summary 
         v_time,
         t_time: l_time + v_time,
         steps: rmean(&|r| f64::from(r.steps)),
+        auroc_off_route,
+        off_route_steps,
+        trace_steps,
     }
 }
 
@@ -401,6 +476,44 @@ mod tests {
     use crate::data::{BoxObject, ScanBoxes};
     use crate::scan::tests::entry;
     use std::collections::BTreeMap;
+
+    fn traced(marks: &[(u32, f32, f64)]) -> EpisodeRecord {
+        EpisodeRecord {
+            trace: marks
+                .iter()
+                .map(|&(step, confidence, route_m)| StepRecord {
+                    step,
+                    viewpoint: format!("vp{step}"),
+                    confidence,
+                    requested: false,
+                    route_m,
+                })
+                .collect(),
+            ..EpisodeRecord::default()
+        }
+    }
+
+    #[test]
+    fn auroc_of_the_trigger_ranks_off_route_steps_by_low_confidence() {
+        // Off the route (5 m) at low confidence, on it (1 m) at high: perfect.
+        let good = traced(&[(0, 0.0, 9.0), (1, 0.9, 1.0), (2, 0.2, 5.0), (3, 0.8, 0.5)]);
+        let (auroc, share, n) = trigger_auroc(std::slice::from_ref(&good));
+        assert_eq!(auroc, Some(1.0));
+        assert_eq!(n, 3, "step 0 is left out");
+        assert!((share - 100.0 / 3.0).abs() < 1e-9, "{share}");
+        // Reversed: the bridge is surest where the robot is lost.
+        let bad = traced(&[(1, 0.1, 1.0), (2, 0.9, 5.0)]);
+        assert_eq!(trigger_auroc(&[bad]).0, Some(0.0));
+        // Ties count half.
+        let flat = traced(&[(1, 0.5, 1.0), (2, 0.5, 5.0), (3, 0.5, 4.0)]);
+        assert_eq!(trigger_auroc(&[flat]).0, Some(0.5));
+        // One kind only, or no trace: no AUROC.
+        assert_eq!(trigger_auroc(&[traced(&[(1, 0.5, 1.0)])]).0, None);
+        assert_eq!(trigger_auroc(&[]), (None, 0.0, 0));
+        // Three positives against one negative, one of them tied with it.
+        let mixed = traced(&[(1, 0.5, 1.0), (2, 0.5, 5.0), (3, 0.1, 5.0), (4, 0.2, 5.0)]);
+        assert_eq!(trigger_auroc(&[mixed]).0, Some((1.0 + 1.0 + 0.5) / 3.0));
+    }
 
     /// A corridor a-b-c-d-e along +y, 2 m apart, with a shortcut-free side room f off c
     /// (4 m east of c). Shortest a->e = 8 m.

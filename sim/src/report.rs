@@ -301,6 +301,40 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         md.push('\n');
     }
 
+    // The trigger.
+    md.push_str("## Does the trigger see trouble?\n\n");
+    md.push_str(
+        "AUROC of `1 - C_t` as a predictor of \"the robot is off the route now\" (more \
+         than 3 m from every viewpoint of the reference path; the simulator knows the \
+         path, the edge never does), over every step after step 0. 0.5 is chance. Each \
+         `episodes.jsonl` record carries per step the viewpoint, `C_t`, whether a request \
+         went out and the distance from the route, so the figure can be recomputed.\n\n",
+    );
+    md.push_str(
+        "| Setting | Bound | AUROC | off-route steps [%] | steps | Calls/ep |\n\
+         |---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        let auroc = r
+            .summary
+            .auroc_off_route
+            .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
+        let _ = writeln!(
+            md,
+            "| `{}` | {} | {auroc} | {:.1} | {} | {:.2} |",
+            r.setting.name(),
+            if r.facts.bound == BoundKind::Psi {
+                "psi"
+            } else {
+                "paper"
+            },
+            r.summary.off_route_steps,
+            r.summary.trace_steps,
+            r.summary.planner_calls
+        );
+    }
+    md.push('\n');
+
     // Performance.
     md.push_str("## Performance, measured in the same run\n\n");
     md.push_str(

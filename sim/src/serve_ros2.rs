@@ -351,6 +351,7 @@ pub async fn drive_episode(
         timed_out,
         wall_s: start.elapsed().as_secs_f64(),
         action_rtt_us: Vec::new(),
+        observed: Vec::new(),
     })
 }
 

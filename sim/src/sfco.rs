@@ -74,6 +74,17 @@ pub struct Driven {
     /// its last input published (the candidates' put returned) to the action received,
     /// microseconds. Across processes this includes both Zenoh hops.
     pub action_rtt_us: Vec<u32>,
+    /// Per observation sent: its step, the viewpoint it was made at and that viewpoint's
+    /// distance from the reference path, metres.
+    pub observed: Vec<(u32, String, f64)>,
+}
+
+/// The episode's reference path as positions, metres (for the distance from the route).
+pub fn reference_positions(scan: &crate::scan::Scan, episode: &Episode) -> Vec<[f64; 3]> {
+    (episode.reference_path.iter())
+        .filter_map(|v| scan.index_of(v))
+        .map(|i| scan.positions_m[i])
+        .collect()
 }
 
 /// One simulated robot's Zenoh endpoints.
@@ -162,11 +173,10 @@ fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) -> RouteWatch 
         0,
         &format!("episode start: {}", episode.instruction),
     );
-    let reference_m: Vec<[f64; 3]> = (episode.reference_path.iter())
-        .filter_map(|v| scan.index_of(v))
-        .map(|i| scan.positions_m[i])
-        .collect();
-    RouteWatch::new(reference_m, crate::route::OFF_ROUTE_M)
+    RouteWatch::new(
+        reference_positions(scan, episode),
+        crate::route::OFF_ROUTE_M,
+    )
 }
 
 /// The agent's path so far, its pose, its distance from the route and (with `det`) the
@@ -240,10 +250,18 @@ pub async fn drive_episode_recorded(
     let mut invalid_actions = 0;
     let mut timed_out = false;
     let mut action_rtt_us = Vec::new();
+    let mut observed = Vec::new();
+    let reference = reference_positions(sim.scan(), episode);
     let mut step: u32 = 0;
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(robot, step);
+        let here = sim.scan().positions_m[sim.at()];
+        observed.push((
+            step,
+            sim.viewpoint().to_owned(),
+            crate::route::off_route_m(here, &reference),
+        ));
         if let (Some(r), Some(route)) = (rec, route.as_mut()) {
             log_world_step(r, route, &sim, episode, step, Some(&det));
         }
@@ -339,6 +357,7 @@ pub async fn drive_episode_recorded(
         timed_out,
         wall_s: start.elapsed().as_secs_f64(),
         action_rtt_us,
+        observed,
     })
 }
 
@@ -657,7 +676,27 @@ impl Driven {
             v_time_s: self.v_time_s,
             steps: self.trajectory.len().saturating_sub(1) as u32,
             note,
+            trace: self.trace(),
         }
+    }
+
+    /// The edge's per-step marks joined with where the simulator had the robot.
+    fn trace(&self) -> Vec<crate::eval::StepRecord> {
+        let marks: std::collections::HashMap<u32, &sfco_shared::msg::StepMark> =
+            self.report.trace.iter().map(|m| (m.step, m)).collect();
+        self.observed
+            .iter()
+            .filter_map(|(step, viewpoint, route_m)| {
+                let m = marks.get(step)?;
+                Some(crate::eval::StepRecord {
+                    step: *step,
+                    viewpoint: viewpoint.clone(),
+                    confidence: m.confidence,
+                    requested: m.requested,
+                    route_m: *route_m,
+                })
+            })
+            .collect()
     }
 }
 

@@ -6,7 +6,10 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 54] = [
+const SUMMARY_KEYS: [&str; 57] = [
+    "AUROC_off_route",
+    "off_route_steps",
+    "trace_steps",
     // eval::Summary
     "episodes",
     "TL",
