@@ -92,7 +92,7 @@ impl Default for BridgeConfig {
         BridgeConfig {
             perceived_within_m: 0.0,
             restart: Restart::Episode,
-            min_evidence_steps: 0,
+            min_evidence_steps: 2,
             imagined: ImaginedSource::Subgoal,
         }
     }
