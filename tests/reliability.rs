@@ -95,6 +95,7 @@ fn request(id: u64) -> PlanRequest {
         history: vec![],
         perceived: vec![],
         options: PlanOptions::default(),
+        world: None,
     }
 }
 

@@ -123,6 +123,7 @@ async fn robot(
                 })
                 .collect(),
             options: PlanOptions::default(),
+            world: None,
         };
         let payload = wire::encode(&req)?;
         let t0 = Instant::now();

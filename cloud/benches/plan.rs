@@ -50,6 +50,7 @@ fn requests(n: usize) -> Vec<PlanRequest> {
                 })
                 .collect(),
             options: PlanOptions::default(),
+            world: None,
         })
         .collect()
 }

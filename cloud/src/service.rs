@@ -93,6 +93,10 @@ pub struct RequestLimits {
     pub max_perceived: usize,
     /// Characters of one label (history entry or perceived object).
     pub max_label_chars: usize,
+    /// Waypoints of the world, visited and frontier each, and subgoals reached in it.
+    pub max_world_waypoints: usize,
+    /// Labels and neighbours of one world waypoint, each.
+    pub max_world_labels: usize,
 }
 
 impl Default for RequestLimits {
@@ -102,6 +106,8 @@ impl Default for RequestLimits {
             max_history: 64,
             max_perceived: 64,
             max_label_chars: 64,
+            max_world_waypoints: sfco_shared::msg::MAX_WORLD_WAYPOINTS,
+            max_world_labels: sfco_shared::msg::MAX_WORLD_LABELS,
         }
     }
 }
@@ -117,6 +123,14 @@ pub enum OverLimit {
     Perceived { len: usize, max: usize },
     #[error("a label has {chars} characters, more than the {max} accepted")]
     Label { chars: usize, max: usize },
+    #[error("the world lists {len} {what}, more than the {max} accepted")]
+    World {
+        what: &'static str,
+        len: usize,
+        max: usize,
+    },
+    #[error("a world waypoint has a position that is not a finite number")]
+    WorldPosition,
 }
 
 impl RequestLimits {
@@ -141,11 +155,51 @@ impl RequestLimits {
                 max: self.max_perceived,
             });
         }
+        let none = sfco_shared::msg::WorldView::default();
+        let world = req.world.as_ref().unwrap_or(&none);
+        let waypoints = || world.visited.iter().chain(&world.frontier);
+        for (what, len) in [
+            ("visited waypoints", world.visited.len()),
+            ("frontier waypoints", world.frontier.len()),
+            ("reached subgoals", world.reached.len()),
+        ] {
+            if len > self.max_world_waypoints {
+                return Err(OverLimit::World {
+                    what,
+                    len,
+                    max: self.max_world_waypoints,
+                });
+            }
+        }
+        for w in waypoints() {
+            for (what, len) in [
+                ("labels at one waypoint", w.labels.len()),
+                ("neighbours of one waypoint", w.edges.len()),
+            ] {
+                if len > self.max_world_labels {
+                    return Err(OverLimit::World {
+                        what,
+                        len,
+                        max: self.max_world_labels,
+                    });
+                }
+            }
+            if !w.position_m.iter().all(|v| v.is_finite()) {
+                return Err(OverLimit::WorldPosition);
+            }
+        }
         let labels = req
             .history
             .iter()
             .map(String::as_str)
-            .chain(req.perceived.iter().map(|p| p.label.as_str()));
+            .chain(req.perceived.iter().map(|p| p.label.as_str()))
+            .chain(waypoints().flat_map(|w| {
+                std::iter::once(w.id.as_str())
+                    .chain(w.labels.iter().map(String::as_str))
+                    .chain(w.edges.iter().map(String::as_str))
+            }))
+            .chain(world.at.iter().map(String::as_str))
+            .chain((world.reached.iter()).flat_map(|r| [r.object.as_str(), r.waypoint.as_str()]));
         if let Some(chars) = labels
             .map(|l| l.chars().count())
             .find(|&n| n > self.max_label_chars)
@@ -498,6 +552,7 @@ mod tests {
                 perceived
             ],
             options: Default::default(),
+            world: None,
         };
         let l = RequestLimits::default();
         assert!(l.check(&req("walk", 64, 64)).is_ok());
@@ -524,6 +579,59 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("65 characters"));
+
+        // The world: as many waypoints, labels and neighbours as the edge sends at most.
+        use sfco_shared::msg::{Waypoint, WorldView, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
+        let wp = |i: usize| Waypoint {
+            id: format!("w{i}"),
+            position_m: [i as f32, 0.0, 0.0],
+            step: Some(i as u32),
+            labels: vec!["sofa".into(); MAX_WORLD_LABELS],
+            edges: vec!["w0".into(); 8],
+        };
+        let mut r = req("w", 0, 0);
+        r.world = Some(WorldView {
+            visited: (0..MAX_WORLD_WAYPOINTS).map(wp).collect(),
+            frontier: (0..MAX_WORLD_WAYPOINTS).map(wp).collect(),
+            at: Some("w3".into()),
+            reached: Vec::new(),
+        });
+        assert_eq!(l.check(&r), Ok(()));
+        let world = |r: &mut PlanRequest| r.world.as_mut().unwrap().clone();
+        let mut over = r.clone();
+        let mut w = world(&mut over);
+        w.visited.push(wp(99));
+        over.world = Some(w);
+        assert!(matches!(
+            l.check(&over),
+            Err(OverLimit::World {
+                what: "visited waypoints",
+                len: 65,
+                max: 64
+            })
+        ));
+        let mut over = r.clone();
+        let mut w = world(&mut over);
+        w.frontier[5].labels.push("lamp".into());
+        over.world = Some(w);
+        assert!(l
+            .check(&over)
+            .unwrap_err()
+            .to_string()
+            .contains("labels at one waypoint"));
+        let mut over = r.clone();
+        let mut w = world(&mut over);
+        w.visited[0].position_m[1] = f32::NAN;
+        over.world = Some(w);
+        assert_eq!(l.check(&over), Err(OverLimit::WorldPosition));
+        let mut over = r.clone();
+        let mut w = world(&mut over);
+        w.at = Some("z".repeat(65));
+        over.world = Some(w);
+        assert!(matches!(
+            l.check(&over),
+            Err(OverLimit::Label { chars: 65, .. })
+        ));
     }
 
     #[test]

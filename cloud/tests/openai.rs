@@ -156,6 +156,7 @@ fn req() -> PlanRequest {
         history: vec![],
         perceived: vec![],
         options: PlanOptions::default(),
+        world: None,
     }
 }
 

@@ -20,6 +20,7 @@ fn req(instruction: &str, history: &[&str], options: PlanOptions) -> PlanRequest
         history: history.iter().map(|s| (*s).to_owned()).collect(),
         perceived: vec![],
         options,
+        world: None,
     }
 }
 
@@ -51,6 +52,7 @@ async fn replay_reproduces_a_recorded_rules_run() {
         let options = PlanOptions {
             no_chain: k % 5 == 1,
             no_object_skill: k % 7 == 2,
+            no_world: false,
         };
         requests.push(req(&p.instructions[0], &[], options));
         requests.push(req(
@@ -115,6 +117,7 @@ async fn unknown_request_is_a_clear_non_retryable_error() {
         PlanOptions {
             no_chain: true,
             no_object_skill: false,
+            no_world: false,
         },
     );
     assert!(bounded(replay.plan(&other)).await.is_err());

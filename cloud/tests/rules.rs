@@ -34,6 +34,7 @@ fn req(instruction: &str) -> PlanRequest {
         history: vec![],
         perceived: vec![],
         options: PlanOptions::default(),
+        world: None,
     }
 }
 
@@ -207,8 +208,8 @@ fn options_are_honoured() {
     assert_eq!(chain(&p), [(Skill::Forward, "sofa")]);
     assert_eq!(p.goal, "refrigerator");
     r.options = PlanOptions {
-        no_chain: false,
         no_object_skill: true,
+        ..PlanOptions::default()
     };
     let p = planner().plan_now(&r).unwrap();
     assert_eq!(p.chain.len(), 5);

@@ -181,6 +181,8 @@ pub struct EpisodeCore {
     bridge: Bridge,
     /// Steps the bridge saw since the last plan arrived.
     since_plan: u32,
+    /// The subgoals reached so far, with where and when (for the plan request's world).
+    reached: Vec<sfco_shared::msg::Reached>,
     /// The bridge starts over at its next step.
     restart_due: bool,
     /// The subgoal (chain position and object) the bridge's last step was made under.
@@ -232,6 +234,7 @@ impl EpisodeCore {
         let mut core = EpisodeCore {
             bridge: Bridge::new(cfg.bound),
             since_plan: 0,
+            reached: Vec::new(),
             restart_due: false,
             bridge_subgoal: None,
             nav: Navigator::new(match task.kind {
@@ -332,6 +335,13 @@ impl EpisodeCore {
             history: self.history.clone(),
             perceived: seen,
             options: self.cfg.options,
+            world: (!self.cfg.options.no_world)
+                .then(|| self.nav.world())
+                .flatten()
+                .map(|mut w| {
+                    w.reached = self.reached.clone();
+                    w
+                }),
         }
     }
 
@@ -506,6 +516,15 @@ impl EpisodeCore {
             .nav
             .decide(&held.cands.at, &held.graph, &held.cands.candidates);
         let scores = self.keep_trace.then(|| decision.candidate_scores.clone());
+        for object in &decision.reached {
+            if self.reached.len() < sfco_shared::msg::MAX_WORLD_WAYPOINTS {
+                self.reached.push(sfco_shared::msg::Reached {
+                    object: object.clone(),
+                    waypoint: held.cands.at.clone(),
+                    step: held.cands.step,
+                });
+            }
+        }
         self.history.extend(decision.reached.iter().cloned());
         let exhausted = decision.decision == Decision::Stop(StopReason::ChainDone);
         if exhausted

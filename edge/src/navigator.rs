@@ -605,6 +605,19 @@ impl Navigator {
     }
 
     /// Index in the chain of the subgoal being carried out now (None: the chain is done).
+    /// What the topological memory knows, for a plan request (None without memory).
+    pub fn world(&self) -> Option<sfco_shared::msg::WorldView> {
+        use sfco_shared::msg::{MAX_WORLD_EDGES, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
+        self.cfg.memory.then(|| {
+            self.map.world(
+                MAX_WORLD_WAYPOINTS,
+                MAX_WORLD_LABELS,
+                MAX_WORLD_EDGES,
+                self.cfg.frontier_radius_m,
+            )
+        })
+    }
+
     /// The active subgoal and every later one of the chain.
     pub fn ahead(&self) -> impl Iterator<Item = &Subgoal> {
         self.chain.iter().skip(self.idx)

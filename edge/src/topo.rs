@@ -65,6 +65,8 @@ pub struct TopoMap {
     position_m: [f32; 3],
     yaw_rad: f32,
     at: Option<usize>,
+    /// The waypoint of every observation, in order (at most [`MAX_NODES`]).
+    visits: Vec<usize>,
 }
 
 impl TopoMap {
@@ -126,6 +128,9 @@ impl TopoMap {
         };
         self.at = Some(here);
         self.nodes[here].visited = true;
+        if self.visits.len() < MAX_NODES {
+            self.visits.push(here);
+        }
         for c in cands {
             let p = self.to_odom(c.position_m);
             let Some(j) = self.node(&c.id, p) else {
@@ -248,6 +253,68 @@ impl TopoMap {
                 })
             })
             .collect()
+    }
+
+    /// The map as a plan request carries it: the latest `max_waypoints` visits in order
+    /// (the step of each is its observation's index), the frontiers nearest first by
+    /// known path, and per waypoint the labels of remembered objects within `radius_m`
+    /// (nearest first, at most `max_labels`) and its known neighbours.
+    pub fn world(
+        &self,
+        max_waypoints: usize,
+        max_labels: usize,
+        max_edges: usize,
+        radius_m: f32,
+    ) -> sfco_shared::msg::WorldView {
+        use sfco_shared::msg::{Waypoint, WorldView};
+        let waypoint = |i: usize, step: Option<u32>| {
+            let n = &self.nodes[i];
+            let mut near: Vec<(f32, &str)> = self
+                .objects
+                .iter()
+                .map(|o| (planar(o.position_m, n.position_m), o.label.as_str()))
+                .filter(|(d, _)| *d <= radius_m)
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(b.1)));
+            let mut labels: Vec<String> = Vec::new();
+            for (_, l) in near {
+                if labels.len() >= max_labels {
+                    break;
+                }
+                if !labels.iter().any(|x| x == l) {
+                    labels.push(l.to_owned());
+                }
+            }
+            Waypoint {
+                id: n.id.clone(),
+                position_m: n.position_m,
+                step,
+                labels,
+                edges: (n.edges.iter().take(max_edges))
+                    .map(|&(j, _)| self.nodes[j].id.clone())
+                    .collect(),
+            }
+        };
+        let skip = self.visits.len().saturating_sub(max_waypoints);
+        let visited = (self.visits.iter().enumerate().skip(skip))
+            .map(|(step, &i)| waypoint(i, Some(u32::try_from(step).unwrap_or(u32::MAX))))
+            .collect();
+        let mut frontier: Vec<(f32, usize)> = self
+            .distances()
+            .into_iter()
+            .enumerate()
+            .filter(|(i, (d, _))| !self.nodes[*i].visited && d.is_finite())
+            .map(|(i, (d, _))| (d, i))
+            .collect();
+        frontier.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        WorldView {
+            visited,
+            frontier: (frontier.into_iter().take(max_waypoints))
+                .map(|(_, i)| waypoint(i, None))
+                .collect(),
+            at: self.at.map(|i| self.nodes[i].id.clone()),
+            reached: Vec::new(),
+        }
     }
 
     /// The first hop towards the known waypoint nearest to `p` (odometry frame) other

@@ -21,6 +21,9 @@ pub const MAX_PERCEIVED: usize = 24;
 pub const MAX_HISTORY: usize = 32;
 /// Characters of the instruction kept in the prompt.
 pub const MAX_INSTRUCTION_CHARS: usize = 4000;
+/// Characters of the map section at most (about 800 o200k tokens): the visits kept are
+/// the latest, the frontier waypoints the nearest.
+pub const MAX_MAP_CHARS: usize = 3200;
 
 /// One chat message (`role` is `system`, `user` or `assistant`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -168,6 +171,10 @@ pub fn user_prompt(req: &PlanRequest) -> String {
     }
     out.push('\n');
 
+    if let Some(world) = &req.world {
+        out.push_str(&map_section(world));
+    }
+
     out.push_str("Why you are asked: ");
     out.push_str(match req.trigger {
         Trigger::Initial => "start of the episode",
@@ -185,6 +192,107 @@ pub fn user_prompt(req: &PlanRequest) -> String {
     }
     out.push_str("Reply with the JSON object only.");
     out
+}
+
+/// The robot's map as text, within [`MAX_MAP_CHARS`]. Waypoints are named `#1`, `#2`,
+/// ... in the order they appear (visits first, then the frontier), since their ids are
+/// long; positions are in the odometry frame (the episode's start), metres.
+pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
+    use std::fmt::Write as _;
+    let mut names: Vec<String> = Vec::new();
+    let mut name = |id: &str| -> usize {
+        match names.iter().position(|n| n == id) {
+            Some(k) => k + 1,
+            None => {
+                names.push(id.to_owned());
+                names.len()
+            }
+        }
+    };
+    let labels = |w: &sfco_shared::msg::Waypoint| -> String {
+        let l: Vec<String> = w.labels.iter().map(|l| normalize(l)).collect();
+        if l.is_empty() {
+            "nothing remembered".into()
+        } else {
+            l.join(", ")
+        }
+    };
+    let mut visits: Vec<String> = world
+        .visited
+        .iter()
+        .map(|w| {
+            let k = name(&w.id);
+            let step = w.step.map_or_else(String::new, |s| format!("step {s}, "));
+            let p = w.position_m;
+            format!("#{k} ({step}{:.1} {:.1}): {}", p[0], p[1], labels(w))
+        })
+        .collect();
+    let frontier: Vec<String> = world
+        .frontier
+        .iter()
+        .map(|w| {
+            let k = name(&w.id);
+            let p = w.position_m;
+            format!("#{k} ({:.1} {:.1}): {}", p[0], p[1], labels(w))
+        })
+        .collect();
+    let here = world.at.as_deref().map(&mut name);
+    let reached: Vec<String> = world
+        .reached
+        .iter()
+        .map(|r| {
+            format!(
+                "{} at #{} (step {})",
+                normalize(&r.object),
+                name(&r.waypoint),
+                r.step
+            )
+        })
+        .collect();
+    let render = |visits: &[String], frontier: &[String]| {
+        let mut out = String::from(
+            "Map so far (waypoints as #n, x forward and y left of the start, metres):\n\
+             Stood on, oldest first: ",
+        );
+        out.push_str(&if visits.is_empty() {
+            "none".to_owned()
+        } else {
+            visits.join("; ")
+        });
+        out.push_str("\nNot visited yet, nearest first: ");
+        out.push_str(&if frontier.is_empty() {
+            "none".to_owned()
+        } else {
+            frontier.join("; ")
+        });
+        out.push('\n');
+        if let Some(k) = here {
+            let _ = write!(out, "The robot is at #{k}. ");
+        }
+        let _ = writeln!(
+            out,
+            "Subgoals reached: {}.",
+            if reached.is_empty() {
+                "none".to_owned()
+            } else {
+                reached.join(", ")
+            }
+        );
+        out
+    };
+    // Over the budget: drop the oldest visits and the farthest frontier waypoints in turn.
+    let mut frontier = frontier;
+    loop {
+        let text = render(&visits, &frontier);
+        if text.len() <= MAX_MAP_CHARS || (visits.is_empty() && frontier.is_empty()) {
+            return text;
+        }
+        if visits.len() >= frontier.len() && !visits.is_empty() {
+            visits.remove(0);
+        } else {
+            frontier.pop();
+        }
+    }
 }
 
 /// The chat messages of the planning call for a request.
@@ -255,6 +363,7 @@ mod tests {
                 },
             ],
             options: PlanOptions::default(),
+            world: None,
         }
     }
 
@@ -296,6 +405,55 @@ mod tests {
         let mut c = req();
         c.history.push("sofa".into());
         assert_ne!(h(&a), h(&c));
+    }
+
+    #[test]
+    fn the_map_names_waypoints_briefly_and_stays_within_its_budget() {
+        use sfco_shared::msg::{Reached, Waypoint, WorldView};
+        let wp = |id: &str, step: Option<u32>, labels: &[&str]| Waypoint {
+            id: id.into(),
+            position_m: [1.25, -0.5, 0.0],
+            step,
+            labels: labels.iter().map(|l| (*l).to_owned()).collect(),
+            edges: vec![],
+        };
+        let long = "0123456789abcdef0123456789abcdef";
+        let world = WorldView {
+            visited: vec![wp(long, Some(0), &["Sofa"]), wp("b", Some(1), &[])],
+            frontier: vec![wp("c", None, &["kitchen#fridge", "door"])],
+            at: Some("b".into()),
+            reached: vec![Reached {
+                object: "sofa".into(),
+                waypoint: long.into(),
+                step: 1,
+            }],
+        };
+        let text = map_section(&world);
+        assert!(!text.contains(long), "ids are replaced by #n: {text}");
+        assert!(text.contains("#1 (step 0, 1.2 -0.5): sofa"), "{text}");
+        assert!(text.contains("#2 (step 1, 1.2 -0.5): nothing remembered"), "{text}");
+        assert!(text.contains("#3 (1.2 -0.5): kitchen fridge, doorway"), "{text}");
+        assert!(text.contains("The robot is at #2."), "{text}");
+        assert!(text.contains("Subgoals reached: sofa at #1 (step 1)."), "{text}");
+        // In the user prompt only when the request carries a world.
+        let mut r = req();
+        assert!(!user_prompt(&r).contains("Map so far"));
+        r.world = Some(world);
+        assert!(user_prompt(&r).contains("Map so far"));
+
+        // A world at its caps: the latest visits are kept, within the budget.
+        let labels = ["refrigerator"; 12];
+        let big = WorldView {
+            visited: (0..64).map(|i| wp(&format!("v{i}"), Some(i), &labels)).collect(),
+            frontier: (0..64).map(|i| wp(&format!("f{i}"), None, &labels)).collect(),
+            at: Some("v63".into()),
+            reached: vec![],
+        };
+        let text = map_section(&big);
+        assert!(text.len() <= MAX_MAP_CHARS, "{} chars", text.len());
+        assert!(text.contains("(step 63,"), "the latest visit is kept");
+        assert!(!text.contains("(step 0,"), "the oldest visit went first");
+        assert!(text.contains("The robot is at #"), "{text}");
     }
 
     #[test]

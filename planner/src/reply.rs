@@ -343,6 +343,7 @@ mod tests {
             PlanOptions {
                 no_chain: true,
                 no_object_skill: false,
+                no_world: false,
             },
         )
         .unwrap();
@@ -353,6 +354,7 @@ mod tests {
             PlanOptions {
                 no_chain: false,
                 no_object_skill: true,
+                no_world: false,
             },
         )
         .unwrap();

@@ -1085,6 +1085,7 @@ mod tests {
             history: vec![],
             perceived: vec![],
             options: PlanOptions::default(),
+            world: None,
         }
     }
 

@@ -303,6 +303,54 @@ pub struct PlanOptions {
     /// Every subgoal's skill is `approach` (`no-object-skill`).
     #[serde(default)]
     pub no_object_skill: bool,
+    /// The edge sends no [`WorldView`] (`no-world`): the planner sees only the
+    /// instruction, the subgoals reached and what the robot sees now.
+    #[serde(default)]
+    pub no_world: bool,
+}
+
+/// Waypoints a [`WorldView`] lists at most, of each kind.
+pub const MAX_WORLD_WAYPOINTS: usize = 64;
+/// Labels per [`Waypoint`] at most.
+pub const MAX_WORLD_LABELS: usize = 12;
+/// Neighbours per [`Waypoint`] at most.
+pub const MAX_WORLD_EDGES: usize = 8;
+
+/// What the robot knows of the episode so far, from its topological memory, bounded by
+/// [`MAX_WORLD_WAYPOINTS`], [`MAX_WORLD_LABELS`] and [`MAX_WORLD_EDGES`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct WorldView {
+    /// The waypoints stood on, in the order of the visits (the latest ones kept); a
+    /// waypoint stood on twice appears twice.
+    pub visited: Vec<Waypoint>,
+    /// Waypoints seen as candidates but never stood on, nearest (by known path) first.
+    pub frontier: Vec<Waypoint>,
+    /// The waypoint the robot stands on now.
+    pub at: Option<String>,
+    /// The subgoals reached so far, oldest first, with where and when.
+    pub reached: Vec<Reached>,
+}
+
+/// One waypoint of a [`WorldView`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Waypoint {
+    pub id: String,
+    /// In the odometry frame (the episode's start pose), metres.
+    pub position_m: [f32; 3],
+    /// The step it was stood on (None for a frontier waypoint).
+    pub step: Option<u32>,
+    /// Labels of remembered objects near it, nearest first.
+    pub labels: Vec<String>,
+    /// Known neighbours (waypoint ids).
+    pub edges: Vec<String>,
+}
+
+/// A subgoal reached, and where.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Reached {
+    pub object: String,
+    pub waypoint: String,
+    pub step: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -320,6 +368,10 @@ pub struct PlanRequest {
     pub perceived: Vec<SeenObject>,
     #[serde(default)]
     pub options: PlanOptions,
+    /// The robot's map and progress (None without a topological memory, or with
+    /// [`PlanOptions::no_world`]).
+    #[serde(default)]
+    pub world: Option<WorldView>,
 }
 
 // ---------------------------------------------------------------------------------------

@@ -56,6 +56,7 @@ fn seeds() -> Vec<Vec<u8>> {
             bearing_rad: 0.0,
         }],
         options: PlanOptions::default(),
+        world: None,
     };
     let reply = PlanReply {
         request_id: 9,

@@ -327,7 +327,9 @@ fn plan_request() -> impl Strategy<Value = PlanRequest> {
                 options: PlanOptions {
                     no_chain,
                     no_object_skill,
+                    no_world: false,
                 },
+                world: None,
             },
         )
 }

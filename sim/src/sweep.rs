@@ -12,7 +12,8 @@
 //! the route navigator, without the `[core.object_goal]` overrides), `pacing`
 //! (`no-pacing`: `pace_moves = 0`, each subgoal keeps its `max_moves_per_subgoal`) and
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
-//! `first_move_clutter = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! `first_move_clutter = 0`), and `world` (`no-world`: plan requests carry no map of the
+//! robot's episode, the planner's input before issue 18). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
 //!
@@ -54,6 +55,8 @@ pub enum Setting {
     NoPacing,
     /// The first exploring move ignores clutter (`first_move_clutter = 0`).
     NoClutter,
+    /// Plan requests carry no world (the robot's map and progress).
+    NoWorld,
 }
 
 impl Setting {
@@ -70,6 +73,7 @@ impl Setting {
             Setting::NoObjectGoal => "no-object-goal".into(),
             Setting::NoPacing => "no-pacing".into(),
             Setting::NoClutter => "no-clutter".into(),
+            Setting::NoWorld => "no-world".into(),
         }
     }
 
@@ -110,6 +114,7 @@ impl Setting {
                 core.navigator.first_move_clutter = 0.0;
                 core.object_goal.first_move_clutter = 0.0;
             }
+            Setting::NoWorld => core.options.no_world = true,
         }
     }
 }
@@ -148,9 +153,10 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "object-goal" | "no-object-goal" => Setting::NoObjectGoal,
             "pacing" | "no-pacing" => Setting::NoPacing,
             "clutter" | "no-clutter" => Setting::NoClutter,
+            "world" | "no-world" => Setting::NoWorld,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill, bound-psi, memory, object-goal, pacing or clutter"
+                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter or world"
             ),
         };
         if out.contains(&setting) {
@@ -194,6 +200,8 @@ pub struct SettingFacts {
     pub pacing: bool,
     /// The first exploring move weighs clutter (`first_move_clutter > 0`).
     pub clutter: bool,
+    /// Plan requests carry the robot's world.
+    pub world: bool,
     pub robots: usize,
     /// The planner by name (see [`planner_name`]).
     pub planner: String,
@@ -217,6 +225,7 @@ impl SettingFacts {
             object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
             pacing: nav.pace_moves > 0,
             clutter: nav.first_move_clutter > 0.0,
+            world: !core.options.no_world,
             robots,
             planner,
         }
@@ -373,7 +382,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 39] = [
+    const SETTING_FIELDS: [&str; 40] = [
         "agent",
         "bound",
         "build",
@@ -413,6 +422,7 @@ mod tests {
         "trigger_rtt_ms_p99",
         "trigger_rtt_samples",
         "wall_s",
+        "world",
     ];
 
     #[test]
@@ -575,5 +585,8 @@ mod tests {
             parse_ablate("pacing,no-clutter").unwrap(),
             vec![Setting::NoPacing, Setting::NoClutter]
         );
+        let w = apply(Setting::NoWorld);
+        assert!(!base.options.no_world && w.options.no_world);
+        assert_eq!(parse_ablate("world").unwrap(), vec![Setting::NoWorld]);
     }
 }

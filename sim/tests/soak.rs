@@ -43,6 +43,7 @@ fn request(i: u64, instructions: &[String]) -> PlanRequest {
             })
             .collect(),
         options: PlanOptions::default(),
+        world: None,
     }
 }
 

@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 57] = [
+const SUMMARY_KEYS: [&str; 58] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -68,6 +68,7 @@ const SUMMARY_KEYS: [&str; 57] = [
     "planner",
     "wall_s",
     "build",
+    "world",
 ];
 
 fn out_dir(name: &str) -> PathBuf {
