@@ -24,7 +24,7 @@ use crate::tokens::O200k;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use sfco_planner::prompt::{build_messages, repair_messages, ChatMessage};
-use sfco_planner::reply::parse_reply;
+use sfco_planner::reply::parse_reply_for;
 use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::time::{Duration, Instant};
@@ -393,13 +393,13 @@ impl OpenAiPlanner {
         let messages = build_messages(req);
         let mut tally = Tally::default();
         let first = self.complete(&messages, &mut tally).await?;
-        let (body, reply) = match parse_reply(&first, req.options) {
+        let (body, reply) = match parse_reply_for(&first, req) {
             Ok(body) => (body, first),
             Err(e1) => {
                 tracing::warn!(error = %e1, "invalid plan reply; asking once for a repair");
                 let repair = repair_messages(&messages, &first, &e1);
                 let second = self.complete(&repair, &mut tally).await?;
-                match parse_reply(&second, req.options) {
+                match parse_reply_for(&second, req) {
                     Ok(body) => (body, second),
                     Err(e2) => {
                         return Err(PlanError::InvalidAfterRepair {

@@ -12,7 +12,7 @@
 use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
 use serde::{Deserialize, Serialize};
 use sfco_planner::prompt::{build_messages, request_hash, ChatMessage};
-use sfco_planner::reply::parse_reply;
+use sfco_planner::reply::parse_reply_for;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
@@ -209,7 +209,7 @@ impl ReplayPlanner {
     fn replay(&self, req: &PlanRequest) -> Result<Exchange, PlanError> {
         let messages = build_messages(req);
         let line = self.next_line(&request_hash(&messages))?;
-        let body = parse_reply(&line.reply, req.options)?;
+        let body = parse_reply_for(&line.reply, req)?;
         Ok(Exchange {
             plan: body.into_plan(line.usage, line.planner),
             messages,

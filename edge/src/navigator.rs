@@ -629,7 +629,8 @@ impl Navigator {
 
     fn pop(&mut self, reached: &mut Vec<String>) {
         if let Some(sg) = self.chain.get(self.idx) {
-            if !sg.object.is_empty() {
+            // A waypoint walked back to, or a stop in place, is no landmark reached.
+            if !sg.object.is_empty() && !matches!(sg.skill, Skill::Return | Skill::StopHere) {
                 reached.push(sg.object.clone());
             }
         }
@@ -657,8 +658,13 @@ impl Navigator {
             } else {
                 subgoal.skill
             };
+            let target = match skill {
+                // A waypoint id, not a label.
+                Skill::Return => subgoal.object.clone(),
+                _ => sfco_shared::labels::normalize(&subgoal.object),
+            };
             return Some(Active {
-                target: sfco_shared::labels::normalize(&subgoal.object),
+                target,
                 skill,
                 subgoal,
             });
@@ -687,6 +693,8 @@ impl Navigator {
             .then(|| g.nearest(&a.target))
             .flatten();
         match a.skill {
+            Skill::StopHere => Action::Stop,
+            Skill::Return => self.walk_back(&a.target, cands),
             Skill::Stop if self.cfg.memory => self.stop_with_memory(a, seen, g, cands),
             Skill::Stop => self.stop_in_view(a, seen, g, cands),
             Skill::Approach | Skill::Through => self.approach(a, seen, g, cands),
@@ -694,6 +702,17 @@ impl Navigator {
             Skill::Forward => self.forward(seen, cands),
             Skill::Up | Skill::Down => self.stairs(a, g, cands),
         }
+    }
+
+    /// `return`: the next hop of the shortest known path to the waypoint; done once
+    /// there, or when the memory does not know a way (without memory it never does).
+    fn walk_back(&self, waypoint: &str, cands: &[Candidate]) -> Action {
+        if !self.cfg.memory || self.map.at_id() == Some(waypoint) {
+            return Action::Done;
+        }
+        (self.map.hop_to(waypoint))
+            .and_then(|id| cands.iter().position(|c| c.id == id))
+            .map_or(Action::Done, Action::Move)
     }
 
     /// The rule for "turn right at the sofa and wait", "walk past the table and stop":
@@ -1149,6 +1168,72 @@ mod tests {
         let s = nav.decide("b", &graph(vec![obj("sofa", 0.0, 1.0)]), &cands);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         assert_eq!(s.reached.first().map(String::as_str), Some("sofa"));
+    }
+
+    #[test]
+    fn returns_over_the_map_to_a_known_waypoint_then_goes_on() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        // a -> b -> c, walking straight on towards a sofa far ahead.
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        let sofa = |d: f32| graph(vec![obj("sofa", 0.0, d)]);
+        let s = nav.decide("a", &sofa(20.0), &[cand("b", 0.0, 2.0, 0.0)]);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        let back_to_a = cand("a", std::f32::consts::PI, 2.0, 0.0);
+        let s = nav.decide(
+            "b",
+            &sofa(18.0),
+            &[back_to_a.clone(), cand("c", 0.0, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        // At c the planner sends it back to a, then on to the bed.
+        nav.set_plan(&plan(&[
+            ("a", Skill::Return, &[]),
+            ("bed", Skill::Stop, &[]),
+        ]));
+        let at_c = [
+            cand("b", std::f32::consts::PI, 2.0, 0.0),
+            cand("d", 0.0, 2.0, 0.0),
+        ];
+        let s = nav.decide("c", &graph(vec![]), &at_c);
+        assert_eq!(
+            s.decision,
+            Decision::Move { index: 0 },
+            "the way back is through b"
+        );
+        let s = nav.decide("b", &graph(vec![]), &[back_to_a, cand("c", 0.0, 2.0, 0.0)]);
+        assert_eq!(s.decision, Decision::Move { index: 0 }, "then a");
+        // At a the return is done (no landmark reached), and the bed is next.
+        let s = nav.decide(
+            "a",
+            &graph(vec![obj("bed", 0.0, 1.0)]),
+            &[cand("b", 0.0, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        assert_eq!(s.reached, ["bed"], "the waypoint is not a landmark reached");
+        // A waypoint the memory does not know is skipped.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("nowhere", Skill::Return, &[]),
+            ("", Skill::StopHere, &[]),
+        ]));
+        let s = nav.decide("a", &graph(vec![]), &[cand("b", 0.0, 2.0, 0.0)]);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+        assert!(s.reached.is_empty());
+    }
+
+    #[test]
+    fn stop_here_stops_at_once() {
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[("here", Skill::StopHere, &[])]));
+        let s = nav.decide(
+            "a",
+            &graph(vec![obj("sofa", 0.0, 6.0)]),
+            &[cand("b", 0.0, 2.0, 0.0)],
+        );
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
     }
 
     #[test]

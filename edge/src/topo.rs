@@ -317,6 +317,20 @@ impl TopoMap {
         }
     }
 
+    /// The waypoint the robot stands on.
+    pub fn at_id(&self) -> Option<&str> {
+        self.at.map(|i| self.nodes[i].id.as_str())
+    }
+
+    /// The first hop of the shortest known path to waypoint `id` (None when it is the
+    /// current one, unknown, or not reachable over known edges).
+    pub fn hop_to(&self, id: &str) -> Option<String> {
+        let &target = self.ids.get(id)?;
+        let (d, hop) = *self.distances().get(target)?;
+        hop.filter(|_| d.is_finite())
+            .map(|h| self.nodes[h].id.clone())
+    }
+
     /// The first hop towards the known waypoint nearest to `p` (odometry frame) other
     /// than the current one, if that waypoint is more than `gain_m` nearer to `p` than
     /// the robot is.

@@ -79,7 +79,10 @@ fn format_system_prompt() -> String {
          Skills: {skills}. approach = go to the object; through = pass through a doorway, \
          hallway or room; up/down = take the stairs; turn_left/turn_right = turn and head \
          for the object; forward = go straight, past the object; stop = stop at the \
-         object; turn_around = head back the way you came.\n\
+         object; turn_around = head back the way you came; return = walk back to a \
+         waypoint of the map, its object being the waypoint's name such as \"#3\", then \
+         go on with the next subgoal (use it when the robot went the wrong way); \
+         stop_here = stop where the robot is now (when it has arrived).\n\
          Answer with ONE JSON object and nothing else:\n\
          {{\"goal\": string, \"reasoning\": string, \"chain\": [{{\"object\": string, \
          \"skill\": string, \"imagined\": [string, ...]}}, ...]}}\n\
@@ -199,16 +202,8 @@ pub fn user_prompt(req: &PlanRequest) -> String {
 /// long; positions are in the odometry frame (the episode's start), metres.
 pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     use std::fmt::Write as _;
-    let mut names: Vec<String> = Vec::new();
-    let mut name = |id: &str| -> usize {
-        match names.iter().position(|n| n == id) {
-            Some(k) => k + 1,
-            None => {
-                names.push(id.to_owned());
-                names.len()
-            }
-        }
-    };
+    let names = waypoint_names(world);
+    let name = |id: &str| -> usize { names.iter().position(|n| *n == id).map_or(0, |k| k + 1) };
     let labels = |w: &sfco_shared::msg::Waypoint| -> String {
         let l: Vec<String> = w.labels.iter().map(|l| normalize(l)).collect();
         if l.is_empty() {
@@ -236,7 +231,7 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
             format!("#{k} ({:.1} {:.1}): {}", p[0], p[1], labels(w))
         })
         .collect();
-    let here = world.at.as_deref().map(&mut name);
+    let here = world.at.as_deref().map(name);
     let reached: Vec<String> = world
         .reached
         .iter()
@@ -295,6 +290,23 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     }
 }
 
+/// The waypoint ids of a world in the order the map names them: `#1` is the first.
+/// Visits first, then the frontier, the current waypoint and the reached ones; each id
+/// once.
+pub fn waypoint_names(world: &sfco_shared::msg::WorldView) -> Vec<&str> {
+    let mut names: Vec<&str> = Vec::new();
+    let ids = (world.visited.iter().map(|w| w.id.as_str()))
+        .chain(world.frontier.iter().map(|w| w.id.as_str()))
+        .chain(world.at.as_deref())
+        .chain(world.reached.iter().map(|r| r.waypoint.as_str()));
+    for id in ids {
+        if !names.contains(&id) {
+            names.push(id);
+        }
+    }
+    names
+}
+
 /// The chat messages of the planning call for a request.
 pub fn build_messages(req: &PlanRequest) -> Vec<ChatMessage> {
     vec![
@@ -332,11 +344,11 @@ pub fn request_hash(messages: &[ChatMessage]) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use sfco_shared::msg::{PlanOptions, SeenObject};
 
-    fn req() -> PlanRequest {
+    pub(crate) fn req() -> PlanRequest {
         PlanRequest {
             robot: "r1".into(),
             episode: "e1".into(),
@@ -431,10 +443,19 @@ mod tests {
         let text = map_section(&world);
         assert!(!text.contains(long), "ids are replaced by #n: {text}");
         assert!(text.contains("#1 (step 0, 1.2 -0.5): sofa"), "{text}");
-        assert!(text.contains("#2 (step 1, 1.2 -0.5): nothing remembered"), "{text}");
-        assert!(text.contains("#3 (1.2 -0.5): kitchen fridge, doorway"), "{text}");
+        assert!(
+            text.contains("#2 (step 1, 1.2 -0.5): nothing remembered"),
+            "{text}"
+        );
+        assert!(
+            text.contains("#3 (1.2 -0.5): kitchen fridge, doorway"),
+            "{text}"
+        );
         assert!(text.contains("The robot is at #2."), "{text}");
-        assert!(text.contains("Subgoals reached: sofa at #1 (step 1)."), "{text}");
+        assert!(
+            text.contains("Subgoals reached: sofa at #1 (step 1)."),
+            "{text}"
+        );
         // In the user prompt only when the request carries a world.
         let mut r = req();
         assert!(!user_prompt(&r).contains("Map so far"));
@@ -444,8 +465,12 @@ mod tests {
         // A world at its caps: the latest visits are kept, within the budget.
         let labels = ["refrigerator"; 12];
         let big = WorldView {
-            visited: (0..64).map(|i| wp(&format!("v{i}"), Some(i), &labels)).collect(),
-            frontier: (0..64).map(|i| wp(&format!("f{i}"), None, &labels)).collect(),
+            visited: (0..64)
+                .map(|i| wp(&format!("v{i}"), Some(i), &labels))
+                .collect(),
+            frontier: (0..64)
+                .map(|i| wp(&format!("f{i}"), None, &labels))
+                .collect(),
             at: Some("v63".into()),
             reached: vec![],
         };

@@ -46,6 +46,11 @@ pub enum ReplyError {
     },
     #[error("field `{field}`: {message}")]
     UnknownSkill { field: String, message: String },
+    #[error(
+        "field `{field}` names the waypoint {name:?}, which is not on the map (use a name #n \
+         of the map in the request)"
+    )]
+    UnknownWaypoint { field: String, name: String },
     #[error("field `chain` is empty; it needs at least one subgoal")]
     EmptyChain,
     #[error("field `chain` has {len} subgoals, more than the {max} allowed")]
@@ -165,6 +170,50 @@ pub fn star_graph(object: &str, imagined: impl IntoIterator<Item = String>) -> I
 
 /// Parses and validates a reply, then applies the options: `no_chain` keeps only the
 /// first subgoal, `no_object_skill` sets every skill to `approach`.
+/// [`parse_reply`] for a request: also turns every `return` subgoal's waypoint name
+/// (`#3`, as the request's map names them, or a waypoint id) into the waypoint's id.
+pub fn parse_reply_for(
+    raw: &str,
+    req: &sfco_shared::msg::PlanRequest,
+) -> Result<PlanBody, ReplyError> {
+    let mut body = parse_reply(raw, req.options)?;
+    resolve_waypoints(&mut body, req.world.as_ref())?;
+    Ok(body)
+}
+
+/// Turns the waypoint names of `return` subgoals into ids of `world`
+/// ([`crate::prompt::waypoint_names`]); a name not on the map is an error.
+pub fn resolve_waypoints(
+    body: &mut PlanBody,
+    world: Option<&sfco_shared::msg::WorldView>,
+) -> Result<(), ReplyError> {
+    let names = world.map(crate::prompt::waypoint_names).unwrap_or_default();
+    for (i, sg) in body.chain.iter_mut().enumerate() {
+        if sg.skill != Skill::Return {
+            continue;
+        }
+        let name = sg.object.trim();
+        let by_alias = name
+            .strip_prefix('#')
+            .and_then(|k| k.parse::<usize>().ok())
+            .and_then(|k| k.checked_sub(1))
+            .and_then(|k| names.get(k));
+        let id = match by_alias {
+            Some(id) => (*id).to_owned(),
+            None if names.contains(&name) => name.to_owned(),
+            None => {
+                return Err(ReplyError::UnknownWaypoint {
+                    field: format!("chain[{i}].object"),
+                    name: name.to_owned(),
+                })
+            }
+        };
+        sg.imagined = star_graph(&id, Vec::new());
+        sg.object = id;
+    }
+    Ok(())
+}
+
 pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyError> {
     if raw.len() > MAX_REPLY_BYTES {
         return Err(ReplyError::TooLarge {
@@ -222,7 +271,6 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
             });
         };
         let prefix = format!("{path}.");
-        let object = label(field(sg, &prefix, "object")?, &format!("{path}.object"))?;
         let skill_field = format!("{path}.skill");
         let skill_raw = string(field(sg, &prefix, "skill")?, &skill_field)?;
         let skill: Skill = skill_raw
@@ -231,6 +279,26 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
                 field: skill_field.clone(),
                 message,
             })?;
+        let object_v = field(sg, &prefix, "object")?;
+        let object_field = format!("{path}.object");
+        let object = match skill {
+            // A waypoint's map name (`#3`) or id: kept as written, resolved against the
+            // request's world by `resolve_waypoints`.
+            Skill::Return => {
+                let raw = string(object_v, &object_field)?.trim();
+                let chars = raw.chars().count();
+                if chars == 0 || chars > MAX_LABEL_CHARS {
+                    return Err(ReplyError::UnknownWaypoint {
+                        field: object_field,
+                        name: raw.chars().take(MAX_LABEL_CHARS).collect(),
+                    });
+                }
+                raw.to_owned()
+            }
+            // Nothing is looked for; the object only describes where the robot is.
+            Skill::StopHere => label(object_v, &object_field).unwrap_or_else(|_| "here".into()),
+            _ => label(object_v, &object_field)?,
+        };
         let imagined_field = format!("{path}.imagined");
         let imagined_v = field(sg, &prefix, "imagined")?;
         let Value::Array(labels) = imagined_v else {
@@ -262,7 +330,10 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
         chain.truncate(1);
     }
     if options.no_object_skill {
-        for sg in &mut chain {
+        for sg in chain
+            .iter_mut()
+            .filter(|sg| !matches!(sg.skill, Skill::Return | Skill::StopHere))
+        {
             sg.skill = Skill::Approach;
         }
     }
@@ -334,6 +405,60 @@ mod tests {
         );
         let bare = format!("```\n{GOOD}```");
         assert!(parse_reply(&bare, PlanOptions::default()).is_ok());
+    }
+
+    #[test]
+    fn return_subgoals_name_waypoints_of_the_map() {
+        use sfco_shared::msg::{Waypoint, WorldView};
+        let wp = |id: &str| Waypoint {
+            id: id.into(),
+            ..Waypoint::default()
+        };
+        let world = WorldView {
+            visited: vec![wp("start0"), wp("hall1")],
+            frontier: vec![wp("door2")],
+            at: Some("hall1".into()),
+            reached: vec![],
+        };
+        let reply = |object: &str| {
+            format!(
+                r#"{{"goal": "bed", "reasoning": "wrong way", "chain": [
+                    {{"object": "{object}", "skill": "return", "imagined": ["x"]}},
+                    {{"object": "here", "skill": "stop_here", "imagined": []}}]}}"#
+            )
+        };
+        let mut req = crate::prompt::tests::req();
+        req.world = Some(world);
+        let p = parse_reply_for(&reply("#2"), &req).unwrap();
+        assert_eq!(
+            (p.chain[0].skill, p.chain[0].object.as_str()),
+            (Skill::Return, "hall1")
+        );
+        assert_eq!(p.chain[0].imagined.nodes, ["hall1"]);
+        assert_eq!(p.chain[1].skill, Skill::StopHere);
+        // An id of the map is accepted as it is; names off the map are errors.
+        assert_eq!(
+            parse_reply_for(&reply("door2"), &req).unwrap().chain[0].object,
+            "door2"
+        );
+        for bad in ["#4", "#0", "kitchen", "#x"] {
+            let e = parse_reply_for(&reply(bad), &req).unwrap_err();
+            assert!(
+                matches!(e, ReplyError::UnknownWaypoint { .. }) && e.to_string().contains("#n"),
+                "{bad}: {e}"
+            );
+        }
+        // Without a world there is nothing to return to.
+        req.world = None;
+        assert!(parse_reply_for(&reply("#1"), &req).is_err());
+        // no-object-skill leaves return and stop_here alone.
+        let opts = PlanOptions {
+            no_object_skill: true,
+            ..PlanOptions::default()
+        };
+        let p = parse_reply(&reply("#1"), opts).unwrap();
+        assert_eq!(p.chain[0].skill, Skill::Return);
+        assert_eq!(p.chain[1].skill, Skill::StopHere);
     }
 
     #[test]

@@ -176,10 +176,15 @@ pub enum Skill {
     /// Turn back: head the way the robot came from (appended last, so the bincode
     /// indices of the others stay).
     TurnAround,
+    /// Walk back over the known map to the waypoint named by the subgoal's `object` (a
+    /// waypoint id of the request's [`WorldView`]), then go on with the chain.
+    Return,
+    /// Stop where the robot stands now (the subgoal's `object` is not looked for).
+    StopHere,
 }
 
 impl Skill {
-    pub const ALL: [Skill; 9] = [
+    pub const ALL: [Skill; 11] = [
         Skill::Approach,
         Skill::Through,
         Skill::Up,
@@ -189,6 +194,8 @@ impl Skill {
         Skill::Forward,
         Skill::Stop,
         Skill::TurnAround,
+        Skill::Return,
+        Skill::StopHere,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -202,6 +209,8 @@ impl Skill {
             Skill::Forward => "forward",
             Skill::Stop => "stop",
             Skill::TurnAround => "turn_around",
+            Skill::Return => "return",
+            Skill::StopHere => "stop_here",
         }
     }
 }
