@@ -1,8 +1,10 @@
 //! The rules planner's call, `Local<RulesPlanner>::plan_now`, over real requests of R2R
 //! val-seen (their instructions, with some history and perceived objects), with the
 //! fixed texts of the prompt counted once (`o200k_cached`, what the cloud runs) and
-//! with every text recounted (`o200k_uncached`, the old path), in one run. The parts:
-//! the planner's body alone, and the counting alone (prompt + reply).
+//! with every text recounted (`o200k_uncached`, the old path), in one run; and the
+//! cached call on the same requests carrying a world (8 waypoints stood on, 8 on the
+//! frontier, whose map the prompt renders and counts). The parts: the planner's body
+//! alone, and the counting alone (prompt + reply).
 //!
 //! ```text
 //! cargo bench --workspace --bench plan
@@ -55,6 +57,32 @@ fn requests(n: usize) -> Vec<PlanRequest> {
         .collect()
 }
 
+/// The same requests carrying a world of `visits` waypoints stood on and as many on the
+/// frontier, 6 labels each (a robot some way into its episode).
+fn with_world(reqs: &[PlanRequest], visits: usize) -> Vec<PlanRequest> {
+    use sfco_shared::msg::{Waypoint, WorldView};
+    reqs.iter()
+        .enumerate()
+        .map(|(k, r)| {
+            let wp = |i: usize, step: Option<u32>| Waypoint {
+                id: format!("{:032x}", (k * 1000 + i) as u128 * 0x9e37_79b9),
+                position_m: [i as f32 * 1.9, (i % 3) as f32 * 0.7, 0.0],
+                step,
+                labels: (0..6).map(|j| SEEN[(i + j) % SEEN.len()].to_owned()).collect(),
+                edges: vec![],
+            };
+            let mut r = r.clone();
+            r.world = Some(WorldView {
+                visited: (0..visits).map(|i| wp(i, Some(i as u32))).collect(),
+                frontier: (0..visits).map(|i| wp(100 + i, None)).collect(),
+                at: Some(wp(visits.saturating_sub(1), None).id),
+                reached: vec![],
+            });
+            r
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let data = resolve_data_dir(None).unwrap();
     let stats = sfco_sim::stats::train_stats(&data).unwrap();
@@ -74,6 +102,15 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // With a world of 8 visits and 8 frontier waypoints: its map is counted too.
+    let world_reqs = with_world(&reqs, 8);
+    let mut k = 0;
+    g.bench_function("plan_now_o200k_cached_world8", |b| {
+        b.iter(|| {
+            k = (k + 1) % world_reqs.len();
+            black_box(cached.plan_now(black_box(&world_reqs[k])).unwrap())
+        })
+    });
     let mut k = 0;
     g.bench_function("body_only", |b| {
         b.iter(|| {
