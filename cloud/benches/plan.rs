@@ -1,15 +1,17 @@
-//! The rules planner's call, `Local<RulesPlanner>::plan_now`, over real requests of R2R
-//! val-seen (their instructions, with some history and perceived objects), with the
-//! fixed texts of the prompt counted once (`o200k_cached`, what the cloud runs) and
-//! with every text recounted (`o200k_uncached`, the old path), in one run; and the
-//! cached call on the same requests carrying a world (8 waypoints stood on, 8 on the
-//! frontier, whose map the prompt renders and counts). The parts: the planner's body
-//! alone, and the counting alone (prompt + reply).
+//! The rules planner's call, `Local<RulesPlanner>::plan_now`, over a stream of
+//! requests like the cloud's (R2R train instructions, two plans per episode, some
+//! history and perceived objects), counted the cloud's way (`o200k_cached`: the fixed
+//! texts once, then each line once per thread while it stays in the line cache) and with
+//! every text recounted (`o200k_uncached`, the old path), in one run; and the same two on
+//! requests carrying the world of their episode so far (4 or 8 waypoints stood on and 8
+//! on the frontier, whose map the prompt renders and counts). The parts: the planner's
+//! body alone, and the counting alone (prompt + reply).
 //!
 //! ```text
 //! cargo bench --workspace --bench plan
 //! ```
-//! One iteration is one request; requests rotate over the first 1,000 of val-seen.
+//! One iteration is one request, in the order of a stream of 40,000: episodes of two
+//! plans of one R2R train instruction each (the default threshold's rate).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use sfco_cloud::tokens::{O200k, O200kUncached};
@@ -25,25 +27,33 @@ const SEEN: [&str; 8] = [
     "door", "table", "chair", "sofa", "lamp", "picture", "stairs", "bed",
 ];
 
+/// Requests per episode: the default threshold asks 1.92 times per R2R val-seen episode.
+const PER_EPISODE: usize = 2;
+
+/// `n` requests in episodes of [`PER_EPISODE`] plans of one instruction each, the
+/// instructions of R2R train in order.
 fn requests(n: usize) -> Vec<PlanRequest> {
     let data = resolve_data_dir(None).expect("the benchmark data (../shared/data)");
-    let r2r = load_r2r(&data.join("r2r/R2R_val_seen.json")).unwrap();
-    r2r.iter()
-        .flat_map(|p| p.instructions.iter())
-        .take(n)
-        .enumerate()
-        .map(|(k, instruction)| PlanRequest {
+    // R2R train's 14,039 instructions: more than the counter's line cache keeps, so an
+    // instruction that comes round again is counted again.
+    let r2r = load_r2r(&data.join("r2r/R2R_train.json")).unwrap();
+    let instructions: Vec<&String> = r2r.iter().flat_map(|p| p.instructions.iter()).collect();
+    (0..n)
+        .map(|k| PlanRequest {
             robot: "bench-0".into(),
-            episode: format!("ep{}", k / 7),
+            episode: format!("ep{}", k / PER_EPISODE),
             request_id: k as u64 + 1,
-            step: (k % 7) as u32,
-            trigger: if k % 7 == 0 {
+            step: (k % PER_EPISODE) as u32,
+            trigger: if k % PER_EPISODE == 0 {
                 Trigger::Initial
             } else {
                 Trigger::LowConfidence { confidence: 0.4 }
             },
-            instruction: instruction.clone(),
-            history: SEEN[..k % 4].iter().map(|s| (*s).to_owned()).collect(),
+            instruction: instructions[(k / 7) % instructions.len()].clone(),
+            history: SEEN[..(k % 7).min(3)]
+                .iter()
+                .map(|s| (*s).to_owned())
+                .collect(),
             perceived: (0..k % 8)
                 .map(|i| SeenObject {
                     label: SEEN[(k + i) % SEEN.len()].into(),
@@ -57,25 +67,35 @@ fn requests(n: usize) -> Vec<PlanRequest> {
         .collect()
 }
 
-/// The same requests carrying a world of `visits` waypoints stood on and as many on the
-/// frontier, 6 labels each (a robot some way into its episode).
-fn with_world(reqs: &[PlanRequest], visits: usize) -> Vec<PlanRequest> {
+/// The requests, each carrying the world of its episode so far: 4 waypoints stood on
+/// at the episode's first request and 4 more at each later one, 8 frontier waypoints,
+/// 6 labels each, positions of their own per episode. An episode's second request shares
+/// the map lines of its first; episodes share none, and there are too many of them for
+/// the counter's line cache to keep.
+fn with_world(reqs: &[PlanRequest]) -> Vec<PlanRequest> {
     use sfco_shared::msg::{Waypoint, WorldView};
-    reqs.iter()
-        .enumerate()
-        .map(|(k, r)| {
-            let wp = |i: usize, step: Option<u32>| Waypoint {
-                id: format!("{:032x}", (k * 1000 + i) as u128 * 0x9e37_79b9),
-                position_m: [i as f32 * 1.9, (i % 3) as f32 * 0.7, 0.0],
-                step,
-                labels: (0..6).map(|j| SEEN[(i + j) % SEEN.len()].to_owned()).collect(),
+    (0..reqs.len())
+        .map(|k| {
+            let (episode, step) = (k / PER_EPISODE, k % PER_EPISODE);
+            let wp = |i: usize, stood: Option<u32>| Waypoint {
+                id: format!("{:032x}", (episode * 1000 + i) as u128 * 0x9e37_79b9),
+                position_m: [
+                    i as f32 * 1.9 + (episode % 1009) as f32 * 0.01,
+                    (i % 3) as f32 * 0.7 - (episode / 1009) as f32 * 0.01,
+                    0.0,
+                ],
+                step: stood,
+                labels: (0..6)
+                    .map(|j| SEEN[(i + j + episode) % SEEN.len()].to_owned())
+                    .collect(),
                 edges: vec![],
             };
-            let mut r = r.clone();
+            let mut r = reqs[k % reqs.len()].clone();
+            r.step = step as u32;
             r.world = Some(WorldView {
-                visited: (0..visits).map(|i| wp(i, Some(i as u32))).collect(),
-                frontier: (0..visits).map(|i| wp(100 + i, None)).collect(),
-                at: Some(wp(visits.saturating_sub(1), None).id),
+                visited: (0..4 + 4 * step).map(|i| wp(i, Some(i as u32))).collect(),
+                frontier: (0..8).map(|i| wp(100 + i, None)).collect(),
+                at: Some(wp(3 + 4 * step, None).id),
                 reached: vec![],
             });
             r
@@ -89,7 +109,7 @@ fn bench(c: &mut Criterion) {
     let rules = RulesPlanner::new(stats, RulesConfig::default()).unwrap();
     let cached = Local::new(rules.clone(), Arc::new(O200k::warmed()));
     let uncached = Local::new(rules.clone(), Arc::new(O200kUncached));
-    let reqs = requests(1_000);
+    let reqs = requests(40_000);
     let plans: Vec<_> = reqs.iter().map(|r| cached.plan_now(r).unwrap()).collect();
 
     let mut g = c.benchmark_group("plan");
@@ -102,13 +122,21 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    // With a world of 8 visits and 8 frontier waypoints: its map is counted too.
-    let world_reqs = with_world(&reqs, 8);
+    // With the world of the episode so far: its map is counted too. Requests in order,
+    // so that an episode's plans follow each other.
+    let world_reqs = with_world(&reqs);
     let mut k = 0;
-    g.bench_function("plan_now_o200k_cached_world8", |b| {
+    g.bench_function("plan_now_o200k_cached_world", |b| {
         b.iter(|| {
             k = (k + 1) % world_reqs.len();
             black_box(cached.plan_now(black_box(&world_reqs[k])).unwrap())
+        })
+    });
+    let mut k = 0;
+    g.bench_function("plan_now_o200k_uncached_world", |b| {
+        b.iter(|| {
+            k = (k + 1) % world_reqs.len();
+            black_box(uncached.plan_now(black_box(&world_reqs[k])).unwrap())
         })
     });
     let mut k = 0;

@@ -7,7 +7,10 @@
 //! Every prompt carries the same system message (and the same role names): [`O200k`]
 //! counts those once per process and only the changing texts (the user message, the
 //! reply) per call. A chat message's content is counted on its own, so a whole-text
-//! cache is exact; [`O200kUncached`] recounts everything, for the comparison.
+//! cache is exact. Within a changing text, lines repeat from one request of an episode
+//! to the next (the instruction, most of the map): [`O200k`] counts a text as the sum of
+//! its lines, cut only where the pre-tokenizer cuts too, and remembers each line's count
+//! per thread. [`O200kUncached`] recounts everything, for the comparison.
 
 use sfco_planner::prompt::system_prompt;
 use sfco_planner::TokenCounter;
@@ -70,9 +73,70 @@ impl TokenCounter for O200k {
             .find(|(t, _)| t.len() == text.len() && t == text)
         {
             Some((_, n)) => *n,
-            None => recount(text),
+            None => count_by_lines(text),
         }
     }
+}
+
+/// Lines a worker thread remembers the counts of (the table starts over when full).
+const LINE_CACHE: usize = 8192;
+
+/// The count of `text` as the sum of its lines' counts, each line counted once per
+/// thread while it stays in the cache.
+///
+/// Exact: `o200k_base`'s pre-tokenizer never makes a piece that runs over a newline into
+/// a following character that is neither whitespace nor `/` (its word, number and
+/// punctuation pieces hold no newline, or end with their newlines; its whitespace pieces
+/// stop at a non-space), and the byte-pair merges stay within a piece. So the text is
+/// cut only after a `\n` followed by such a character, and every other text is counted
+/// whole. A test checks the sum against a full recount on real prompts.
+fn count_by_lines(text: &str) -> u32 {
+    thread_local! {
+        static LINES: std::cell::RefCell<std::collections::HashMap<String, u32>> =
+            std::cell::RefCell::new(std::collections::HashMap::new());
+    }
+    LINES.with(|lines| {
+        let mut lines = lines.borrow_mut();
+        let mut total = 0u32;
+        for line in safe_lines(text) {
+            let n = match lines.get(line) {
+                Some(&n) => n,
+                None => {
+                    let n = recount(line);
+                    if lines.len() >= LINE_CACHE {
+                        lines.clear();
+                    }
+                    lines.insert(line.to_owned(), n);
+                    n
+                }
+            };
+            total = total.saturating_add(n);
+        }
+        total
+    })
+}
+
+/// `text` cut after every `\n` whose next character is neither whitespace nor `/`.
+fn safe_lines(text: &str) -> impl Iterator<Item = &str> {
+    let mut rest = text;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        let bytes = rest.as_bytes();
+        let cut = (0..bytes.len())
+            .filter(|&i| bytes[i] == b'\n')
+            .find(|&i| {
+                rest[i + 1..]
+                    .chars()
+                    .next()
+                    .is_some_and(|c| !c.is_whitespace() && c != '/')
+            })
+            .map_or(rest.len(), |i| i + 1);
+        let (line, tail) = rest.split_at(cut);
+        rest = tail;
+        Some(line)
+    })
 }
 
 impl TokenCounter for O200kUncached {
@@ -96,6 +160,35 @@ mod tests {
         // 2 * 3 overhead + role tokens (1 each) + 1 + 2 content + 3 priming.
         assert_eq!(O200k.count_messages(&msgs), 6 + 2 + 3 + 3);
         assert_eq!(O200kUncached.count_messages(&msgs), 6 + 2 + 3 + 3);
+    }
+
+    #[test]
+    fn lines_are_cut_only_where_the_tokenizer_cuts() {
+        let text = "Instruction: walk.\nMap:\n#1 (step 0): sofa\n  indented\n/path\n\nend";
+        let lines: Vec<&str> = safe_lines(text).collect();
+        assert_eq!(
+            lines,
+            [
+                "Instruction: walk.\n",
+                "Map:\n",
+                "#1 (step 0): sofa\n  indented\n/path\n\n",
+                "end"
+            ]
+        );
+        assert_eq!(lines.concat(), text);
+        for t in [
+            text,
+            "a\nb",
+            "\n\nx",
+            "x\n",
+            "",
+            "é\nü. \n?!\n#",
+            "a \nb\t\nc",
+        ] {
+            assert_eq!(O200k.count_text(t), O200kUncached.count_text(t), "{t:?}");
+            // Twice: the second time from the cache.
+            assert_eq!(O200k.count_text(t), O200kUncached.count_text(t), "{t:?}");
+        }
     }
 
     #[test]

@@ -540,14 +540,57 @@ pub fn val_seen_requests(n: usize) -> Vec<PlanRequest> {
 
 #[test]
 fn cached_counting_equals_a_full_recount_on_1000_val_seen_requests() {
+    // Twice over: the second pass counts from the line cache.
     use sfco_cloud::tokens::O200kUncached;
     use sfco_planner::prompt::build_messages;
     use sfco_planner::TokenCounter;
-    let requests = val_seen_requests(1_000);
+    // Half of them carry a world, whose map is counted line by line.
+    let mut requests = val_seen_requests(1_000);
     assert_eq!(requests.len(), 1_000);
+    for (k, r) in requests.iter_mut().enumerate().filter(|(k, _)| k % 2 == 1) {
+        use sfco_shared::msg::{Reached, Waypoint, WorldView};
+        const LABELS: [&str; 10] = [
+            "door",
+            "kitchen#cabinet",
+            "wash basin",
+            "Sofa",
+            "picture/frame",
+            "stairs",
+            "bed",
+            "tv_monitor",
+            "café table",
+            "lamp",
+        ];
+        let wp = |i: usize, step: Option<u32>| Waypoint {
+            id: format!("{:032x}", (k * 131 + i) as u128 * 0x9e37_79b9_7f4a),
+            position_m: [
+                (k % 13) as f32 * 0.37 + i as f32 * 1.91,
+                (i % 5) as f32 * -0.83,
+                0.0,
+            ],
+            step,
+            labels: (0..(k + i) % 7)
+                .map(|j| LABELS[(k + i + j) % 10].into())
+                .collect(),
+            edges: vec![],
+        };
+        let visits = 1 + k % 11;
+        r.world = Some(WorldView {
+            visited: (0..visits).map(|i| wp(i, Some(i as u32))).collect(),
+            frontier: (0..k % 9).map(|i| wp(50 + i, None)).collect(),
+            at: Some(wp(visits - 1, None).id),
+            reached: (0..k % 3)
+                .map(|i| Reached {
+                    object: LABELS[i].into(),
+                    waypoint: wp(i, None).id,
+                    step: i as u32,
+                })
+                .collect(),
+        });
+    }
     let cached = planner();
     let uncached = Local::new(cached.inner().clone(), std::sync::Arc::new(O200kUncached));
-    for r in &requests {
+    for r in requests.iter().chain(&requests) {
         let a = cached.plan_now(r).unwrap();
         let b = uncached.plan_now(r).unwrap();
         assert_eq!(

@@ -245,22 +245,21 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
         })
         .collect();
     let render = |visits: &[String], frontier: &[String]| {
+        // One waypoint per line: most lines repeat from one request to the next.
+        let list = |items: &[String]| -> String {
+            if items.is_empty() {
+                "none\n".to_owned()
+            } else {
+                items.iter().map(|i| format!("{i}\n")).collect()
+            }
+        };
         let mut out = String::from(
-            "Map so far (waypoints as #n, x forward and y left of the start, metres):\n\
-             Stood on, oldest first: ",
+            "Map so far (waypoints as #n, x forward and y left of the start, metres).\n\
+             Stood on, oldest first:\n",
         );
-        out.push_str(&if visits.is_empty() {
-            "none".to_owned()
-        } else {
-            visits.join("; ")
-        });
-        out.push_str("\nNot visited yet, nearest first: ");
-        out.push_str(&if frontier.is_empty() {
-            "none".to_owned()
-        } else {
-            frontier.join("; ")
-        });
-        out.push('\n');
+        out.push_str(&list(visits));
+        out.push_str("Not visited yet, nearest first:\n");
+        out.push_str(&list(frontier));
         if let Some(k) = here {
             let _ = write!(out, "The robot is at #{k}. ");
         }
