@@ -15,8 +15,10 @@
 //! bench); `peer`, robots are peers (gossip meshes them with each other).
 //! `SFCO_LOAD_COUNT=uncached` recounts the whole prompt on every call (the old path).
 //! Each robot sends `SFCO_LOAD_WARMUP` (2) uncounted requests first.
-//! Instructions are the first instructions of R2R val-seen (`../shared/data`, or
-//! `$SFCO_DATA`), so prompts and replies have realistic sizes.
+//! Each robot plans episodes of two requests (the default threshold's rate), each
+//! episode with an R2R train instruction of its own (`../shared/data`, or `$SFCO_DATA`),
+//! so prompts and replies have realistic sizes and the cloud's line cache only helps
+//! within an episode, as in a fleet.
 
 use anyhow::{anyhow, Context, Result};
 use sfco_cloud::service::{self, percentile, ServiceConfig};
@@ -34,22 +36,28 @@ fn env_or(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-fn instructions(data: &std::path::Path, n: usize) -> Result<Vec<String>> {
-    let path = data.join("r2r/R2R_val_seen.json");
+/// The instructions of R2R train, in order: more than any run uses, so no two episodes
+/// of a run share one (the cloud's line cache sees what a fleet shows it).
+fn instructions(data: &std::path::Path) -> Result<Vec<String>> {
+    let path = data.join("r2r/R2R_train.json");
     let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
     let v: serde_json::Value = serde_json::from_str(&text)?;
     let out: Vec<String> = v
         .as_array()
         .ok_or_else(|| anyhow!("{}: not a list", path.display()))?
         .iter()
-        .filter_map(|e| e["instructions"][0].as_str().map(str::to_owned))
-        .take(n)
+        .filter_map(|e| e["instructions"].as_array())
+        .flatten()
+        .filter_map(|i| i.as_str().map(str::to_owned))
         .collect();
     if out.is_empty() {
         return Err(anyhow!("{}: no instructions", path.display()));
     }
     Ok(out)
 }
+
+/// Plans per episode: the default threshold asks 1.92 times per R2R val-seen episode.
+const PER_EPISODE: u64 = 2;
 
 struct RobotResult {
     rtt_ms: Vec<f64>,
@@ -103,15 +111,19 @@ async fn robot(
         }
         let req = PlanRequest {
             robot: format!("load-{r}"),
-            episode: format!("ep{r}_{}", k / 10),
+            episode: format!("ep{r}_{}", k / PER_EPISODE),
             request_id: k + 1,
-            step: (k % 10) as u32,
-            trigger: if k % 10 == 0 {
+            step: (k % PER_EPISODE) as u32,
+            trigger: if k % PER_EPISODE == 0 {
                 Trigger::Initial
             } else {
                 Trigger::LowConfidence { confidence: 0.4 }
             },
-            instruction: instructions[(r * 7 + k as usize) % instructions.len()].clone(),
+            // An instruction of its own per episode (robot, episode number).
+            instruction: instructions[(r * (warmup + requests) as usize + k as usize)
+                / PER_EPISODE as usize
+                % instructions.len()]
+            .clone(),
             history: Vec::new(),
             perceived: ["door", "table", "chair", "sofa", "lamp", "picture"]
                 .iter()
@@ -236,7 +248,7 @@ async fn run_mode(mode: Mode) -> Result<()> {
             Arc::new(sfco_cloud::O200k::warmed()),
         ))
     };
-    let instructions = Arc::new(instructions(&data, 200)?);
+    let instructions = Arc::new(instructions(&data)?);
 
     let port = net::free_port()?;
     let (router, cloud_cfg) = if mode == Mode::Router {
