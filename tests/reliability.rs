@@ -155,14 +155,7 @@ async fn requests_spread_over_live_replicas_and_fail_over() {
 
 /// The fallback planner as a robot has it.
 fn fallback() -> Arc<dyn sfco_planner::Planner> {
-    let data = sfco_sim::data::resolve_data_dir(None).unwrap();
-    Arc::new(
-        RulesPlanner::new(
-            sfco_sim::stats::train_stats(&data).unwrap(),
-            Default::default(),
-        )
-        .unwrap(),
-    )
+    Arc::new(rules().inner().clone())
 }
 
 /// Degraded mode: with no replica alive the request goes to the fallback without an
@@ -473,14 +466,7 @@ async fn llm_faults_end_in_the_edge_fallback_and_nothing_hangs() {
         let id = format!("llm{i}");
         let cloud = replica(hub_port, &id, llm).await;
         let edge = peer(None, &[hub_port]).await;
-        let fallback: Arc<dyn sfco_planner::Planner> = Arc::new(
-            RulesPlanner::new(
-                sfco_sim::stats::train_stats(&sfco_sim::data::resolve_data_dir(None).unwrap())
-                    .unwrap(),
-                Default::default(),
-            )
-            .unwrap(),
-        );
+        let fallback = fallback();
         let client = PlanClient::new(
             edge.clone(),
             ClientConfig {

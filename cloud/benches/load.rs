@@ -20,7 +20,7 @@
 //! so prompts and replies have realistic sizes and the cloud's line cache only helps
 //! within an episode, as in a fleet.
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use sfco_cloud::service::{self, percentile, ServiceConfig};
 use sfco_net as net;
 use sfco_planner::RulesConfig;
@@ -39,19 +39,10 @@ fn env_or(name: &str, default: u64) -> u64 {
 /// The instructions of R2R train, in order: more than any run uses, so no two episodes
 /// of a run share one (the cloud's line cache sees what a fleet shows it).
 fn instructions(data: &std::path::Path) -> Result<Vec<String>> {
-    let path = data.join("r2r/R2R_train.json");
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
-    let v: serde_json::Value = serde_json::from_str(&text)?;
-    let out: Vec<String> = v
-        .as_array()
-        .ok_or_else(|| anyhow!("{}: not a list", path.display()))?
-        .iter()
-        .filter_map(|e| e["instructions"].as_array())
-        .flatten()
-        .filter_map(|i| i.as_str().map(str::to_owned))
-        .collect();
+    let train = sfco_sim::data::load_r2r(&data.join("r2r/R2R_train.json"))?;
+    let out: Vec<String> = train.into_iter().flat_map(|p| p.instructions).collect();
     if out.is_empty() {
-        return Err(anyhow!("{}: no instructions", path.display()));
+        return Err(anyhow!("R2R train has no instructions"));
     }
     Ok(out)
 }

@@ -49,7 +49,7 @@ fn requests(n: usize) -> Vec<PlanRequest> {
             } else {
                 Trigger::LowConfidence { confidence: 0.4 }
             },
-            instruction: instructions[(k / 7) % instructions.len()].clone(),
+            instruction: instructions[(k / PER_EPISODE) % instructions.len()].clone(),
             history: SEEN[..(k % 7).min(3)]
                 .iter()
                 .map(|s| (*s).to_owned())

@@ -61,15 +61,10 @@ impl Recent {
         self.0.push_back(v);
     }
 
-    /// Nearest-rank percentile (0 without samples).
+    /// Nearest-rank percentile ([`sfco_shared::percentile`]; 0 without samples).
     fn percentile(&self, p: f64) -> u32 {
-        let mut v: Vec<u32> = self.0.iter().copied().collect();
-        if v.is_empty() {
-            return 0;
-        }
-        v.sort_unstable();
-        let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
-        v[rank.clamp(1, v.len()) - 1]
+        let v: Vec<f64> = self.0.iter().map(|&u| f64::from(u)).collect();
+        sfco_shared::percentile(&v, p) as u32
     }
 }
 

@@ -22,7 +22,7 @@
 use crate::core::PlanSource;
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
-use sfco_planner::{NoTokens, Planner};
+use sfco_planner::Planner;
 use sfco_shared::keys::{self, KeyError};
 use sfco_shared::msg::{Plan, PlanFailure, PlanReply, PlanRequest};
 use sfco_shared::wire::{self, WireError};
@@ -421,10 +421,13 @@ impl PlanClient {
                 planner
                     .plan(req)
                     .map(|body| {
-                        // No model saw this plan: it costs no tokens.
-                        let mut plan = sfco_planner::finish(body, req, planner.name(), &NoTokens);
-                        plan.usage.latency_ms = t0.elapsed().as_secs_f64() * 1e3;
-                        plan
+                        // No model saw this plan: it costs no tokens, and no prompt is
+                        // built to count them.
+                        let usage = sfco_shared::msg::Usage {
+                            latency_ms: t0.elapsed().as_secs_f64() * 1e3,
+                            ..sfco_shared::msg::Usage::default()
+                        };
+                        body.into_plan(usage, planner.name())
                     })
                     .map_err(|fallback| NoPlan::FallbackFailed {
                         cloud: error,

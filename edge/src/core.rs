@@ -293,6 +293,7 @@ impl EpisodeCore {
     /// do not change).
     pub fn keep_trace(&mut self) {
         self.keep_trace = true;
+        self.nav.keep_scores(true);
     }
 
     /// The trace of the step acted on last (None unless [`Self::keep_trace`]).
@@ -384,30 +385,33 @@ impl EpisodeCore {
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 
-        let subgoal = self
-            .nav
-            .active_index()
-            .zip(self.nav.current().map(|s| s.object.clone()));
-        if self.cfg.bridge.restart == Restart::Subgoal && subgoal != self.bridge_subgoal {
-            self.restart_due = true;
+        // Only `restart = "subgoal"` needs the subgoal of the last bridge step.
+        if self.cfg.bridge.restart == Restart::Subgoal {
+            let subgoal =
+                (self.nav.active_index()).zip(self.nav.current().map(|s| s.object.as_str()));
+            if subgoal != self.bridge_subgoal.as_ref().map(|(i, o)| (*i, o.as_str())) {
+                self.restart_due = true;
+                self.bridge_subgoal = subgoal.map(|(i, o)| (i, o.to_owned()));
+            }
         }
-        self.bridge_subgoal = subgoal;
         if std::mem::take(&mut self.restart_due) {
             self.bridge = Bridge::new(self.cfg.bound);
         }
         let within = self.cfg.bridge.perceived_within_m;
+        // G^i_t without copying its labels: one of the two sources is empty.
+        let (subgoal, chain) = match self.cfg.bridge.imagined {
+            ImaginedSource::Subgoal => (self.nav.imagined(), None),
+            ImaginedSource::Chain => (&[][..], Some(self.nav.ahead())),
+        };
+        let imagined = (subgoal.iter().map(String::as_str))
+            .chain(chain.into_iter().flatten().map(|s| s.object.as_str()));
         let report = self.bridge.push(
             graph
                 .objects
                 .iter()
                 .filter(|o| within <= 0.0 || o.dist_m <= within)
                 .map(|o| o.label.as_str()),
-            match self.cfg.bridge.imagined {
-                ImaginedSource::Subgoal => self.nav.imagined().to_vec(),
-                ImaginedSource::Chain => self.nav.ahead().map(|s| s.object.clone()).collect(),
-            }
-            .iter()
-            .map(String::as_str),
+            imagined,
         );
         self.since_plan = self.since_plan.saturating_add(1);
         let mut triggered = false;
@@ -512,10 +516,12 @@ impl EpisodeCore {
 
     fn act(&mut self, held: Held, fx: &mut Effects) {
         let step = held.graph.step;
-        let decision = self
+        let mut decision = self
             .nav
             .decide(&held.cands.at, &held.graph, &held.cands.candidates);
-        let scores = self.keep_trace.then(|| decision.candidate_scores.clone());
+        let scores = self
+            .keep_trace
+            .then(|| std::mem::take(&mut decision.candidate_scores));
         for object in &decision.reached {
             if self.reached.len() < sfco_shared::msg::MAX_WORLD_WAYPOINTS {
                 self.reached.push(sfco_shared::msg::Reached {

@@ -270,8 +270,8 @@ pub struct Step {
     pub reached: Vec<String>,
     /// When this step explored (stage 4): every way on it scored, by id, in the order
     /// scored; the frontiers' waypoint ids when it explored the memory, the candidates'
-    /// ids otherwise. Empty when it did not explore. For inspection only: the decision
-    /// does not read it.
+    /// ids otherwise. Empty when it did not explore, or without
+    /// [`Navigator::keep_scores`]. For inspection only: the decision does not read it.
     pub scores: Vec<(String, f32)>,
     /// The same scores as the robot's candidates see them, by candidate id: each
     /// candidate's own score when the step explored the candidates, and the best frontier
@@ -474,6 +474,8 @@ pub struct Navigator {
     scores: Vec<(String, f32)>,
     /// Those scores by candidate (see [`Step::candidate_scores`]).
     candidate_scores: Vec<(String, f32)>,
+    /// Build `scores` and `candidate_scores` (inspection only: off, exploring keeps none).
+    keep_scores: bool,
 }
 
 impl Navigator {
@@ -490,6 +492,7 @@ impl Navigator {
             map: TopoMap::new(),
             scores: Vec::new(),
             candidate_scores: Vec::new(),
+            keep_scores: false,
         }
     }
 
@@ -616,6 +619,13 @@ impl Navigator {
                 self.cfg.frontier_radius_m,
             )
         })
+    }
+
+    /// Keep the scores of each exploring step in [`Step::scores`] and
+    /// [`Step::candidate_scores`] (for recordings and tests; the decision never reads
+    /// them). Off by default: an exploring step then copies no ids.
+    pub fn keep_scores(&mut self, on: bool) {
+        self.keep_scores = on;
     }
 
     /// The active subgoal and every later one of the chain.
@@ -957,16 +967,19 @@ impl Navigator {
                 (scorer.score(&way), f)
             })
             .collect();
-        self.scores = (scored.iter()).map(|(s, f)| (f.id.clone(), *s)).collect();
-        let mut by_hop: std::collections::BTreeMap<&str, f32> = std::collections::BTreeMap::new();
-        for (s, f) in &scored {
-            let e = by_hop.entry(f.first_hop.as_str()).or_insert(*s);
-            *e = e.max(*s);
+        if self.keep_scores {
+            self.scores = (scored.iter()).map(|(s, f)| (f.id.clone(), *s)).collect();
+            let mut by_hop: std::collections::BTreeMap<&str, f32> =
+                std::collections::BTreeMap::new();
+            for (s, f) in &scored {
+                let e = by_hop.entry(f.first_hop.as_str()).or_insert(*s);
+                *e = e.max(*s);
+            }
+            self.candidate_scores = by_hop
+                .into_iter()
+                .map(|(id, s)| (id.to_owned(), s))
+                .collect();
         }
-        self.candidate_scores = by_hop
-            .into_iter()
-            .map(|(id, s)| (id.to_owned(), s))
-            .collect();
         let best = best_frontier(scored.into_iter())?;
         cands.iter().position(|c| c.id == best.first_hop)
     }
@@ -1003,10 +1016,12 @@ impl Navigator {
                 (scorer.score(&way), i)
             })
             .collect();
-        self.scores = (scored.iter())
-            .map(|(s, i)| (cands[*i].id.clone(), *s))
-            .collect();
-        self.candidate_scores = self.scores.clone();
+        if self.keep_scores {
+            self.scores = (scored.iter())
+                .map(|(s, i)| (cands[*i].id.clone(), *s))
+                .collect();
+            self.candidate_scores = self.scores.clone();
+        }
         best_candidate(scored.into_iter(), cands)
     }
 
@@ -1754,6 +1769,7 @@ mod tests {
             memory: false,
             ..NavigatorConfig::default()
         });
+        nav.keep_scores(true);
         nav.set_plan(&p);
         let s = nav.decide("a", &graph(vec![]), &cands);
         assert_eq!(s.decision, Decision::Move { index: 0 });
@@ -1769,6 +1785,7 @@ mod tests {
 
         // With memory: the frontiers. At the start they are the candidates, no path cost.
         let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.keep_scores(true);
         nav.set_plan(&p);
         let s = nav.decide("a", &graph(vec![]), &cands);
         assert_eq!(s.decision, Decision::Move { index: 0 });

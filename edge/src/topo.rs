@@ -65,8 +65,11 @@ pub struct TopoMap {
     position_m: [f32; 3],
     yaw_rad: f32,
     at: Option<usize>,
-    /// The waypoint of every observation, in order (at most [`MAX_NODES`]).
-    visits: Vec<usize>,
+    /// The waypoint of each of the latest observations (at most [`MAX_NODES`]), with the
+    /// observation's index.
+    visits: std::collections::VecDeque<(u32, usize)>,
+    /// Observations so far.
+    observations: u32,
 }
 
 impl TopoMap {
@@ -128,9 +131,11 @@ impl TopoMap {
         };
         self.at = Some(here);
         self.nodes[here].visited = true;
-        if self.visits.len() < MAX_NODES {
-            self.visits.push(here);
+        if self.visits.len() == MAX_NODES {
+            self.visits.pop_front();
         }
+        self.visits.push_back((self.observations, here));
+        self.observations = self.observations.saturating_add(1);
         for c in cands {
             let p = self.to_odom(c.position_m);
             let Some(j) = self.node(&c.id, p) else {
@@ -152,18 +157,19 @@ impl TopoMap {
                 break;
             }
             let p = self.to_odom(o.position_m);
-            // Look up before inserting: most labels are known, and a key costs a copy.
-            if !self.by_label.contains_key(o.label.as_str()) {
-                self.by_label.insert(o.label.clone(), Vec::new());
-            }
-            let Some(same) = self.by_label.get_mut(o.label.as_str()) else {
-                continue;
-            };
-            let known = same
-                .iter()
-                .any(|&i| planar(self.objects[i].position_m, p) < SAME_OBJECT_M);
+            // Look up first: most labels are known, and a new key costs a copy.
+            let known = self.by_label.get(o.label.as_str()).is_some_and(|same| {
+                same.iter()
+                    .any(|&i| planar(self.objects[i].position_m, p) < SAME_OBJECT_M)
+            });
             if !known {
-                same.push(self.objects.len());
+                let index = self.objects.len();
+                match self.by_label.get_mut(o.label.as_str()) {
+                    Some(same) => same.push(index),
+                    None => {
+                        self.by_label.insert(o.label.clone(), vec![index]);
+                    }
+                }
                 self.objects.push(MapObject {
                     label: o.label.clone(),
                     position_m: p,
@@ -296,8 +302,8 @@ impl TopoMap {
             }
         };
         let skip = self.visits.len().saturating_sub(max_waypoints);
-        let visited = (self.visits.iter().enumerate().skip(skip))
-            .map(|(step, &i)| waypoint(i, Some(u32::try_from(step).unwrap_or(u32::MAX))))
+        let visited = (self.visits.iter().skip(skip))
+            .map(|&(step, i)| waypoint(i, Some(step)))
             .collect();
         let mut frontier: Vec<(f32, usize)> = self
             .distances()

@@ -23,7 +23,7 @@ pub mod tokens;
 pub use reply::{PlanBody, ReplyError};
 pub use rules::{RulesConfig, RulesPlanner};
 pub use stats::{ObjectStats, StatsError};
-pub use tokens::{NoTokens, TokenCounter};
+pub use tokens::TokenCounter;
 
 use sfco_shared::msg::{Plan, PlanRequest, Usage};
 use thiserror::Error;

@@ -202,8 +202,16 @@ pub fn user_prompt(req: &PlanRequest) -> String {
 /// long; positions are in the odometry frame (the episode's start), metres.
 pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     use std::fmt::Write as _;
-    let names = waypoint_names(world);
-    let name = |id: &str| -> usize { names.iter().position(|n| *n == id).map_or(0, |k| k + 1) };
+    const HEAD: &str = "Map so far (waypoints as #n, x forward and y left of the start, metres).\n\
+                        Stood on, oldest first:\n";
+    const MIDDLE: &str = "Not visited yet, nearest first:\n";
+    const NONE: &str = "none\n";
+    let names: std::collections::HashMap<&str, usize> = waypoint_names(world)
+        .into_iter()
+        .enumerate()
+        .map(|(k, id)| (id, k + 1))
+        .collect();
+    let name = |id: &str| -> usize { names.get(id).copied().unwrap_or(0) };
     let labels = |w: &sfco_shared::msg::Waypoint| -> String {
         let l: Vec<String> = w.labels.iter().map(|l| normalize(l)).collect();
         if l.is_empty() {
@@ -212,14 +220,15 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
             l.join(", ")
         }
     };
-    let mut visits: Vec<String> = world
+    // One waypoint per line: most lines repeat from one request to the next.
+    let visits: Vec<String> = world
         .visited
         .iter()
         .map(|w| {
             let k = name(&w.id);
             let step = w.step.map_or_else(String::new, |s| format!("step {s}, "));
             let p = w.position_m;
-            format!("#{k} ({step}{:.1} {:.1}): {}", p[0], p[1], labels(w))
+            format!("#{k} ({step}{:.1} {:.1}): {}\n", p[0], p[1], labels(w))
         })
         .collect();
     let frontier: Vec<String> = world
@@ -228,10 +237,13 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
         .map(|w| {
             let k = name(&w.id);
             let p = w.position_m;
-            format!("#{k} ({:.1} {:.1}): {}", p[0], p[1], labels(w))
+            format!("#{k} ({:.1} {:.1}): {}\n", p[0], p[1], labels(w))
         })
         .collect();
-    let here = world.at.as_deref().map(name);
+    let mut tail = String::new();
+    if let Some(k) = world.at.as_deref().map(name) {
+        let _ = write!(tail, "The robot is at #{k}. ");
+    }
     let reached: Vec<String> = world
         .reached
         .iter()
@@ -244,49 +256,50 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
             )
         })
         .collect();
-    let render = |visits: &[String], frontier: &[String]| {
-        // One waypoint per line: most lines repeat from one request to the next.
-        let list = |items: &[String]| -> String {
-            if items.is_empty() {
-                "none\n".to_owned()
-            } else {
-                items.iter().map(|i| format!("{i}\n")).collect()
-            }
-        };
-        let mut out = String::from(
-            "Map so far (waypoints as #n, x forward and y left of the start, metres).\n\
-             Stood on, oldest first:\n",
-        );
-        out.push_str(&list(visits));
-        out.push_str("Not visited yet, nearest first:\n");
-        out.push_str(&list(frontier));
-        if let Some(k) = here {
-            let _ = write!(out, "The robot is at #{k}. ");
-        }
-        let _ = writeln!(
-            out,
-            "Subgoals reached: {}.",
-            if reached.is_empty() {
-                "none".to_owned()
-            } else {
-                reached.join(", ")
-            }
-        );
-        out
-    };
-    // Over the budget: drop the oldest visits and the farthest frontier waypoints in turn.
-    let mut frontier = frontier;
-    loop {
-        let text = render(&visits, &frontier);
-        if text.len() <= MAX_MAP_CHARS || (visits.is_empty() && frontier.is_empty()) {
-            return text;
-        }
-        if visits.len() >= frontier.len() && !visits.is_empty() {
-            visits.remove(0);
+    let _ = writeln!(
+        tail,
+        "Subgoals reached: {}.",
+        if reached.is_empty() {
+            "none".to_owned()
         } else {
-            frontier.pop();
+            reached.join(", ")
+        }
+    );
+    // Over the budget: drop the oldest visits and the farthest frontier waypoints in turn,
+    // by length, then render once.
+    let list_len = |lines: &[String]| -> usize {
+        if lines.is_empty() {
+            NONE.len()
+        } else {
+            lines.iter().map(String::len).sum()
+        }
+    };
+    let (mut first, mut last) = (0, frontier.len());
+    loop {
+        let (v, f) = (&visits[first..], &frontier[..last]);
+        let len = HEAD.len() + MIDDLE.len() + tail.len() + list_len(v) + list_len(f);
+        if len <= MAX_MAP_CHARS || (v.is_empty() && f.is_empty()) {
+            break;
+        }
+        if v.len() >= f.len() && !v.is_empty() {
+            first += 1;
+        } else {
+            last -= 1;
         }
     }
+    let list = |lines: &[String]| -> String {
+        if lines.is_empty() {
+            NONE.to_owned()
+        } else {
+            lines.concat()
+        }
+    };
+    let mut out = String::from(HEAD);
+    out.push_str(&list(&visits[first..]));
+    out.push_str(MIDDLE);
+    out.push_str(&list(&frontier[..last]));
+    out.push_str(&tail);
+    out
 }
 
 /// The waypoint ids of a world in the order the map names them: `#1` is the first.

@@ -3,7 +3,7 @@
 //! L-Tok is the same count for every planner: the prompt and the completion that were
 //! (or, for `rules`, would have been) exchanged. The cloud counts them with GPT-4o's
 //! tokenizer (`o200k_base`, in `sfco-cloud`); the robot's local fallback sends nothing to
-//! a model and counts with [`NoTokens`]. Chat messages are counted the way OpenAI counts
+//! a model and counts nothing (`PlanBody::into_plan`, no prompt built). Chat messages are counted the way OpenAI counts
 //! them for GPT-4o: each message costs its role and content tokens plus
 //! [`TOKENS_PER_MESSAGE`], and the reply is primed with [`TOKENS_REPLY_PRIMING`] more.
 
@@ -32,19 +32,6 @@ pub trait TokenCounter: Send + Sync {
     }
 }
 
-/// Counts nothing: for plans that no model saw (the robot's local fallback).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct NoTokens;
-
-impl TokenCounter for NoTokens {
-    fn count_text(&self, _text: &str) -> u32 {
-        0
-    }
-    fn count_messages(&self, _messages: &[ChatMessage]) -> u32 {
-        0
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -63,12 +50,5 @@ mod tests {
         // 2 * 3 overhead + 1 role word each + 1 + 2 content words + 3 priming.
         assert_eq!(Words.count_messages(&msgs), 6 + 2 + 3 + 3);
         assert_eq!(Words.count_messages(&[]), 3);
-    }
-
-    #[test]
-    fn no_tokens_counts_nothing() {
-        let msgs = vec![ChatMessage::user("walk past the sofa")];
-        assert_eq!(NoTokens.count_messages(&msgs), 0);
-        assert_eq!(NoTokens.count_text("walk"), 0);
     }
 }

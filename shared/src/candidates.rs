@@ -58,6 +58,8 @@ impl std::fmt::Display for CandidateRejected {
 pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRejected>) {
     let mut rejected = Vec::new();
     let mut kept: Vec<Candidate> = Vec::with_capacity(candidates.len().min(MAX_CANDIDATES));
+    // Ids kept so far: a set, since a frame may carry very many candidates.
+    let mut ids: std::collections::HashSet<String> = std::collections::HashSet::new();
     for (index, c) in candidates.into_iter().enumerate() {
         let finite = c.position_m.iter().all(|v| v.is_finite())
             && c.dist_m.is_finite()
@@ -71,14 +73,17 @@ pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRej
             Some(CandidateRejected::NegativeDistance { index })
         } else if c.dist_m > MAX_RANGE_M || c.position_m.iter().any(|v| v.abs() > MAX_RANGE_M) {
             Some(CandidateRejected::OutOfRange { index })
-        } else if kept.iter().any(|k| k.id == c.id) {
+        } else if ids.contains(&c.id) {
             Some(CandidateRejected::DuplicateId { index })
         } else {
             None
         };
         match reason {
             Some(r) => rejected.push(r),
-            None => kept.push(c),
+            None => {
+                ids.insert(c.id.clone());
+                kept.push(c);
+            }
         }
     }
     if kept.len() > MAX_CANDIDATES {

@@ -18,3 +18,14 @@ pub mod wire;
 
 pub use align::{BoundKind, Bridge, BridgeReport};
 pub use msg::PROTOCOL_VERSION;
+
+/// Nearest-rank percentile `p` (0-100) of unsorted samples; 0 when empty.
+pub fn percentile(samples: &[f64], p: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let mut v = samples.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}

@@ -20,104 +20,45 @@
 //! The split defaults to all of `r2r_val_seen`. The binaries are the ones next to the
 //! bench's own `sfco-sim` (the same profile): build the workspace's binaries first.
 
-use anyhow::{anyhow, bail, Context, Result};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+#[path = "../tests/common/mod.rs"]
+mod common;
 
-fn sibling(name: &str) -> Result<PathBuf> {
-    let path = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name(name);
-    if !path.exists() {
-        bail!(
-            "{} is missing: build the binaries first (cargo build --release --workspace --bins)",
-            path.display()
-        );
-    }
-    Ok(path)
+use common::{make_stats, read_json, sibling, sim, terminate, wait_with_timeout, Guard};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+/// The figures of a run's `summary.json` that the bench reports, in table order.
+const FIGURES: [&str; 8] = [
+    "edge_step_us_p50",
+    "edge_step_us_p99",
+    "edge_decide_us_p50",
+    "edge_decide_us_p99",
+    "edge_input_wait_us_p50",
+    "edge_input_wait_us_p99",
+    "sim_action_rtt_us_p50",
+    "sim_action_rtt_us_p99",
+];
+
+/// Runs a command to its end (its output discarded); panics if it fails or overruns.
+fn run(cmd: &mut Command, what: &str, timeout: Duration) {
+    let mut child = Guard::new(
+        cmd.stdout(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{what}: {e}")),
+    );
+    let status = wait_with_timeout(child.child(), timeout);
+    assert!(status.success(), "{what} failed: {status}");
 }
 
-fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
-/// Kills the process when the bench ends, whatever happens.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn run(cmd: &mut Command, what: &str, timeout: Duration) -> Result<()> {
-    let mut child = cmd
-        .stdout(Stdio::null())
-        .spawn()
-        .with_context(|| what.to_owned())?;
-    let deadline = Instant::now() + timeout;
-    loop {
-        if let Some(status) = child.try_wait()? {
-            if !status.success() {
-                bail!("{what} failed: {status}");
-            }
-            return Ok(());
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            bail!("{what} did not finish in {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-/// SIGTERM, then the JSON line the process prints on a graceful exit.
-fn exit_line(child: &mut Child) -> Result<serde_json::Value> {
-    let ok = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()?;
-    if !ok.success() {
-        bail!("kill -TERM {} failed", child.id());
-    }
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while child.try_wait()?.is_none() {
-        if Instant::now() > deadline {
-            bail!("the process did not exit after SIGTERM");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let mut out = String::new();
-    if let Some(mut stdout) = child.stdout.take() {
-        std::io::Read::read_to_string(&mut stdout, &mut out)?;
-    }
-    let line = out.lines().last().unwrap_or_default();
-    serde_json::from_str(line).with_context(|| format!("not a JSON line: {line:?}"))
-}
-
-fn summary(dir: &Path) -> Result<serde_json::Value> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
-    Ok(serde_json::from_str(&text)?)
-}
-
-fn figure(s: &serde_json::Value, key: &str) -> Result<f64> {
-    s[key]
-        .as_f64()
-        .ok_or_else(|| anyhow!("summary.json has no {key}: {s}"))
-}
-
-fn main() -> Result<()> {
+fn main() {
     // `cargo bench` passes `--bench`; there is nothing to filter.
     let split = std::env::var("SFCO_EDGE_BENCH_SPLIT").unwrap_or_else(|_| "r2r_val_seen".into());
     let limit: Option<usize> = std::env::var("SFCO_EDGE_BENCH_LIMIT")
         .ok()
         .and_then(|v| v.parse().ok());
-    let sim = PathBuf::from(env!("CARGO_BIN_EXE_sfco-sim"));
-    let (edge_bin, cloud_bin) = (sibling("sfco-edge")?, sibling("sfco-cloud")?);
+    let (edge_bin, cloud_bin) = (sibling("sfco-edge"), sibling("sfco-cloud"));
     let dir = std::env::temp_dir().join(format!("sfco-edge-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    std::fs::create_dir_all(&dir).unwrap();
     let limit_args: Vec<String> = limit
         .map(|n| vec!["--limit".into(), n.to_string()])
         .unwrap_or_default();
@@ -126,7 +67,7 @@ fn main() -> Result<()> {
     let inproc = dir.join("in-process");
     eprintln!("in-process: sfco-sim eval --split {split} --agent sfco --robots 1");
     run(
-        Command::new(&sim)
+        Command::new(sim())
             .args([
                 "eval", "--split", &split, "--agent", "sfco", "--robots", "1",
             ])
@@ -137,22 +78,14 @@ fn main() -> Result<()> {
             .env("RUST_LOG", "warn"),
         "sfco-sim eval",
         Duration::from_secs(1800),
-    )?;
-    let a = summary(&inproc)?;
+    );
+    let a = read_json(&inproc.join("summary.json"));
 
     // 2. Three processes.
-    let stats = dir.join("planner-stats.json");
-    run(
-        Command::new(&sim)
-            .args(["stats", "--out"])
-            .arg(&stats)
-            .env("RUST_LOG", "warn"),
-        "sfco-sim stats",
-        Duration::from_secs(300),
-    )?;
-    let hub = format!("tcp/127.0.0.1:{}", free_port()?);
+    let stats = make_stats(&dir);
+    let hub = format!("tcp/127.0.0.1:{}", sfco_net::free_port().unwrap());
     let robot = format!("bench{}", std::process::id());
-    let _cloud = Guard(
+    let _cloud = Guard::new(
         Command::new(&cloud_bin)
             .args([
                 "--replica",
@@ -166,21 +99,21 @@ fn main() -> Result<()> {
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
             .spawn()
-            .context("sfco-cloud")?,
+            .expect("sfco-cloud"),
     );
-    let mut edge = Guard(
+    let mut edge = Guard::new(
         Command::new(&edge_bin)
             .args(["--robot", &robot, "--no-fallback", "--no-multicast"])
             .args(["--connect", &hub, "--listen", "tcp/127.0.0.1:0"])
             .env("RUST_LOG", "warn")
             .stdout(Stdio::piped())
             .spawn()
-            .context("sfco-edge")?,
+            .expect("sfco-edge"),
     );
     let across = dir.join("across-processes");
     eprintln!("across processes: sfco-cloud, sfco-edge, sfco-sim serve --split {split}");
     run(
-        Command::new(&sim)
+        Command::new(sim())
             .args([
                 "serve",
                 "--robot",
@@ -202,60 +135,39 @@ fn main() -> Result<()> {
             .env("RUST_LOG", "warn"),
         "sfco-sim serve",
         Duration::from_secs(3600),
-    )?;
-    let mut b = summary(&across)?;
+    );
+    let mut b = read_json(&across.join("summary.json"));
     // The edge's own exit line: its decision time, which serve cannot see.
-    let edge_stats = exit_line(&mut edge.0)?;
+    let edge_stats = terminate(&mut edge);
     for key in ["decide_us_p50", "decide_us_p99"] {
         b[format!("edge_{key}")] = edge_stats[key].clone();
     }
-    if figure(&b, "timed_out")? > 0.0 || figure(&a, "timed_out")? > 0.0 {
-        bail!("an edge stopped answering: in-process {a}, across {b}");
+    for s in [&a, &b] {
+        assert_eq!(s["timed_out"], 0, "an edge stopped answering: {s}");
     }
 
-    let row = |name: &str, s: &serde_json::Value| -> Result<String> {
-        let mut line = format!(
-            "| {name} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} |",
-            s["episodes"],
-            figure(s, "edge_step_us_p50")?,
-            figure(s, "edge_step_us_p99")?,
-            figure(s, "edge_decide_us_p50")?,
-            figure(s, "edge_decide_us_p99")?,
-            figure(s, "edge_input_wait_us_p50")?,
-            figure(s, "edge_input_wait_us_p99")?,
-        );
-        line.push_str(&format!(
-            " {:.0} | {:.0} |",
-            figure(s, "sim_action_rtt_us_p50")?,
-            figure(s, "sim_action_rtt_us_p99")?
-        ));
-        Ok(line)
-    };
     println!(
         "| edge | episodes | step p50 us | step p99 us | decide p50 us | decide p99 us | \
          input wait p50 us | input wait p99 us | sim-seen step p50 us | sim-seen step p99 us |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    println!("{}", row("in-process", &a)?);
-    println!("{}", row("own process", &b)?);
-    let pick = |s: &serde_json::Value| {
-        serde_json::json!({
-            "episodes": s["episodes"],
-            "edge_step_us_p50": s["edge_step_us_p50"],
-            "edge_step_us_p99": s["edge_step_us_p99"],
-            "edge_decide_us_p50": s["edge_decide_us_p50"],
-            "edge_decide_us_p99": s["edge_decide_us_p99"],
-            "edge_input_wait_us_p50": s["edge_input_wait_us_p50"],
-            "edge_input_wait_us_p99": s["edge_input_wait_us_p99"],
-            "sim_action_rtt_us_p50": s["sim_action_rtt_us_p50"],
-            "sim_action_rtt_us_p99": s["sim_action_rtt_us_p99"],
-            "SR": s["SR"],
-        })
-    };
-    println!(
-        "{}",
-        serde_json::json!({"split": split, "in_process": pick(&a), "own_process": pick(&b)})
-    );
+    let mut json = serde_json::json!({ "split": split });
+    for (name, key, s) in [
+        ("in-process", "in_process", &a),
+        ("own process", "own_process", &b),
+    ] {
+        let mut row = format!("| {name} | {} |", s["episodes"]);
+        let mut picked = serde_json::json!({ "episodes": s["episodes"], "SR": s["SR"] });
+        for f in FIGURES {
+            let v = s[f]
+                .as_f64()
+                .unwrap_or_else(|| panic!("summary.json has no {f}: {s}"));
+            row.push_str(&format!(" {v:.0} |"));
+            picked[f] = s[f].clone();
+        }
+        println!("{row}");
+        json[key] = picked;
+    }
+    println!("{json}");
     std::fs::remove_dir_all(&dir).ok();
-    Ok(())
 }

@@ -745,24 +745,16 @@ pub struct RunFigures {
 /// The run's system figures.
 pub fn describe(out: &RunOutput) -> RunFigures {
     let n = out.driven.len().max(1) as f64;
-    let steps_us: Vec<f64> = out
-        .driven
-        .iter()
-        .flat_map(|(_, d)| d.report.step_us.iter().map(|&u| f64::from(u)))
-        .collect();
-    let waits_us: Vec<f64> = out
-        .driven
-        .iter()
-        .flat_map(|(_, d)| d.report.input_wait_us.iter().map(|&u| f64::from(u)))
-        .collect();
-    let action_rtt_us: Vec<f64> = out
-        .driven
-        .iter()
-        .flat_map(|(_, d)| d.action_rtt_us.iter().map(|&u| f64::from(u)))
-        .collect();
-    let rtt_ms: Vec<f64> = out
-        .driven
-        .iter()
+    // Every per-step sample of one kind over the run's episodes, as f64.
+    let samples = |f: fn(&Driven) -> &[u32]| -> Vec<f64> {
+        (out.driven.iter())
+            .flat_map(|(_, d)| f(d).iter().map(|&u| f64::from(u)))
+            .collect()
+    };
+    let steps_us = samples(|d| &d.report.step_us);
+    let waits_us = samples(|d| &d.report.input_wait_us);
+    let action_rtt_us = samples(|d| &d.action_rtt_us);
+    let rtt_ms: Vec<f64> = (out.driven.iter())
         .flat_map(|(_, d)| d.report.trigger_rtt_ms.iter().map(|&m| f64::from(m)))
         .collect();
     let rejected: u32 = out

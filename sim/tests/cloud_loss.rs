@@ -17,15 +17,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// The planner statistics as the file `sfco-sim stats` writes (what a robot carries).
-fn stats_file(data: &Path) -> std::path::PathBuf {
-    let path = std::env::temp_dir().join(format!("sfco-loss-stats-{}.json", std::process::id()));
-    sfco_sim::stats::train_stats(data)
-        .unwrap()
-        .save(&path)
-        .unwrap();
-    path
-}
+mod common;
 
 fn cloud(hub: u16, stats: &Path) -> Child {
     cloud_replica("lossy", hub, stats)
@@ -77,7 +69,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
         .await
         .unwrap();
-    let stats = stats_file(&data);
+    let stats = common::stats_file().to_path_buf();
     let first = Arc::new(Mutex::new(Some(cloud(hub_port, &stats))));
     let second: Arc<Mutex<Option<Child>>> = Arc::new(Mutex::new(None));
     assert!(net::wait_for_token(
@@ -263,7 +255,7 @@ async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
         .into_iter()
         .take(n)
         .collect();
-    let stats = stats_file(&data);
+    let stats = common::stats_file().to_path_buf();
     let (healthy, healthy_fb) = timed_run(
         world.clone(),
         episodes.clone(),

@@ -4,96 +4,16 @@
 //! `cargo test --workspace` builds all three binaries before running tests; this test
 //! finds `sfco-edge` and `sfco-cloud` next to `sfco-sim`.
 
-use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
-fn sibling(name: &str) -> PathBuf {
-    let sim = Path::new(env!("CARGO_BIN_EXE_sfco-sim"));
-    let path = sim.with_file_name(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the workspace first (cargo test --workspace builds it)",
-        path.display()
-    );
-    path
-}
+mod common;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// Kills the process when the test ends, whatever happens.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn wait_with_timeout(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
-    let deadline = Instant::now() + timeout;
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "process did not exit in {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-/// SIGTERM, then the JSON line the process prints on a graceful exit.
-fn terminate(guard: &mut Guard) -> serde_json::Value {
-    let mut child = guard.0.take().unwrap();
-    let ok = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    let status = wait_with_timeout(&mut child, Duration::from_secs(20));
-    let mut out = String::new();
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    assert!(status.success(), "exit {status:?}, stdout {out}");
-    let line = out.lines().last().unwrap_or_default();
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("not a JSON line {line:?}: {e}"))
-}
-
-/// `sfco-sim stats --out FILE`: the planner statistics the cloud and the robot load.
-fn make_stats(dir: &Path) -> PathBuf {
-    let path = dir.join("planner-stats.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-        .args(["stats", "--out"])
-        .arg(&path)
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "sfco-sim stats: {out:?}");
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(summary["format"], "sfco-planner-stats", "{summary}");
-    assert!(summary["labels"].as_u64().unwrap() > 300, "{summary}");
-    path
-}
+use common::{make_stats, sibling, terminate, wait_with_timeout, Guard};
 
 #[test]
 fn cloud_edge_and_simulator_as_three_processes() {
-    let port = free_port();
+    let port = sfco_net::free_port().unwrap();
     let hub = format!("tcp/127.0.0.1:{port}");
     let common = ["--no-multicast", "--listen"];
     let robot = format!("proc{}", std::process::id());
@@ -174,7 +94,7 @@ fn cloud_edge_and_simulator_as_three_processes() {
 /// local fallback, and drives the episode to the end.
 #[test]
 fn edge_falls_back_with_only_the_statistics_file() {
-    let port = free_port();
+    let port = sfco_net::free_port().unwrap();
     let hub = format!("tcp/127.0.0.1:{port}");
     let robot = format!("lone{}", std::process::id());
     let dir = std::env::temp_dir().join(format!("sfco-lone-{}", std::process::id()));

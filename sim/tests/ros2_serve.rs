@@ -2,47 +2,13 @@
 //! trajectory and score: `sfco-cloud`, one `sfco-edge --ros2` and `sfco-sim serve`
 //! (once plain, once `--ros2`) as separate processes on loopback, multicast off.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
-fn sibling(name: &str) -> PathBuf {
-    let path = Path::new(env!("CARGO_BIN_EXE_sfco-sim")).with_file_name(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the workspace first (cargo test --workspace builds it)",
-        path.display()
-    );
-    path
-}
+mod common;
 
-/// Kills the process when the test ends, whatever happens.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn wait(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
-    let deadline = Instant::now() + timeout;
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "process did not exit in {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-fn read_json(path: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
-}
+use common::{read_json, sibling, wait_with_timeout, Guard};
 
 #[test]
 fn an_episode_through_ros2_matches_the_native_keys() {
@@ -51,13 +17,8 @@ fn an_episode_through_ros2_matches_the_native_keys() {
     let robot = format!("ros{}", std::process::id());
     let base = std::env::temp_dir().join(format!("sfco-ros2-{}", std::process::id()));
     std::fs::create_dir_all(&base).unwrap();
-    let stats = base.join("planner-stats.json");
-    let data = sfco_sim::data::resolve_data_dir(None).unwrap();
-    sfco_sim::stats::train_stats(&data)
-        .unwrap()
-        .save(&stats)
-        .unwrap();
-    let _cloud = Guard(
+    let stats = common::stats_file();
+    let _cloud = Guard::new(
         Command::new(sibling("sfco-cloud"))
             .args([
                 "--replica",
@@ -67,13 +28,13 @@ fn an_episode_through_ros2_matches_the_native_keys() {
                 &hub,
             ])
             .arg("--stats")
-            .arg(&stats)
+            .arg(stats)
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    let _edge = Guard(
+    let _edge = Guard::new(
         Command::new(sibling("sfco-edge"))
             .args([
                 "--robot",
@@ -102,8 +63,8 @@ fn an_episode_through_ros2_matches_the_native_keys() {
         if ros2 {
             cmd.arg("--ros2");
         }
-        let mut sim = Guard(cmd.spawn().unwrap());
-        let status = wait(&mut sim.0, Duration::from_secs(120));
+        let mut sim = Guard::new(cmd.spawn().unwrap());
+        let status = wait_with_timeout(sim.child(), Duration::from_secs(120));
         assert!(
             status.success(),
             "sfco-sim serve (ros2: {ros2}) failed: {status:?}"
