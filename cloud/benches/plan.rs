@@ -5,7 +5,9 @@
 //! every text recounted (`o200k_uncached`, the old path), in one run; and the same two on
 //! requests carrying the world of their episode so far (4 or 8 waypoints stood on and 8
 //! on the frontier, whose map the prompt renders and counts). The parts: the planner's
-//! body alone, and the counting alone (prompt + reply).
+//! body alone, and the counting alone (prompt + reply). At the world's caps (64 waypoints
+//! stood on and 64 on the frontier, 12 labels and 8 neighbours each): the body, which
+//! aligns the instruction's landmarks with the 64 visits, and the whole call.
 //!
 //! ```text
 //! cargo bench --workspace --bench plan
@@ -103,6 +105,38 @@ fn with_world(reqs: &[PlanRequest]) -> Vec<PlanRequest> {
         .collect()
 }
 
+/// The requests with a world at its caps: 64 waypoints stood on, 64 on the frontier, 12
+/// labels and 8 neighbours each, labels of their own per episode.
+fn at_caps(reqs: &[PlanRequest], labels: &[&str]) -> Vec<PlanRequest> {
+    use sfco_shared::msg::{Waypoint, WorldView, MAX_WORLD_EDGES, MAX_WORLD_WAYPOINTS};
+    (0..reqs.len())
+        .map(|k| {
+            let wp = |i: usize, stood: Option<u32>| Waypoint {
+                id: format!("{:032x}", (k * 1000 + i) as u128 * 0x9e37_79b9),
+                position_m: [i as f32 * 1.9, (i % 3) as f32 * 0.7, 0.0],
+                step: stood,
+                labels: (0..12)
+                    .map(|j| labels[(i * 7 + j * 13 + k) % labels.len()].to_owned())
+                    .collect(),
+                edges: (0..MAX_WORLD_EDGES)
+                    .map(|j| format!("{:032x}", (k * 1000 + (i + j) % 128) as u128 * 0x9e37_79b9))
+                    .collect(),
+            };
+            let mut r = reqs[k].clone();
+            r.step = MAX_WORLD_WAYPOINTS as u32;
+            r.world = Some(WorldView {
+                visited: (0..MAX_WORLD_WAYPOINTS)
+                    .map(|i| wp(i, Some(i as u32)))
+                    .collect(),
+                frontier: (0..MAX_WORLD_WAYPOINTS).map(|i| wp(64 + i, None)).collect(),
+                at: Some(wp(MAX_WORLD_WAYPOINTS - 1, None).id),
+                reached: vec![],
+            });
+            r
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let data = resolve_data_dir(None).unwrap();
     let stats = sfco_sim::stats::train_stats(&data).unwrap();
@@ -144,6 +178,23 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % reqs.len();
             black_box(rules.plan(black_box(&reqs[k])).unwrap())
+        })
+    });
+    // At the world's caps, over 2,000 requests (each 64 + 64 waypoints).
+    let vocabulary: Vec<&str> = rules.stats().vocabulary().map(|(l, _)| l).collect();
+    let capped = at_caps(&reqs[..2_000], &vocabulary);
+    let mut k = 0;
+    g.bench_function("body_world_64", |b| {
+        b.iter(|| {
+            k = (k + 1) % capped.len();
+            black_box(rules.plan(black_box(&capped[k])).unwrap())
+        })
+    });
+    let mut k = 0;
+    g.bench_function("plan_now_o200k_cached_world_64", |b| {
+        b.iter(|| {
+            k = (k + 1) % capped.len();
+            black_box(cached.plan_now(black_box(&capped[k])).unwrap())
         })
     });
     for (name, counter) in [

@@ -88,6 +88,7 @@ fn plan() -> Plan {
         ("bed", Skill::Stop),
     ];
     Plan {
+        route_m: None,
         goal: "bed".into(),
         reasoning: "The goal is the bed.".into(),
         chain: steps

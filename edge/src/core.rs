@@ -637,6 +637,7 @@ mod tests {
 
     fn plan() -> Plan {
         Plan {
+            route_m: None,
             goal: "sofa".into(),
             reasoning: "walk to the sofa".into(),
             chain: vec![Subgoal {

@@ -70,8 +70,15 @@ pub struct NavigatorConfig {
     /// up after `ceil((pace_moves - moves made) / subgoals left before the stop)` moves
     /// (at least 1, at most `max_moves_per_subgoal`), so the chain reaches its final
     /// stop, where the robot stops on purpose, instead of running into the step cap
-    /// half way. 0 turns pacing off.
+    /// half way. 0 turns pacing off. A fixed budget: [`Self::pace_from_plan`] paces
+    /// over the plan's own estimate instead, and wins when the plan has one.
     pub pace_moves: u32,
+    /// Pace the chain over the plan's estimate of the route's length
+    /// ([`Plan::route_m`]), as `pace_moves` does over a fixed count: the moves left are
+    /// `ceil((route_m - metres travelled) / metres per move)`, the metres per move being
+    /// the mean of the moves made (before the first, of the candidates in view). A plan
+    /// without an estimate is not paced (unless `pace_moves` is set).
+    pub pace_from_plan: bool,
     /// Weight of "keep going the way you face" (cosine of a candidate's bearing) when
     /// exploring: paths rarely double back.
     pub forward_weight: f32,
@@ -117,12 +124,13 @@ impl Default for NavigatorConfig {
     fn default() -> Self {
         NavigatorConfig {
             reach_m: 3.0,
-            max_steps: 8,
+            max_steps: 15,
             view_half_angle_rad: 0.6,
             revisit_penalty: 2.0,
             stairs_elevation_rad: 0.15,
             max_moves_per_subgoal: 4,
             pace_moves: 7,
+            pace_from_plan: false,
             forward_weight: 1.0,
             lookahead_weight: 0.5,
             imagined_weight: 0.0,
@@ -150,6 +158,7 @@ pub struct ObjectGoalConfig {
     pub max_steps: u32,
     pub max_moves_per_subgoal: u32,
     pub pace_moves: u32,
+    pub pace_from_plan: bool,
     pub search_moves: u32,
     pub memory: bool,
     pub forward_weight: f32,
@@ -166,6 +175,7 @@ impl Default for ObjectGoalConfig {
             max_steps: 30,
             max_moves_per_subgoal: 5,
             pace_moves: 0,
+            pace_from_plan: false,
             search_moves: 20,
             memory: true,
             forward_weight: 6.0,
@@ -185,6 +195,7 @@ impl ObjectGoalConfig {
             max_steps: base.max_steps,
             max_moves_per_subgoal: base.max_moves_per_subgoal,
             pace_moves: base.pace_moves,
+            pace_from_plan: base.pace_from_plan,
             search_moves: base.search_moves,
             memory: base.memory,
             forward_weight: base.forward_weight,
@@ -202,6 +213,7 @@ impl ObjectGoalConfig {
             max_steps: self.max_steps,
             max_moves_per_subgoal: self.max_moves_per_subgoal,
             pace_moves: self.pace_moves,
+            pace_from_plan: self.pace_from_plan,
             search_moves: self.search_moves,
             memory: self.memory,
             forward_weight: self.forward_weight,
@@ -466,6 +478,13 @@ pub struct Navigator {
     idx: usize,
     steps: u32,
     moves_on_subgoal: u32,
+    /// The plan's estimate of the route's length, metres ([`Plan::route_m`]).
+    route_m: Option<f32>,
+    /// Metres moved so far (the candidates' distances).
+    travelled_m: f32,
+    /// Metres per move for pacing: the mean of the moves made, before the first of the
+    /// candidates in view.
+    hop_m: f32,
     /// A `through` subgoal whose object was reached: one more step past it.
     passing: bool,
     visits: HashMap<String, u32>,
@@ -487,6 +506,9 @@ impl Navigator {
             idx: 0,
             steps: 0,
             moves_on_subgoal: 0,
+            route_m: None,
+            travelled_m: 0.0,
+            hop_m: 0.0,
             passing: false,
             visits: HashMap::new(),
             map: TopoMap::new(),
@@ -507,6 +529,7 @@ impl Navigator {
             && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
+        self.route_m = plan.route_m.filter(|m| m.is_finite() && *m > 0.0);
         self.idx = 0;
         if !keep {
             self.moves_on_subgoal = 0;
@@ -563,6 +586,11 @@ impl Navigator {
         if self.cfg.memory {
             self.map.observe(at, g, cands);
         }
+        self.hop_m = if self.steps > 0 {
+            self.travelled_m / self.steps as f32
+        } else {
+            nearest_hop(cands)
+        };
         let mut reached = Vec::new();
         if self.steps >= self.cfg.max_steps {
             return self.step(Decision::Stop(StopReason::StepCap), reached);
@@ -588,6 +616,7 @@ impl Navigator {
                 Action::Move(index) => {
                     self.steps += 1;
                     self.moves_on_subgoal += 1;
+                    self.travelled_m += cands[index].dist_m;
                     if self.cfg.memory {
                         self.map.moved(&cands[index]);
                     }
@@ -681,15 +710,20 @@ impl Navigator {
         }
     }
 
-    /// Moves the active subgoal may take before it is given up (see `pace_moves`).
+    /// Moves the active subgoal may take before it is given up (see `pace_moves` and
+    /// `pace_from_plan`).
     fn move_budget(&self) -> u32 {
         let cap = self.cfg.max_moves_per_subgoal;
-        if self.cfg.pace_moves == 0 {
-            return cap;
-        }
+        let by_plan = self
+            .route_m
+            .filter(|_| self.cfg.pace_from_plan && self.hop_m > 0.0);
+        let moves_left = match by_plan {
+            Some(route) => ((route - self.travelled_m).max(0.0) / self.hop_m).ceil() as u32,
+            None if self.cfg.pace_moves > 0 => self.cfg.pace_moves.saturating_sub(self.steps),
+            None => return cap,
+        };
         // Subgoals left before the final stop, the active one included.
         let before_stop = self.chain.len().saturating_sub(self.idx + 1).max(1) as u32;
-        let moves_left = self.cfg.pace_moves.saturating_sub(self.steps);
         moves_left.div_ceil(before_stop).clamp(1, cap)
     }
 
@@ -1034,6 +1068,17 @@ impl Navigator {
 }
 
 /// The candidate index of the highest finite score; ties to the smaller candidate id.
+/// Metres per move before the first one: the distance of the nearest candidate (the
+/// graph's spacing; farther candidates are seen past nearer ones).
+fn nearest_hop(cands: &[Candidate]) -> f32 {
+    let d = cands.iter().map(|c| c.dist_m).fold(f32::INFINITY, f32::min);
+    if d.is_finite() {
+        d.max(0.0)
+    } else {
+        0.0
+    }
+}
+
 fn best_candidate(
     scored: impl Iterator<Item = (f32, usize)>,
     cands: &[Candidate],
@@ -1105,6 +1150,7 @@ mod tests {
 
     fn plan(chain: &[(&str, Skill, &[&str])]) -> Plan {
         Plan {
+            route_m: None,
             goal: chain.last().map(|c| c.0).unwrap_or("").into(),
             reasoning: String::new(),
             chain: chain

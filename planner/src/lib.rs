@@ -14,8 +14,10 @@
 //! Nothing here opens a socket, reads the benchmark or looks at the time.
 
 pub mod lexicon;
+pub mod progress;
 pub mod prompt;
 pub mod reply;
+pub mod route;
 pub mod rules;
 pub mod stats;
 pub mod tokens;

@@ -85,7 +85,9 @@ fn format_system_prompt() -> String {
          stop_here = stop where the robot is now (when it has arrived).\n\
          Answer with ONE JSON object and nothing else:\n\
          {{\"goal\": string, \"reasoning\": string, \"chain\": [{{\"object\": string, \
-         \"skill\": string, \"imagined\": [string, ...]}}, ...]}}\n\
+         \"skill\": string, \"imagined\": [string, ...]}}, ...], \"route_m\": number}}\n\
+         route_m (optional) = how long the whole route of the instruction is from the start, \
+         in metres; the robot spreads the chain over it.\n\
          Limits: object labels at most {MAX_LABEL_CHARS} characters, reasoning at most \
          {MAX_REASONING_CHARS} characters, 1 to {MAX_CHAIN} subgoals, at most \
          {MAX_IMAGINED} imagined labels per subgoal."
@@ -202,7 +204,8 @@ pub fn user_prompt(req: &PlanRequest) -> String {
 /// long; positions are in the odometry frame (the episode's start), metres.
 pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     use std::fmt::Write as _;
-    const HEAD: &str = "Map so far (waypoints as #n, x forward and y left of the start, metres).\n\
+    const HEAD: &str = "Map so far (waypoints as #n, x forward and y left of the start, metres; \
+                        -> the waypoints it leads to).\n\
                         Stood on, oldest first:\n";
     const MIDDLE: &str = "Not visited yet, nearest first:\n";
     const NONE: &str = "none\n";
@@ -228,7 +231,21 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
             let k = name(&w.id);
             let step = w.step.map_or_else(String::new, |s| format!("step {s}, "));
             let p = w.position_m;
-            format!("#{k} ({step}{:.1} {:.1}): {}\n", p[0], p[1], labels(w))
+            let mut links = String::new();
+            for e in w.edges.iter().map(|e| name(e)).filter(|&e| e > 0) {
+                let _ = write!(links, " #{e}");
+            }
+            let links = if links.is_empty() {
+                links
+            } else {
+                format!(" ->{links}")
+            };
+            format!(
+                "#{k} ({step}{:.1} {:.1}){links}: {}\n",
+                p[0],
+                p[1],
+                labels(w)
+            )
         })
         .collect();
     let frontier: Vec<String> = world
@@ -442,8 +459,11 @@ pub(crate) mod tests {
             edges: vec![],
         };
         let long = "0123456789abcdef0123456789abcdef";
+        let mut b = wp("b", Some(1), &[]);
+        // Known neighbours show as links; one that is not on the map does not.
+        b.edges = vec![long.into(), "c".into(), "unknown".into()];
         let world = WorldView {
-            visited: vec![wp(long, Some(0), &["Sofa"]), wp("b", Some(1), &[])],
+            visited: vec![wp(long, Some(0), &["Sofa"]), b],
             frontier: vec![wp("c", None, &["kitchen#fridge", "door"])],
             at: Some("b".into()),
             reached: vec![Reached {
@@ -456,7 +476,7 @@ pub(crate) mod tests {
         assert!(!text.contains(long), "ids are replaced by #n: {text}");
         assert!(text.contains("#1 (step 0, 1.2 -0.5): sofa"), "{text}");
         assert!(
-            text.contains("#2 (step 1, 1.2 -0.5): nothing remembered"),
+            text.contains("#2 (step 1, 1.2 -0.5) -> #1 #3: nothing remembered"),
             "{text}"
         );
         assert!(

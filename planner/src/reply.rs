@@ -22,6 +22,8 @@ pub const MAX_REASONING_CHARS: usize = 4000;
 pub const MAX_IMAGINED: usize = 16;
 /// Largest reply accepted, in bytes.
 pub const MAX_REPLY_BYTES: usize = 64 * 1024;
+/// Longest route estimate a reply may give, metres.
+pub const MAX_ROUTE_M: f64 = 1000.0;
 /// Fields every reply must have.
 pub const REQUIRED_FIELDS: [&str; 3] = ["goal", "reasoning", "chain"];
 /// Fields every subgoal must have.
@@ -69,6 +71,10 @@ pub enum ReplyError {
     },
     #[error("field `{field}` ({raw:?}) is not an object label (it holds no letters)")]
     EmptyLabel { field: String, raw: String },
+    #[error(
+        "field `route_m` is {value}; a route estimate is a length in metres in (0, {MAX_ROUTE_M}]"
+    )]
+    BadRoute { value: String },
     #[error("field `reasoning` is empty")]
     EmptyReasoning,
 }
@@ -79,6 +85,8 @@ pub struct PlanBody {
     pub goal: String,
     pub reasoning: String,
     pub chain: Vec<Subgoal>,
+    /// The expected length of the whole route, metres ([`Plan::route_m`]).
+    pub route_m: Option<f32>,
 }
 
 impl PlanBody {
@@ -87,6 +95,7 @@ impl PlanBody {
             goal: self.goal,
             reasoning: self.reasoning,
             chain: self.chain,
+            route_m: self.route_m,
             usage,
             planner: planner.into(),
         }
@@ -337,10 +346,30 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
             sg.skill = Skill::Approach;
         }
     }
+    let route_m = match obj.get("route_m") {
+        None | Some(Value::Null) => None,
+        Some(Value::Number(n)) => {
+            let value = n.as_f64().unwrap_or(f64::NAN);
+            if !(value > 0.0 && value <= MAX_ROUTE_M) {
+                return Err(ReplyError::BadRoute {
+                    value: n.to_string(),
+                });
+            }
+            Some(value as f32)
+        }
+        Some(other) => {
+            return Err(ReplyError::WrongType {
+                field: "route_m".into(),
+                expected: "a number of metres",
+                found: type_name(other),
+            })
+        }
+    };
     Ok(PlanBody {
         goal,
         reasoning: reasoning.to_owned(),
         chain,
+        route_m,
     })
 }
 
@@ -363,12 +392,19 @@ pub fn render_reply(plan: &Plan) -> String {
             })
         })
         .collect();
-    serde_json::json!({
+    let mut reply = serde_json::json!({
         "goal": plan.goal,
         "reasoning": plan.reasoning,
         "chain": chain,
-    })
-    .to_string()
+    });
+    if let (Some(m), Value::Object(o)) = (plan.route_m, &mut reply) {
+        // Whole decimetres: what a model would write.
+        o.insert(
+            "route_m".into(),
+            serde_json::json!((m * 10.0).round() / 10.0),
+        );
+    }
+    reply.to_string()
 }
 
 #[cfg(test)]
@@ -381,6 +417,34 @@ mod tests {
 
     fn err(raw: &str) -> ReplyError {
         parse_reply(raw, PlanOptions::default()).unwrap_err()
+    }
+
+    #[test]
+    fn a_route_estimate_is_optional_and_must_be_a_length() {
+        let with =
+            |v: &str| GOOD.replacen("{\"goal\"", &format!("{{\"route_m\": {v}, \"goal\""), 1);
+        assert_eq!(
+            parse_reply(GOOD, PlanOptions::default()).unwrap().route_m,
+            None
+        );
+        let p = parse_reply(&with("12.5"), PlanOptions::default()).unwrap();
+        assert_eq!(p.route_m, Some(12.5));
+        assert_eq!(
+            parse_reply(&with("null"), PlanOptions::default())
+                .unwrap()
+                .route_m,
+            None
+        );
+        for bad in ["0", "-3", "1e9"] {
+            assert!(
+                matches!(err(&with(bad)), ReplyError::BadRoute { .. }),
+                "{bad}"
+            );
+        }
+        assert!(matches!(
+            err(&with("\"far\"")),
+            ReplyError::WrongType { .. }
+        ));
     }
 
     #[test]

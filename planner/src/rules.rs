@@ -30,23 +30,30 @@
 //! [`crate::prompt`] would send and of the JSON reply the plan corresponds to).
 
 use crate::lexicon::Lexicon;
+use crate::progress::{progress, Evidence, Progress, ProgressConfig};
 use crate::reply::{star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS};
+use crate::route::words;
 use crate::stats::ObjectStats;
 use crate::{PlanError, Planner};
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
-use sfco_shared::msg::{PlanRequest, Skill, Subgoal};
+use sfco_shared::msg::{PlanRequest, Skill, Subgoal, Waypoint, WorldView};
 use std::collections::HashMap;
 use std::sync::Arc;
 
 /// Configuration of the rules planner.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RulesConfig {
     /// Co-occurring objects added to each imagined graph (besides the subgoal object).
     pub imagined_k: usize,
     /// Most subgoals in a chain (at most 16).
     pub max_chain: usize,
+    /// How the robot's world moves the plan on ([`crate::progress`]).
+    pub progress: ProgressConfig,
+    /// Quantile of the route prior given as the route's length ([`crate::route`]; the
+    /// plan has none when the statistics have no prior).
+    pub route_quantile: f32,
 }
 
 impl Default for RulesConfig {
@@ -54,6 +61,8 @@ impl Default for RulesConfig {
         Self {
             imagined_k: 6,
             max_chain: MAX_CHAIN,
+            progress: ProgressConfig::default(),
+            route_quantile: 0.5,
         }
     }
 }
@@ -73,7 +82,13 @@ impl RulesConfig {
                 self.max_chain
             ));
         }
-        Ok(())
+        if !(0.0..=1.0).contains(&self.route_quantile) {
+            return Err(format!(
+                "route_quantile = {} must be between 0 and 1",
+                self.route_quantile
+            ));
+        }
+        self.progress.validate()
     }
 }
 
@@ -965,6 +980,65 @@ impl RulesPlanner {
         star_graph(&step.object, labels)
     }
 
+    /// The request's world, when the plan reads it: progress on, not ablated, and the
+    /// robot has moved.
+    fn world_of<'r>(&self, req: &'r PlanRequest) -> Option<&'r WorldView> {
+        (self.cfg.progress.enabled && !req.options.no_world)
+            .then_some(req.world.as_ref())
+            .flatten()
+            .filter(|w| w.visited.len() >= 2)
+    }
+
+    /// Information of a label in the training scans, in (0, 1]: `ln(V / n) / ln(V)` for
+    /// a label seen from `n` of `V` viewpoints.
+    fn information(&self, label: &str) -> f32 {
+        let v = self.stats.sources().1.max(2) as f32;
+        let n = self.stats.count(label).max(1) as f32;
+        ((v / n).ln() / v.ln()).clamp(0.01, 1.0)
+    }
+
+    /// What shows a step's landmark: its object, and for a room its typical objects at
+    /// half weight. Seeing is passing only for a landmark to go to, past or stop at:
+    /// stairs to climb, a doorway to go through and a turn to make are passed when the
+    /// navigator reports them reached.
+    fn evidence(&self, step: &Step) -> Evidence {
+        let skill = Some(step.skill);
+        if !matches!(step.skill, Skill::Approach | Skill::Forward | Skill::Stop) {
+            return Evidence {
+                labels: Vec::new(),
+                skill,
+            };
+        }
+        let mut labels = vec![(step.object.clone(), self.information(&step.object))];
+        if let Some(objects) = step
+            .room
+            .as_deref()
+            .and_then(|r| self.stats.room_objects(r))
+        {
+            for o in objects.iter().take(4) {
+                if !labels.iter().any(|(l, _)| l == o) {
+                    labels.push((o.clone(), 0.5 * self.information(o)));
+                }
+            }
+        }
+        Evidence { labels, skill }
+    }
+
+    /// The waypoint the robot last made progress at: the later of the last landmark
+    /// aligned and the last subgoal the navigator reached.
+    fn anchor<'w>(&self, world: &'w WorldView, p: &Progress) -> Option<&'w Waypoint> {
+        let aligned = p.last_at.map(|j| &world.visited[j]);
+        let reached = world.reached.last().and_then(|r| {
+            (world.visited.iter())
+                .rfind(|w| w.id == r.waypoint && w.step.is_some_and(|s| s <= r.step))
+        });
+        match (aligned, reached) {
+            (Some(a), Some(r)) => Some(if r.step > a.step { r } else { a }),
+            // Nothing yet: the start.
+            (a, r) => a.or(r).or(world.visited.first()),
+        }
+    }
+
     /// The plan body for a request (pure and deterministic).
     pub fn plan_body(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
         if req.instruction.trim().is_empty() {
@@ -981,6 +1055,62 @@ impl RulesPlanner {
                 if start + k + 1 < steps.len() {
                     start += k + 1;
                     reached.push(h);
+                }
+            }
+        }
+        // The world: landmarks seen along the way are passed; the goal seen is gone to;
+        // a next landmark that does not appear sends the robot back.
+        let mut back: Option<&str> = None;
+        let mut judged = String::new();
+        if let Some(world) = self.world_of(req) {
+            let evidence: Vec<Evidence> = steps.iter().map(|s| self.evidence(s)).collect();
+            let p = progress(&evidence, &world.visited, self.cfg.progress.min_match);
+            let last = steps.len() - 1;
+            // Passed: the landmarks from the last one reached on, as long as each was
+            // seen, in order. The goal counts as found only when every landmark before
+            // it was: a goal-like object near the start is most often another one.
+            let seen = start
+                + (p.alignment.matched[start..].iter())
+                    .take_while(|m| m.is_some())
+                    .count();
+            if seen > last {
+                judged = format!(
+                    " The {} was seen on the way: going to it.",
+                    steps[last].object
+                );
+                start = last;
+            } else {
+                if seen > start {
+                    let names: Vec<&str> = steps[start..seen]
+                        .iter()
+                        .map(|s| s.object.as_str())
+                        .collect();
+                    judged = format!(" Seen on the way: {}.", names.join(", "));
+                    start = seen;
+                }
+                if let Some(anchor) = self.anchor(world, &p) {
+                    let now = world
+                        .visited
+                        .last()
+                        .and_then(|w| w.step)
+                        .unwrap_or(req.step);
+                    // Since the robot last stood there (it may have come back before).
+                    let left = (world.visited.iter())
+                        .filter(|w| w.id == anchor.id)
+                        .filter_map(|w| w.step)
+                        .max()
+                        .unwrap_or(now);
+                    let patience = self.cfg.progress.patience_moves;
+                    if patience > 0
+                        && now.saturating_sub(left) >= patience
+                        && world.at.as_deref() != Some(anchor.id.as_str())
+                    {
+                        judged.push_str(&format!(
+                            " No {} since {}: back there for another way.",
+                            steps[start].object, anchor.id
+                        ));
+                        back = Some(anchor.id.as_str());
+                    }
                 }
             }
         }
@@ -1007,6 +1137,18 @@ impl RulesPlanner {
                 sg.skill = Skill::Approach;
             }
         }
+        if let Some(id) = back {
+            let imagined = chain[0].imagined.clone();
+            chain.insert(
+                0,
+                Subgoal {
+                    object: id.to_owned(),
+                    skill: Skill::Return,
+                    imagined,
+                },
+            );
+            chain.truncate(self.cfg.max_chain);
+        }
         let mut reasoning = format!("The goal is the {goal}.");
         if !reached.is_empty() {
             reasoning.push_str(&format!(" Already reached: {}.", reached.join(", ")));
@@ -1018,12 +1160,18 @@ impl RulesPlanner {
                 _ => s.phrase.clone(),
             })
             .collect();
+        reasoning.push_str(&judged);
         reasoning.push_str(&format!(" Plan: {}.", plan_steps.join("; then ")));
         let reasoning: String = reasoning.chars().take(MAX_REASONING_CHARS).collect();
+        // In decimetres, as the reply carries it.
+        let route_m = (self.stats.route())
+            .metres(words(&req.instruction), self.cfg.route_quantile)
+            .map(|m| (m * 10.0).round() / 10.0);
         Ok(PlanBody {
             goal,
             reasoning,
             chain,
+            route_m,
         })
     }
 }
@@ -1103,6 +1251,119 @@ mod tests {
 
     fn has(c: &[(Skill, String)], skill: Skill, object: &str) -> bool {
         c.iter().any(|(s, o)| *s == skill && o == object)
+    }
+
+    /// A request whose world is the given visits, in order, the robot at the last one.
+    fn with_world(instruction: &str, visits: &[&[&str]]) -> PlanRequest {
+        use sfco_shared::msg::{Waypoint, WorldView};
+        let mut req = request(instruction);
+        let visited: Vec<Waypoint> = (visits.iter().enumerate())
+            .map(|(i, labels)| Waypoint {
+                id: format!("w{i}"),
+                step: Some(i as u32),
+                labels: labels.iter().map(|l| (*l).to_owned()).collect(),
+                ..Waypoint::default()
+            })
+            .collect();
+        req.step = visits.len().saturating_sub(1) as u32;
+        req.world = Some(WorldView {
+            at: visited.last().map(|w| w.id.clone()),
+            visited,
+            frontier: vec![],
+            reached: vec![],
+        });
+        req
+    }
+
+    fn planned(p: &RulesPlanner, req: &PlanRequest) -> Vec<(Skill, String)> {
+        (p.plan(req).unwrap().chain.into_iter())
+            .map(|s| (s.skill, s.object))
+            .collect()
+    }
+
+    #[test]
+    fn landmarks_seen_in_order_are_passed_and_the_goal_after_them_is_gone_to() {
+        let p = tiny();
+        let text = "Walk past the sofa, go to the bed and stop at the toilet.";
+        let plain = chain(text);
+        assert_eq!(
+            plain.first().map(|(_, o)| o.as_str()),
+            Some("sofa"),
+            "{plain:?}"
+        );
+        // The sofa was seen after the start: the plan goes on from the bed.
+        let req = with_world(text, &[&[], &["sofa"]]);
+        let c = planned(&p, &req);
+        assert_eq!(c.first().map(|(_, o)| o.as_str()), Some("bed"), "{c:?}");
+        assert_eq!(c.last(), plain.last());
+        // Everything seen, in order: only the final stop is left.
+        let c = planned(&p, &with_world(text, &[&["sofa"], &["bed"], &["toilet"]]));
+        assert_eq!(c, vec![(Stop, "toilet".to_owned())]);
+        // The goal seen before the landmarks that lead to it: another toilet.
+        let c = planned(&p, &with_world(text, &[&["toilet"], &[]]));
+        assert_eq!(c, plain);
+        // Seen out of order (the bed before the sofa): only the sofa is passed.
+        let c = planned(&p, &with_world(text, &[&["bed"], &["sofa"]]));
+        assert_eq!(c.first().map(|(_, o)| o.as_str()), Some("bed"), "{c:?}");
+        // Without the world (the ablation), or before the first move, nothing changes.
+        let mut req = with_world(text, &[&["sofa"], &["bed"], &["toilet"]]);
+        req.options.no_world = true;
+        assert_eq!(planned(&p, &req), plain);
+        assert_eq!(planned(&p, &with_world(text, &[&["sofa", "bed"]])), plain);
+    }
+
+    #[test]
+    fn stairs_in_sight_are_not_stairs_climbed() {
+        let p = tiny();
+        let text = "Go up the stairs and stop at the bed.";
+        let plain = chain(text);
+        assert!(has(&plain, Up, "stairs"), "{plain:?}");
+        let c = planned(&p, &with_world(text, &[&["stairs"], &["stairs", "bed"]]));
+        assert_eq!(c, plain);
+    }
+
+    #[test]
+    fn a_landmark_that_does_not_appear_sends_the_robot_back() {
+        let cfg = RulesConfig {
+            progress: ProgressConfig {
+                patience_moves: 2,
+                ..ProgressConfig::default()
+            },
+            ..RulesConfig::default()
+        };
+        let p = RulesPlanner::new(Arc::new(tiny_stats()), cfg).unwrap();
+        let text = "Walk past the sofa, go to the bed and stop at the toilet.";
+        // Sofa seen at w1, then two moves without a bed: back to w1, then the bed.
+        let c = planned(&p, &with_world(text, &[&[], &["sofa"], &[], &[]]));
+        assert_eq!(c[0], (Return, "w1".to_owned()), "{c:?}");
+        assert_eq!(c[1].1, "bed", "{c:?}");
+        // One move only: patience.
+        let c = planned(&p, &with_world(text, &[&[], &["sofa"], &[]]));
+        assert_eq!(c[0].1, "bed", "{c:?}");
+        // Back at w1 after trying a branch: the count starts again.
+        let mut req = with_world(text, &[&[], &["sofa"], &[], &[], &["sofa"]]);
+        if let Some(w) = req.world.as_mut() {
+            w.visited[4].id = "w1".into();
+            w.at = Some("w1".into());
+        }
+        let c = planned(&p, &req);
+        assert_eq!(c[0].1, "bed", "{c:?}");
+        // Off by default.
+        let c = planned(&tiny(), &with_world(text, &[&[], &["sofa"], &[], &[]]));
+        assert_eq!(c[0].1, "bed", "{c:?}");
+    }
+
+    #[test]
+    fn the_plan_carries_the_route_prior_when_the_statistics_have_one() {
+        use crate::route::RoutePrior;
+        assert_eq!(body("Stop at the bed.").route_m, None);
+        let prior = RoutePrior::fit((0..=10).map(|i| (4, i as f32)));
+        let stats = tiny_stats().with_route(prior);
+        let p = RulesPlanner::new(Arc::new(stats), RulesConfig::default()).unwrap();
+        assert_eq!(
+            p.plan(&request("Stop at the bed.")).unwrap().route_m,
+            Some(5.0)
+        );
     }
 
     #[test]
@@ -1288,7 +1549,7 @@ mod tests {
             cfg,
             RulesConfig {
                 imagined_k: 3,
-                max_chain: 16
+                ..RulesConfig::default()
             }
         );
         assert!(serde_json::from_str::<RulesConfig>(r#"{"k": 3}"#).is_err());

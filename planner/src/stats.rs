@@ -5,7 +5,9 @@
 //! - the label vocabulary: normalised labels with the number of viewpoints that see them;
 //! - per-viewpoint co-occurrence counts (two labels seen from the same viewpoint);
 //! - a room table: room words mapped to typical objects, seeded by hand and expanded and
-//!   ranked with the co-occurrence statistics.
+//!   ranked with the co-occurrence statistics;
+//! - a route prior: how long the training routes are for instructions of each length
+//!   ([`crate::route`]).
 //!
 //! `sfco-sim stats --out planner-stats.json` builds them from the benchmark's boxes
 //! ([`ObjectStats::from_viewpoints`] over per-viewpoint label sets cleaned by
@@ -19,6 +21,7 @@
 //! `wall`, `floor`, ...) or are seen from a single viewpoint only (typos) are dropped.
 
 use crate::lexicon::Lexicon;
+use crate::route::RoutePrior;
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -28,7 +31,7 @@ use thiserror::Error;
 /// The `format` field of a statistics file.
 pub const STATS_FORMAT: &str = "sfco-planner-stats";
 /// The version of the statistics file this build reads and writes.
-pub const STATS_VERSION: u32 = 1;
+pub const STATS_VERSION: u32 = 2;
 /// The command that makes a statistics file.
 pub const STATS_COMMAND: &str = "sfco-sim stats --out planner-stats.json";
 
@@ -103,6 +106,8 @@ struct StatsFile {
     /// Per label: (other label's index, co-occurrence count), index ascending.
     cooccurrence: Vec<Vec<(u32, u32)>>,
     rooms: BTreeMap<String, Vec<String>>,
+    /// Route lengths by instruction length (empty when the statistics have none).
+    route: RoutePrior,
 }
 
 /// Vocabulary, co-occurrence and room statistics.
@@ -117,6 +122,7 @@ pub struct ObjectStats {
     cooc: Vec<Vec<(u32, u32)>>,
     /// Room -> typical objects (vocabulary labels), most typical first.
     rooms: BTreeMap<String, Vec<String>>,
+    route: RoutePrior,
     scans: usize,
     viewpoints: usize,
 }
@@ -184,6 +190,7 @@ impl ObjectStats {
             counts: self.counts.clone(),
             cooccurrence: self.cooc.clone(),
             rooms: self.rooms.clone(),
+            route: self.route.clone(),
         };
         // A struct of strings, integers and maps always serialises.
         serde_json::to_vec(&file).unwrap_or_default()
@@ -238,12 +245,14 @@ impl ObjectStats {
                 )));
             }
         }
+        f.route.validate().map_err(invalid)?;
         Ok(Self {
             labels: f.labels,
             index,
             counts: f.counts,
             cooc: f.cooccurrence,
             rooms: f.rooms,
+            route: f.route,
             scans: f.scans,
             viewpoints: f.viewpoints,
         })
@@ -287,6 +296,7 @@ impl ObjectStats {
             counts,
             cooc,
             rooms: BTreeMap::new(),
+            route: RoutePrior::default(),
             scans,
             viewpoints: per_viewpoint.len(),
         };
@@ -413,6 +423,17 @@ impl ObjectStats {
     /// The room table, sorted by room.
     pub fn rooms(&self) -> impl Iterator<Item = (&str, &[String])> + '_ {
         self.rooms.iter().map(|(r, o)| (r.as_str(), o.as_slice()))
+    }
+
+    /// The same statistics with a route prior.
+    pub fn with_route(mut self, route: RoutePrior) -> Self {
+        self.route = route;
+        self
+    }
+
+    /// Route lengths by instruction length (empty when the statistics have none).
+    pub fn route(&self) -> &RoutePrior {
+        &self.route
     }
 
     /// Number of scans and viewpoints the statistics come from.

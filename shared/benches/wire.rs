@@ -62,6 +62,7 @@ fn plan_reply() -> PlanReply {
         request_id: 42,
         replica: "cloud1".into(),
         result: Ok(Plan {
+            route_m: None,
             goal: "bed".into(),
             reasoning: "The goal is the bed. Plan: walk through the door; then approach the \
                         chair; then turn left; then go up the stairs; then stop at the bed."

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
@@ -276,6 +276,10 @@ pub struct Plan {
     pub reasoning: String,
     /// Subgoal Chain Generator: `[(o, sk, G^i)]`, immediate subgoal first.
     pub chain: Vec<Subgoal>,
+    /// How long the planner expects the whole instructed route to be, from the start,
+    /// metres (None: no estimate). The navigator spreads the chain over it.
+    #[serde(default)]
+    pub route_m: Option<f32>,
     pub usage: Usage,
     /// Which planner produced it (`rules`, `openai:<model>`, `replay`, ...).
     pub planner: String,

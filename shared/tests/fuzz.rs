@@ -62,6 +62,7 @@ fn seeds() -> Vec<Vec<u8>> {
         request_id: 9,
         replica: "c".into(),
         result: Ok(Plan {
+            route_m: None,
             goal: "fridge".into(),
             reasoning: "r".into(),
             chain: vec![Subgoal {

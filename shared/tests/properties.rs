@@ -268,6 +268,7 @@ fn plan() -> impl Strategy<Value = Plan> {
                 goal,
                 reasoning,
                 chain,
+                route_m: None,
                 usage: Usage {
                     prompt_tokens: p,
                     completion_tokens: c,

@@ -1,12 +1,14 @@
 //! The rules planner's object statistics, built from the benchmark (`sfco-sim stats`).
 //!
 //! The statistics come from the `reverie/bbox` boxes of the scans listed in
-//! `r2r/R2R_train.json`, never other scans. [`train_stats`] computes them once per data
+//! `r2r/R2R_train.json`, never other scans; the route prior from that split's
+//! instructions and path lengths. [`train_stats`] computes them once per data
 //! folder and process (the in-process eval uses them directly); `sfco-sim stats --out
 //! FILE` writes them as the versioned file that `sfco-cloud` and `sfco-edge` load
 //! ([`sfco_planner::stats`]), so neither of them reads the benchmark.
 
 use crate::data::{load_boxes, load_r2r, DataError};
+use sfco_planner::route::{self, RoutePrior};
 use sfco_planner::stats::{clean_label, ObjectStats};
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -21,7 +23,10 @@ pub fn train_stats(data: &Path) -> Result<Arc<ObjectStats>, DataError> {
     if let Some(s) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
         return Ok(s);
     }
-    let stats = Arc::new(stats_of_scans(data, &train_scans(data)?)?);
+    let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
+    let scans: BTreeSet<String> = train.iter().map(|p| p.scan.clone()).collect();
+    let scans: Vec<String> = scans.into_iter().collect();
+    let stats = Arc::new(stats_of_scans(data, &scans)?.with_route(route_prior(&train)));
     if let Ok(mut c) = cache.lock() {
         c.entry(key).or_insert_with(|| stats.clone());
     }
@@ -33,6 +38,15 @@ pub fn train_scans(data: &Path) -> Result<Vec<String>, DataError> {
     let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
     let scans: BTreeSet<String> = train.into_iter().map(|p| p.scan).collect();
     Ok(scans.into_iter().collect())
+}
+
+/// The route prior of R2R paths: every instruction's word count with its path's length.
+pub fn route_prior(paths: &[crate::data::R2rPath]) -> RoutePrior {
+    RoutePrior::fit(
+        paths.iter().flat_map(|p| {
+            (p.instructions.iter()).map(move |i| (route::words(i), p.distance as f32))
+        }),
+    )
 }
 
 /// The statistics of the given scans.

@@ -10,7 +10,8 @@
 //! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
 //! memory, local exploration only), `object-goal` (`no-object-goal`: REVERIE tasks run
 //! the route navigator, without the `[core.object_goal]` overrides), `pacing`
-//! (`no-pacing`: `pace_moves = 0`, each subgoal keeps its `max_moves_per_subgoal`) and
+//! (`no-pacing`: neither `pace_moves` nor `pace_from_plan`, each subgoal keeps its
+//! `max_moves_per_subgoal`) and
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
 //! `first_move_clutter = 0`), and `world` (`no-world`: plan requests carry no map of the
 //! robot's episode, the planner's input before issue 18). Ablations keep the base threshold (`--tau`, else the edge config's),
@@ -51,7 +52,7 @@ pub enum Setting {
     NoMemory,
     /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
     NoObjectGoal,
-    /// No pacing of the chain (`pace_moves = 0`).
+    /// No pacing of the chain (`pace_moves = 0`, `pace_from_plan = false`).
     NoPacing,
     /// The first exploring move ignores clutter (`first_move_clutter = 0`).
     NoClutter,
@@ -108,7 +109,9 @@ impl Setting {
             }
             Setting::NoPacing => {
                 core.navigator.pace_moves = 0;
+                core.navigator.pace_from_plan = false;
                 core.object_goal.pace_moves = 0;
+                core.object_goal.pace_from_plan = false;
             }
             Setting::NoClutter => {
                 core.navigator.first_move_clutter = 0.0;
@@ -223,7 +226,7 @@ impl SettingFacts {
             no_object_skill: core.options.no_object_skill,
             memory: nav.memory,
             object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
-            pacing: nav.pace_moves > 0,
+            pacing: nav.pace_moves > 0 || nav.pace_from_plan,
             clutter: nav.first_move_clutter > 0.0,
             world: !core.options.no_world,
             robots,

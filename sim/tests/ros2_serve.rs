@@ -109,6 +109,12 @@ fn an_episode_through_ros2_matches_the_native_keys() {
         "the robot moved"
     );
     assert_eq!(ra["planner_calls"], rb["planner_calls"]);
+    // The per-step trace (for the trigger's AUROC) comes back over ROS 2 as well.
+    assert!(
+        ra["trace"].as_array().is_some_and(|t| !t.is_empty()),
+        "a trace: {ra}"
+    );
+    assert_eq!(ra["trace"], rb["trace"], "the same per-step trace");
     assert_eq!(
         rb["note"],
         serde_json::Value::Null,

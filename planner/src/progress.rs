@@ -1,0 +1,291 @@
+//! Progress along the instruction: where the robot is on the route it was told (pure).
+//!
+//! The chain's landmarks are aligned with the waypoints the robot stood on, in order: a
+//! monotone alignment (landmark `i + 1` is matched at the same waypoint as landmark `i`
+//! or a later one), found by dynamic programming, that maximises the summed evidence.
+//! A landmark may stay unmatched. The evidence of landmark `i` at waypoint `j` is the
+//! weight of the best label of the landmark among those remembered near `j`:
+//! - a label's weight is its information in the training scans, `ln(V / n) / ln(V)`
+//!   for a label seen from `n` of `V` viewpoints, so a chair (seen almost everywhere)
+//!   says little and a piano says a lot;
+//! - the labels are nearest first, and the `r`-th counts `1 / (1 + r / 4)` of its
+//!   weight.
+//!
+//! A match below [`ProgressConfig::min_match`] is no match. From the alignment, the
+//! planner reads the landmarks passed (those up to the last one matched), where the
+//! last one was matched, and whether the goal stands next to the robot now
+//! ([`Progress`]). The decision made from it is the rules planner's
+//! ([`crate::rules`]).
+
+use serde::{Deserialize, Serialize};
+use sfco_shared::msg::{Skill, Waypoint};
+
+/// Settings of the progress estimate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProgressConfig {
+    /// Use the robot's world when the request carries one (false: plan from the
+    /// instruction and the history only, as with `no_world`).
+    pub enabled: bool,
+    /// Evidence below this is no match (a label's weight is in (0, 1]).
+    pub min_match: f32,
+    /// Moves past the last matched landmark without the next one appearing, after which
+    /// the robot is taken to be off the route and sent back there (0: never).
+    pub patience_moves: u32,
+}
+
+impl Default for ProgressConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            min_match: 0.35,
+            patience_moves: 0,
+        }
+    }
+}
+
+impl ProgressConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.min_match.is_finite() && self.min_match > 0.0 && self.min_match <= 1.0) {
+            return Err(format!(
+                "progress.min_match must be in (0, 1], got {}",
+                self.min_match
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The labels that show one landmark, each with its weight in (0, 1] (none for a
+/// landmark that seeing does not pass, such as stairs to climb), and the step's skill:
+/// two landmarks alike in both are two of a kind ("up the stairs, then up the next
+/// stairs") and need two waypoints.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Evidence {
+    pub labels: Vec<(String, f32)>,
+    pub skill: Option<Skill>,
+}
+
+impl Evidence {
+    /// The evidence of this landmark among `labels` (nearest first).
+    pub fn score(&self, labels: &[String]) -> f32 {
+        let mut best = 0.0f32;
+        for (rank, seen) in labels.iter().enumerate() {
+            if let Some((_, w)) = self.labels.iter().find(|(l, _)| l == seen) {
+                best = best.max(w / (1.0 + rank as f32 / 4.0));
+            }
+        }
+        best
+    }
+}
+
+/// A monotone alignment of landmarks to visited waypoints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// Per landmark: the index in `visited` it is matched at, and the evidence there.
+    pub matched: Vec<Option<(usize, f32)>>,
+    /// The summed evidence of the matches.
+    pub score: f32,
+}
+
+impl Alignment {
+    /// Index of the last landmark matched.
+    pub fn last_matched(&self) -> Option<usize> {
+        self.matched.iter().rposition(Option::is_some)
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Choice {
+    /// The landmark is matched further back (the best is at an earlier waypoint).
+    Earlier,
+    /// The landmark is matched at this waypoint.
+    Here,
+    /// The landmark is not matched.
+    Skip,
+}
+
+/// The best monotone alignment of `landmarks` to `visited`. Of equal alignments, the one
+/// that matches the earlier landmarks wins, then the one at the earlier waypoints.
+/// O(landmarks × waypoints).
+pub fn align(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Alignment {
+    let (k, n) = (landmarks.len(), visited.len());
+    let w = n + 1;
+    // best[i * w + j]: landmarks 0..i aligned within waypoints 0..j.
+    let mut best = vec![0.0f32; (k + 1) * w];
+    let mut choice = vec![Choice::Skip; (k + 1) * w];
+    for i in 1..=k {
+        for j in 0..=n {
+            let skip = best[(i - 1) * w + j];
+            let mut here = f32::NEG_INFINITY;
+            if j > 0 {
+                let s = landmarks[i - 1].score(&visited[j - 1].labels);
+                // A landmark named like the one before it ("up the stairs, then up the
+                // next stairs") is another one: the earlier ones lie before this waypoint.
+                let before = if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
+                    j - 1
+                } else {
+                    j
+                };
+                if s >= min_match {
+                    here = best[(i - 1) * w + before] + s;
+                }
+            }
+            let earlier = if j > 0 {
+                best[i * w + j - 1]
+            } else {
+                f32::NEG_INFINITY
+            };
+            let (v, c) = if skip >= earlier && skip >= here {
+                (skip, Choice::Skip)
+            } else if earlier >= here {
+                (earlier, Choice::Earlier)
+            } else {
+                (here, Choice::Here)
+            };
+            best[i * w + j] = v;
+            choice[i * w + j] = c;
+        }
+    }
+    let mut matched = vec![None; k];
+    let (mut i, mut j) = (k, n);
+    while i > 0 {
+        match choice[i * w + j] {
+            Choice::Earlier => j -= 1,
+            Choice::Here => {
+                matched[i - 1] = Some((j - 1, landmarks[i - 1].score(&visited[j - 1].labels)));
+                if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
+                    j -= 1;
+                }
+                i -= 1;
+            }
+            Choice::Skip => i -= 1,
+        }
+    }
+    Alignment {
+        matched,
+        score: best[k * w + n],
+    }
+}
+
+/// Where the robot stands on the told route.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    pub alignment: Alignment,
+    /// Landmarks passed: those up to the last one matched.
+    pub passed: usize,
+    /// The visited index where the last passed landmark was matched.
+    pub last_at: Option<usize>,
+    /// Moves made since then (all of them when nothing was matched).
+    pub moves_since: u32,
+}
+
+/// The progress of a chain of `landmarks` over `visited` (the latest waypoint is where
+/// the robot stands).
+pub fn progress(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Progress {
+    let alignment = align(landmarks, visited, min_match);
+    let last = alignment.last_matched();
+    let last_at = last.and_then(|i| alignment.matched[i].map(|(j, _)| j));
+    let moves = visited.len().saturating_sub(1);
+    let moves_since = (moves - last_at.unwrap_or(0).min(moves)) as u32;
+    Progress {
+        passed: last.map_or(0, |i| i + 1),
+        last_at,
+        moves_since,
+        alignment,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wp(id: &str, labels: &[&str]) -> Waypoint {
+        Waypoint {
+            id: id.into(),
+            labels: labels.iter().map(|s| (*s).to_owned()).collect(),
+            ..Waypoint::default()
+        }
+    }
+
+    fn ev(label: &str) -> Evidence {
+        Evidence {
+            labels: vec![(label.to_owned(), 1.0)],
+            skill: None,
+        }
+    }
+
+    #[test]
+    fn landmarks_align_in_order_and_out_of_order_sightings_are_dropped() {
+        let visited = [
+            wp("a", &["bed"]),
+            wp("b", &["sofa", "bed"]),
+            wp("c", &["sink"]),
+            wp("d", &["sofa"]),
+        ];
+        // bed, sink, sofa: the sofa seen at b comes before the sink, so it is the one
+        // at d that counts.
+        let a = align(&[ev("bed"), ev("sink"), ev("sofa")], &visited, 0.5);
+        assert_eq!(
+            a.matched
+                .iter()
+                .map(|m| m.map(|(j, _)| j))
+                .collect::<Vec<_>>(),
+            vec![Some(0), Some(2), Some(3)]
+        );
+        assert!((a.score - 3.0).abs() < 1e-6);
+        // sofa, bed, sink: the sofa at b, then bed at b (same waypoint), then sink.
+        let a = align(&[ev("sofa"), ev("bed"), ev("sink")], &visited, 0.5);
+        assert_eq!(
+            a.matched
+                .iter()
+                .map(|m| m.map(|(j, _)| j))
+                .collect::<Vec<_>>(),
+            vec![Some(1), Some(1), Some(2)]
+        );
+    }
+
+    #[test]
+    fn the_same_landmark_twice_needs_two_waypoints() {
+        let one = [wp("a", &[]), wp("b", &["stairs"])];
+        let a = align(&[ev("stairs"), ev("stairs")], &one, 0.5);
+        assert_eq!(a.matched.iter().filter(|m| m.is_some()).count(), 1);
+        let two = [wp("a", &["stairs"]), wp("b", &["stairs"])];
+        let a = align(&[ev("stairs"), ev("stairs")], &two, 0.5);
+        assert_eq!(
+            a.matched
+                .iter()
+                .map(|m| m.map(|(j, _)| j))
+                .collect::<Vec<_>>(),
+            vec![Some(0), Some(1)]
+        );
+    }
+
+    #[test]
+    fn a_landmark_never_seen_stays_unmatched_and_weak_evidence_is_none() {
+        let visited = [wp(
+            "a",
+            &["chair", "x", "y", "z", "w", "v", "u", "t", "lamp"],
+        )];
+        let lamp = ev("lamp");
+        // The lamp is ninth nearest: 1 / (1 + 8 / 4) = 0.33 < 0.5.
+        let a = align(&[ev("piano"), lamp.clone()], &visited, 0.5);
+        assert_eq!(a.matched, vec![None, None]);
+        let a = align(&[ev("piano"), lamp], &visited, 0.3);
+        assert_eq!(a.matched[1].map(|(j, _)| j), Some(0));
+    }
+
+    #[test]
+    fn progress_counts_the_moves_since_the_last_landmark() {
+        let visited = [
+            wp("a", &[]),
+            wp("b", &["stairs"]),
+            wp("c", &[]),
+            wp("d", &[]),
+        ];
+        let p = progress(&[ev("stairs"), ev("piano")], &visited, 0.5);
+        assert_eq!((p.passed, p.last_at, p.moves_since), (1, Some(1), 2));
+        let p = progress(&[ev("piano")], &visited, 0.5);
+        assert_eq!((p.passed, p.last_at, p.moves_since), (0, None, 3));
+    }
+}
