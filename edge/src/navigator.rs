@@ -76,7 +76,7 @@ pub struct NavigatorConfig {
     /// Pace the chain over the plan's estimate of the route's length
     /// ([`Plan::route_m`]), as `pace_moves` does over a fixed count: the moves left are
     /// `ceil((route_m - metres travelled) / metres per move)`, the metres per move being
-    /// the mean of the moves made (before the first, of the candidates in view). A plan
+    /// the mean of the moves made (before the first, the nearest candidate's distance). A plan
     /// without an estimate is not paced (unless `pace_moves` is set).
     pub pace_from_plan: bool,
     /// Weight of "keep going the way you face" (cosine of a candidate's bearing) when
@@ -482,8 +482,8 @@ pub struct Navigator {
     route_m: Option<f32>,
     /// Metres moved so far (the candidates' distances).
     travelled_m: f32,
-    /// Metres per move for pacing: the mean of the moves made, before the first of the
-    /// candidates in view.
+    /// Metres per move for pacing: the mean of the moves made; before the first, the
+    /// nearest candidate's distance.
     hop_m: f32,
     /// A `through` subgoal whose object was reached: one more step past it.
     passing: bool,
@@ -1067,7 +1067,6 @@ impl Navigator {
     }
 }
 
-/// The candidate index of the highest finite score; ties to the smaller candidate id.
 /// Metres per move before the first one: the distance of the nearest candidate (the
 /// graph's spacing; farther candidates are seen past nearer ones).
 fn nearest_hop(cands: &[Candidate]) -> f32 {
@@ -1079,6 +1078,7 @@ fn nearest_hop(cands: &[Candidate]) -> f32 {
     }
 }
 
+/// The candidate index of the highest finite score; ties to the smaller candidate id.
 fn best_candidate(
     scored: impl Iterator<Item = (f32, usize)>,
     cands: &[Candidate],

@@ -11,14 +11,11 @@
 //! - the labels are nearest first, and the `r`-th counts `1 / (1 + r / 4)` of its
 //!   weight.
 //!
-//! A match below [`ProgressConfig::min_match`] is no match. From the alignment, the
-//! planner reads the landmarks passed (those up to the last one matched), where the
-//! last one was matched, and whether the goal stands next to the robot now
-//! ([`Progress`]). The decision made from it is the rules planner's
-//! ([`crate::rules`]).
+//! A match below [`ProgressConfig::min_match`] is no match. What the planner decides from
+//! the alignment is the rules planner's ([`crate::rules`]).
 
 use serde::{Deserialize, Serialize};
-use sfco_shared::msg::{Skill, Waypoint};
+use sfco_shared::msg::Skill;
 
 /// Settings of the progress estimate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,8 +26,10 @@ pub struct ProgressConfig {
     pub enabled: bool,
     /// Evidence below this is no match (a label's weight is in (0, 1]).
     pub min_match: f32,
-    /// Moves past the last matched landmark without the next one appearing, after which
-    /// the robot is taken to be off the route and sent back there (0: never).
+    /// Moves since the robot last stood where it made progress (the last landmark seen
+    /// in order or the last subgoal reached; the start when there is neither) without
+    /// the next landmark appearing, after which it is taken to be off the route and sent
+    /// back there (0: never).
     pub patience_moves: u32,
 }
 
@@ -105,10 +104,16 @@ enum Choice {
     Skip,
 }
 
-/// The best monotone alignment of `landmarks` to `visited`. Of equal alignments, the one
-/// that matches the earlier landmarks wins, then the one at the earlier waypoints.
-/// O(landmarks × waypoints).
-pub fn align(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Alignment {
+/// The best monotone alignment of `landmarks` to the label lists of the waypoints stood
+/// on, in order (`visited[j]`: the labels near the `j`-th, nearest first). Of equal
+/// alignments, taken from the last landmark back, a landmark is rather left unmatched
+/// than matched at an earlier waypoint, and rather matched at an earlier waypoint than
+/// at this one. O(landmarks × waypoints).
+pub fn align<L: AsRef<[String]>>(
+    landmarks: &[Evidence],
+    visited: &[L],
+    min_match: f32,
+) -> Alignment {
     let (k, n) = (landmarks.len(), visited.len());
     let w = n + 1;
     // best[i * w + j]: landmarks 0..i aligned within waypoints 0..j.
@@ -119,7 +124,7 @@ pub fn align(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Al
             let skip = best[(i - 1) * w + j];
             let mut here = f32::NEG_INFINITY;
             if j > 0 {
-                let s = landmarks[i - 1].score(&visited[j - 1].labels);
+                let s = landmarks[i - 1].score(visited[j - 1].as_ref());
                 // A landmark named like the one before it ("up the stairs, then up the
                 // next stairs") is another one: the earlier ones lie before this waypoint.
                 let before = if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
@@ -153,7 +158,7 @@ pub fn align(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Al
         match choice[i * w + j] {
             Choice::Earlier => j -= 1,
             Choice::Here => {
-                matched[i - 1] = Some((j - 1, landmarks[i - 1].score(&visited[j - 1].labels)));
+                matched[i - 1] = Some((j - 1, landmarks[i - 1].score(visited[j - 1].as_ref())));
                 if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
                     j -= 1;
                 }
@@ -168,44 +173,12 @@ pub fn align(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Al
     }
 }
 
-/// Where the robot stands on the told route.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Progress {
-    pub alignment: Alignment,
-    /// Landmarks passed: those up to the last one matched.
-    pub passed: usize,
-    /// The visited index where the last passed landmark was matched.
-    pub last_at: Option<usize>,
-    /// Moves made since then (all of them when nothing was matched).
-    pub moves_since: u32,
-}
-
-/// The progress of a chain of `landmarks` over `visited` (the latest waypoint is where
-/// the robot stands).
-pub fn progress(landmarks: &[Evidence], visited: &[Waypoint], min_match: f32) -> Progress {
-    let alignment = align(landmarks, visited, min_match);
-    let last = alignment.last_matched();
-    let last_at = last.and_then(|i| alignment.matched[i].map(|(j, _)| j));
-    let moves = visited.len().saturating_sub(1);
-    let moves_since = (moves - last_at.unwrap_or(0).min(moves)) as u32;
-    Progress {
-        passed: last.map_or(0, |i| i + 1),
-        last_at,
-        moves_since,
-        alignment,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn wp(id: &str, labels: &[&str]) -> Waypoint {
-        Waypoint {
-            id: id.into(),
-            labels: labels.iter().map(|s| (*s).to_owned()).collect(),
-            ..Waypoint::default()
-        }
+    fn wp(_id: &str, labels: &[&str]) -> Vec<String> {
+        labels.iter().map(|s| (*s).to_owned()).collect()
     }
 
     fn ev(label: &str) -> Evidence {
@@ -273,19 +246,5 @@ mod tests {
         assert_eq!(a.matched, vec![None, None]);
         let a = align(&[ev("piano"), lamp], &visited, 0.3);
         assert_eq!(a.matched[1].map(|(j, _)| j), Some(0));
-    }
-
-    #[test]
-    fn progress_counts_the_moves_since_the_last_landmark() {
-        let visited = [
-            wp("a", &[]),
-            wp("b", &["stairs"]),
-            wp("c", &[]),
-            wp("d", &[]),
-        ];
-        let p = progress(&[ev("stairs"), ev("piano")], &visited, 0.5);
-        assert_eq!((p.passed, p.last_at, p.moves_since), (1, Some(1), 2));
-        let p = progress(&[ev("piano")], &visited, 0.5);
-        assert_eq!((p.passed, p.last_at, p.moves_since), (0, None, 3));
     }
 }

@@ -350,12 +350,14 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
         None | Some(Value::Null) => None,
         Some(Value::Number(n)) => {
             let value = n.as_f64().unwrap_or(f64::NAN);
-            if !(value > 0.0 && value <= MAX_ROUTE_M) {
+            // Checked as kept: a tiny length is 0 as an f32.
+            let metres = value as f32;
+            if !(metres > 0.0 && value <= MAX_ROUTE_M) {
                 return Err(ReplyError::BadRoute {
                     value: n.to_string(),
                 });
             }
-            Some(value as f32)
+            Some(metres)
         }
         Some(other) => {
             return Err(ReplyError::WrongType {
@@ -398,11 +400,10 @@ pub fn render_reply(plan: &Plan) -> String {
         "chain": chain,
     });
     if let (Some(m), Value::Object(o)) = (plan.route_m, &mut reply) {
-        // Whole decimetres: what a model would write.
-        o.insert(
-            "route_m".into(),
-            serde_json::json!((m * 10.0).round() / 10.0),
-        );
+        // The shortest decimal that reads back as the same f32.
+        if let Ok(v) = serde_json::from_str::<Value>(&m.to_string()) {
+            o.insert("route_m".into(), v);
+        }
     }
     reply.to_string()
 }
@@ -435,7 +436,14 @@ mod tests {
                 .route_m,
             None
         );
-        for bad in ["0", "-3", "1e9"] {
+        // What a plan carries reads back the same from its reply.
+        let mut plan = p.into_plan(Default::default(), "x");
+        for m in [12.34f32, 0.04, 987.6] {
+            plan.route_m = Some(m);
+            let back = parse_reply(&render_reply(&plan), PlanOptions::default()).unwrap();
+            assert_eq!(back.route_m, Some(m));
+        }
+        for bad in ["0", "-3", "1e9", "1e-50"] {
             assert!(
                 matches!(err(&with(bad)), ReplyError::BadRoute { .. }),
                 "{bad}"

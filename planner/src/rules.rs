@@ -30,7 +30,7 @@
 //! [`crate::prompt`] would send and of the JSON reply the plan corresponds to).
 
 use crate::lexicon::Lexicon;
-use crate::progress::{progress, Evidence, Progress, ProgressConfig};
+use crate::progress::{align, Evidence, ProgressConfig};
 use crate::reply::{star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS};
 use crate::route::words;
 use crate::stats::ObjectStats;
@@ -1024,17 +1024,17 @@ impl RulesPlanner {
         Evidence { labels, skill }
     }
 
-    /// The waypoint the robot last made progress at: the later of the last landmark
-    /// aligned and the last subgoal the navigator reached.
-    fn anchor<'w>(&self, world: &'w WorldView, p: &Progress) -> Option<&'w Waypoint> {
-        let aligned = p.last_at.map(|j| &world.visited[j]);
+    /// The waypoint the robot last made progress at: the later of `aligned` (where the
+    /// last landmark passed by sight was seen) and the last subgoal the navigator
+    /// reached; the start when there is neither.
+    fn anchor<'w>(&self, world: &'w WorldView, aligned: Option<usize>) -> Option<&'w Waypoint> {
+        let aligned = aligned.and_then(|j| world.visited.get(j));
         let reached = world.reached.last().and_then(|r| {
             (world.visited.iter())
                 .rfind(|w| w.id == r.waypoint && w.step.is_some_and(|s| s <= r.step))
         });
         match (aligned, reached) {
             (Some(a), Some(r)) => Some(if r.step > a.step { r } else { a }),
-            // Nothing yet: the start.
             (a, r) => a.or(r).or(world.visited.first()),
         }
     }
@@ -1064,13 +1064,18 @@ impl RulesPlanner {
         let mut judged = String::new();
         if let Some(world) = self.world_of(req) {
             let evidence: Vec<Evidence> = steps.iter().map(|s| self.evidence(s)).collect();
-            let p = progress(&evidence, &world.visited, self.cfg.progress.min_match);
+            // The labels as the planner's own (a robot may send raw ones).
+            let labels: Vec<Vec<String>> = (world.visited.iter())
+                .map(|w| w.labels.iter().map(|l| normalize(l)).collect())
+                .collect();
+            let a = align(&evidence, &labels, self.cfg.progress.min_match);
             let last = steps.len() - 1;
             // Passed: the landmarks from the last one reached on, as long as each was
             // seen, in order. The goal counts as found only when every landmark before
             // it was: a goal-like object near the start is most often another one.
             let seen = start
-                + (p.alignment.matched[start..].iter())
+                + a.matched[start..]
+                    .iter()
                     .take_while(|m| m.is_some())
                     .count();
             if seen > last {
@@ -1080,15 +1085,18 @@ impl RulesPlanner {
                 );
                 start = last;
             } else {
+                let mut aligned = None;
                 if seen > start {
                     let names: Vec<&str> = steps[start..seen]
                         .iter()
                         .map(|s| s.object.as_str())
                         .collect();
                     judged = format!(" Seen on the way: {}.", names.join(", "));
+                    aligned = a.matched[seen - 1].map(|(j, _)| j);
                     start = seen;
                 }
-                if let Some(anchor) = self.anchor(world, &p) {
+                let patience = self.cfg.progress.patience_moves;
+                if let Some(anchor) = self.anchor(world, aligned).filter(|_| patience > 0) {
                     let now = world
                         .visited
                         .last()
@@ -1100,10 +1108,9 @@ impl RulesPlanner {
                         .filter_map(|w| w.step)
                         .max()
                         .unwrap_or(now);
-                    let patience = self.cfg.progress.patience_moves;
-                    if patience > 0
-                        && now.saturating_sub(left) >= patience
+                    if now.saturating_sub(left) >= patience
                         && world.at.as_deref() != Some(anchor.id.as_str())
+                        && !req.options.no_chain
                     {
                         judged.push_str(&format!(
                             " No {} since {}: back there for another way.",
@@ -1138,16 +1145,18 @@ impl RulesPlanner {
             }
         }
         if let Some(id) = back {
-            let imagined = chain[0].imagined.clone();
+            // Room for it within max_chain, the final stop kept.
+            if chain.len() >= self.cfg.max_chain {
+                chain.remove(chain.len() - 2);
+            }
             chain.insert(
                 0,
                 Subgoal {
                     object: id.to_owned(),
                     skill: Skill::Return,
-                    imagined,
+                    imagined: star_graph(id, Vec::new()),
                 },
             );
-            chain.truncate(self.cfg.max_chain);
         }
         let mut reasoning = format!("The goal is the {goal}.");
         if !reached.is_empty() {
@@ -1348,6 +1357,22 @@ mod tests {
         }
         let c = planned(&p, &req);
         assert_eq!(c[0].1, "bed", "{c:?}");
+        // A full chain keeps its final stop; no_chain asks for one subgoal, not a return.
+        let short = RulesConfig {
+            max_chain: 2,
+            ..p.config().clone()
+        };
+        let p2 = RulesPlanner::new(Arc::new(tiny_stats()), short).unwrap();
+        let req = with_world(text, &[&[], &["sofa"], &[], &[]]);
+        let c = planned(&p2, &req);
+        assert_eq!(
+            c,
+            vec![(Return, "w1".to_owned()), (Stop, "toilet".to_owned())]
+        );
+        let mut one = req.clone();
+        one.options.no_chain = true;
+        assert_eq!(planned(&p, &one).len(), 1);
+        assert_ne!(planned(&p, &one)[0].0, Return);
         // Off by default.
         let c = planned(&tiny(), &with_world(text, &[&[], &["sofa"], &[], &[]]));
         assert_eq!(c[0].1, "bed", "{c:?}");

@@ -284,17 +284,12 @@ pub async fn drive_episode(
     let mut timed_out = false;
     let mut stopped = false;
     let mut step: u32 = 0;
-    // Where the robot was at each step, for the trigger's AUROC (as `drive_episode`).
+    // Where the robot was at each step, for the trigger's AUROC.
     let reference = crate::sfco::reference_positions(sim.scan(), episode);
     let mut observed = Vec::new();
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe("ros2", step);
-        let here = sim.scan().positions_m[sim.at()];
-        observed.push((
-            step,
-            sim.viewpoint().to_owned(),
-            crate::route::off_route_m(here, &reference),
-        ));
+        observed.push(crate::sfco::observed_at(&sim, step, &reference));
         let stamp_ns = robot.next_stamp();
         let dets = to_detection_array(&det, &frame, stamp_ns);
         let poses = to_pose_array(&cands, &frame, stamp_ns);

@@ -79,6 +79,21 @@ pub struct Driven {
     pub observed: Vec<(u32, String, f64)>,
 }
 
+/// Where the robot stands at `step` and how far that is from the reference path (an
+/// entry of [`Driven::observed`]).
+pub(crate) fn observed_at(
+    sim: &EpisodeSim,
+    step: u32,
+    reference: &[[f64; 3]],
+) -> (u32, String, f64) {
+    let here = sim.scan().positions_m[sim.at()];
+    (
+        step,
+        sim.viewpoint().to_owned(),
+        crate::route::off_route_m(here, reference),
+    )
+}
+
 /// The episode's reference path as positions, metres (for the distance from the route).
 pub fn reference_positions(scan: &crate::scan::Scan, episode: &Episode) -> Vec<[f64; 3]> {
     (episode.reference_path.iter())
@@ -256,12 +271,7 @@ pub async fn drive_episode_recorded(
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(robot, step);
-        let here = sim.scan().positions_m[sim.at()];
-        observed.push((
-            step,
-            sim.viewpoint().to_owned(),
-            crate::route::off_route_m(here, &reference),
-        ));
+        observed.push(observed_at(&sim, step, &reference));
         if let (Some(r), Some(route)) = (rec, route.as_mut()) {
             log_world_step(r, route, &sim, episode, step, Some(&det));
         }

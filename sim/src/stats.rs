@@ -24,9 +24,7 @@ pub fn train_stats(data: &Path) -> Result<Arc<ObjectStats>, DataError> {
         return Ok(s);
     }
     let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
-    let scans: BTreeSet<String> = train.iter().map(|p| p.scan.clone()).collect();
-    let scans: Vec<String> = scans.into_iter().collect();
-    let stats = Arc::new(stats_of_scans(data, &scans)?.with_route(route_prior(&train)));
+    let stats = Arc::new(stats_of_scans(data, &scans_of(&train))?.with_route(route_prior(&train)));
     if let Ok(mut c) = cache.lock() {
         c.entry(key).or_insert_with(|| stats.clone());
     }
@@ -35,9 +33,13 @@ pub fn train_stats(data: &Path) -> Result<Arc<ObjectStats>, DataError> {
 
 /// The scan ids of the R2R training split, sorted.
 pub fn train_scans(data: &Path) -> Result<Vec<String>, DataError> {
-    let train = load_r2r(&data.join("r2r/R2R_train.json"))?;
-    let scans: BTreeSet<String> = train.into_iter().map(|p| p.scan).collect();
-    Ok(scans.into_iter().collect())
+    Ok(scans_of(&load_r2r(&data.join("r2r/R2R_train.json"))?))
+}
+
+/// The scan ids of some R2R paths, sorted and distinct.
+fn scans_of(paths: &[crate::data::R2rPath]) -> Vec<String> {
+    let scans: BTreeSet<&str> = paths.iter().map(|p| p.scan.as_str()).collect();
+    scans.into_iter().map(str::to_owned).collect()
 }
 
 /// The route prior of R2R paths: every instruction's word count with its path's length.
