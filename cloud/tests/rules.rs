@@ -273,6 +273,18 @@ fn statistics_come_from_train_scans_only() {
             "{room}: {objects:?}"
         );
     }
+    // The route prior: every R2R train instruction, and longer ones describe longer
+    // routes (the medians rise from the shortest band to the longest).
+    let route = stats.route();
+    route.validate().unwrap();
+    let train_paths = load_r2r(&d.join("r2r/R2R_train.json")).unwrap();
+    let instructions: usize = train_paths.iter().map(|p| p.instructions.len()).sum();
+    assert_eq!(route.samples.iter().sum::<u32>() as usize, instructions);
+    let (short, long) = (
+        route.metres(5, 0.5).unwrap(),
+        route.metres(80, 0.5).unwrap(),
+    );
+    assert!(short > 3.0 && long > short + 2.0, "{short} m, {long} m");
 }
 
 #[test]
