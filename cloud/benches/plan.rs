@@ -137,6 +137,22 @@ fn at_caps(reqs: &[PlanRequest], labels: &[&str]) -> Vec<PlanRequest> {
         .collect()
 }
 
+/// Benches `f` over `reqs` in order, one request per iteration, round and round.
+fn stream<T>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    reqs: &[PlanRequest],
+    f: impl Fn(&PlanRequest) -> T,
+) {
+    let mut k = 0;
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            k = (k + 1) % reqs.len();
+            black_box(f(black_box(&reqs[k])))
+        })
+    });
+}
+
 fn bench(c: &mut Criterion) {
     let data = resolve_data_dir(None).unwrap();
     let stats = sfco_sim::stats::train_stats(&data).unwrap();
@@ -148,54 +164,28 @@ fn bench(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("plan");
     for (name, local) in [("o200k_cached", &cached), ("o200k_uncached", &uncached)] {
-        let mut k = 0;
-        g.bench_function(format!("plan_now_{name}"), |b| {
-            b.iter(|| {
-                k = (k + 1) % reqs.len();
-                black_box(local.plan_now(black_box(&reqs[k])).unwrap())
-            })
+        stream(&mut g, &format!("plan_now_{name}"), &reqs, |r| {
+            local.plan_now(r).unwrap()
         });
     }
     // With the world of the episode so far: its map is counted too. Requests in order,
     // so that an episode's plans follow each other.
     let world_reqs = with_world(&reqs);
-    let mut k = 0;
-    g.bench_function("plan_now_o200k_cached_world", |b| {
-        b.iter(|| {
-            k = (k + 1) % world_reqs.len();
-            black_box(cached.plan_now(black_box(&world_reqs[k])).unwrap())
-        })
-    });
-    let mut k = 0;
-    g.bench_function("plan_now_o200k_uncached_world", |b| {
-        b.iter(|| {
-            k = (k + 1) % world_reqs.len();
-            black_box(uncached.plan_now(black_box(&world_reqs[k])).unwrap())
-        })
-    });
-    let mut k = 0;
-    g.bench_function("body_only", |b| {
-        b.iter(|| {
-            k = (k + 1) % reqs.len();
-            black_box(rules.plan(black_box(&reqs[k])).unwrap())
-        })
-    });
+    for (name, local) in [("o200k_cached", &cached), ("o200k_uncached", &uncached)] {
+        stream(
+            &mut g,
+            &format!("plan_now_{name}_world"),
+            &world_reqs,
+            |r| local.plan_now(r).unwrap(),
+        );
+    }
+    stream(&mut g, "body_only", &reqs, |r| rules.plan(r).unwrap());
     // At the world's caps, over 2,000 requests (each 64 + 64 waypoints).
     let vocabulary: Vec<&str> = rules.stats().vocabulary().map(|(l, _)| l).collect();
     let capped = at_caps(&reqs[..2_000], &vocabulary);
-    let mut k = 0;
-    g.bench_function("body_world_64", |b| {
-        b.iter(|| {
-            k = (k + 1) % capped.len();
-            black_box(rules.plan(black_box(&capped[k])).unwrap())
-        })
-    });
-    let mut k = 0;
-    g.bench_function("plan_now_o200k_cached_world_64", |b| {
-        b.iter(|| {
-            k = (k + 1) % capped.len();
-            black_box(cached.plan_now(black_box(&capped[k])).unwrap())
-        })
+    stream(&mut g, "body_world_64", &capped, |r| rules.plan(r).unwrap());
+    stream(&mut g, "plan_now_o200k_cached_world_64", &capped, |r| {
+        cached.plan_now(r).unwrap()
     });
     for (name, counter) in [
         ("o200k_cached", &O200k as &dyn TokenCounter),

@@ -482,9 +482,9 @@ pub struct Navigator {
     route_m: Option<f32>,
     /// Metres moved so far (the candidates' distances).
     travelled_m: f32,
-    /// Metres per move for pacing: the mean of the moves made; before the first, the
-    /// nearest candidate's distance.
-    hop_m: f32,
+    /// The nearest candidate's distance before the first move (metres per move for
+    /// pacing until a move is made; see [`Navigator::hop_m`]).
+    first_hop_m: f32,
     /// A `through` subgoal whose object was reached: one more step past it.
     passing: bool,
     visits: HashMap<String, u32>,
@@ -508,7 +508,7 @@ impl Navigator {
             moves_on_subgoal: 0,
             route_m: None,
             travelled_m: 0.0,
-            hop_m: 0.0,
+            first_hop_m: 0.0,
             passing: false,
             visits: HashMap::new(),
             map: TopoMap::new(),
@@ -586,11 +586,9 @@ impl Navigator {
         if self.cfg.memory {
             self.map.observe(at, g, cands);
         }
-        self.hop_m = if self.steps > 0 {
-            self.travelled_m / self.steps as f32
-        } else {
-            nearest_hop(cands)
-        };
+        if self.steps == 0 && self.cfg.pace_from_plan {
+            self.first_hop_m = nearest_hop(cands);
+        }
         let mut reached = Vec::new();
         if self.steps >= self.cfg.max_steps {
             return self.step(Decision::Stop(StopReason::StepCap), reached);
@@ -714,17 +712,28 @@ impl Navigator {
     /// `pace_from_plan`).
     fn move_budget(&self) -> u32 {
         let cap = self.cfg.max_moves_per_subgoal;
+        let hop = self.hop_m();
         let by_plan = self
             .route_m
-            .filter(|_| self.cfg.pace_from_plan && self.hop_m > 0.0);
+            .filter(|_| self.cfg.pace_from_plan && hop > 0.0);
         let moves_left = match by_plan {
-            Some(route) => ((route - self.travelled_m).max(0.0) / self.hop_m).ceil() as u32,
+            Some(route) => ((route - self.travelled_m).max(0.0) / hop).ceil() as u32,
             None if self.cfg.pace_moves > 0 => self.cfg.pace_moves.saturating_sub(self.steps),
             None => return cap,
         };
         // Subgoals left before the final stop, the active one included.
         let before_stop = self.chain.len().saturating_sub(self.idx + 1).max(1) as u32;
         moves_left.div_ceil(before_stop).clamp(1, cap)
+    }
+
+    /// Metres per move for pacing: the mean of the moves made; before the first, the
+    /// nearest candidate's distance.
+    fn hop_m(&self) -> f32 {
+        if self.steps > 0 {
+            self.travelled_m / self.steps as f32
+        } else {
+            self.first_hop_m
+        }
     }
 
     // ---- Stage 3: skill policies ----

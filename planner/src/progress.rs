@@ -59,10 +59,10 @@ impl ProgressConfig {
 /// landmark that seeing does not pass, such as stairs to climb), and the step's skill:
 /// two landmarks alike in both are two of a kind ("up the stairs, then up the next
 /// stairs") and need two waypoints.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Evidence {
     pub labels: Vec<(String, f32)>,
-    pub skill: Option<Skill>,
+    pub skill: Skill,
 }
 
 impl Evidence {
@@ -85,13 +85,6 @@ pub struct Alignment {
     pub matched: Vec<Option<(usize, f32)>>,
     /// The summed evidence of the matches.
     pub score: f32,
-}
-
-impl Alignment {
-    /// Index of the last landmark matched.
-    pub fn last_matched(&self) -> Option<usize> {
-        self.matched.iter().rposition(Option::is_some)
-    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -119,19 +112,18 @@ pub fn align<L: AsRef<[String]>>(
     // best[i * w + j]: landmarks 0..i aligned within waypoints 0..j.
     let mut best = vec![0.0f32; (k + 1) * w];
     let mut choice = vec![Choice::Skip; (k + 1) * w];
+    // A landmark alike the one before it ("up the stairs, then up the next stairs") is
+    // another one: the earlier landmarks lie before its waypoint.
+    let again: Vec<bool> = (0..k)
+        .map(|i| i > 0 && landmarks[i] == landmarks[i - 1])
+        .collect();
     for i in 1..=k {
         for j in 0..=n {
             let skip = best[(i - 1) * w + j];
             let mut here = f32::NEG_INFINITY;
             if j > 0 {
                 let s = landmarks[i - 1].score(visited[j - 1].as_ref());
-                // A landmark named like the one before it ("up the stairs, then up the
-                // next stairs") is another one: the earlier ones lie before this waypoint.
-                let before = if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
-                    j - 1
-                } else {
-                    j
-                };
+                let before = if again[i - 1] { j - 1 } else { j };
                 if s >= min_match {
                     here = best[(i - 1) * w + before] + s;
                 }
@@ -159,7 +151,7 @@ pub fn align<L: AsRef<[String]>>(
             Choice::Earlier => j -= 1,
             Choice::Here => {
                 matched[i - 1] = Some((j - 1, landmarks[i - 1].score(visited[j - 1].as_ref())));
-                if i >= 2 && landmarks[i - 1] == landmarks[i - 2] {
+                if again[i - 1] {
                     j -= 1;
                 }
                 i -= 1;
@@ -184,8 +176,13 @@ mod tests {
     fn ev(label: &str) -> Evidence {
         Evidence {
             labels: vec![(label.to_owned(), 1.0)],
-            skill: None,
+            skill: Skill::Approach,
         }
+    }
+
+    /// The waypoint each landmark is matched at.
+    fn at(a: &Alignment) -> Vec<Option<usize>> {
+        a.matched.iter().map(|m| m.map(|(j, _)| j)).collect()
     }
 
     #[test]
@@ -199,23 +196,11 @@ mod tests {
         // bed, sink, sofa: the sofa seen at b comes before the sink, so it is the one
         // at d that counts.
         let a = align(&[ev("bed"), ev("sink"), ev("sofa")], &visited, 0.5);
-        assert_eq!(
-            a.matched
-                .iter()
-                .map(|m| m.map(|(j, _)| j))
-                .collect::<Vec<_>>(),
-            vec![Some(0), Some(2), Some(3)]
-        );
+        assert_eq!(at(&a), vec![Some(0), Some(2), Some(3)]);
         assert!((a.score - 3.0).abs() < 1e-6);
         // sofa, bed, sink: the sofa at b, then bed at b (same waypoint), then sink.
         let a = align(&[ev("sofa"), ev("bed"), ev("sink")], &visited, 0.5);
-        assert_eq!(
-            a.matched
-                .iter()
-                .map(|m| m.map(|(j, _)| j))
-                .collect::<Vec<_>>(),
-            vec![Some(1), Some(1), Some(2)]
-        );
+        assert_eq!(at(&a), vec![Some(1), Some(1), Some(2)]);
     }
 
     #[test]
@@ -225,13 +210,7 @@ mod tests {
         assert_eq!(a.matched.iter().filter(|m| m.is_some()).count(), 1);
         let two = [wp("a", &["stairs"]), wp("b", &["stairs"])];
         let a = align(&[ev("stairs"), ev("stairs")], &two, 0.5);
-        assert_eq!(
-            a.matched
-                .iter()
-                .map(|m| m.map(|(j, _)| j))
-                .collect::<Vec<_>>(),
-            vec![Some(0), Some(1)]
-        );
+        assert_eq!(at(&a), vec![Some(0), Some(1)]);
     }
 
     #[test]

@@ -233,13 +233,9 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
             let p = w.position_m;
             let mut links = String::new();
             for e in w.edges.iter().map(|e| name(e)).filter(|&e| e > 0) {
-                let _ = write!(links, " #{e}");
+                let arrow = if links.is_empty() { " ->" } else { "" };
+                let _ = write!(links, "{arrow} #{e}");
             }
-            let links = if links.is_empty() {
-                links
-            } else {
-                format!(" ->{links}")
-            };
             format!(
                 "#{k} ({step}{:.1} {:.1}){links}: {}\n",
                 p[0],

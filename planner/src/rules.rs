@@ -209,6 +209,16 @@ fn tokenize(text: &str, lex: &Lexicon) -> Vec<Vec<Vec<String>>> {
         .collect()
 }
 
+/// What the robot's world changes in a plan ([`RulesPlanner::read_world`]).
+struct FromWorld<'r> {
+    /// Steps passed (reached or seen).
+    start: usize,
+    /// The waypoint to go back to first.
+    back: Option<&'r str>,
+    /// The judgement, for the reasoning.
+    note: String,
+}
+
 /// The rules planner.
 #[derive(Debug, Clone)]
 pub struct RulesPlanner {
@@ -1002,7 +1012,7 @@ impl RulesPlanner {
     /// stairs to climb, a doorway to go through and a turn to make are passed when the
     /// navigator reports them reached.
     fn evidence(&self, step: &Step) -> Evidence {
-        let skill = Some(step.skill);
+        let skill = step.skill;
         if !matches!(step.skill, Skill::Approach | Skill::Forward | Skill::Stop) {
             return Evidence {
                 labels: Vec::new(),
@@ -1039,6 +1049,85 @@ impl RulesPlanner {
         }
     }
 
+    /// What the robot's world changes in the plan of `steps`, the first `start` of them
+    /// reached (see [`crate::progress`]):
+    /// - passed: the landmarks from `start` on, as long as each was seen, in order;
+    /// - the goal counts as found only when every landmark before it was: a goal-like
+    ///   object near the start is most often another one;
+    /// - with `patience_moves`, back to where the robot last made progress when the next
+    ///   landmark has not appeared for that long.
+    fn read_world<'r>(
+        &self,
+        req: &'r PlanRequest,
+        world: &'r WorldView,
+        steps: &[Step],
+        start: usize,
+    ) -> FromWorld<'r> {
+        let evidence: Vec<Evidence> = steps.iter().map(|s| self.evidence(s)).collect();
+        // The labels as the planner's own (a robot may send raw ones).
+        let labels: Vec<Vec<String>> = (world.visited.iter())
+            .map(|w| w.labels.iter().map(|l| normalize(l)).collect())
+            .collect();
+        let a = align(&evidence, &labels, self.cfg.progress.min_match);
+        let last = steps.len() - 1;
+        let seen = start
+            + a.matched[start..]
+                .iter()
+                .take_while(|m| m.is_some())
+                .count();
+        if seen > last {
+            return FromWorld {
+                start: last,
+                back: None,
+                note: format!(
+                    " The {} was seen on the way: going to it.",
+                    steps[last].object
+                ),
+            };
+        }
+        let mut out = FromWorld {
+            start,
+            back: None,
+            note: String::new(),
+        };
+        let mut aligned = None;
+        if seen > start {
+            let names: Vec<&str> = steps[start..seen]
+                .iter()
+                .map(|s| s.object.as_str())
+                .collect();
+            out.note = format!(" Seen on the way: {}.", names.join(", "));
+            aligned = a.matched[seen - 1].map(|(j, _)| j);
+            out.start = seen;
+        }
+        let patience = self.cfg.progress.patience_moves;
+        if patience == 0 || req.options.no_chain {
+            return out;
+        }
+        let Some(anchor) = self.anchor(world, aligned) else {
+            return out;
+        };
+        let now = world
+            .visited
+            .last()
+            .and_then(|w| w.step)
+            .unwrap_or(req.step);
+        // Since the robot last stood there (it may have come back before).
+        let left = (world.visited.iter())
+            .filter(|w| w.id == anchor.id)
+            .filter_map(|w| w.step)
+            .max()
+            .unwrap_or(now);
+        if now.saturating_sub(left) >= patience && world.at.as_deref() != Some(anchor.id.as_str()) {
+            out.note.push_str(&format!(
+                " No {} since {}: back there for another way.",
+                steps[out.start].object, anchor.id
+            ));
+            out.back = Some(anchor.id.as_str());
+        }
+        out
+    }
+
     /// The plan body for a request (pure and deterministic).
     pub fn plan_body(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
         if req.instruction.trim().is_empty() {
@@ -1063,63 +1152,8 @@ impl RulesPlanner {
         let mut back: Option<&str> = None;
         let mut judged = String::new();
         if let Some(world) = self.world_of(req) {
-            let evidence: Vec<Evidence> = steps.iter().map(|s| self.evidence(s)).collect();
-            // The labels as the planner's own (a robot may send raw ones).
-            let labels: Vec<Vec<String>> = (world.visited.iter())
-                .map(|w| w.labels.iter().map(|l| normalize(l)).collect())
-                .collect();
-            let a = align(&evidence, &labels, self.cfg.progress.min_match);
-            let last = steps.len() - 1;
-            // Passed: the landmarks from the last one reached on, as long as each was
-            // seen, in order. The goal counts as found only when every landmark before
-            // it was: a goal-like object near the start is most often another one.
-            let seen = start
-                + a.matched[start..]
-                    .iter()
-                    .take_while(|m| m.is_some())
-                    .count();
-            if seen > last {
-                judged = format!(
-                    " The {} was seen on the way: going to it.",
-                    steps[last].object
-                );
-                start = last;
-            } else {
-                let mut aligned = None;
-                if seen > start {
-                    let names: Vec<&str> = steps[start..seen]
-                        .iter()
-                        .map(|s| s.object.as_str())
-                        .collect();
-                    judged = format!(" Seen on the way: {}.", names.join(", "));
-                    aligned = a.matched[seen - 1].map(|(j, _)| j);
-                    start = seen;
-                }
-                let patience = self.cfg.progress.patience_moves;
-                if let Some(anchor) = self.anchor(world, aligned).filter(|_| patience > 0) {
-                    let now = world
-                        .visited
-                        .last()
-                        .and_then(|w| w.step)
-                        .unwrap_or(req.step);
-                    // Since the robot last stood there (it may have come back before).
-                    let left = (world.visited.iter())
-                        .filter(|w| w.id == anchor.id)
-                        .filter_map(|w| w.step)
-                        .max()
-                        .unwrap_or(now);
-                    if now.saturating_sub(left) >= patience
-                        && world.at.as_deref() != Some(anchor.id.as_str())
-                        && !req.options.no_chain
-                    {
-                        judged.push_str(&format!(
-                            " No {} since {}: back there for another way.",
-                            steps[start].object, anchor.id
-                        ));
-                        back = Some(anchor.id.as_str());
-                    }
-                }
-            }
+            let w = self.read_world(req, world, &steps, start);
+            (start, back, judged) = (w.start, w.back, w.note);
         }
         steps.drain(..start);
         if steps.len() > self.cfg.max_chain {
@@ -1172,7 +1206,7 @@ impl RulesPlanner {
         reasoning.push_str(&judged);
         reasoning.push_str(&format!(" Plan: {}.", plan_steps.join("; then ")));
         let reasoning: String = reasoning.chars().take(MAX_REASONING_CHARS).collect();
-        // In decimetres, as the reply carries it.
+        // Whole decimetres: an estimate, not a measurement.
         let route_m = (self.stats.route())
             .metres(words(&req.instruction), self.cfg.route_quantile)
             .map(|m| (m * 10.0).round() / 10.0);
