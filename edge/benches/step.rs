@@ -172,18 +172,21 @@ fn warm(cfg: &CoreConfig) -> EpisodeCore {
     cfg.navigator.max_moves_per_subgoal = 1_000;
     cfg.navigator.max_steps = 1_000;
     let cfg = &cfg;
-    let (mut core, fx) = EpisodeCore::start(cfg.clone(), task(), 1);
-    let mut pending = fx.request.map(|r| r.request_id);
+    let mut core = EpisodeCore::start(cfg.clone(), task(), 1);
+    let mut pending = None;
     for step in 0..WARM_STEPS {
-        if let Some(id) = pending.take() {
-            let _ = core.on_plan(id, &plan(), PlanSource::Cloud, 0.001);
+        // A reply may be answered by a further request (the observation it held).
+        while let Some(id) = pending.take() {
+            let fx = core.on_plan(id, &plan(), PlanSource::Cloud, 0.001);
+            pending = fx.request.map(|r| r.request_id);
         }
         let (det, cands) = observation(step);
         let fx = core.on_observation(&det, cands);
         pending = fx.request.map(|r| r.request_id);
     }
-    if let Some(id) = pending {
-        let _ = core.on_plan(id, &plan(), PlanSource::Cloud, 0.001);
+    while let Some(id) = pending.take() {
+        let fx = core.on_plan(id, &plan(), PlanSource::Cloud, 0.001);
+        pending = fx.request.map(|r| r.request_id);
     }
     assert!(!core.is_done(), "the warm-up ended the episode");
     core

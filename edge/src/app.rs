@@ -308,12 +308,12 @@ pub async fn run_with(
             // episode can never be taken for one of this episode.
             let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
             let recorded = recorder.as_ref().is_some_and(|r| r.records(&task.episode));
-            let (mut c, fx) = EpisodeCore::start(cfg.clone(), task, first_id);
+            // The initial plan request goes out with the episode's first observation.
+            let mut c = EpisodeCore::start(cfg.clone(), task, first_id);
             if recorded {
                 c.keep_trace();
             }
             core = Some(c);
-            apply!(fx, None);
         }};
     }
 

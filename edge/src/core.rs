@@ -197,6 +197,8 @@ pub struct EpisodeCore {
     exhausted_at: Option<u32>,
     /// An observation that arrived while a request was pending, not yet processed.
     queued: Option<(Detections, Candidates)>,
+    /// The initial plan request went out (with the first observation).
+    initial_asked: bool,
     /// A processed step waiting for the plan it triggered.
     held: Option<Held>,
     last_step: Option<u32>,
@@ -224,14 +226,16 @@ pub struct DecisionTrace {
 }
 
 impl EpisodeCore {
-    /// Starts an episode; the returned effects hold the initial plan request.
-    pub fn start(cfg: CoreConfig, task: Task, first_request_id: u64) -> (Self, Effects) {
+    /// Starts an episode. The initial plan request goes out with the first observation
+    /// ([`Self::on_observation`]), so the planner sees what the robot sees from where it
+    /// starts (Algorithm 2, line 3).
+    pub fn start(cfg: CoreConfig, task: Task, first_request_id: u64) -> Self {
         let report = EpisodeReport {
             robot: task.robot.clone(),
             episode: task.episode.clone(),
             ..EpisodeReport::default()
         };
-        let mut core = EpisodeCore {
+        EpisodeCore {
             bridge: Bridge::new(cfg.bound),
             since_plan: 0,
             reached: Vec::new(),
@@ -249,6 +253,7 @@ impl EpisodeCore {
             last_action: None,
             exhausted_at: None,
             queued: None,
+            initial_asked: false,
             held: None,
             last_step: None,
             done: false,
@@ -256,15 +261,7 @@ impl EpisodeCore {
             last_graph: PerceivedGraph::default(),
             trace: None,
             keep_trace: false,
-        };
-        let request = core.request(0, Trigger::Initial, &PerceivedGraph::default());
-        (
-            core,
-            Effects {
-                request: Some(request),
-                ..Effects::default()
-            },
-        )
+        }
     }
 
     pub fn task(&self) -> &Task {
@@ -310,7 +307,29 @@ impl EpisodeCore {
         self.next_request
     }
 
+    /// The initial plan request, with the first observation: the objects in view and
+    /// the memory as it will be once the observation is taken in. The observation
+    /// itself waits for the plan.
+    fn ask_initial(&mut self, det: &Detections, cands: &Candidates) -> PlanRequest {
+        let (graph, _) = PerceivedGraph::from_detections(det);
+        let (valid, _) = candidates::sanitize(cands.candidates.clone());
+        let world = self.nav.world_seeing(&cands.at, &graph, &valid);
+        self.initial_asked = true;
+        self.request_with(det.step, Trigger::Initial, &graph, world)
+    }
+
     fn request(&mut self, step: u32, trigger: Trigger, g: &PerceivedGraph) -> PlanRequest {
+        let world = self.nav.world();
+        self.request_with(step, trigger, g, world)
+    }
+
+    fn request_with(
+        &mut self,
+        step: u32,
+        trigger: Trigger,
+        g: &PerceivedGraph,
+        world: Option<sfco_shared::msg::WorldView>,
+    ) -> PlanRequest {
         let id = self.next_request;
         self.next_request += 1;
         self.pending = Some(id);
@@ -336,13 +355,10 @@ impl EpisodeCore {
             history: self.history.clone(),
             perceived: seen,
             options: self.cfg.options,
-            world: (!self.cfg.options.no_world)
-                .then(|| self.nav.world())
-                .flatten()
-                .map(|mut w| {
-                    w.reached = self.reached.clone();
-                    w
-                }),
+            world: world.filter(|_| !self.cfg.options.no_world).map(|mut w| {
+                w.reached = self.reached.clone();
+                w
+            }),
         }
     }
 
@@ -361,6 +377,9 @@ impl EpisodeCore {
             return fx; // late
         }
         self.last_step = Some(det.step);
+        if !self.initial_asked {
+            fx.request = Some(self.ask_initial(det, &cands));
+        }
         let waiting = self.pending.is_some()
             && (self.cfg.pending == PendingPolicy::Wait || !self.nav.has_plan());
         if waiting {
@@ -705,15 +724,35 @@ mod tests {
     fn waits_for_the_initial_plan_then_acts() {
         let mut cfg = CoreConfig::default();
         cfg.bridge.min_evidence_steps = 2;
-        let (mut core, fx) = EpisodeCore::start(cfg, task(), 7);
-        let req = fx.request.clone().expect("initial request");
-        assert_eq!((req.request_id, req.trigger), (7, Trigger::Initial));
+        let mut core = EpisodeCore::start(cfg, task(), 7);
         let (d, c) = obs(0, &["sofa"]);
-        let held = core.on_observation(&d, c);
-        assert!(
-            held.action.is_none() && held.request.is_none(),
-            "queued while pending"
+        let fx = core.on_observation(&d, c);
+        // The initial request goes out with the first observation, which it describes.
+        let req = fx.request.clone().expect("initial request");
+        assert_eq!(
+            (req.request_id, req.trigger, req.step),
+            (7, Trigger::Initial, 0)
         );
+        assert_eq!(req.perceived.len(), 1);
+        assert_eq!(req.perceived[0].label, "sofa");
+        let world = req
+            .world
+            .as_ref()
+            .expect("the memory, with the first observation");
+        assert_eq!(world.at.as_deref(), Some("vp0"));
+        // The sofa, 5 m ahead, is out of the start's 4 m and 3 m from the candidate.
+        assert_eq!(world.visited.len(), 1);
+        assert!(world.visited[0].labels.is_empty());
+        assert_eq!(world.frontier.len(), 1);
+        assert_eq!(world.frontier[0].id, "vp1");
+        assert_eq!(world.frontier[0].labels, ["sofa"]);
+        assert!(
+            fx.action.is_none() && fx.telemetry.is_none(),
+            "the observation waits for the plan"
+        );
+        // The same observation again is no second initial request.
+        let (d, c) = obs(0, &["sofa"]);
+        assert!(core.on_observation(&d, c).request.is_none());
         // A stale reply is ignored.
         assert!(core
             .on_plan(99, &plan(), PlanSource::Cloud, 0.001)
@@ -740,9 +779,9 @@ mod tests {
                 ..CoreConfig::default()
             };
             cfg.bridge.min_evidence_steps = min;
-            let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+            let mut core = EpisodeCore::start(cfg, task(), 0);
             let (d, c) = obs(0, &["chair"]);
-            core.on_observation(&d, c);
+            let fx = core.on_observation(&d, c);
             // Steps seen since the plan arrived, at the first request.
             let mut fx = answer(&mut core, &fx).unwrap();
             let mut first = fx.request.is_some().then_some(1);
@@ -775,9 +814,9 @@ mod tests {
                 ..CoreConfig::default()
             };
             cfg.bridge.min_evidence_steps = 0;
-            let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+            let mut core = EpisodeCore::start(cfg, task(), 0);
             let (d, c) = obs(0, &["chair"]);
-            core.on_observation(&d, c);
+            let fx = core.on_observation(&d, c);
             let fx = answer(&mut core, &fx).unwrap();
             answer(&mut core, &fx);
             for step in 1..4 {
@@ -804,12 +843,10 @@ mod tests {
             pending: PendingPolicy::Continue,
             ..CoreConfig::default()
         };
-        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+        let mut core = EpisodeCore::start(cfg, task(), 0);
         let (d, c) = obs(0, &["chair"]);
-        assert!(
-            core.on_observation(&d, c).action.is_none(),
-            "no plan yet: must wait"
-        );
+        let fx = core.on_observation(&d, c);
+        assert!(fx.action.is_none(), "no plan yet: must wait");
         let fx = answer(&mut core, &fx).unwrap();
         assert!(fx.request.is_some(), "step 0 triggers");
         assert!(
@@ -828,9 +865,9 @@ mod tests {
 
     #[test]
     fn counts_fallbacks_tokens_and_reports_at_the_end() {
-        let (mut core, fx) = EpisodeCore::start(CoreConfig::default(), task(), 0);
+        let mut core = EpisodeCore::start(CoreConfig::default(), task(), 0);
         let (d, c) = obs(0, &["sofa"]);
-        core.on_observation(&d, c);
+        let fx = core.on_observation(&d, c);
         core.on_plan(
             fx.request.unwrap().request_id,
             &plan(),
@@ -853,15 +890,15 @@ mod tests {
             pending: PendingPolicy::Continue,
             ..CoreConfig::default()
         };
-        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
-        core.on_plan(
+        let mut core = EpisodeCore::start(cfg, task(), 0);
+        let (d, c) = obs(3, &["sofa"]);
+        let fx = core.on_observation(&d, c.clone());
+        let first = core.on_plan(
             fx.request.unwrap().request_id,
             &plan(),
             PlanSource::Cloud,
             0.0,
         );
-        let (d, c) = obs(3, &["sofa"]);
-        let first = core.on_observation(&d, c.clone());
         let action = first.action.expect("acts");
         assert!(!first.resent);
         // The same observation again: the action was lost, so it is sent again, unchanged.
@@ -879,7 +916,7 @@ mod tests {
             pending: PendingPolicy::Wait,
             ..CoreConfig::default()
         };
-        let (mut core, fx) = EpisodeCore::start(cfg, task(), 0);
+        let mut core = EpisodeCore::start(cfg, task(), 0);
         // Step 0 with the sofa right here: the one-subgoal chain ("approach sofa") is done
         // at once, but the goal is the fridge.
         let mut partial = plan();
@@ -891,7 +928,7 @@ mod tests {
         let (mut d, c) = obs(0, &["sofa"]);
         d.objects[0].position_m = [0.5, 0.0, 0.0];
         d.objects[0].dist_m = 0.5;
-        core.on_observation(&d, c);
+        let fx = core.on_observation(&d, c);
         let mut fx = reply(&mut core, &fx);
         if matches!(
             fx.request.as_ref().map(|r| r.trigger),

@@ -637,14 +637,24 @@ impl Navigator {
     /// Index in the chain of the subgoal being carried out now (None: the chain is done).
     /// What the topological memory knows, for a plan request (None without memory).
     pub fn world(&self) -> Option<sfco_shared::msg::WorldView> {
-        use sfco_shared::msg::{MAX_WORLD_EDGES, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
+        self.cfg
+            .memory
+            .then(|| world_of(&self.map, self.cfg.frontier_radius_m))
+    }
+
+    /// What the memory will know once it has taken in an observation it has not seen
+    /// yet, for a plan request sent before the step is decided (the memory itself is
+    /// left as it is: [`Self::decide`] takes the observation in).
+    pub fn world_seeing(
+        &self,
+        at: &str,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Option<sfco_shared::msg::WorldView> {
         self.cfg.memory.then(|| {
-            self.map.world(
-                MAX_WORLD_WAYPOINTS,
-                MAX_WORLD_LABELS,
-                MAX_WORLD_EDGES,
-                self.cfg.frontier_radius_m,
-            )
+            let mut map = self.map.clone();
+            map.observe(at, g, cands);
+            world_of(&map, self.cfg.frontier_radius_m)
         })
     }
 
@@ -1078,6 +1088,16 @@ impl Navigator {
 
 /// Metres per move before the first one: the distance of the nearest candidate (the
 /// graph's spacing; farther candidates are seen past nearer ones).
+fn world_of(map: &TopoMap, radius_m: f32) -> sfco_shared::msg::WorldView {
+    use sfco_shared::msg::{MAX_WORLD_EDGES, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
+    map.world(
+        MAX_WORLD_WAYPOINTS,
+        MAX_WORLD_LABELS,
+        MAX_WORLD_EDGES,
+        radius_m,
+    )
+}
+
 fn nearest_hop(cands: &[Candidate]) -> f32 {
     let d = cands.iter().map(|c| c.dist_m).fold(f32::INFINITY, f32::min);
     if d.is_finite() {
