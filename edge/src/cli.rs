@@ -179,7 +179,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
                 sfco_planner::stats::STATS_COMMAND
             )
         })?;
-        Some(crate::fallback_planner(path).context("fallback planner")?)
+        Some(crate::fallback_planner(path, &cfg.fallback_rules).context("fallback planner")?)
     } else {
         None
     };

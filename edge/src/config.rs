@@ -44,6 +44,9 @@ pub struct EdgeConfig {
     pub recorder: RecorderConfig,
     /// ROS 2 over rmw_zenoh (`--ros2`), beside the native keys.
     pub ros2: crate::ros2::Ros2Config,
+    /// The local rules planner used when the cloud cannot answer (`[client] fallback`):
+    /// the same settings as `sfco-cloud`'s `[rules]`.
+    pub fallback_rules: sfco_planner::RulesConfig,
 }
 
 impl Default for EdgeConfig {
@@ -56,6 +59,7 @@ impl Default for EdgeConfig {
             client: ClientConfig::default(),
             recorder: RecorderConfig::default(),
             ros2: crate::ros2::Ros2Config::default(),
+            fallback_rules: sfco_planner::RulesConfig::default(),
         }
     }
 }
@@ -78,6 +82,7 @@ impl EdgeConfig {
         self.core.validate()?;
         self.recorder.validate()?;
         self.ros2.validate().map_err(|e| e.to_string())?;
+        (self.fallback_rules.validate()).map_err(|e| format!("fallback_rules: {e}"))?;
         self.client.validate()
     }
 }

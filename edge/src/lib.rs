@@ -32,11 +32,12 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// The in-process `rules` planner the edge falls back to when the cloud cannot answer,
-/// on the statistics file made by `sfco-sim stats` (the robot carries no benchmark).
-pub fn fallback_planner(stats: &Path) -> Result<Arc<dyn Planner>, sfco_planner::PlanError> {
+/// on the statistics file made by `sfco-sim stats` (the robot carries no benchmark) and
+/// the edge config's `[fallback_rules]`.
+pub fn fallback_planner(
+    stats: &Path,
+    cfg: &RulesConfig,
+) -> Result<Arc<dyn Planner>, sfco_planner::PlanError> {
     let stats = ObjectStats::load(stats)?;
-    Ok(Arc::new(RulesPlanner::new(
-        Arc::new(stats),
-        RulesConfig::default(),
-    )?))
+    Ok(Arc::new(RulesPlanner::new(Arc::new(stats), cfg.clone())?))
 }

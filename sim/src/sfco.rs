@@ -905,7 +905,7 @@ impl SfcoArgs {
         let fallback: Option<Arc<dyn sfco_planner::Planner>> = if edge.client.fallback {
             Some(Arc::new(sfco_planner::RulesPlanner::new(
                 train_stats(data)?,
-                sfco_planner::RulesConfig::default(),
+                edge.fallback_rules.clone(),
             )?))
         } else {
             None

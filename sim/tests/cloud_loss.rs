@@ -80,7 +80,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     .await
     .unwrap());
 
-    let fallback = sfco_edge::fallback_planner(&stats).unwrap();
+    let fallback = sfco_edge::fallback_planner(&stats, &Default::default()).unwrap();
     let cfg = RunConfig {
         robots: 1,
         core: CoreConfig::default(),
@@ -203,7 +203,7 @@ async fn timed_run(
         seed: 1,
         connect: vec![format!("tcp/127.0.0.1:{hub_port}")],
         planner: None,
-        fallback: Some(sfco_edge::fallback_planner(stats).unwrap()),
+        fallback: Some(sfco_edge::fallback_planner(stats, &Default::default()).unwrap()),
         recorder: None,
     };
     let pid = cloud.id();
@@ -288,4 +288,40 @@ async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
         ratio <= 2.0,
         "degraded run {killed:?} vs healthy {healthy:?}: x{ratio:.2}"
     );
+}
+
+/// The edge's fallback planner plans with the edge config's `[fallback_rules]`, not with
+/// built-in settings.
+#[test]
+fn the_fallback_planner_takes_the_edge_configs_rules() {
+    use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
+    let req = PlanRequest {
+        robot: "r1".into(),
+        episode: "e1".into(),
+        request_id: 1,
+        step: 0,
+        trigger: Trigger::Initial,
+        instruction: "Walk past the sofa, through the doorway, up the stairs, past the \
+                      piano and stop at the bed."
+            .into(),
+        history: vec![],
+        perceived: vec![],
+        options: PlanOptions::default(),
+        world: None,
+    };
+    let stats = common::stats_file();
+    let chain = |cfg: &sfco_planner::RulesConfig| {
+        let planner = sfco_edge::fallback_planner(stats, cfg).unwrap();
+        planner.plan(&req).unwrap().chain.len()
+    };
+    let default = chain(&Default::default());
+    assert!(
+        default > 2,
+        "the instruction names five landmarks: {default}"
+    );
+    let short = sfco_planner::RulesConfig {
+        max_chain: 2,
+        ..Default::default()
+    };
+    assert_eq!(chain(&short), 2);
 }
