@@ -248,6 +248,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 bearing_rad: 0.05,
                 elevation_rad: 0.0,
                 view_labels: vec![],
+                free_m: 0.0,
             },
             Candidate {
                 id: "wp-behind".into(),
@@ -256,6 +257,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 bearing_rad: 3.1,
                 elevation_rad: 0.0,
                 view_labels: vec![],
+                free_m: 0.0,
             },
         ],
     };

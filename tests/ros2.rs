@@ -216,6 +216,7 @@ fn what_the_edge_writes_decodes_in_rosbags() {
             bearing_rad: 0.46,
             elevation_rad: 0.0,
             view_labels: vec![],
+            free_m: 0.0,
         }],
     };
     let arr = sfco_sim::serve_ros2::to_pose_array(&cands, "base_link", 7);

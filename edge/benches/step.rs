@@ -144,6 +144,7 @@ fn observation(step: u32) -> (Detections, Candidates) {
                 bearing_rad: a,
                 elevation_rad: 0.0,
                 view_labels: vec![LABELS[(k * 3) % 20].into(), LABELS[(k * 3 + 1) % 20].into()],
+                free_m: 0.0,
             }
         })
         .collect();

@@ -709,6 +709,7 @@ mod tests {
                 bearing_rad: 0.0,
                 elevation_rad: 0.0,
                 view_labels: vec![],
+                free_m: 0.0,
             }],
         };
         (det, cands)

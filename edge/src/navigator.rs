@@ -118,6 +118,12 @@ pub struct NavigatorConfig {
     /// not used: the frontiers were seen from different places, so their object counts
     /// do not compare.
     pub first_move_clutter: f32,
+    /// Exploring before the first move ([`Outset::Start`]): score per metre of free
+    /// space the robot sees along a way on ([`Candidate::free_m`]). At the start the
+    /// robot has no way it came from to keep to, and the heading it was put down in
+    /// says little; the way on is into open space rather than to the nearest wall.
+    /// Underway it is not used: going on the way the robot faces says more.
+    pub free_weight: f32,
 }
 
 impl Default for NavigatorConfig {
@@ -143,6 +149,7 @@ impl Default for NavigatorConfig {
             frontier_cost_per_m: 0.5,
             frontier_radius_m: 4.0,
             first_move_clutter: 1.0,
+            free_weight: 1.0,
         }
     }
 }
@@ -167,6 +174,7 @@ pub struct ObjectGoalConfig {
     pub frontier_cost_per_m: f32,
     pub stop_closer_m: f32,
     pub first_move_clutter: f32,
+    pub free_weight: f32,
 }
 
 impl Default for ObjectGoalConfig {
@@ -184,6 +192,7 @@ impl Default for ObjectGoalConfig {
             frontier_cost_per_m: 0.35,
             stop_closer_m: 0.0,
             first_move_clutter: 0.0,
+            free_weight: 0.0,
         }
     }
 }
@@ -204,6 +213,7 @@ impl ObjectGoalConfig {
             frontier_cost_per_m: base.frontier_cost_per_m,
             stop_closer_m: base.stop_closer_m,
             first_move_clutter: base.first_move_clutter,
+            free_weight: base.free_weight,
         }
     }
 
@@ -222,6 +232,7 @@ impl ObjectGoalConfig {
             frontier_cost_per_m: self.frontier_cost_per_m,
             stop_closer_m: self.stop_closer_m,
             first_move_clutter: self.first_move_clutter,
+            free_weight: self.free_weight,
             ..base.clone()
         }
     }
@@ -251,6 +262,7 @@ impl NavigatorConfig {
             ("frontier_cost_per_m", self.frontier_cost_per_m),
             ("frontier_radius_m", self.frontier_radius_m),
             ("first_move_clutter", self.first_move_clutter),
+            ("free_weight", self.free_weight),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -329,6 +341,8 @@ pub struct WayOn<'a> {
     pub clutter: usize,
     /// Length of the known path to it, metres (0 for a current candidate).
     pub path_m: f32,
+    /// Free space seen beyond it, metres (0: not known).
+    pub free_m: f32,
     /// Earlier visits of it (0 for a frontier, which is unvisited by definition).
     pub visits: u32,
 }
@@ -340,6 +354,7 @@ pub struct WayOn<'a> {
 /// forward_weight * cos(bearing)           paths rarely double back
 /// + label weights, each distinct label once  ten pictures are no better a sign than one
 /// - clutter_weight * clutter
+/// + free_weight * free_m                  into open space, not into a corner
 /// - path_cost_per_m * path_m
 /// - revisit_penalty * visits
 /// ```
@@ -359,6 +374,7 @@ pub struct ExploreScorer {
     /// weights.
     ahead: Vec<(String, f32)>,
     clutter_weight: f32,
+    free_weight: f32,
     path_cost_per_m: f32,
     revisit_penalty: f32,
 }
@@ -376,8 +392,11 @@ impl ExploreScorer {
     ///   not into the furniture around the robot (`first_move_clutter`). Underway the
     ///   frontiers were seen from different places, so their object counts do not
     ///   compare.
+    /// - **Free space only at the start.** With no way it came from, the robot heads for
+    ///   open space (`free_weight`); underway, going on the way it faces says more, and
+    ///   a frontier out of sight has no free space measured from here.
     ///
-    /// Neither follows from the ways on alone (a frontier one hop away also pays its
+    /// None follows from the ways on alone (a frontier one hop away also pays its
     /// path once the robot has moved), so they are stated here, once.
     pub fn new(cfg: &NavigatorConfig, active: &Subgoal, later: &[Subgoal], outset: Outset) -> Self {
         let normalize = sfco_shared::labels::normalize;
@@ -394,9 +413,9 @@ impl ExploreScorer {
                 w *= 0.5;
             }
         }
-        let (path_cost_per_m, clutter_weight) = match outset {
-            Outset::Start => (0.0, cfg.first_move_clutter),
-            Outset::Underway => (cfg.frontier_cost_per_m, 0.0),
+        let (path_cost_per_m, clutter_weight, free_weight) = match outset {
+            Outset::Start => (0.0, cfg.first_move_clutter, cfg.free_weight),
+            Outset::Underway => (cfg.frontier_cost_per_m, 0.0, 0.0),
         };
         ExploreScorer {
             forward_weight: cfg.forward_weight,
@@ -405,6 +424,7 @@ impl ExploreScorer {
             imagined_weight: cfg.imagined_weight,
             ahead,
             clutter_weight,
+            free_weight,
             path_cost_per_m,
             revisit_penalty: cfg.revisit_penalty,
         }
@@ -433,6 +453,7 @@ impl ExploreScorer {
         self.forward_weight * way.bearing_rad.cos()
             + each_label_once(way.labels.iter().copied(), |l| self.label_weight(l))
             - self.clutter_weight * way.clutter as f32
+            + self.free_weight * way.free_m
             - self.path_cost_per_m * way.path_m
             - self.revisit_penalty * way.visits as f32
     }
@@ -1015,6 +1036,9 @@ impl Navigator {
                         0
                     },
                     path_m: f.path_m,
+                    free_m: (cands.iter())
+                        .find(|c| c.id == f.id)
+                        .map_or(0.0, |c| c.free_m),
                     visits: self.visit_count(&f.id),
                 };
                 (scorer.score(&way), f)
@@ -1064,6 +1088,7 @@ impl Navigator {
                         0
                     },
                     path_m: 0.0,
+                    free_m: c.free_m,
                     visits: self.visit_count(&c.id),
                 };
                 (scorer.score(&way), i)
@@ -1086,8 +1111,7 @@ impl Navigator {
     }
 }
 
-/// Metres per move before the first one: the distance of the nearest candidate (the
-/// graph's spacing; farther candidates are seen past nearer ones).
+/// The memory's [`sfco_shared::msg::WorldView`] at the request caps.
 fn world_of(map: &TopoMap, radius_m: f32) -> sfco_shared::msg::WorldView {
     use sfco_shared::msg::{MAX_WORLD_EDGES, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
     map.world(
@@ -1098,6 +1122,8 @@ fn world_of(map: &TopoMap, radius_m: f32) -> sfco_shared::msg::WorldView {
     )
 }
 
+/// Metres per move before the first one: the distance of the nearest candidate (the
+/// graph's spacing; farther candidates are seen past nearer ones).
 fn nearest_hop(cands: &[Candidate]) -> f32 {
     let d = cands.iter().map(|c| c.dist_m).fold(f32::INFINITY, f32::min);
     if d.is_finite() {
@@ -1162,6 +1188,7 @@ mod tests {
             bearing_rad: bearing,
             elevation_rad: elev,
             view_labels: vec![],
+            free_m: 0.0,
         }
     }
 
@@ -1431,6 +1458,44 @@ mod tests {
             &[cand("a", 0.0, 2.0, 0.0)],
         );
         assert_eq!(s.decision, Decision::Move { index: 0 });
+    }
+
+    #[test]
+    fn the_first_exploring_move_heads_for_open_space_and_later_ones_keep_on() {
+        for memory in [true, false] {
+            let mut nav = Navigator::new(NavigatorConfig {
+                memory,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&[
+                ("sofa", Skill::Approach, &[]),
+                ("sofa", Skill::Stop, &[]),
+            ]));
+            // Straight ahead towards a wall 3 m off, or 1.5 rad left down a 9 m corridor.
+            let mut wall = cand("wall", 0.0, 2.0, 0.0);
+            wall.free_m = 3.0;
+            let mut corridor = cand("corridor", 1.5, 2.0, 0.0);
+            corridor.free_m = 9.0;
+            let s = nav.decide("a", &graph(vec![]), &[wall.clone(), corridor.clone()]);
+            assert_eq!(s.decision, Decision::Move { index: 1 }, "memory {memory}");
+            // Underway the robot keeps the way it faces, whatever the free space.
+            let (mut ahead, mut side) = (wall.clone(), corridor.clone());
+            (ahead.id, side.id) = ("b".into(), "c".into());
+            let s = nav.decide("corridor", &graph(vec![]), &[ahead, side]);
+            assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
+            // Without free space measured the first move is the straight one.
+            let mut nav = Navigator::new(NavigatorConfig {
+                memory,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&plan(&[
+                ("sofa", Skill::Approach, &[]),
+                ("sofa", Skill::Stop, &[]),
+            ]));
+            (wall.free_m, corridor.free_m) = (0.0, 0.0);
+            let s = nav.decide("a", &graph(vec![]), &[wall, corridor]);
+            assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
+        }
     }
 
     #[test]
@@ -1769,6 +1834,7 @@ mod tests {
             labels: vec!["sofa", "chair", "sofa", "cushion", "bed"],
             clutter: 3,
             path_m: 4.0,
+            free_m: 0.0,
             visits: 1,
         };
         // 1 (ahead) + 2 + 1 + 0.5 (each label once) - 0.5 * 4 m - 2 * 1 visit; no clutter.
@@ -1776,6 +1842,17 @@ mod tests {
         // At the start: no path cost, 1 per object of clutter.
         let start = ExploreScorer::new(&cfg, &active, &later, Outset::Start);
         assert_eq!(start.score(&way), 1.0 + 3.5 - 3.0 - 2.0);
+        // Free space counts at the start only: 6 m more of it is 6 * free_weight more.
+        let open = WayOn {
+            free_m: 6.0,
+            ..way.clone()
+        };
+        assert!(approx(
+            start.score(&open) - start.score(&way),
+            6.0 * cfg.free_weight
+        ));
+        assert!(cfg.free_weight > 0.0);
+        assert_eq!(underway.score(&open), underway.score(&way));
         // Straight behind: the forward term is -1.
         let behind = WayOn {
             bearing_rad: std::f32::consts::PI,

@@ -384,6 +384,7 @@ mod tests {
             bearing_rad: y.atan2(x),
             elevation_rad: 0.0,
             view_labels: vec![],
+            free_m: 0.0,
         }
     }
 

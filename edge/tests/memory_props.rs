@@ -36,6 +36,7 @@ fn candidate() -> impl Strategy<Value = Candidate> {
                 bearing_rad,
                 elevation_rad,
                 view_labels: vec![],
+                free_m: 0.0,
             },
         )
 }

@@ -6,7 +6,10 @@
 //! farther than [`MAX_RANGE_M`] (a waypoint the robot can move to next is metres away, and
 //! a bounded step keeps the odometry the memory integrates bounded). When more than
 //! [`MAX_CANDIDATES`] remain, the nearest are kept. Valid candidates keep their order and
-//! values, so clean input passes through unchanged.
+//! values, so clean input passes through unchanged. A free space (`free_m`) that is NaN,
+//! infinite or negative is only a bad range reading: the candidate stays, with its free
+//! space unknown (0) and a [`CandidateRejected::BadFreeSpace`] note; one beyond
+//! [`MAX_FREE_M`] is cut to it.
 
 use crate::msg::Candidate;
 
@@ -16,16 +19,34 @@ pub const MAX_CANDIDATES: usize = 64;
 pub const MAX_RANGE_M: f32 = 50.0;
 /// Longest candidate id, in characters.
 pub const MAX_ID_CHARS: usize = 128;
+/// Most free space counted along a candidate, metres.
+pub const MAX_FREE_M: f32 = 100.0;
 
 /// Why a candidate was dropped.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CandidateRejected {
-    BadId { index: usize },
-    DuplicateId { index: usize },
-    NonFinite { index: usize },
-    NegativeDistance { index: usize },
-    OutOfRange { index: usize },
-    Clipped { dropped: usize },
+    BadId {
+        index: usize,
+    },
+    DuplicateId {
+        index: usize,
+    },
+    NonFinite {
+        index: usize,
+    },
+    NegativeDistance {
+        index: usize,
+    },
+    OutOfRange {
+        index: usize,
+    },
+    Clipped {
+        dropped: usize,
+    },
+    /// Kept, with its free space unknown.
+    BadFreeSpace {
+        index: usize,
+    },
 }
 
 impl std::fmt::Display for CandidateRejected {
@@ -46,6 +67,10 @@ impl std::fmt::Display for CandidateRejected {
             Self::OutOfRange { index } => {
                 write!(f, "candidate {index}: farther than {MAX_RANGE_M} m")
             }
+            Self::BadFreeSpace { index } => write!(
+                f,
+                "candidate {index}: NaN, infinite or negative free space ignored (kept)"
+            ),
             Self::Clipped { dropped } => write!(
                 f,
                 "{dropped} farthest candidates dropped (limit {MAX_CANDIDATES})"
@@ -60,7 +85,12 @@ pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRej
     let mut kept: Vec<Candidate> = Vec::with_capacity(candidates.len().min(MAX_CANDIDATES));
     // Ids kept so far: a set, since a frame may carry very many candidates.
     let mut ids: std::collections::HashSet<String> = std::collections::HashSet::new();
-    for (index, c) in candidates.into_iter().enumerate() {
+    for (index, mut c) in candidates.into_iter().enumerate() {
+        if !(c.free_m.is_finite() && c.free_m >= 0.0) {
+            c.free_m = 0.0;
+            rejected.push(CandidateRejected::BadFreeSpace { index });
+        }
+        c.free_m = c.free_m.min(MAX_FREE_M);
         let finite = c.position_m.iter().all(|v| v.is_finite())
             && c.dist_m.is_finite()
             && c.bearing_rad.is_finite()
@@ -118,6 +148,7 @@ mod tests {
             bearing_rad: y.atan2(x),
             elevation_rad: 0.0,
             view_labels: vec![],
+            free_m: 0.0,
         }
     }
 
@@ -169,6 +200,29 @@ mod tests {
             ]
         );
         assert!(rejected[0].to_string().contains("NaN"));
+    }
+
+    #[test]
+    fn a_bad_free_space_is_forgotten_but_its_candidate_kept() {
+        let mut nan = cand("nan", 1.0, 0.0);
+        nan.free_m = f32::NAN;
+        let mut negative = cand("neg", 2.0, 0.0);
+        negative.free_m = -3.0;
+        let mut huge = cand("huge", 3.0, 0.0);
+        huge.free_m = 1e30;
+        let mut fine = cand("fine", 4.0, 0.0);
+        fine.free_m = 7.5;
+        let (kept, rejected) = sanitize(vec![nan, negative, huge, fine]);
+        let free: Vec<f32> = kept.iter().map(|c| c.free_m).collect();
+        assert_eq!(free, [0.0, 0.0, MAX_FREE_M, 7.5]);
+        assert_eq!(
+            rejected,
+            vec![
+                CandidateRejected::BadFreeSpace { index: 0 },
+                CandidateRejected::BadFreeSpace { index: 1 },
+            ]
+        );
+        assert!(rejected[0].to_string().contains("kept"));
     }
 
     #[test]

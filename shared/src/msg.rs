@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
@@ -120,6 +120,10 @@ pub struct Candidate {
     /// if the robot knows them; the edge also derives them from the detections.
     #[serde(default)]
     pub view_labels: Vec<String>,
+    /// Free space seen beyond the candidate: how far the robot sees along its direction,
+    /// metres, from the robot (a depth or laser range; 0: not known).
+    #[serde(default)]
+    pub free_m: f32,
 }
 
 /// The navigable candidates at one control step.

@@ -7,7 +7,7 @@
 //! number, so a length prefix inside a small frame cannot make it allocate more.
 //!
 //! Robots that do not speak bincode may send JSON instead ([`decode_json`]): the message's
-//! fields plus `"version": 4` (the protocol version) at the top level.
+//! fields plus `"version": 5` (the protocol version) at the top level.
 
 use crate::msg::{Message, PROTOCOL_VERSION};
 use thiserror::Error;

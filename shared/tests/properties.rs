@@ -207,15 +207,17 @@ fn candidates() -> impl Strategy<Value = Candidates> {
         finite(),
         finite(),
         prop::collection::vec(label(), 0..4),
+        0.0f32..60.0,
     )
         .prop_map(
-            |(id, position_m, dist_m, bearing_rad, elevation_rad, view_labels)| Candidate {
+            |(id, position_m, dist_m, bearing_rad, elevation_rad, view_labels, free_m)| Candidate {
                 id,
                 position_m,
                 dist_m,
                 bearing_rad,
                 elevation_rad,
                 view_labels,
+                free_m,
             },
         );
     (

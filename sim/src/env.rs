@@ -168,6 +168,7 @@ impl EpisodeSim {
                 bearing_rad: bearing_from_heading(c.heading_rad, self.heading_rad) as f32,
                 elevation_rad: c.elevation_rad as f32,
                 view_labels: Vec::new(),
+                free_m: c.free_m as f32,
             })
             .collect();
         (

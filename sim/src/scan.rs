@@ -64,7 +64,14 @@ pub struct NavCandidate {
     pub elevation_rad: f64,
     /// Euclidean distance, metres (the edge weight).
     pub dist_m: f64,
+    /// How far the agent sees along the candidate's direction: the farthest
+    /// line-of-sight viewpoint within [`FREE_HALF_ANGLE_RAD`] of its heading, metres
+    /// (what a depth camera or a laser scan measures there).
+    pub free_m: f64,
 }
+
+/// Half width of the sector [`NavCandidate::free_m`] looks along.
+pub const FREE_HALF_ANGLE_RAD: f64 = std::f64::consts::PI / 6.0;
 
 /// A scan, ready for simulation and scoring.
 #[derive(Debug)]
@@ -284,9 +291,20 @@ impl Scan {
                     rel_heading_rad: wrap_rad(heading - heading_rad),
                     elevation_rad: elevation_of(delta_m),
                     dist_m,
+                    free_m: self.free_m(at, heading),
                 }
             })
             .collect()
+    }
+
+    /// How far the agent at `at` sees along the absolute `heading`: the farthest
+    /// line-of-sight viewpoint within [`FREE_HALF_ANGLE_RAD`] of it, metres (0: none).
+    pub fn free_m(&self, at: usize, heading: f64) -> f64 {
+        (self.line_of_sight[at].iter())
+            .map(|&v| geom::sub(self.positions_m[v], self.positions_m[at]))
+            .filter(|d| wrap_rad(heading_of(*d) - heading).abs() <= FREE_HALF_ANGLE_RAD)
+            .map(|d| d[0].hypot(d[1]))
+            .fold(0.0, f64::max)
     }
 
     /// True when the boxes of viewpoint `vp` list `object_id` (with at least one view):
@@ -495,6 +513,32 @@ pub(crate) mod tests {
             visible: unobstructed,
             height: 1.5,
         }
+    }
+
+    #[test]
+    fn free_space_is_the_farthest_viewpoint_in_sight_within_the_sector() {
+        // From a: b 1 m north and d 3 m east are navigable; c 6 m north and g (6, 6),
+        // 45 degrees off both, are only in sight.
+        let mut e = vec![
+            entry("a", [0.0, 0.0, 0.0], 5, &[1, 3]),
+            entry("b", [0.0, 1.0, 0.0], 5, &[0]),
+            entry("c", [0.0, 6.0, 0.0], 5, &[]),
+            entry("d", [3.0, 0.0, 0.0], 5, &[0]),
+            entry("g", [6.0, 6.0, 0.0], 5, &[]),
+        ];
+        e[0].visible = vec![false, true, true, true, true];
+        let s = Scan::from_parts("t", &e, &ScanBoxes::new(), &WorldConfig::default()).unwrap();
+        let cands = s.candidates(0, 0.0);
+        let free = |vp: usize| cands.iter().find(|c| c.vp == vp).unwrap().free_m;
+        assert_eq!(cands.len(), 2);
+        assert!((free(1) - 6.0).abs() < 1e-9, "north sees c: {}", free(1));
+        assert!(
+            (free(3) - 3.0).abs() < 1e-9,
+            "east sees d only: {}",
+            free(3)
+        );
+        // Nothing in sight that way: no free space known.
+        assert_eq!(s.free_m(0, std::f64::consts::PI), 0.0);
     }
 
     #[test]

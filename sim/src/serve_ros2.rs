@@ -372,6 +372,7 @@ mod tests {
             bearing_rad: p[1].atan2(p[0]),
             elevation_rad: 0.0,
             view_labels: vec![],
+            free_m: 0.0,
         };
         Candidates {
             robot: "r".into(),

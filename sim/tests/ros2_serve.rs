@@ -34,8 +34,18 @@ fn an_episode_through_ros2_matches_the_native_keys() {
             .spawn()
             .unwrap(),
     );
+    // geometry_msgs/PoseArray carries no free space along a waypoint (`free_m`), the
+    // native candidates do: the first move would differ, so this edge does not use it.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/edge.toml");
+    let shipped = std::fs::read_to_string(shipped).unwrap();
+    let no_free = shipped.replace("free_weight = 1.0 ", "free_weight = 0.0 ");
+    assert_ne!(no_free, shipped, "config/edge.toml sets free_weight = 1.0");
+    let edge_config = base.join("edge.toml");
+    std::fs::write(&edge_config, no_free).unwrap();
     let _edge = Guard::new(
         Command::new(sibling("sfco-edge"))
+            .arg("--config")
+            .arg(&edge_config)
             .args([
                 "--robot",
                 &robot,

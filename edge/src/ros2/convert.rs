@@ -330,6 +330,7 @@ impl Adapter {
                 bearing_rad,
                 elevation_rad,
                 view_labels: Vec::new(),
+                free_m: 0.0,
             });
             poses.push(*pose);
         }
