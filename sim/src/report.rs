@@ -255,8 +255,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | World | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | World | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
         if let Some(r) = reference {
@@ -272,9 +272,10 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             let (c, o, psi) = flags(r);
             let f = &r.facts;
             let (memory, object_goal) = (f.memory, f.object_goal);
-            let (pacing, clutter, world) = (f.pacing, f.clutter, f.world);
+            let (pacing, clutter, free, world) = (f.pacing, f.clutter, f.free, f.world);
             let paper = PAPER_ABLATION.iter().find(|p| {
-                p.0 == c && p.1 == o && !psi && memory && object_goal && pacing && clutter && world
+                let ours = memory && object_goal && pacing && clutter && free && world;
+                p.0 == c && p.1 == o && !psi && ours
             });
             let (psr, ptok) = match paper {
                 Some(p) => (format!("{:.2}", p.2), tok(p.3)),
@@ -282,7 +283,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 mark(c),
                 mark(o),
@@ -291,6 +292,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(object_goal),
                 mark(pacing),
                 mark(clutter),
+                mark(free),
                 mark(world),
                 s.sr,
                 s.spl,

@@ -13,7 +13,8 @@
 //! (`no-pacing`: neither `pace_moves` nor `pace_from_plan`, each subgoal keeps its
 //! `max_moves_per_subgoal`) and
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
-//! `first_move_clutter = 0`), and `world` (`no-world`: plan requests carry no map of the
+//! `first_move_clutter = 0`), `free` (`no-free`: the first exploring move ignores free
+//! space, `free_weight = 0`), and `world` (`no-world`: plan requests carry no map of the
 //! robot's episode, the planner's input before issue 18). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
@@ -56,6 +57,8 @@ pub enum Setting {
     NoPacing,
     /// The first exploring move ignores clutter (`first_move_clutter = 0`).
     NoClutter,
+    /// The first exploring move ignores free space (`free_weight = 0`).
+    NoFree,
     /// Plan requests carry no world (the robot's map and progress).
     NoWorld,
 }
@@ -74,6 +77,7 @@ impl Setting {
             Setting::NoObjectGoal => "no-object-goal".into(),
             Setting::NoPacing => "no-pacing".into(),
             Setting::NoClutter => "no-clutter".into(),
+            Setting::NoFree => "no-free".into(),
             Setting::NoWorld => "no-world".into(),
         }
     }
@@ -117,6 +121,10 @@ impl Setting {
                 core.navigator.first_move_clutter = 0.0;
                 core.object_goal.first_move_clutter = 0.0;
             }
+            Setting::NoFree => {
+                core.navigator.free_weight = 0.0;
+                core.object_goal.free_weight = 0.0;
+            }
             Setting::NoWorld => core.options.no_world = true,
         }
     }
@@ -156,10 +164,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "object-goal" | "no-object-goal" => Setting::NoObjectGoal,
             "pacing" | "no-pacing" => Setting::NoPacing,
             "clutter" | "no-clutter" => Setting::NoClutter,
+            "free" | "no-free" => Setting::NoFree,
             "world" | "no-world" => Setting::NoWorld,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter or world"
+                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter, free or world"
             ),
         };
         if out.contains(&setting) {
@@ -203,6 +212,8 @@ pub struct SettingFacts {
     pub pacing: bool,
     /// The first exploring move weighs clutter (`first_move_clutter > 0`).
     pub clutter: bool,
+    /// The first exploring move weighs free space (`free_weight > 0`).
+    pub free: bool,
     /// Plan requests carry the robot's world.
     pub world: bool,
     pub robots: usize,
@@ -228,6 +239,7 @@ impl SettingFacts {
             object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
             pacing: nav.pace_moves > 0 || nav.pace_from_plan,
             clutter: nav.first_move_clutter > 0.0,
+            free: nav.free_weight > 0.0,
             world: !core.options.no_world,
             robots,
             planner,
@@ -385,7 +397,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 40] = [
+    const SETTING_FIELDS: [&str; 41] = [
         "agent",
         "bound",
         "build",
@@ -399,6 +411,7 @@ mod tests {
         "edge_step_us_p50",
         "edge_step_us_p99",
         "episodes_per_s",
+        "free",
         "instructions",
         "invalid_actions",
         "memory",
@@ -588,6 +601,14 @@ mod tests {
             parse_ablate("pacing,no-clutter").unwrap(),
             vec![Setting::NoPacing, Setting::NoClutter]
         );
+        let fr = apply(Setting::NoFree);
+        assert!(base.navigator.free_weight > 0.0);
+        assert_eq!(fr.navigator.free_weight, 0.0);
+        assert_eq!(
+            fr.navigator.first_move_clutter,
+            base.navigator.first_move_clutter
+        );
+        assert_eq!(parse_ablate("free").unwrap(), vec![Setting::NoFree]);
         let w = apply(Setting::NoWorld);
         assert!(!base.options.no_world && w.options.no_world);
         assert_eq!(parse_ablate("world").unwrap(), vec![Setting::NoWorld]);
