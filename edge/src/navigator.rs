@@ -1463,14 +1463,11 @@ mod tests {
     #[test]
     fn the_first_exploring_move_heads_for_open_space_and_later_ones_keep_on() {
         for memory in [true, false] {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let cfg = NavigatorConfig {
                 memory,
                 ..NavigatorConfig::default()
-            });
-            nav.set_plan(&plan(&[
-                ("sofa", Skill::Approach, &[]),
-                ("sofa", Skill::Stop, &[]),
-            ]));
+            };
+            let mut nav = to_the_sofa(cfg.clone());
             // Straight ahead towards a wall 3 m off, or 1.5 rad left down a 9 m corridor.
             let mut wall = cand("wall", 0.0, 2.0, 0.0);
             wall.free_m = 3.0;
@@ -1484,31 +1481,30 @@ mod tests {
             let s = nav.decide("corridor", &graph(vec![]), &[ahead, side]);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
             // Without free space measured the first move is the straight one.
-            let mut nav = Navigator::new(NavigatorConfig {
-                memory,
-                ..NavigatorConfig::default()
-            });
-            nav.set_plan(&plan(&[
-                ("sofa", Skill::Approach, &[]),
-                ("sofa", Skill::Stop, &[]),
-            ]));
+            let mut nav = to_the_sofa(cfg);
             (wall.free_m, corridor.free_m) = (0.0, 0.0);
             let s = nav.decide("a", &graph(vec![]), &[wall, corridor]);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
         }
     }
 
+    /// A navigator on "approach the sofa, stop at it".
+    fn to_the_sofa(cfg: NavigatorConfig) -> Navigator {
+        let mut nav = Navigator::new(cfg);
+        nav.set_plan(&plan(&[
+            ("sofa", Skill::Approach, &[]),
+            ("sofa", Skill::Stop, &[]),
+        ]));
+        nav
+    }
+
     #[test]
     fn the_first_exploring_move_avoids_clutter() {
         for memory in [true, false] {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = to_the_sofa(NavigatorConfig {
                 memory,
                 ..NavigatorConfig::default()
             });
-            nav.set_plan(&plan(&[
-                ("sofa", Skill::Approach, &[]),
-                ("sofa", Skill::Stop, &[]),
-            ]));
             // Straight ahead among a table and two chairs, or 1 rad off on free floor.
             let cluttered = graph(vec![
                 obj("table", 0.1, 2.2),
@@ -1519,15 +1515,11 @@ mod tests {
             let s = nav.decide("a", &cluttered, &cands);
             assert_eq!(s.decision, Decision::Move { index: 1 }, "memory {memory}");
             // Without the penalty the straighter one wins.
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = to_the_sofa(NavigatorConfig {
                 memory,
                 first_move_clutter: 0.0,
                 ..NavigatorConfig::default()
             });
-            nav.set_plan(&plan(&[
-                ("sofa", Skill::Approach, &[]),
-                ("sofa", Skill::Stop, &[]),
-            ]));
             let s = nav.decide("a", &cluttered, &cands);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
         }
