@@ -416,13 +416,7 @@ pub async fn serve_routed(
                         retryable: false,
                     }),
                 };
-                let sent = match wire::encode(&reply) {
-                    Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
-                    Err(e) => query.reply_err(e.to_string()).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!(%e, "reply failed");
-                }
+                send_reply(&query, &reply).await;
                 return;
             }
             let span = tracing::info_span!("plan", robot = req.robot, request = req.request_id);
@@ -455,13 +449,7 @@ pub async fn serve_routed(
                     retryable: e.retryable(),
                 }),
             };
-            let sent = match wire::encode(&reply) {
-                Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
-                Err(e) => query.reply_err(e.to_string()).await,
-            };
-            if let Err(e) = sent {
-                tracing::warn!(%e, "reply failed");
-            }
+            send_reply(&query, &reply).await;
         });
     }
     // Drain: take every permit back, or give up after drain_ms.
@@ -481,6 +469,18 @@ pub async fn serve_routed(
     stats.latency_ms_p50 = t.latency.percentile_ms(50.0);
     stats.latency_ms_p99 = t.latency.percentile_ms(99.0);
     Ok(stats)
+}
+
+/// Answers `query` with `reply` (an error reply when it does not encode); a reply that
+/// cannot be sent is logged: the requester's timeout and retries take it from there.
+async fn send_reply(query: &zenoh::query::Query, reply: &PlanReply) {
+    let sent = match wire::encode(reply) {
+        Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
+        Err(e) => query.reply_err(e.to_string()).await,
+    };
+    if let Err(e) = sent {
+        tracing::warn!(%e, "reply failed");
+    }
 }
 
 fn lock(t: &Mutex<Tally>) -> std::sync::MutexGuard<'_, Tally> {
