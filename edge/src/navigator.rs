@@ -448,6 +448,11 @@ impl ExploreScorer {
         self.clutter_weight != 0.0
     }
 
+    /// Whether the free-space term counts (its weight is not 0).
+    pub fn counts_free(&self) -> bool {
+        self.free_weight != 0.0
+    }
+
     /// The score of one way on (higher is better).
     pub fn score(&self, way: &WayOn<'_>) -> f32 {
         self.forward_weight * way.bearing_rad.cos()
@@ -1036,9 +1041,14 @@ impl Navigator {
                         0
                     },
                     path_m: f.path_m,
-                    free_m: (cands.iter())
-                        .find(|c| c.id == f.id)
-                        .map_or(0.0, |c| c.free_m),
+                    // Measured from here only for a frontier that is a current candidate.
+                    free_m: if scorer.counts_free() {
+                        (cands.iter())
+                            .find(|c| c.id == f.id)
+                            .map_or(0.0, |c| c.free_m)
+                    } else {
+                        0.0
+                    },
                     visits: self.visit_count(&f.id),
                 };
                 (scorer.score(&way), f)
