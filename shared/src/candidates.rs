@@ -86,11 +86,6 @@ pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRej
     // Ids kept so far: a set, since a frame may carry very many candidates.
     let mut ids: std::collections::HashSet<String> = std::collections::HashSet::new();
     for (index, mut c) in candidates.into_iter().enumerate() {
-        if !(c.free_m.is_finite() && c.free_m >= 0.0) {
-            c.free_m = 0.0;
-            rejected.push(CandidateRejected::BadFreeSpace { index });
-        }
-        c.free_m = c.free_m.min(MAX_FREE_M);
         let finite = c.position_m.iter().all(|v| v.is_finite())
             && c.dist_m.is_finite()
             && c.bearing_rad.is_finite()
@@ -111,6 +106,12 @@ pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRej
         match reason {
             Some(r) => rejected.push(r),
             None => {
+                // Only a kept candidate's free space is worth a note.
+                if !(c.free_m.is_finite() && c.free_m >= 0.0) {
+                    c.free_m = 0.0;
+                    rejected.push(CandidateRejected::BadFreeSpace { index });
+                }
+                c.free_m = c.free_m.min(MAX_FREE_M);
                 ids.insert(c.id.clone());
                 kept.push(c);
             }
@@ -223,6 +224,16 @@ mod tests {
             ]
         );
         assert!(rejected[0].to_string().contains("kept"));
+        // A candidate dropped for another reason is named once, for that reason.
+        let mut both = cand("both", 1.0, 0.0);
+        both.free_m = f32::NAN;
+        both.dist_m = -1.0;
+        let (kept, rejected) = sanitize(vec![both]);
+        assert!(kept.is_empty());
+        assert_eq!(
+            rejected,
+            vec![CandidateRejected::NegativeDistance { index: 0 }]
+        );
     }
 
     #[test]
