@@ -290,10 +290,10 @@ async fn a_dead_cloud_costs_at_most_twice_the_wall_time_of_a_healthy_one() {
     );
 }
 
-/// The edge's fallback planner plans with the edge config's `[fallback_rules]`, not with
-/// built-in settings.
+/// The edge's fallback planner plans with the rules it is given (`sfco-edge` and
+/// `sfco-sim` give it the edge config's `[fallback_rules]`), not with built-in settings.
 #[test]
-fn the_fallback_planner_takes_the_edge_configs_rules() {
+fn the_fallback_planner_plans_with_the_rules_it_is_given() {
     use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
     let req = PlanRequest {
         robot: "r1".into(),
