@@ -788,7 +788,7 @@ impl Navigator {
             Skill::Stop => self.stop_in_view(a, seen, g, cands),
             Skill::Approach | Skill::Through => self.approach(a, seen, g, cands),
             Skill::TurnLeft | Skill::TurnRight | Skill::TurnAround => self.turn(a.skill, cands),
-            Skill::Forward => self.forward(seen, cands),
+            Skill::Forward => self.forward(a, seen, g, cands),
             Skill::Up | Skill::Down => self.stairs(a, g, cands),
         }
     }
@@ -911,13 +911,26 @@ impl Navigator {
     }
 
     /// `forward`: towards the object while it is in view beyond `reach_m`, otherwise
-    /// straight ahead; done after a move once the object is out of view.
-    fn forward(&self, seen: Option<&PerceivedObject>, cands: &[Candidate]) -> Action {
+    /// straight on; done after a move once the object is out of view.
+    ///
+    /// "Straight on" is the way the robot last moved. Before its first move there is none:
+    /// the start heading is where the robot happens to face, not a direction of travel, so
+    /// the first move explores as any other subgoal does (open space, the landmarks in
+    /// view, the way it faces as one term among them). The turns keep the start heading:
+    /// a side named relative to it is all they say.
+    fn forward(
+        &mut self,
+        a: &Active,
+        seen: Option<&PerceivedObject>,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+    ) -> Action {
         match seen {
             Some(o) if o.dist_m > self.cfg.reach_m => {
                 Action::move_to(self.towards(o.position_m, cands))
             }
             None if self.moves_on_subgoal > 0 => Action::Done,
+            _ if self.steps == 0 => Action::move_to(self.explore(a, g, cands)),
             _ => Action::move_to(self.best(cands, |c| -c.bearing_rad.abs())),
         }
     }
@@ -1468,6 +1481,41 @@ mod tests {
             &[cand("a", 0.0, 2.0, 0.0)],
         );
         assert_eq!(s.decision, Decision::Move { index: 0 });
+    }
+
+    #[test]
+    fn forward_at_the_start_explores_and_underway_goes_straight_on() {
+        // "Walk forward, then turn left and stop at the bed."
+        let chain: &[(&str, Skill, &[&str])] = &[
+            ("", Skill::Forward, &[]),
+            ("", Skill::TurnLeft, &[]),
+            ("bed", Skill::Stop, &[]),
+        ];
+        let mut wall = cand("wall", 0.0, 2.0, 0.0);
+        wall.free_m = 3.0;
+        let mut corridor = cand("corridor", 1.5, 2.0, 0.0);
+        corridor.free_m = 9.0;
+        // At the start the way it faces is one term of the exploring score: the 9 m of
+        // open space to the left win over the wall 3 m ahead.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(chain));
+        let s = nav.decide("a", &graph(vec![]), &[wall.clone(), corridor.clone()]);
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        // Underway (after a first move for another subgoal) forward is straight on.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&plan(&[
+            ("", Skill::TurnRight, &[]),
+            chain[0],
+            chain[1],
+            chain[2],
+        ]));
+        let right = cand("r", -1.6, 2.0, 0.0);
+        let s = nav.decide("a", &graph(vec![]), &[right]);
+        assert_eq!(s.decision, Decision::Move { index: 0 });
+        let (mut ahead, mut side) = (wall, corridor);
+        (ahead.id, side.id) = ("b".into(), "c".into());
+        let s = nav.decide("r", &graph(vec![]), &[side, ahead]);
+        assert_eq!(s.decision, Decision::Move { index: 1 });
     }
 
     #[test]
