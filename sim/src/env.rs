@@ -37,6 +37,8 @@ pub struct EpisodeSim {
     done: bool,
     v_time_s: f64,
     detector_calls: u32,
+    /// The start of the reference path the agent is led along ([`Self::lead_along`]).
+    lead: Vec<String>,
 }
 
 impl EpisodeSim {
@@ -59,6 +61,7 @@ impl EpisodeSim {
             done: false,
             v_time_s: 0.0,
             detector_calls: 0,
+            lead: Vec::new(),
             scan,
         })
     }
@@ -71,6 +74,30 @@ impl EpisodeSim {
         seed: u64,
     ) -> Result<EpisodeSim, SimError> {
         EpisodeSim::new(world.scan(&episode.scan)?, episode, detector, seed)
+    }
+
+    /// Leads the agent along the first `moves` moves of the reference path, an upper
+    /// bound for analysis (`sfco-sim eval --oracle-moves`): while the agent has followed
+    /// the path so far, its candidates are only the path's next viewpoint. It still
+    /// decides when to stop; once it has left the path or gone `moves` moves, every
+    /// candidate is back.
+    pub fn lead_along(mut self, episode: &Episode, moves: usize) -> Self {
+        self.lead = episode
+            .reference_path
+            .iter()
+            .take(moves + 1)
+            .cloned()
+            .collect();
+        self
+    }
+
+    /// The path's next viewpoint while the agent is being led along it.
+    fn led_to(&self) -> Option<&str> {
+        let on_path = (self.trajectory.iter())
+            .zip(&self.lead)
+            .all(|(t, v)| t.0 == *v);
+        (on_path && self.trajectory.len() < self.lead.len())
+            .then(|| self.lead[self.trajectory.len()].as_str())
     }
 
     pub fn scan(&self) -> &Arc<Scan> {
@@ -158,9 +185,11 @@ impl EpisodeSim {
         let detect_s = started.elapsed().as_secs_f64();
         self.v_time_s += detect_s;
         self.detector_calls += 1;
+        let led_to = self.led_to().and_then(|v| self.scan.index_of(v));
         let candidates = self
             .nav_candidates()
             .into_iter()
+            .filter(|c| led_to.is_none_or(|to| c.vp == to))
             .map(|c| Candidate {
                 id: self.scan.viewpoints[c.vp].clone(),
                 position_m: agent_from_world(c.delta_m, self.heading_rad).map(|v| v as f32),

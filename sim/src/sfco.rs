@@ -459,6 +459,9 @@ pub struct RunConfig {
     pub drive: DriveConfig,
     pub detector: DetectorConfig,
     pub seed: u64,
+    /// Lead the robot along the first this many moves of the reference path (analysis
+    /// only; [`EpisodeSim::lead_along`]).
+    pub oracle_moves: usize,
     /// External zenoh endpoints (an external `sfco-cloud` or router); empty: embedded.
     pub connect: Vec<String>,
     /// The planner of the embedded cloud (ignored with `connect`).
@@ -606,7 +609,8 @@ pub async fn run(
             loop {
                 let next = queue.lock().unwrap_or_else(|p| p.into_inner()).pop_front();
                 let Some((i, ep)) = next else { break };
-                let sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?;
+                let sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?
+                    .lead_along(&ep, cfg.oracle_moves);
                 let driven =
                     drive_episode_recorded(&link, sim, &ep, &cfg.drive, cfg.recorder.as_ref())
                         .await?;
@@ -841,6 +845,10 @@ pub struct SfcoArgs {
     /// [sfco] No local fallback planner on the edge
     #[arg(long)]
     pub no_fallback: bool,
+    /// [sfco] Analysis: lead the robot along the first N moves of the reference path
+    /// (its only candidate is the path's next viewpoint); it still decides when to stop
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub oracle_moves: usize,
     /// [sfco] Rerun recording of the run: --rrd FILE, --rrd-dir DIR, --rrd-episodes ID,..,
     /// --rerun ADDR, --recording-id ID
     #[command(flatten)]
@@ -876,6 +884,13 @@ impl SfcoArgs {
         edge.core.navigator.max_steps = edge.core.navigator.max_steps.min(sim.eval.max_steps);
         if self.no_fallback {
             edge.client.fallback = false;
+        }
+        if self.oracle_moves > 0 {
+            eprintln!(
+                "analysis run: the robot is led along the first {} moves of the reference \
+                 path (--oracle-moves); these are not the agent's scores",
+                self.oracle_moves
+            );
         }
         edge.validate().map_err(|e| anyhow!(e))?;
 
@@ -920,6 +935,7 @@ impl SfcoArgs {
             },
             detector: sim.detector.clone(),
             seed: sim.eval.seed,
+            oracle_moves: self.oracle_moves,
             connect: self.connect.clone(),
             planner,
             fallback,

@@ -280,3 +280,53 @@ fn a_corrupt_connectivity_file_is_an_error_not_a_panic() {
     assert!(err.contains("letters and digits"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_agent_led_along_the_path_sees_only_its_next_viewpoint_until_it_leaves_it() {
+    let world = world();
+    let episodes = split(&world, "r2r_val_seen");
+    let det = DetectorConfig::default();
+    let mut checked = 0;
+    for ep in episodes.iter().take(50) {
+        let ids = |sim: &mut EpisodeSim| -> Vec<String> {
+            let (_, c) = sim.observe("r", 0);
+            c.candidates.into_iter().map(|c| c.id).collect()
+        };
+        let mut free = EpisodeSim::from_world(&world, ep, &det, 0).unwrap();
+        let all = ids(&mut free);
+        if all.len() < 2 {
+            continue;
+        }
+        checked += 1;
+        let mut led = EpisodeSim::from_world(&world, ep, &det, 0)
+            .unwrap()
+            .lead_along(ep, 1);
+        assert_eq!(
+            ids(&mut led),
+            vec![ep.reference_path[1].clone()],
+            "{}",
+            ep.instr_id
+        );
+        // One move along the path: the lead is used up, every candidate is back.
+        led.move_to(led.scan().index_of(&ep.reference_path[1]).unwrap())
+            .unwrap();
+        free.move_to(free.scan().index_of(&ep.reference_path[1]).unwrap())
+            .unwrap();
+        assert_eq!(ids(&mut led), ids(&mut free), "{}", ep.instr_id);
+        // Led for the whole path but stepped off it at once: every candidate, always.
+        let off = all.iter().find(|c| **c != ep.reference_path[1]).unwrap();
+        let mut strayed = EpisodeSim::from_world(&world, ep, &det, 0)
+            .unwrap()
+            .lead_along(ep, ep.reference_path.len());
+        let mut free = EpisodeSim::from_world(&world, ep, &det, 0).unwrap();
+        for sim in [&mut strayed, &mut free] {
+            let to = sim.scan().index_of(off).unwrap();
+            sim.move_to(to).unwrap();
+        }
+        assert_eq!(ids(&mut strayed), ids(&mut free), "{}", ep.instr_id);
+    }
+    assert!(
+        checked >= 20,
+        "only {checked} episodes with a choice at the start"
+    );
+}

@@ -38,6 +38,7 @@ fn config(recorder: Option<Recorder>) -> RunConfig {
         },
         detector: DetectorConfig::default(),
         seed: 7,
+        oracle_moves: 0,
         connect: vec![],
         planner: Some(Arc::new(rules)),
         fallback: None,
