@@ -85,6 +85,16 @@ pub struct BridgeConfig {
     /// no pairs and `C_t = 0`: that says nothing about the plan. `tau = 1.0` (plan every
     /// step, SF-Nav) ignores it.
     pub min_evidence_steps: u32,
+    /// The progress term of the trigger's confidence (0: off, the paper's bridge
+    /// alone). With a plan that estimates the route's length ([`Plan::route_m`]), the
+    /// trigger's `C_t` is `min(C_bridge, exp(-(d / (s route_m))^2))`, `d` the metres
+    /// travelled and `s` this scale: a robot that has gone its route's length without
+    /// stopping is likely lost, whatever it sees. A vacuous bound (`bound = 1`, `C_bridge
+    /// = 0`: not enough agreement to say anything) abstains then, so the robot does not
+    /// call at the start only because it has seen little yet.
+    ///
+    /// [`Plan::route_m`]: sfco_shared::msg::Plan::route_m
+    pub progress_scale: f32,
 }
 
 impl Default for BridgeConfig {
@@ -94,6 +104,7 @@ impl Default for BridgeConfig {
             restart: Restart::Episode,
             min_evidence_steps: 2,
             imagined: ImaginedSource::Subgoal,
+            progress_scale: 1.0,
         }
     }
 }
@@ -135,6 +146,12 @@ impl CoreConfig {
         if !(within.is_finite() && within >= 0.0) {
             return Err(format!(
                 "bridge.perceived_within_m must be a distance >= 0, got {within}"
+            ));
+        }
+        let scale = self.bridge.progress_scale;
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(format!(
+                "bridge.progress_scale must be a number >= 0 (0: off), got {scale}"
             ));
         }
         self.navigator.validate()?;
@@ -432,6 +449,10 @@ impl EpisodeCore {
                 .map(|o| o.label.as_str()),
             imagined,
         );
+        let report = BridgeReport {
+            confidence: self.trigger_confidence(&report),
+            ..report
+        };
         self.since_plan = self.since_plan.saturating_add(1);
         let mut triggered = false;
         if self.pending.is_none()
@@ -464,6 +485,22 @@ impl EpisodeCore {
         } else {
             self.act(held, fx);
         }
+    }
+
+    /// The trigger's `C_t`: the bridge's confidence, capped by the progress term
+    /// (see [`BridgeConfig::progress_scale`]).
+    fn trigger_confidence(&self, report: &BridgeReport) -> f64 {
+        let scale = f64::from(self.cfg.bridge.progress_scale);
+        let Some(x) = self.nav.progress().filter(|_| scale > 0.0) else {
+            return report.confidence;
+        };
+        let on_route = (-(f64::from(x) / scale).powi(2)).exp();
+        let bridge = if report.bound >= 1.0 {
+            1.0
+        } else {
+            report.confidence
+        };
+        bridge.min(on_route)
     }
 
     /// A plan reply (or the fallback's plan) for request `request_id`; `rtt_s` is the
@@ -834,6 +871,83 @@ mod tests {
                 }
                 answer(&mut core, &fx);
             }
+        }
+    }
+
+    #[test]
+    fn a_robot_past_its_routes_length_asks_again_whatever_the_bridge_says() {
+        // A 4 m route; every move is 2 m; the plan's landmarks are never seen. The
+        // bridge's bound is vacuous at step 0 and then tighter than the progress term.
+        let route = Plan {
+            route_m: Some(4.0),
+            chain: vec![
+                Subgoal {
+                    object: "door".into(),
+                    skill: Skill::Approach,
+                    imagined: ImaginedGraph {
+                        nodes: vec!["door".into()],
+                        edges: vec![],
+                    },
+                },
+                Subgoal {
+                    object: "bed".into(),
+                    skill: Skill::Stop,
+                    imagined: ImaginedGraph {
+                        nodes: vec!["bed".into()],
+                        edges: vec![],
+                    },
+                },
+            ],
+            ..plan()
+        };
+        for scale in [1.0_f32, 0.0] {
+            let mut cfg = CoreConfig {
+                tau: 0.5,
+                ..CoreConfig::default()
+            };
+            cfg.bridge.min_evidence_steps = 0;
+            cfg.bridge.progress_scale = scale;
+            let mut core = EpisodeCore::start(cfg, task(), 0);
+            let (d, c) = obs(0, &["sofa"]);
+            let mut fx = core.on_observation(&d, c);
+            let mut asked = Vec::new();
+            for step in 0..4 {
+                if step > 0 {
+                    let (d, c) = obs(step, &["sofa", "table"]);
+                    fx = core.on_observation(&d, c);
+                }
+                while let Some(req) = fx.request.take() {
+                    if req.trigger != Trigger::Initial {
+                        asked.push(step);
+                    }
+                    fx = core.on_plan(req.request_id, &route, PlanSource::Cloud, 0.001);
+                }
+            }
+            let marks: Vec<(u32, f32)> = (core.report.trace.iter())
+                .map(|m| (m.step, m.confidence))
+                .collect();
+            assert_eq!(marks.len(), 4, "{marks:?}");
+            if scale > 0.0 {
+                // C_t = exp(-(d / 4 m)^2) at 0, 2, 4 and 6 m: a request from 4 m on.
+                let want = [1.0, (-0.25_f32).exp(), (-1.0_f32).exp(), (-2.25_f32).exp()];
+                for ((step, c), w) in marks.iter().zip(want) {
+                    assert!((c - w).abs() < 1e-5, "step {step}: C_t {c}, want {w}");
+                }
+                assert_eq!(asked, [2, 3]);
+            } else {
+                // The bridge alone: vacuous at step 0 (C_0 = 0, a request), then surer
+                // with every step the robot walks past its route (sofa and table seen
+                // again and again, the door imagined again and again): no request.
+                assert_eq!(marks[0].1, 0.0);
+                assert!(marks.windows(2).all(|w| w[1].1 > w[0].1), "{marks:?}");
+                assert!(marks[3].1 > 0.9, "{marks:?}");
+                assert_eq!(asked, [0]);
+            }
+            assert!(core
+                .report
+                .trace
+                .iter()
+                .all(|m| m.requested == asked.contains(&m.step)));
         }
     }
 

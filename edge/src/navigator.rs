@@ -563,6 +563,13 @@ impl Navigator {
         }
     }
 
+    /// Metres moved over the plan's estimate of the route's length ([`Plan::route_m`]):
+    /// 0 at the start, 1 where the planner expects the route to end; None without an
+    /// estimate.
+    pub fn progress(&self) -> Option<f32> {
+        self.route_m.map(|route| self.travelled_m / route)
+    }
+
     pub fn has_plan(&self) -> bool {
         !self.chain.is_empty()
     }

@@ -420,6 +420,8 @@ pub struct Telemetry {
     pub episode: String,
     pub step: u32,
     pub at: String,
+    /// The bridge at this step; its `confidence` is the trigger's `C_t` (the bridge's,
+    /// capped by the edge's progress term when that is on).
     pub bridge: crate::align::BridgeReport,
     pub triggered: bool,
     /// The subgoal being executed, as `skill object`.

@@ -255,8 +255,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | World | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | World | Progress term | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
         if let Some(r) = reference {
@@ -274,7 +274,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             let (memory, object_goal) = (f.memory, f.object_goal);
             let (pacing, clutter, free, world) = (f.pacing, f.clutter, f.free, f.world);
             let paper = PAPER_ABLATION.iter().find(|p| {
-                let ours = memory && object_goal && pacing && clutter && free && world;
+                let ours =
+                    memory && object_goal && pacing && clutter && free && world && f.progress;
                 p.0 == c && p.1 == o && !psi && ours
             });
             let (psr, ptok) = match paper {
@@ -283,7 +284,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 mark(c),
                 mark(o),
@@ -294,6 +295,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(clutter),
                 mark(free),
                 mark(world),
+                mark(f.progress),
                 s.sr,
                 s.spl,
                 tok(s.u_tok),
@@ -309,13 +311,15 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
     md.push_str(
         "AUROC of `1 - C_t` as a predictor of \"the robot is off the route now\" (more \
          than 3 m from every viewpoint of the reference path; the simulator knows the \
-         path, the edge never does), over every step after step 0. 0.5 is chance. Each \
+         path, the edge never does), over every step after step 0. 0.5 is chance. `C_t` \
+         is the trigger's: the bridge's confidence, capped by the progress term when it \
+         is on (`no-progress`: the bridge alone). Each \
          `episodes.jsonl` record carries per step the viewpoint, `C_t`, whether a request \
          went out and the distance from the route, so the figure can be recomputed.\n\n",
     );
     md.push_str(
-        "| Setting | Bound | AUROC | off-route steps [%] | steps | Calls/ep |\n\
-         |---|---|---|---|---|---|\n",
+        "| Setting | Bound | Progress term | AUROC | off-route steps [%] | steps | Calls/ep |\n\
+         |---|---|---|---|---|---|---|\n",
     );
     for r in results {
         let auroc = r
@@ -324,13 +328,14 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
         let _ = writeln!(
             md,
-            "| `{}` | {} | {auroc} | {:.1} | {} | {:.2} |",
+            "| `{}` | {} | {} | {auroc} | {:.1} | {} | {:.2} |",
             r.setting.name(),
             if r.facts.bound == BoundKind::Psi {
                 "psi"
             } else {
                 "paper"
             },
+            mark(r.facts.progress),
             r.summary.off_route_steps,
             r.summary.trace_steps,
             r.summary.planner_calls

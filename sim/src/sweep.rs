@@ -15,7 +15,9 @@
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
 //! `first_move_clutter = 0`), `free` (`no-free`: the first exploring move ignores free
 //! space, `free_weight = 0`), and `world` (`no-world`: plan requests carry no map of the
-//! robot's episode, the planner's input before issue 18). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! robot's episode, the planner's input before issue 18), and one of the trigger:
+//! `progress` (`no-progress`: the bridge's confidence alone, without the progress term,
+//! `[core.bridge] progress_scale = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
 //!
@@ -61,6 +63,8 @@ pub enum Setting {
     NoFree,
     /// Plan requests carry no world (the robot's map and progress).
     NoWorld,
+    /// The trigger's confidence is the bridge's alone (`progress_scale = 0`).
+    NoProgress,
 }
 
 impl Setting {
@@ -79,6 +83,7 @@ impl Setting {
             Setting::NoClutter => "no-clutter".into(),
             Setting::NoFree => "no-free".into(),
             Setting::NoWorld => "no-world".into(),
+            Setting::NoProgress => "no-progress".into(),
         }
     }
 
@@ -126,6 +131,7 @@ impl Setting {
                 core.object_goal.free_weight = 0.0;
             }
             Setting::NoWorld => core.options.no_world = true,
+            Setting::NoProgress => core.bridge.progress_scale = 0.0,
         }
     }
 }
@@ -166,9 +172,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "clutter" | "no-clutter" => Setting::NoClutter,
             "free" | "no-free" => Setting::NoFree,
             "world" | "no-world" => Setting::NoWorld,
+            "progress" | "no-progress" => Setting::NoProgress,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter, free or world"
+                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter, free, \
+                 world or progress"
             ),
         };
         if out.contains(&setting) {
@@ -216,6 +224,8 @@ pub struct SettingFacts {
     pub free: bool,
     /// Plan requests carry the robot's world.
     pub world: bool,
+    /// The trigger's confidence has the progress term (`progress_scale > 0`).
+    pub progress: bool,
     pub robots: usize,
     /// The planner by name (see [`planner_name`]).
     pub planner: String,
@@ -241,6 +251,7 @@ impl SettingFacts {
             clutter: nav.first_move_clutter > 0.0,
             free: nav.free_weight > 0.0,
             world: !core.options.no_world,
+            progress: core.bridge.progress_scale > 0.0,
             robots,
             planner,
         }
@@ -397,7 +408,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 41] = [
+    const SETTING_FIELDS: [&str; 42] = [
         "agent",
         "bound",
         "build",
@@ -421,6 +432,7 @@ mod tests {
         "pacing",
         "planner",
         "planner_calls_per_episode",
+        "progress",
         "rejected_candidates",
         "rejected_detections_per_episode",
         "robots",
@@ -612,5 +624,13 @@ mod tests {
         let w = apply(Setting::NoWorld);
         assert!(!base.options.no_world && w.options.no_world);
         assert_eq!(parse_ablate("world").unwrap(), vec![Setting::NoWorld]);
+        let pr = apply(Setting::NoProgress);
+        assert!(base.bridge.progress_scale > 0.0);
+        assert_eq!(pr.bridge.progress_scale, 0.0);
+        assert_eq!(pr.tau, base.tau);
+        assert_eq!(
+            parse_ablate("no-progress").unwrap(),
+            vec![Setting::NoProgress]
+        );
     }
 }
