@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 59] = [
+const SUMMARY_KEYS: [&str; 60] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -70,6 +70,7 @@ const SUMMARY_KEYS: [&str; 59] = [
     "wall_s",
     "build",
     "world",
+    "progress",
 ];
 
 fn out_dir(name: &str) -> PathBuf {
