@@ -1051,7 +1051,9 @@ impl RulesPlanner {
 
     /// What the robot's world changes in the plan of `steps`, the first `start` of them
     /// reached (see [`crate::progress`]):
-    /// - passed: the landmarks from `start` on, as long as each was seen, in order;
+    /// - passed: the landmarks from `start` on, as long as each was seen, in order, and
+    ///   after the last subgoal reached (what the robot saw before that shows the way to
+    ///   it, not the landmarks after it);
     /// - the goal counts as found only when every landmark before it was: a goal-like
     ///   object near the start is most often another one;
     /// - with `patience_moves`, back to where the robot last made progress when the next
@@ -1064,9 +1066,19 @@ impl RulesPlanner {
         start: usize,
     ) -> FromWorld<'r> {
         let evidence: Vec<Evidence> = steps.iter().map(|s| self.evidence(s)).collect();
-        // The labels as the planner's own (a robot may send raw ones).
+        // The labels as the planner's own (a robot may send raw ones). The landmarks
+        // after the subgoals reached come after them on the route: what the robot saw
+        // before it reached the last one does not show them.
+        let since = world.reached.last().map(|r| r.step);
+        let before = |w: &Waypoint| matches!((w.step, since), (Some(at), Some(s)) if at < s);
         let labels: Vec<Vec<String>> = (world.visited.iter())
-            .map(|w| w.labels.iter().map(|l| normalize(l)).collect())
+            .map(|w| {
+                if before(w) {
+                    Vec::new()
+                } else {
+                    w.labels.iter().map(|l| normalize(l)).collect()
+                }
+            })
             .collect();
         let a = align(&evidence, &labels, self.cfg.progress.min_match);
         let last = steps.len() - 1;
@@ -1353,6 +1365,39 @@ mod tests {
         req.options.no_world = true;
         assert_eq!(planned(&p, &req), plain);
         assert_eq!(planned(&p, &with_world(text, &[&["sofa", "bed"]])), plain);
+    }
+
+    #[test]
+    fn what_was_seen_before_the_last_subgoal_reached_does_not_pass_the_landmarks_after_it() {
+        let p = tiny();
+        let text = "Walk past the sofa, go to the bed and stop at the toilet.";
+        // The bed and a toilet seen from the start; the sofa reached at step 2.
+        let world = |after: &[&str]| {
+            let mut req = with_world(text, &[&["bed", "toilet"], &[], &["sofa"], after]);
+            req.history = vec!["sofa".into()];
+            if let Some(w) = req.world.as_mut() {
+                w.reached = vec![sfco_shared::msg::Reached {
+                    object: "sofa".into(),
+                    waypoint: "w2".into(),
+                    step: 2,
+                }];
+            }
+            req
+        };
+        // Without the world: the rest of the chain after the sofa.
+        let mut blind = world(&[]);
+        blind.options.no_world = true;
+        let rest = planned(&p, &blind);
+        assert_eq!(
+            rest.first().map(|(_, o)| o.as_str()),
+            Some("bed"),
+            "{rest:?}"
+        );
+        // The start's bed and toilet were seen before the sofa was reached: they do not
+        // show the bed and the toilet after it.
+        assert_eq!(planned(&p, &world(&[])), rest);
+        // The bed seen after the sofa is passed.
+        assert_eq!(planned(&p, &world(&["bed"])), rest[1..].to_vec());
     }
 
     #[test]
