@@ -202,6 +202,7 @@ fn check_episode(rrd: &Rrd, id: &str, planner_calls: u32) -> bool {
         "graph/perceived",
         "graph/imagined",
         "bridge/confidence",
+        "bridge/alignment",
         "bridge/psi_a",
         "bridge/psi_u",
         "bridge/threshold",
@@ -239,6 +240,18 @@ fn check_episode(rrd: &Rrd, id: &str, planner_calls: u32) -> bool {
     conf_steps.sort_unstable();
     assert_eq!(conf.temporal(), steps as usize);
     assert_eq!(conf_steps, (0..steps).collect::<Vec<_>>());
+    // The trigger's C_t is the bridge's, or lower (the progress term), except where the
+    // bridge's bound is vacuous and it abstains.
+    let alignment: std::collections::HashMap<i64, f64> =
+        e("bridge/alignment").scalars.iter().copied().collect();
+    assert_eq!(alignment.len(), conf.temporal());
+    for &(t, c) in &conf.scalars {
+        let a = alignment[&t];
+        assert!(
+            c <= a + 1e-9 || a == 0.0,
+            "step {t}: C_t {c} above the bridge's {a}"
+        );
+    }
     // One reasoning per planner call, the first on step 0.
     let plans = e("plan/reasoning");
     assert_eq!(plans.temporal(), planner_calls as usize);

@@ -203,6 +203,7 @@ impl Builder<'_> {
             &at("bridge"),
             &[
                 format!("+ {}", at("bridge/confidence")),
+                format!("+ {}", at("bridge/alignment")),
                 format!("+ {}", at("bridge/threshold")),
                 format!("+ {}", at("bridge/requests")),
             ],

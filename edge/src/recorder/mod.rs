@@ -27,7 +27,8 @@
 //! | `{episode}/world/objects` | `Points3D` with labels | simulator |
 //! | `{episode}/route/{off_path_m,limit_m,left_at}` | `Scalars`: distance from the reference, the limit, the step it was crossed | simulator |
 //! | `{episode}/graph/perceived`, `graph/imagined` | `GraphNodes` + `GraphEdges` | edge |
-//! | `{episode}/bridge/{confidence,psi_a,psi_u,threshold}` | `Scalars` | edge |
+//! | `{episode}/bridge/{confidence,psi_a,psi_u,threshold}` | `Scalars`: the trigger's `C_t` and the bridge's terms | edge |
+//! | `{episode}/bridge/alignment` | `Scalars`: the bridge's own confidence `1 - bound`, before the progress term caps it | edge |
 //! | `{episode}/bridge/requests` | `Scalars`: a point at each plan request | edge |
 //! | `{episode}/bridge/detail/{n,m,exponent}` | `Scalars` | edge |
 //! | `{episode}/bridge/trigger` | `TextLog` | edge |
@@ -583,6 +584,7 @@ impl Recorder {
         at(&rec, tel.step);
         let b = &tel.bridge;
         scalar(&rec, ep, "bridge/confidence", b.confidence);
+        scalar(&rec, ep, "bridge/alignment", 1.0 - b.bound);
         scalar(&rec, ep, "bridge/psi_a", b.psi_a);
         scalar(&rec, ep, "bridge/psi_u", b.psi_u);
         scalar(&rec, ep, "bridge/threshold", tau);
@@ -1180,6 +1182,7 @@ fn style_series(rec: &RecordingStream, ep: &str) {
         );
     };
     line("bridge/confidence", "confidence C_t", blue(), 2.5);
+    line("bridge/alignment", "bridge alone (1 - bound)", grey(), 1.0);
     line("bridge/threshold", "threshold tau", grey(), 1.5);
     points(
         "bridge/requests",
