@@ -194,8 +194,10 @@ impl Builder<'_> {
         )?;
 
         let axis = bp::ScalarAxis::new().with_range(components::Range1D::from([-0.02, 1.05]));
-        // Lower right: the series start low on the left and end high on the right.
-        let legend = bp::PlotLegend::new().with_corner(bpc::Corner2D::RightBottom);
+        // Lower left: C_t starts high and falls as the robot travels (the progress
+        // term), so the lower right is where it ends; only the vacuous bridge's first
+        // step is low on the left.
+        let legend = bp::PlotLegend::new().with_corner(bpc::Corner2D::LeftBottom);
         let confidence = self.view(
             ep,
             "TimeSeries",

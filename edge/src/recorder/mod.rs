@@ -1182,7 +1182,14 @@ fn style_series(rec: &RecordingStream, ep: &str) {
         );
     };
     line("bridge/confidence", "confidence C_t", blue(), 2.5);
-    line("bridge/alignment", "bridge alone (1 - bound)", grey(), 1.0);
+    // Violet, thin: under C_t where the bridge decides, above it where the progress
+    // term caps it.
+    line(
+        "bridge/alignment",
+        "bridge alone (1 - bound)",
+        rgb(190, 120, 255),
+        1.5,
+    );
     line("bridge/threshold", "threshold tau", grey(), 1.5);
     points(
         "bridge/requests",
