@@ -309,7 +309,8 @@ pub async fn run_with(
             let first_id = core.as_ref().map_or(1, EpisodeCore::next_request_id);
             let recorded = recorder.as_ref().is_some_and(|r| r.records(&task.episode));
             // The initial plan request goes out with the episode's first observation.
-            let mut c = EpisodeCore::start(cfg.clone(), task, first_id);
+            let route = client.route_estimate(&task.instruction);
+            let mut c = EpisodeCore::start(cfg.clone(), task, first_id).with_route_estimate(route);
             if recorded {
                 c.keep_trace();
             }

@@ -220,6 +220,12 @@ impl Drop for PlanClient {
 }
 
 impl PlanClient {
+    /// The local fallback planner's estimate of the route's length for `instruction`
+    /// (see [`Planner::route_estimate`]); None without a fallback.
+    pub fn route_estimate(&self, instruction: &str) -> Option<f32> {
+        (self.fallback.as_ref()).and_then(|p| p.route_estimate(instruction))
+    }
+
     /// Starts tracking planner replicas on `session`.
     pub async fn new(
         session: Session,

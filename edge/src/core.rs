@@ -86,8 +86,8 @@ pub struct BridgeConfig {
     /// step, SF-Nav) ignores it.
     pub min_evidence_steps: u32,
     /// The progress term of the trigger's confidence (0: off, the paper's bridge
-    /// alone). With a plan that estimates the route's length ([`Plan::route_m`]), the
-    /// trigger's `C_t` is `min(C_bridge, exp(-(d / (s route_m))^2))`, `d` the metres
+    /// alone). With an estimate of the route's length (the plan's [`Plan::route_m`], else
+    /// the edge's own, [`EpisodeCore::with_route_estimate`]), the trigger's `C_t` is `min(C_bridge, exp(-(d / (s route_m))^2))`, `d` the metres
     /// travelled and `s` this scale: a robot that has gone its route's length without
     /// stopping is likely lost, whatever it sees. A vacuous bound (`bound = 1`, `C_bridge
     /// = 0`: not enough agreement to say anything) abstains then, so the robot does not
@@ -226,6 +226,8 @@ pub struct EpisodeCore {
     /// Recording only: the last decision's trace, kept once [`EpisodeCore::keep_trace`].
     trace: Option<DecisionTrace>,
     keep_trace: bool,
+    /// The edge's own estimate of the route's length, for plans that carry none.
+    route_estimate: Option<f32>,
 }
 
 /// What the navigator weighed at the step acted on last (for the recorder).
@@ -278,7 +280,16 @@ impl EpisodeCore {
             last_graph: PerceivedGraph::default(),
             trace: None,
             keep_trace: false,
+            route_estimate: None,
         }
+    }
+
+    /// The edge's own estimate of the route's length, metres (its local planner's; see
+    /// [`sfco_planner::Planner::route_estimate`]), for a plan that carries none: an LLM
+    /// may leave `route_m` out, and the progress term and plan pacing then use this.
+    pub fn with_route_estimate(mut self, route_m: Option<f32>) -> Self {
+        self.route_estimate = route_m;
+        self
     }
 
     pub fn task(&self) -> &Task {
@@ -533,6 +544,7 @@ impl EpisodeCore {
         self.report.l_time_s += rtt_s;
         self.report.trigger_rtt_ms.push((rtt_s * 1e3) as f32);
         self.nav.set_plan(plan);
+        self.nav.default_route_m(self.route_estimate);
         if let Some(held) = self.held.take() {
             self.act(held, &mut fx);
         } else if let Some((det, cands)) = self.queued.take() {
@@ -900,14 +912,24 @@ mod tests {
             ],
             ..plan()
         };
-        for scale in [1.0_f32, 0.0] {
+        // The same route estimate from the plan, or from the edge when the plan has none.
+        let unestimated = Plan {
+            route_m: None,
+            ..route.clone()
+        };
+        let cases = [
+            (1.0_f32, &route, None),
+            (1.0, &unestimated, Some(4.0)),
+            (0.0, &route, None),
+        ];
+        for (scale, route, own) in cases {
             let mut cfg = CoreConfig {
                 tau: 0.5,
                 ..CoreConfig::default()
             };
             cfg.bridge.min_evidence_steps = 0;
             cfg.bridge.progress_scale = scale;
-            let mut core = EpisodeCore::start(cfg, task(), 0);
+            let mut core = EpisodeCore::start(cfg, task(), 0).with_route_estimate(own);
             let (d, c) = obs(0, &["sofa"]);
             let mut fx = core.on_observation(&d, c);
             let mut asked = Vec::new();
@@ -920,7 +942,7 @@ mod tests {
                     if req.trigger != Trigger::Initial {
                         asked.push(step);
                     }
-                    fx = core.on_plan(req.request_id, &route, PlanSource::Cloud, 0.001);
+                    fx = core.on_plan(req.request_id, route, PlanSource::Cloud, 0.001);
                 }
             }
             let marks: Vec<(u32, f32)> = (core.report.trace.iter())

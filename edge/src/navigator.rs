@@ -570,6 +570,14 @@ impl Navigator {
         self.route_m.map(|route| self.travelled_m / route)
     }
 
+    /// Uses `route_m` as the route's length estimate when the plan carries none (the
+    /// edge's own estimate; see [`crate::core::EpisodeCore::with_route_estimate`]).
+    pub fn default_route_m(&mut self, route_m: Option<f32>) {
+        if self.route_m.is_none() {
+            self.route_m = route_m.filter(|m| m.is_finite() && *m > 0.0);
+        }
+    }
+
     pub fn has_plan(&self) -> bool {
         !self.chain.is_empty()
     }

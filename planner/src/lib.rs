@@ -37,6 +37,13 @@ pub trait Planner: Send + Sync {
 
     /// Plans for one request (deterministic for a deterministic planner).
     fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError>;
+
+    /// How long the route of `instruction` is expected to be, metres, without planning
+    /// (None: the planner cannot say). The edge uses its local planner's estimate when a
+    /// plan from the cloud carries none ([`sfco_shared::msg::Plan::route_m`]).
+    fn route_estimate(&self, _instruction: &str) -> Option<f32> {
+        None
+    }
 }
 
 impl<P: Planner + ?Sized> Planner for std::sync::Arc<P> {
@@ -46,6 +53,9 @@ impl<P: Planner + ?Sized> Planner for std::sync::Arc<P> {
     fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
         (**self).plan(req)
     }
+    fn route_estimate(&self, instruction: &str) -> Option<f32> {
+        (**self).route_estimate(instruction)
+    }
 }
 
 impl<P: Planner + ?Sized> Planner for Box<P> {
@@ -54,6 +64,9 @@ impl<P: Planner + ?Sized> Planner for Box<P> {
     }
     fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
         (**self).plan(req)
+    }
+    fn route_estimate(&self, instruction: &str) -> Option<f32> {
+        (**self).route_estimate(instruction)
     }
 }
 

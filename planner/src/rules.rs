@@ -1218,10 +1218,7 @@ impl RulesPlanner {
         reasoning.push_str(&judged);
         reasoning.push_str(&format!(" Plan: {}.", plan_steps.join("; then ")));
         let reasoning: String = reasoning.chars().take(MAX_REASONING_CHARS).collect();
-        // Whole decimetres: an estimate, not a measurement.
-        let route_m = (self.stats.route())
-            .metres(words(&req.instruction), self.cfg.route_quantile)
-            .map(|m| (m * 10.0).round() / 10.0);
+        let route_m = self.route_estimate(&req.instruction);
         Ok(PlanBody {
             goal,
             reasoning,
@@ -1234,6 +1231,14 @@ impl RulesPlanner {
 impl Planner for RulesPlanner {
     fn name(&self) -> &str {
         "rules"
+    }
+
+    /// The `route_quantile` of the route prior for an instruction of this many words,
+    /// in whole decimetres (an estimate, not a measurement).
+    fn route_estimate(&self, instruction: &str) -> Option<f32> {
+        (self.stats.route())
+            .metres(words(instruction), self.cfg.route_quantile)
+            .map(|m| (m * 10.0).round() / 10.0)
     }
 
     fn plan(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
@@ -1468,6 +1473,10 @@ mod tests {
             p.plan(&request("Stop at the bed.")).unwrap().route_m,
             Some(5.0)
         );
+        // The same estimate without planning, for an edge whose cloud gives none; a
+        // planner without a prior cannot say.
+        assert_eq!(p.route_estimate("Stop at the bed."), Some(5.0));
+        assert_eq!(tiny().route_estimate("Stop at the bed."), None);
     }
 
     #[test]
