@@ -87,9 +87,10 @@ pub struct BridgeConfig {
     pub min_evidence_steps: u32,
     /// The progress term of the trigger's confidence (0: off, the paper's bridge
     /// alone). With an estimate of the route's length (the plan's [`Plan::route_m`], else
-    /// the edge's own, [`EpisodeCore::with_route_estimate`]), the trigger's `C_t` is `min(C_bridge, exp(-(d / (s route_m))^2))`, `d` the metres
-    /// travelled and `s` this scale: a robot that has gone its route's length without
-    /// stopping is likely lost, whatever it sees. A vacuous bound (`bound = 1`, `C_bridge
+    /// the edge's own, [`EpisodeCore::with_route_estimate`]), the trigger's `C_t` is
+    /// `min(C_bridge, exp(-(d / (s route_m))^2))`, `d` the metres travelled and `s` this
+    /// scale: a robot that has gone its route's length without stopping is likely lost,
+    /// whatever it sees. A vacuous bound (`bound = 1`, `C_bridge
     /// = 0`: not enough agreement to say anything) abstains then, so the robot does not
     /// call at the start only because it has seen little yet.
     ///
