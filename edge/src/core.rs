@@ -227,8 +227,6 @@ pub struct EpisodeCore {
     /// Recording only: the last decision's trace, kept once [`EpisodeCore::keep_trace`].
     trace: Option<DecisionTrace>,
     keep_trace: bool,
-    /// The edge's own estimate of the route's length, for plans that carry none.
-    route_estimate: Option<f32>,
 }
 
 /// What the navigator weighed at the step acted on last (for the recorder).
@@ -281,7 +279,6 @@ impl EpisodeCore {
             last_graph: PerceivedGraph::default(),
             trace: None,
             keep_trace: false,
-            route_estimate: None,
         }
     }
 
@@ -289,7 +286,7 @@ impl EpisodeCore {
     /// [`sfco_planner::Planner::route_estimate`]), for a plan that carries none: an LLM
     /// may leave `route_m` out, and the progress term and plan pacing then use this.
     pub fn with_route_estimate(mut self, route_m: Option<f32>) -> Self {
-        self.route_estimate = route_m;
+        self.nav.set_route_estimate(route_m);
         self
     }
 
@@ -545,7 +542,6 @@ impl EpisodeCore {
         self.report.l_time_s += rtt_s;
         self.report.trigger_rtt_ms.push((rtt_s * 1e3) as f32);
         self.nav.set_plan(plan);
-        self.nav.default_route_m(self.route_estimate);
         if let Some(held) = self.held.take() {
             self.act(held, &mut fx);
         } else if let Some((det, cands)) = self.queued.take() {

@@ -504,8 +504,11 @@ pub struct Navigator {
     idx: usize,
     steps: u32,
     moves_on_subgoal: u32,
-    /// The plan's estimate of the route's length, metres ([`Plan::route_m`]).
+    /// The plan's estimate of the route's length, metres ([`Plan::route_m`]), else
+    /// `own_route_m`.
     route_m: Option<f32>,
+    /// The edge's own estimate, for plans that carry none ([`Self::set_route_estimate`]).
+    own_route_m: Option<f32>,
     /// Metres moved so far (the candidates' distances).
     travelled_m: f32,
     /// The nearest candidate's distance before the first move (metres per move for
@@ -523,6 +526,11 @@ pub struct Navigator {
     keep_scores: bool,
 }
 
+/// A route length estimate that can be used: finite and positive.
+fn length(route_m: Option<f32>) -> Option<f32> {
+    route_m.filter(|m| m.is_finite() && *m > 0.0)
+}
+
 impl Navigator {
     pub fn new(cfg: NavigatorConfig) -> Self {
         Navigator {
@@ -533,6 +541,7 @@ impl Navigator {
             steps: 0,
             moves_on_subgoal: 0,
             route_m: None,
+            own_route_m: None,
             travelled_m: 0.0,
             first_hop_m: 0.0,
             passing: false,
@@ -555,7 +564,7 @@ impl Navigator {
             && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
-        self.route_m = plan.route_m.filter(|m| m.is_finite() && *m > 0.0);
+        self.route_m = length(plan.route_m).or(self.own_route_m);
         self.idx = 0;
         if !keep {
             self.moves_on_subgoal = 0;
@@ -570,12 +579,10 @@ impl Navigator {
         self.route_m.map(|route| self.travelled_m / route)
     }
 
-    /// Uses `route_m` as the route's length estimate when the plan carries none (the
-    /// edge's own estimate; see [`crate::core::EpisodeCore::with_route_estimate`]).
-    pub fn default_route_m(&mut self, route_m: Option<f32>) {
-        if self.route_m.is_none() {
-            self.route_m = route_m.filter(|m| m.is_finite() && *m > 0.0);
-        }
+    /// The route's length estimate for plans that carry none (the edge's own; see
+    /// [`crate::core::EpisodeCore::with_route_estimate`]), from the next plan on.
+    pub fn set_route_estimate(&mut self, route_m: Option<f32>) {
+        self.own_route_m = length(route_m);
     }
 
     pub fn has_plan(&self) -> bool {

@@ -93,6 +93,9 @@ impl EpisodeSim {
 
     /// The path's next viewpoint while the agent is being led along it.
     fn led_to(&self) -> Option<&str> {
+        if self.lead.is_empty() {
+            return None;
+        }
         let on_path = (self.trajectory.iter())
             .zip(&self.lead)
             .all(|(t, v)| t.0 == *v);
