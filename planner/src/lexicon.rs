@@ -101,6 +101,7 @@ pub struct Acts {
     pub adjective_next: Words,
     pub move_motion_next: Words,
     pub step_verb_next: Words,
+    pub particles: Words,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
@@ -172,6 +173,7 @@ impl Lexicon {
             ("acts.adjective_next", &self.acts.adjective_next),
             ("acts.move_motion_next", &self.acts.move_motion_next),
             ("acts.step_verb_next", &self.acts.step_verb_next),
+            ("acts.particles", &self.acts.particles),
             ("clauses.ordinals", &self.clauses.ordinals),
             ("clauses.count_words", &self.clauses.count_words),
             ("clauses.verbs", &self.clauses.verbs),

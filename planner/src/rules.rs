@@ -122,6 +122,9 @@ struct Mention {
     note: Option<String>,
     sentence: usize,
     clause: usize,
+    /// Named to say where the landmark before it is ("the door to the left of the
+    /// stairs", "the chair closest to the sofa"): a landmark on the way, not the goal.
+    describes: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -353,6 +356,8 @@ impl RulesPlanner {
         let mut relational = false;
         let mut acted_clause = false;
         let mut note: Option<String> = None;
+        // The next landmark says where the last one is.
+        let mut describing = false;
         let mut i = 0;
         while i < words.len() {
             let w = words[i].as_str();
@@ -445,6 +450,7 @@ impl RulesPlanner {
                         note: None,
                         sentence,
                         clause,
+                        describes: false,
                     }));
                 }
                 i += 1;
@@ -458,6 +464,19 @@ impl RulesPlanner {
             if self.lex.clauses.ordinals.contains(&w) {
                 note = Some(w.to_owned());
             }
+            // "pull out the chair", "pick up the towel", "wipe down the table": the
+            // particle of an act verb is part of the verb, not a way to go.
+            if cue == Cue::Act && last_mention.is_none() && self.lex.acts.particles.contains(&w) {
+                vertical = None;
+                i += 1;
+                continue;
+            }
+            // "the door next to the stairs", "the chair closest to the sofa", "the vase
+            // to the left of the table": the landmark after it says where the one before
+            // is. It stays a landmark on the way, but it is not the goal.
+            let describes_next = last_mention.is_some()
+                && self.lex.cues.approach.contains(&w)
+                && (relational || self.positional_ahead(words, i));
             // Cues (a cue word is never the start of a one-word landmark).
             let new_cue = if self.lex.cues.forward.contains(&w) {
                 Some(Cue::Forward)
@@ -510,6 +529,7 @@ impl RulesPlanner {
             if let Some(c) = new_cue {
                 // A stop or act cue after a landmark in the same clause starts fresh;
                 // other cues after a relational word do too.
+                describing = describes_next;
                 cue = c;
                 last_mention = None;
                 relational = false;
@@ -569,6 +589,7 @@ impl RulesPlanner {
                         note: note.take(),
                         sentence,
                         clause,
+                        describes: std::mem::take(&mut describing),
                     }));
                     last_mention = Some(out.len() - 1);
                     vertical = None;
@@ -593,6 +614,7 @@ impl RulesPlanner {
                 note: note.take(),
                 sentence,
                 clause,
+                describes: false,
             }));
         }
     }
@@ -611,6 +633,17 @@ impl RulesPlanner {
         let motion = (w == "move" && self.lex.acts.move_motion_next.contains(&next))
             || (w == "close" && matches!(next, "to" | "by"));
         !adjective && !motion
+    }
+
+    /// Whether the words after `i` say where rather than which way: "(to) the left of",
+    /// "(on) the right side of", "(to) your left hand".
+    fn positional_ahead(&self, words: &[String], i: usize) -> bool {
+        let mut rest = words[i + 1..]
+            .iter()
+            .map(String::as_str)
+            .skip_while(|w| matches!(*w, "the" | "your" | "its" | "their"));
+        matches!(rest.next(), Some("left" | "right"))
+            && matches!(rest.next(), Some("of" | "side" | "hand"))
     }
 
     /// "take the stairs", "take a left", "take the hallway": motion, not an act.
@@ -719,8 +752,15 @@ impl RulesPlanner {
             })
             .collect();
         // Final Object Identifier.
+        // The acted-on object, else the last landmark but those that only say where the
+        // one before them is.
         let acted = mentions.iter().rev().find(|(_, m)| m.cue == Cue::Act);
-        let goal_idx = acted.or_else(|| mentions.last()).map(|(i, _)| *i);
+        let described = acted
+            .is_none()
+            .then(|| mentions.iter().rev().find(|(_, m)| !m.describes))
+            .flatten()
+            .filter(|(i, _)| Some(*i) != mentions.last().map(|(j, _)| *j));
+        let goal_idx = (acted.or(described).or_else(|| mentions.last())).map(|(i, _)| *i);
 
         let mut steps: Vec<Step> = Vec::new();
         let mut i = 0;
@@ -845,8 +885,8 @@ impl RulesPlanner {
                 Event::Turn { .. } => None,
             })
             .unwrap_or_else(|| self.fallback.clone());
-        // An acted-on goal: drop what the instruction says after it.
-        if acted.is_some() {
+        // An acted-on or described goal: drop what the instruction says after it.
+        if acted.is_some() || described.is_some() {
             if let Some(last) = steps.iter().rposition(|s| s.object == goal) {
                 steps.truncate(last + 1);
             }
@@ -1553,6 +1593,45 @@ mod tests {
         assert_eq!((last.skill, last.object.as_str()), (Stop, "bed"));
         assert!(last.imagined.nodes.iter().any(|n| n == "lamp"), "{last:?}");
         assert!(!b.chain.iter().any(|s| s.object == "lamp"), "{:?}", b.chain);
+    }
+
+    #[test]
+    fn a_landmark_that_says_where_the_last_one_is_is_on_the_way_but_not_the_goal() {
+        // "next to", "closest to", "to the left of": the lamp, the sofa and the stairs
+        // say where the goal is, and the chain ends there.
+        for (instruction, goal) in [
+            ("Walk to the plant next to the lamp.", "plant"),
+            ("Go to the armchair closest to the sofa.", "armchair"),
+            ("Stop at the doorway to the left of the stairs.", "doorway"),
+        ] {
+            let b = body(instruction);
+            assert_eq!(b.goal, goal, "{instruction}");
+            let last = b.chain.last().unwrap();
+            assert_eq!(
+                (last.skill, last.object.as_str()),
+                (Stop, goal),
+                "{instruction}"
+            );
+        }
+        // On the way, such a landmark is still one to pass.
+        let c = chain("Go through the doorway to the left of the stairs and stop at the bed.");
+        assert!(c.iter().any(|(_, o)| o == "stairs"), "{c:?}");
+        assert_eq!(c.last(), Some(&(Stop, "bed".to_owned())), "{c:?}");
+        // "to the left" alone is still a turn, and "walk to" after a landmark still a
+        // landmark to go to.
+        assert_eq!(body("Pass the sofa and walk to the bed.").goal, "bed");
+    }
+
+    #[test]
+    fn the_particle_of_an_act_verb_is_no_way_to_go() {
+        // acts.particles: "pull out" is no exit (no doorway to go through), and "pick
+        // up" no stairs to climb.
+        let c = chain("Go to the kitchen and pull out the chair next to the sink.");
+        assert_eq!(c.last(), Some(&(Stop, "chair".to_owned())), "{c:?}");
+        assert!(!c.iter().any(|(_, o)| o == "doorway"), "{c:?}");
+        let c = chain("Go to the bathroom and pick up the towel.");
+        assert_eq!(c.last(), Some(&(Stop, "towel".to_owned())), "{c:?}");
+        assert!(!c.iter().any(|(s, _)| *s == Up), "{c:?}");
     }
 
     #[test]
