@@ -138,6 +138,30 @@ enum Event {
     Mention(Mention),
 }
 
+/// "The couch cushion", "the stair railing": an object named right after another names
+/// what the compound is, and the first says which one. The mention `last` (an object)
+/// becomes `label`, the object it named joining its context. False when `last` is no
+/// object mention.
+fn compound(out: &mut [Event], last: Option<usize>, label: &str, words: &[String]) -> bool {
+    let Some(Event::Mention(m)) = last.and_then(|k| out.get_mut(k)) else {
+        return false;
+    };
+    let Target::Object(first) = &m.target else {
+        return false;
+    };
+    if first == label {
+        return false;
+    }
+    let first = first.clone();
+    if !m.context.contains(&first) {
+        m.context.insert(0, first);
+    }
+    m.context.retain(|c| c != label);
+    m.target = Target::Object(label.to_owned());
+    m.surface = format!("{} {}", m.surface, words.join(" "));
+    true
+}
+
 /// One subgoal before its imagined graph is built.
 #[derive(Debug, Clone, PartialEq)]
 struct Step {
@@ -358,6 +382,8 @@ impl RulesPlanner {
         let mut note: Option<String> = None;
         // The next landmark says where the last one is.
         let mut describing = false;
+        // Where the words of the last mention end.
+        let mut last_end: Option<usize> = None;
         let mut i = 0;
         while i < words.len() {
             let w = words[i].as_str();
@@ -365,6 +391,12 @@ impl RulesPlanner {
             // After "stop at Y" or "wipe the Y", the rest of the clause describes Y.
             if acted_clause {
                 if let Some((Target::Object(label), n)) = self.match_at(words, i) {
+                    if last_end == Some(i) && compound(out, last_mention, &label, &words[i..i + n])
+                    {
+                        last_end = Some(i + n);
+                        i += n;
+                        continue;
+                    }
                     if let Some(Event::Mention(m)) = last_mention.and_then(|k| out.get_mut(k)) {
                         if !m.context.contains(&label) && m.target != Target::Object(label.clone())
                         {
@@ -541,6 +573,13 @@ impl RulesPlanner {
             }
             if let Some((target, n)) = self.match_at(words, i) {
                 let surface = words[i..i + n].join(" ");
+                if let Target::Object(label) = &target {
+                    if last_end == Some(i) && compound(out, last_mention, label, &words[i..i + n]) {
+                        last_end = Some(i + n);
+                        i += n;
+                        continue;
+                    }
+                }
                 if relational {
                     // Describes the previous landmark of this clause.
                     if let (Some(idx), Target::Object(label)) = (last_mention, &target) {
@@ -592,6 +631,7 @@ impl RulesPlanner {
                         describes: std::mem::take(&mut describing),
                     }));
                     last_mention = Some(out.len() - 1);
+                    last_end = Some(i + n);
                     vertical = None;
                     if cue == Cue::TurnAt {
                         cue = Cue::None;
@@ -1620,6 +1660,21 @@ mod tests {
         // "to the left" alone is still a turn, and "walk to" after a landmark still a
         // landmark to go to.
         assert_eq!(body("Pass the sofa and walk to the bed.").goal, "bed");
+    }
+
+    #[test]
+    fn an_object_named_right_after_another_is_what_the_compound_names() {
+        // "the couch pillow" is a pillow (the one on the sofa), as the goal and on the way.
+        let b = body("Go to the bedroom and pick up the couch pillow.");
+        assert_eq!(b.goal, "pillow");
+        let last = b.chain.last().unwrap();
+        assert!(last.imagined.nodes.iter().any(|n| n == "sofa"), "{last:?}");
+        let c = chain("Walk past the stairs railing and stop at the desk.");
+        assert!(c.contains(&(Forward, "railing".to_owned())), "{c:?}");
+        // Two objects apart are two landmarks.
+        let c = chain("Walk past the sofa to the lamp and stop at the desk.");
+        assert!(c.iter().any(|(_, o)| o == "sofa"), "{c:?}");
+        assert!(c.iter().any(|(_, o)| o == "lamp"), "{c:?}");
     }
 
     #[test]
