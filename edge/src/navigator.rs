@@ -97,6 +97,14 @@ pub struct NavigatorConfig {
     /// The final `stop`: move while a candidate is this much nearer to the goal object
     /// than the agent is, metres (0 stops as soon as the object is within `reach_m`).
     pub stop_closer_m: f32,
+    /// With `memory`, the final `stop` walks on to the known waypoint nearest to its
+    /// object, seen or remembered (while one is `stop_closer_m` nearer). Off, it goes
+    /// towards the object only while it is in view beyond `reach_m`, and stops once it
+    /// is within reach or only remembered: on a described route the robot is then most
+    /// likely where the instruction ends, and closing in on an estimated position, or
+    /// walking back to an object seen earlier, overshoots it. An object not known yet
+    /// is searched for either way (`search_moves`).
+    pub stop_walks_on: bool,
     /// A re-plan whose first subgoal is the active one keeps the moves made on it.
     pub keep_progress: bool,
     /// The final `stop` with its object not perceived: explore this many moves looking
@@ -143,6 +151,7 @@ impl Default for NavigatorConfig {
             near_candidate_m: 1.5,
             stop_only_at_end: true,
             stop_closer_m: 1.0,
+            stop_walks_on: false,
             keep_progress: true,
             search_moves: 0,
             memory: true,
@@ -173,6 +182,7 @@ pub struct ObjectGoalConfig {
     pub frontier_radius_m: f32,
     pub frontier_cost_per_m: f32,
     pub stop_closer_m: f32,
+    pub stop_walks_on: bool,
     pub first_move_clutter: f32,
     pub free_weight: f32,
 }
@@ -191,6 +201,7 @@ impl Default for ObjectGoalConfig {
             frontier_radius_m: 5.0,
             frontier_cost_per_m: 0.35,
             stop_closer_m: 0.0,
+            stop_walks_on: true,
             first_move_clutter: 0.0,
             free_weight: 0.0,
         }
@@ -212,6 +223,7 @@ impl ObjectGoalConfig {
             frontier_radius_m: base.frontier_radius_m,
             frontier_cost_per_m: base.frontier_cost_per_m,
             stop_closer_m: base.stop_closer_m,
+            stop_walks_on: base.stop_walks_on,
             first_move_clutter: base.first_move_clutter,
             free_weight: base.free_weight,
         }
@@ -231,6 +243,7 @@ impl ObjectGoalConfig {
             frontier_radius_m: self.frontier_radius_m,
             frontier_cost_per_m: self.frontier_cost_per_m,
             stop_closer_m: self.stop_closer_m,
+            stop_walks_on: self.stop_walks_on,
             first_move_clutter: self.first_move_clutter,
             free_weight: self.free_weight,
             ..base.clone()
@@ -616,11 +629,13 @@ impl Navigator {
     ///
     /// The stages are those of the module doc. The `stop` policy (stage 3) goes to the
     /// goal object and ends the episode there:
-    /// - with `memory`, at the known waypoint nearest to the object, seen now or
-    ///   remembered, moving while one is `stop_closer_m` nearer to it than the robot is.
-    ///   Only the stop's own object is recalled: an earlier landmark seen before and out
-    ///   of view now has most likely been passed, and walking back to it undoes the
-    ///   route;
+    /// - with `memory`, towards the object while it is in view beyond `reach_m`, then
+    ///   where the robot is (also when the object is only remembered); with
+    ///   `stop_walks_on` (object-goal tasks), at the known waypoint nearest to it, seen
+    ///   or remembered, moving while one is `stop_closer_m` nearer to it than the robot
+    ///   is. Only the stop's own object is recalled: an earlier landmark seen before
+    ///   and out of view now has most likely been passed, and walking back to it undoes
+    ///   the route;
     /// - without it, towards the object while it is in view beyond `reach_m`, then to an
     ///   unvisited candidate `stop_closer_m` nearer to it, if any;
     /// - an object not seen (nor remembered) is searched for `search_moves` moves;
@@ -847,8 +862,9 @@ impl Navigator {
         !a.target.is_empty() && self.moves_on_subgoal < self.cfg.search_moves
     }
 
-    /// `stop` with `memory`: to the known waypoint nearest to the goal object, seen now
-    /// or remembered; stop when none is `stop_closer_m` nearer.
+    /// `stop` with `memory`: with `stop_walks_on`, to the known waypoint nearest to the
+    /// goal object, seen now or remembered, until none is `stop_closer_m` nearer;
+    /// without, towards it while it is in view beyond `reach_m`.
     fn stop_with_memory(
         &mut self,
         a: &Active,
@@ -864,6 +880,10 @@ impl Navigator {
             None => None,
         };
         let next = match goal_at {
+            // In view beyond reach: go to it; within reach, or only remembered: here.
+            Some(_) if !self.cfg.stop_walks_on => seen
+                .filter(|o| o.dist_m > self.cfg.reach_m)
+                .and_then(|o| self.towards(o.position_m, cands)),
             Some(p) => (self.map)
                 .hop_towards(p, self.cfg.stop_closer_m)
                 .and_then(|id| cands.iter().position(|c| c.id == id)),
@@ -1434,11 +1454,41 @@ mod tests {
     }
 
     #[test]
+    fn on_a_route_the_final_stop_goes_to_its_object_in_view_but_not_back_to_one_remembered() {
+        let stop_at_sink = plan(&[("sink", Skill::Stop, &[])]);
+        for walks_on in [false, true] {
+            let mut nav = Navigator::new(NavigatorConfig {
+                stop_walks_on: walks_on,
+                ..NavigatorConfig::default()
+            });
+            nav.set_plan(&stop_at_sink);
+            // The sink 4 m ahead, beyond reach: move to b, 2 m ahead, in either case. At
+            // b the sink is hidden; d (1.5 m ahead) is 0.5 m from where it was seen.
+            let (s0, s) = see_then_lose(&mut nav, obj("sink", 0.0, 4.0), "d", 1.5);
+            assert_eq!(s0.decision, Decision::Move { index: 0 });
+            // Remembered only: the route's stop stops here; walking on goes to d.
+            let expected = if walks_on {
+                Decision::Move { index: 1 }
+            } else {
+                Decision::Stop(StopReason::Planned)
+            };
+            assert_eq!(s.decision, expected, "walks_on {walks_on}");
+        }
+        // In view within reach: the route's stop stops, though a waypoint is nearer.
+        let mut nav = Navigator::new(NavigatorConfig::default());
+        nav.set_plan(&stop_at_sink);
+        let near = [cand("b", 0.0, 2.0, 0.0)];
+        let s = nav.decide("a", &graph(vec![obj("sink", 0.0, 2.5)]), &near);
+        assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+    }
+
+    #[test]
     fn with_memory_the_final_stop_goes_on_to_a_goal_out_of_view() {
         let stop_at_sink = plan(&[("sink", Skill::Stop, &[])]);
         for memory in [true, false] {
             let mut nav = Navigator::new(NavigatorConfig {
                 memory,
+                stop_walks_on: true,
                 ..NavigatorConfig::default()
             });
             nav.set_plan(&stop_at_sink);
