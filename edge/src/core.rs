@@ -504,7 +504,8 @@ impl EpisodeCore {
             return report.confidence;
         };
         let on_route = (-(f64::from(x) / scale).powi(2)).exp();
-        let bridge = if report.bound >= 1.0 {
+        // A vacuous bound abstains.
+        let bridge = if report.alignment() <= 0.0 {
             1.0
         } else {
             report.confidence

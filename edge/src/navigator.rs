@@ -95,7 +95,8 @@ pub struct NavigatorConfig {
     /// (only the final landmark ends the episode).
     pub stop_only_at_end: bool,
     /// The final `stop`: move while a candidate is this much nearer to the goal object
-    /// than the agent is, metres (0 stops as soon as the object is within `reach_m`).
+    /// than the agent is, metres. Without `memory`, 0 stops as soon as the object is
+    /// within `reach_m`; with it and `stop_walks_on`, 0 moves to any nearer waypoint.
     pub stop_closer_m: f32,
     /// With `memory`, the final `stop` walks on to the known waypoint nearest to its
     /// object, seen or remembered (while one is `stop_closer_m` nearer). Off, it goes

@@ -138,6 +138,25 @@ enum Event {
     Mention(Mention),
 }
 
+/// Whether `words[i]`, "left" or "right", says where rather than which way: "the left
+/// of", "the right side of", "your left hand".
+fn says_where(words: &[String], i: usize) -> bool {
+    matches!(words.get(i).map(String::as_str), Some("left" | "right"))
+        && matches!(
+            words.get(i + 1).map(String::as_str),
+            Some("side" | "of" | "hand")
+        )
+}
+
+/// Whether the words after `i` begin with a "left" or "right" that says where ("(to) the
+/// left of the stairs"): [`says_where`] after the determiners.
+fn where_ahead(words: &[String], i: usize) -> bool {
+    let skip = (words[i + 1..].iter())
+        .take_while(|w| matches!(w.as_str(), "the" | "your" | "its" | "their"))
+        .count();
+    says_where(words, i + 1 + skip)
+}
+
 /// "The couch cushion", "the stair railing": an object named right after another names
 /// what the compound is, and the first says which one. The mention `last` (an object)
 /// becomes `label`, the object it named joining its context. False when `last` is no
@@ -388,15 +407,19 @@ impl RulesPlanner {
         while i < words.len() {
             let w = words[i].as_str();
             let next = words.get(i + 1).map(String::as_str).unwrap_or("");
-            // After "stop at Y" or "wipe the Y", the rest of the clause describes Y.
-            if acted_clause {
+            // "The couch cushion": an object named right after the last one is what it is.
+            if last_end == Some(i) {
                 if let Some((Target::Object(label), n)) = self.match_at(words, i) {
-                    if last_end == Some(i) && compound(out, last_mention, &label, &words[i..i + n])
-                    {
+                    if compound(out, last_mention, &label, &words[i..i + n]) {
                         last_end = Some(i + n);
                         i += n;
                         continue;
                     }
+                }
+            }
+            // After "stop at Y" or "wipe the Y", the rest of the clause describes Y.
+            if acted_clause {
+                if let Some((Target::Object(label), n)) = self.match_at(words, i) {
                     if let Some(Event::Mention(m)) = last_mention.and_then(|k| out.get_mut(k)) {
                         if !m.context.contains(&label) && m.target != Target::Object(label.clone())
                         {
@@ -440,7 +463,7 @@ impl RulesPlanner {
                     w == "right" && self.lex.cues.right_adverb_next.contains(&next) && !strong;
                 // "past the left side of the table", "to the left of the stairs": where,
                 // not a turn (unless a turn verb says so).
-                let positional = matches!(next, "side" | "of" | "hand") && !strong;
+                let positional = says_where(words, i) && !strong;
                 let skill = if w == "left" {
                     Skill::TurnLeft
                 } else {
@@ -508,7 +531,7 @@ impl RulesPlanner {
             // is. It stays a landmark on the way, but it is not the goal.
             let describes_next = last_mention.is_some()
                 && self.lex.cues.approach.contains(&w)
-                && (relational || self.positional_ahead(words, i));
+                && (relational || where_ahead(words, i));
             // Cues (a cue word is never the start of a one-word landmark).
             let new_cue = if self.lex.cues.forward.contains(&w) {
                 Some(Cue::Forward)
@@ -573,13 +596,6 @@ impl RulesPlanner {
             }
             if let Some((target, n)) = self.match_at(words, i) {
                 let surface = words[i..i + n].join(" ");
-                if let Target::Object(label) = &target {
-                    if last_end == Some(i) && compound(out, last_mention, label, &words[i..i + n]) {
-                        last_end = Some(i + n);
-                        i += n;
-                        continue;
-                    }
-                }
                 if relational {
                     // Describes the previous landmark of this clause.
                     if let (Some(idx), Target::Object(label)) = (last_mention, &target) {
@@ -673,17 +689,6 @@ impl RulesPlanner {
         let motion = (w == "move" && self.lex.acts.move_motion_next.contains(&next))
             || (w == "close" && matches!(next, "to" | "by"));
         !adjective && !motion
-    }
-
-    /// Whether the words after `i` say where rather than which way: "(to) the left of",
-    /// "(on) the right side of", "(to) your left hand".
-    fn positional_ahead(&self, words: &[String], i: usize) -> bool {
-        let mut rest = words[i + 1..]
-            .iter()
-            .map(String::as_str)
-            .skip_while(|w| matches!(*w, "the" | "your" | "its" | "their"));
-        matches!(rest.next(), Some("left" | "right"))
-            && matches!(rest.next(), Some("of" | "side" | "hand"))
     }
 
     /// "take the stairs", "take a left", "take the hallway": motion, not an act.
@@ -1657,9 +1662,11 @@ mod tests {
         let c = chain("Go through the doorway to the left of the stairs and stop at the bed.");
         assert!(c.iter().any(|(_, o)| o == "stairs"), "{c:?}");
         assert_eq!(c.last(), Some(&(Stop, "bed".to_owned())), "{c:?}");
-        // "to the left" alone is still a turn, and "walk to" after a landmark still a
-        // landmark to go to.
-        assert_eq!(body("Pass the sofa and walk to the bed.").goal, "bed");
+        // A landmark after a plain "to" is one to go to, and "to the left" alone is
+        // still a turn.
+        assert_eq!(body("Walk past the sofa to the bed.").goal, "bed");
+        let c = chain("Walk past the sofa to the left and stop at the bed.");
+        assert!(c.iter().any(|(s, _)| *s == TurnLeft), "{c:?}");
     }
 
     #[test]

@@ -56,7 +56,17 @@ pub struct BridgeReport {
     pub psi_a: f64,
     pub exponent: f64,
     pub bound: f64,
+    /// `1 - bound` as the bridge computes it; the edge's trigger may cap it further
+    /// (its progress term), and then reports its own `C_t` here.
     pub confidence: f64,
+}
+
+impl BridgeReport {
+    /// The bridge's own confidence, `1 - bound`, whatever `confidence` says; 0 when the
+    /// bound is vacuous (not enough agreement to say anything).
+    pub fn alignment(&self) -> f64 {
+        1.0 - self.bound
+    }
 }
 
 /// `psi` with the positive-correlation rule.

@@ -584,7 +584,7 @@ impl Recorder {
         at(&rec, tel.step);
         let b = &tel.bridge;
         scalar(&rec, ep, "bridge/confidence", b.confidence);
-        scalar(&rec, ep, "bridge/alignment", 1.0 - b.bound);
+        scalar(&rec, ep, "bridge/alignment", b.alignment());
         scalar(&rec, ep, "bridge/psi_a", b.psi_a);
         scalar(&rec, ep, "bridge/psi_u", b.psi_u);
         scalar(&rec, ep, "bridge/threshold", tau);
