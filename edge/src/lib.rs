@@ -1,6 +1,7 @@
 //! `sfco-edge`: the robot side of SFCo-Nav.
 //!
 //! - [`navigator`]: the fast reactive navigator (pure);
+//! - [`first_move`]: the learned first move of a route (pure);
 //! - [`core`]: one episode's bridge + navigator + trigger rule (pure state machine);
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
@@ -17,6 +18,7 @@ pub mod client;
 pub mod confidence;
 pub mod config;
 pub mod core;
+pub mod first_move;
 pub mod navigator;
 #[cfg(feature = "rerun")]
 pub mod recorder;

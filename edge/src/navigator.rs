@@ -133,6 +133,13 @@ pub struct NavigatorConfig {
     /// says little; the way on is into open space rather than to the nearest wall.
     /// Underway it is not used: going on the way the robot faces says more.
     pub free_weight: f32,
+    /// The first move of the episode goes where the learned first-move model
+    /// ([`crate::first_move`], fitted on R2R training starts by `sfco-sim
+    /// fit-first-move`) scores best, whatever the first subgoal's policy chose: before
+    /// its first move the robot has no way it came from, and the model weighs the start's
+    /// evidence (bearing, slope, free space, what is in view, the plan's objects and first
+    /// skill) as the training routes did.
+    pub first_move_model: bool,
 }
 
 impl Default for NavigatorConfig {
@@ -160,6 +167,7 @@ impl Default for NavigatorConfig {
             frontier_radius_m: 4.0,
             first_move_clutter: 1.0,
             free_weight: 1.0,
+            first_move_model: false,
         }
     }
 }
@@ -186,6 +194,7 @@ pub struct ObjectGoalConfig {
     pub stop_walks_on: bool,
     pub first_move_clutter: f32,
     pub free_weight: f32,
+    pub first_move_model: bool,
 }
 
 impl Default for ObjectGoalConfig {
@@ -205,6 +214,7 @@ impl Default for ObjectGoalConfig {
             stop_walks_on: true,
             first_move_clutter: 0.0,
             free_weight: 0.0,
+            first_move_model: false,
         }
     }
 }
@@ -227,6 +237,7 @@ impl ObjectGoalConfig {
             stop_walks_on: base.stop_walks_on,
             first_move_clutter: base.first_move_clutter,
             free_weight: base.free_weight,
+            first_move_model: base.first_move_model,
         }
     }
 
@@ -247,6 +258,7 @@ impl ObjectGoalConfig {
             stop_walks_on: self.stop_walks_on,
             first_move_clutter: self.first_move_clutter,
             free_weight: self.free_weight,
+            first_move_model: self.first_move_model,
             ..base.clone()
         }
     }
@@ -676,6 +688,7 @@ impl Navigator {
                     return self.step(Decision::Stop(StopReason::Planned), reached);
                 }
                 Action::Move(index) => {
+                    let index = self.first_move(g, cands, index).unwrap_or(index);
                     self.steps += 1;
                     self.moves_on_subgoal += 1;
                     self.travelled_m += cands[index].dist_m;
@@ -686,6 +699,27 @@ impl Navigator {
                 }
                 Action::Stuck => return self.step(Decision::Stop(StopReason::ChainDone), reached),
             }
+        }
+    }
+
+    /// The learned first move ([`NavigatorConfig::first_move_model`]): the way on the
+    /// model scores best, before the first move only; `policy` is the active subgoal's
+    /// own choice, one of the model's features.
+    fn first_move(&self, g: &PerceivedGraph, cands: &[Candidate], policy: usize) -> Option<usize> {
+        if self.steps > 0 || !self.cfg.first_move_model {
+            return None;
+        }
+        let ways =
+            crate::first_move::features(cands, g, &self.chain, Some(policy), self.view_geometry());
+        crate::first_move::FirstMoveModel::embedded().choose(&ways)
+    }
+
+    /// How near and how wide a way on's view is, for the first-move model's features.
+    pub fn view_geometry(&self) -> crate::first_move::ViewGeometry {
+        crate::first_move::ViewGeometry {
+            near_m: self.cfg.near_candidate_m,
+            half_angle_rad: self.cfg.view_half_angle_rad,
+            stairs_rad: self.cfg.stairs_elevation_rad,
         }
     }
 
@@ -1617,6 +1651,66 @@ mod tests {
             let s = nav.decide("a", &graph(vec![]), &[wall, corridor]);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
         }
+    }
+
+    #[test]
+    fn the_learned_first_move_overrules_the_policy_at_the_start_only() {
+        use crate::first_move::{features, FirstMoveModel};
+        let chain: &[(&str, Skill, &[&str])] = &[
+            ("sofa", Skill::Approach, &[]),
+            ("", Skill::TurnLeft, &[]),
+            ("bed", Skill::Stop, &[]),
+        ];
+        let ways = |k: usize| -> Vec<Candidate> {
+            (0..4)
+                .map(|i| {
+                    let mut c = cand(
+                        &format!("{k}-{i}"),
+                        -2.0 + i as f32 * 1.3,
+                        1.0 + i as f32 * 0.4,
+                        0.0,
+                    );
+                    c.free_m = [2.0, 9.0, 4.0, 6.0][(i + k) % 4];
+                    c
+                })
+                .collect()
+        };
+        let g = graph(vec![]);
+        let on = NavigatorConfig {
+            first_move_model: true,
+            ..NavigatorConfig::default()
+        };
+        let mut off = Navigator::new(NavigatorConfig::default());
+        off.set_plan(&plan(chain));
+        let mut learned = Navigator::new(on);
+        learned.set_plan(&plan(chain));
+        let start = ways(0);
+        let Decision::Move { index: policy } = off.decide("a", &g, &start).decision else {
+            panic!("the policy moves at the start");
+        };
+        // The first move is the model's choice over the start's features, the policy's
+        // own choice among them.
+        let expected = FirstMoveModel::embedded()
+            .choose(&features(
+                &start,
+                &g,
+                &learned.chain,
+                Some(policy),
+                learned.view_geometry(),
+            ))
+            .unwrap();
+        let first = learned.decide("a", &g, &start);
+        assert_eq!(first.decision, Decision::Move { index: expected });
+        // Later moves are the policy's: the same as a navigator without the model that
+        // was led to the same first waypoint (its only candidate at the start).
+        let at = start[expected].id.clone();
+        let mut plain = Navigator::new(NavigatorConfig::default());
+        plain.set_plan(&plan(chain));
+        let led: Vec<Candidate> = start.iter().filter(|c| c.id == at).cloned().collect();
+        plain.decide("a", &g, &led);
+        let next = ways(1);
+        let a = learned.decide(&at, &g, &next).decision;
+        assert_eq!(a, plain.decide(&at, &g, &next).decision);
     }
 
     /// A navigator on "approach the sofa, stop at it".

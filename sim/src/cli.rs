@@ -47,6 +47,9 @@ pub enum Command {
     /// Write the rules planner's object statistics (from the R2R training scans) to the
     /// file sfco-cloud and sfco-edge load with --stats
     Stats(StatsArgs),
+    /// Fit the navigator's first-move model on R2R training starts and write it (the
+    /// build embeds config/first-move.json)
+    FitFirstMove(crate::fit_first_move::FitFirstMoveArgs),
 }
 
 #[derive(Debug, Args)]
@@ -214,6 +217,11 @@ pub async fn run(cli: Cli) -> Result<()> {
         Command::Stats(args) => tokio::task::spawn_blocking(move || stats_command(&cfg, &args))
             .await
             .context("stats task")?,
+        Command::FitFirstMove(args) => tokio::task::spawn_blocking(move || {
+            crate::fit_first_move::fit_first_move_command(&cfg, &args)
+        })
+        .await
+        .context("fit-first-move task")?,
     }
 }
 

@@ -33,6 +33,7 @@ pub mod env;
 pub mod episodes;
 pub mod error;
 pub mod eval;
+pub mod fit_first_move;
 pub mod geom;
 pub mod par;
 pub mod progress;

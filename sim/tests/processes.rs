@@ -232,3 +232,56 @@ fn without_data_the_error_says_how_to_give_it() {
     assert!(!dir.join("x.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `sfco-sim fit-first-move` writes a model the edge can load, fitted on the episodes
+/// not held out, and reports both hit rates; a bad range is refused before any work.
+#[test]
+fn fit_first_move_writes_a_model_the_edge_loads() {
+    let dir = std::env::temp_dir().join(format!("sfco-fit-first-move-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out_file = dir.join("m.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args([
+            "fit-first-move",
+            "--limit",
+            "450",
+            "--hold-out",
+            "0..150",
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&out_file)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let model = sfco_edge::first_move::FirstMoveModel::load(&out_file).unwrap();
+    let fit = summary["fit_starts"].as_u64().unwrap();
+    let held = summary["held_out_starts"].as_u64().unwrap();
+    assert_eq!(u64::from(model.samples), fit, "{summary}");
+    // Of 450 episodes, 150 held out; starts without a choice are left out of both.
+    assert!(
+        fit > 150 && fit <= 300 && held > 50 && held <= 150,
+        "{summary}"
+    );
+    for k in [
+        "model_hit_fit",
+        "model_hit_held_out",
+        "hand_set_hit_held_out",
+    ] {
+        let x = summary[k].as_f64().unwrap();
+        assert!((0.2..=1.0).contains(&x), "{k}: {summary}");
+    }
+    let bad = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args(["fit-first-move", "--hold-out", "3000"])
+        .arg("--out")
+        .arg(dir.join("bad.json"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("START..END"));
+    assert!(!dir.join("bad.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,252 @@
+//! `sfco-sim fit-first-move`: fits the navigator's first-move model
+//! ([`sfco_edge::first_move`]) on R2R training starts.
+//!
+//! For each training episode the start is observed as the edge observes it (the same
+//! detector, seed and candidates as `sfco-sim eval`), the rules planner makes the
+//! initial plan from the instruction and that observation as the edge's initial
+//! request carries it, and every way on gets the model's features; the right answer
+//! is the ways on that lie on the reference path. The fit leaves out the episodes the
+//! project measures on (by default the first 3,000 of `r2r_train`, and `[5000, 9000)`:
+//! the quality floors' slice and `[6000, 9000)`), and reports the model's hit rate there
+//! beside the navigator's hand-set first move.
+
+use crate::config::SimConfig;
+use crate::env::EpisodeSim;
+use crate::episodes::{self, Episode, SplitSpec};
+use crate::world::World;
+use anyhow::{anyhow, Context, Result};
+use clap::Args;
+use sfco_edge::config::EdgeConfig;
+use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample};
+use sfco_edge::navigator::{Decision, Navigator};
+use sfco_planner::{Planner, RulesPlanner};
+use sfco_shared::candidates;
+use sfco_shared::graph::PerceivedGraph;
+use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Trigger};
+use std::ops::Range;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Debug, Args)]
+pub struct FitFirstMoveArgs {
+    /// Output file (the build embeds config/first-move.json)
+    #[arg(long, value_name = "FILE", default_value = "config/first-move.json")]
+    pub out: PathBuf,
+    /// Episodes of r2r_train (in file order) left out of the fit, as START..END ranges
+    #[arg(
+        long,
+        value_name = "RANGE",
+        value_delimiter = ',',
+        default_value = "0..3000,5000..9000"
+    )]
+    pub hold_out: Vec<String>,
+    /// Only the first N episodes of r2r_train (held-out ranges count among them)
+    #[arg(long, value_name = "N")]
+    pub limit: Option<usize>,
+    /// L2 penalty on the standardised weights
+    #[arg(long, default_value_t = 1e-3)]
+    pub l2: f64,
+    /// Full-batch gradient steps
+    #[arg(long, default_value_t = 600)]
+    pub iterations: u32,
+    /// Print the summary as JSON instead of a table
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_range(s: &str) -> Result<Range<usize>> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| anyhow!("--hold-out {s:?}: give START..END, e.g. 0..3000"))?;
+    let (a, b): (usize, usize) = (
+        a.trim()
+            .parse()
+            .with_context(|| format!("--hold-out {s:?}: start"))?,
+        b.trim()
+            .parse()
+            .with_context(|| format!("--hold-out {s:?}: end"))?,
+    );
+    anyhow::ensure!(a <= b, "--hold-out {s:?}: the start is after the end");
+    Ok(a..b)
+}
+
+/// One start: the model's features and the hand-set navigator's choice.
+struct Start {
+    sample: Sample,
+    /// The way on the navigator with the model off chooses (None: it stops).
+    hand_set: Option<usize>,
+}
+
+/// Observes, plans and featurises the start of `ep` as the edge would.
+fn start_of(
+    world: &World,
+    cfg: &SimConfig,
+    edge: &EdgeConfig,
+    planner: &RulesPlanner,
+    ep: &Episode,
+) -> Result<Start> {
+    let mut sim = EpisodeSim::from_world(world, ep, &cfg.detector, cfg.eval.seed)?;
+    let (det, cands) = sim.observe("fit", 0);
+    let (graph, _) = PerceivedGraph::from_detections(&det);
+    let (valid, _) = candidates::sanitize(cands.candidates);
+    let mut nav_cfg = edge.core.navigator.clone();
+    nav_cfg.first_move_model = false;
+    let mut nav = Navigator::new(nav_cfg);
+    let mut seen: Vec<SeenObject> = (graph.objects.iter())
+        .map(|o| SeenObject {
+            label: o.label.clone(),
+            dist_m: o.dist_m,
+            bearing_rad: o.bearing_rad,
+        })
+        .collect();
+    seen.sort_by(|a, b| a.dist_m.total_cmp(&b.dist_m).then(a.label.cmp(&b.label)));
+    seen.dedup_by(|a, b| a.label == b.label);
+    seen.truncate(edge.core.max_seen_in_request);
+    let req = PlanRequest {
+        robot: "fit".into(),
+        episode: ep.instr_id.clone(),
+        request_id: 0,
+        step: 0,
+        trigger: Trigger::Initial,
+        instruction: ep.instruction.clone(),
+        history: Vec::new(),
+        perceived: seen,
+        options: PlanOptions::default(),
+        world: nav.world_seeing(&cands.at, &graph, &valid),
+    };
+    let plan = planner
+        .plan(&req)
+        .map_err(|e| anyhow!("{}: {e}", ep.instr_id))?
+        .into_plan(Default::default(), "rules");
+    nav.set_plan(&plan);
+    let geometry = nav.view_geometry();
+    let hand_set = match nav.decide(&cands.at, &graph, &valid).decision {
+        Decision::Move { index } => Some(index),
+        _ => None,
+    };
+    let ways = first_move::features(&valid, &graph, &plan.chain, hand_set, geometry);
+    let on_path = (valid.iter())
+        .map(|c| ep.reference_path.iter().skip(1).any(|v| *v == c.id))
+        .collect();
+    Ok(Start {
+        sample: Sample { ways, on_path },
+        hand_set,
+    })
+}
+
+/// `sfco-sim fit-first-move`.
+pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Result<()> {
+    let hold_out: Vec<Range<usize>> = (args.hold_out.iter())
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| parse_range(s))
+        .collect::<Result<_>>()?;
+    let world = World::open(cfg.data.as_deref(), cfg.world.clone())?;
+    let data = world.data_dir().to_path_buf();
+    let mut episodes = episodes::load_split(&data, &SplitSpec::Named("r2r_train".into()))?;
+    if let Some(n) = args.limit {
+        episodes.truncate(n);
+    }
+    let stats = crate::stats::train_stats(&data)?;
+    let cloud = sfco_cloud::config::CloudConfig::default();
+    let planner = RulesPlanner::new(Arc::clone(&stats), cloud.rules.clone())?;
+    let edge = EdgeConfig::default();
+    let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
+    bar.set_message("first moves");
+    let mut fit_set = Vec::new();
+    let mut held = Vec::new();
+    for (i, ep) in episodes.iter().enumerate() {
+        let start = start_of(&world, cfg, &edge, &planner, ep)?;
+        if hold_out.iter().any(|r| r.contains(&i)) {
+            held.push(start);
+        } else {
+            fit_set.push(start);
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let samples: Vec<Sample> = fit_set.iter().map(|s| s.sample.clone()).collect();
+    let ranges: Vec<String> = hold_out
+        .iter()
+        .map(|r| format!("{}..{}", r.start, r.end))
+        .collect();
+    let model = FirstMoveModel::fit(
+        &samples,
+        FitConfig {
+            l2: args.l2,
+            iterations: args.iterations,
+            ..FitConfig::default()
+        },
+        format!(
+            "r2r_train starts without episodes {} (sfco-sim fit-first-move)",
+            ranges.join(", ")
+        ),
+    );
+    model.validate().map_err(|e| anyhow!(e))?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(&model)? + "\n";
+    std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let held_samples: Vec<Sample> = held.iter().map(|s| s.sample.clone()).collect();
+    let (fit_hit, fit_n) = model.hit_rate(&samples);
+    let (held_hit, held_n) = model.hit_rate(&held_samples);
+    let hand = |set: &[Start]| {
+        let used: Vec<&Start> = (set.iter())
+            .filter(|s| s.sample.ways.len() >= 2 && s.sample.on_path.contains(&true))
+            .collect();
+        let hits = (used.iter())
+            .filter(|s| s.hand_set.is_some_and(|i| s.sample.on_path[i]))
+            .count();
+        hits as f64 / used.len().max(1) as f64
+    };
+    let summary = serde_json::json!({
+        "out": args.out,
+        "fit_starts": fit_n,
+        "held_out_starts": held_n,
+        "hold_out": ranges,
+        "model_hit_fit": fit_hit,
+        "model_hit_held_out": held_hit,
+        "hand_set_hit_fit": hand(&fit_set),
+        "hand_set_hit_held_out": hand(&held),
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("first-move model written to {}", args.out.display());
+        println!("| starts (with a choice) | n | learned model | hand-set navigator |");
+        println!("|---|---|---|---|");
+        println!(
+            "| fitted on | {fit_n} | {:.1} % | {:.1} % |",
+            100.0 * fit_hit,
+            100.0 * hand(&fit_set)
+        );
+        println!(
+            "| held out ({}) | {held_n} | {:.1} % | {:.1} % |",
+            ranges.join(", "),
+            100.0 * held_hit,
+            100.0 * hand(&held)
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hold_out_ranges_parse_or_say_why_not() {
+        assert_eq!(parse_range("0..3000").unwrap(), 0..3000);
+        assert_eq!(parse_range(" 6000 .. 9000").unwrap(), 6000..9000);
+        assert!(parse_range("3000")
+            .unwrap_err()
+            .to_string()
+            .contains("START..END"));
+        assert!(parse_range("9..3")
+            .unwrap_err()
+            .to_string()
+            .contains("after"));
+        assert!(parse_range("a..3").is_err());
+    }
+}
