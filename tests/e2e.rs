@@ -68,6 +68,7 @@ fn config(robots: usize, planner: Arc<dyn Backend>) -> RunConfig {
         detector: DetectorConfig::default(),
         seed: 7,
         oracle_moves: 0,
+        first_moves: None,
         connect: vec![],
         planner: Some(planner),
         fallback: None,

@@ -167,7 +167,7 @@ impl Default for NavigatorConfig {
             frontier_radius_m: 4.0,
             first_move_clutter: 1.0,
             free_weight: 1.0,
-            first_move_model: false,
+            first_move_model: true,
         }
     }
 }

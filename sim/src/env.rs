@@ -91,6 +91,13 @@ impl EpisodeSim {
         self
     }
 
+    /// Leads the agent along `path` (start first) as [`Self::lead_along`] does along the
+    /// reference path.
+    pub fn lead_path(mut self, path: Vec<String>) -> Self {
+        self.lead = path;
+        self
+    }
+
     /// The path's next viewpoint while the agent is being led along it.
     fn led_to(&self) -> Option<&str> {
         if self.lead.is_empty() {

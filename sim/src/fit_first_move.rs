@@ -5,7 +5,10 @@
 //! detector, seed and candidates as `sfco-sim eval`), the rules planner makes the
 //! initial plan from the instruction and that observation as the edge's initial
 //! request carries it, and every way on gets the model's features; the right answer
-//! is the ways on that lie on the reference path. The fit leaves out the episodes the
+//! is the ways on from which the episode succeeds: each start is run once per way on,
+//! led there on its first move, through the whole stack (`--by-path`: the ways on that
+//! lie on the reference path, which puts more first moves on the path but fewer
+//! episodes at the goal; see the README). The fit leaves out the episodes the
 //! project measures on (by default the first 3,000 of `r2r_train`, and `[5000, 9000)`:
 //! the quality floors' slice and `[6000, 9000)`), and reports the model's hit rate there
 //! beside the navigator's hand-set first move.
@@ -49,6 +52,12 @@ pub struct FitFirstMoveArgs {
     /// Full-batch gradient steps
     #[arg(long, default_value_t = 600)]
     pub iterations: u32,
+    /// Label the ways on by the reference path (the way on it is right) instead of by
+    /// outcome (every fitting start is run once per way on, led there on its first
+    /// move, and the ways whose episode succeeded are right; starts where all or none
+    /// did are left out)
+    #[arg(long)]
+    pub by_path: bool,
     /// Print the summary as JSON instead of a table
     #[arg(long)]
     pub json: bool,
@@ -75,6 +84,8 @@ struct Start {
     sample: Sample,
     /// The way on the navigator with the model off chooses (None: it stops).
     hand_set: Option<usize>,
+    /// The ways on's ids.
+    ids: Vec<String>,
 }
 
 /// Observes, plans and featurises the start of `ep` as the edge would.
@@ -131,7 +142,73 @@ fn start_of(
     Ok(Start {
         sample: Sample { ways, on_path },
         hand_set,
+        ids: valid.iter().map(|c| c.id.clone()).collect(),
     })
+}
+
+/// The fitting starts labelled by outcome: each start with a choice is run once per way
+/// on, led there on its first move; a way on is right when that episode succeeded.
+fn by_outcome(
+    cfg: &SimConfig,
+    world: &Arc<World>,
+    starts: &[(Start, &Episode)],
+) -> Result<Vec<Sample>> {
+    let mut copies = Vec::new();
+    let mut lead = std::collections::HashMap::new();
+    for (i, (s, ep)) in starts.iter().enumerate() {
+        if s.ids.len() < 2 {
+            continue;
+        }
+        for (k, id) in s.ids.iter().enumerate() {
+            let copy = Episode {
+                instr_id: format!("{i}~{k}"),
+                ..(*ep).clone()
+            };
+            lead.insert(copy.instr_id.clone(), id.clone());
+            copies.push(copy);
+        }
+    }
+    let args = crate::sfco::SfcoArgs {
+        robots: 4,
+        ..crate::sfco::SfcoArgs::default()
+    };
+    let mut run_cfg = args.run_config(cfg, world.data_dir())?;
+    run_cfg.first_moves = Some(Arc::new(lead));
+    let bar = crate::progress::episode_bar(copies.len(), cfg.eval.progress);
+    bar.set_message("led first moves");
+    let tick = bar.clone();
+    let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
+        world.clone(),
+        copies.clone(),
+        run_cfg,
+        move |_, _| tick.inc(1),
+    ))?;
+    bar.finish_and_clear();
+    let records: Vec<_> = out.driven.iter().map(|(e, d)| d.record(e)).collect();
+    let (scores, _) = crate::eval::score(world, &copies, &records)?;
+    let success: std::collections::HashMap<&str, bool> = scores
+        .iter()
+        .map(|s| (s.instr_id.as_str(), s.success))
+        .collect();
+    Ok(starts
+        .iter()
+        .enumerate()
+        .map(|(i, (s, _))| {
+            let on_path: Vec<bool> = (0..s.ids.len())
+                .map(|k| {
+                    success
+                        .get(format!("{i}~{k}").as_str())
+                        .copied()
+                        .unwrap_or(false)
+                })
+                .collect();
+            let mixed = on_path.contains(&true) && on_path.contains(&false);
+            Sample {
+                ways: s.sample.ways.clone(),
+                on_path: if mixed { on_path } else { Vec::new() },
+            }
+        })
+        .collect())
 }
 
 /// `sfco-sim fit-first-move`.
@@ -140,7 +217,7 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         .filter(|s| !s.trim().is_empty())
         .map(|s| parse_range(s))
         .collect::<Result<_>>()?;
-    let world = World::open(cfg.data.as_deref(), cfg.world.clone())?;
+    let world = Arc::new(World::open(cfg.data.as_deref(), cfg.world.clone())?);
     let data = world.data_dir().to_path_buf();
     let mut episodes = episodes::load_split(&data, &SplitSpec::Named("r2r_train".into()))?;
     if let Some(n) = args.limit {
@@ -152,19 +229,24 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     let edge = EdgeConfig::default();
     let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
     bar.set_message("first moves");
-    let mut fit_set = Vec::new();
+    let mut fit_set: Vec<(Start, &Episode)> = Vec::new();
     let mut held = Vec::new();
     for (i, ep) in episodes.iter().enumerate() {
         let start = start_of(&world, cfg, &edge, &planner, ep)?;
         if hold_out.iter().any(|r| r.contains(&i)) {
             held.push(start);
         } else {
-            fit_set.push(start);
+            fit_set.push((start, ep));
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let samples: Vec<Sample> = fit_set.iter().map(|s| s.sample.clone()).collect();
+    let samples: Vec<Sample> = if args.by_path {
+        fit_set.iter().map(|(s, _)| s.sample.clone()).collect()
+    } else {
+        by_outcome(cfg, &world, &fit_set)?
+    };
+    let fit_set: Vec<Start> = fit_set.into_iter().map(|(s, _)| s).collect();
     let ranges: Vec<String> = hold_out
         .iter()
         .map(|r| format!("{}..{}", r.start, r.end))
@@ -177,8 +259,9 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
             ..FitConfig::default()
         },
         format!(
-            "r2r_train starts without episodes {} (sfco-sim fit-first-move)",
-            ranges.join(", ")
+            "r2r_train starts without episodes {}, labelled by {} (sfco-sim fit-first-move)",
+            ranges.join(", "),
+            if args.by_path { "the path" } else { "outcome" }
         ),
     );
     model.validate().map_err(|e| anyhow!(e))?;
@@ -191,12 +274,15 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     let held_samples: Vec<Sample> = held.iter().map(|s| s.sample.clone()).collect();
     let (fit_hit, fit_n) = model.hit_rate(&samples);
     let (held_hit, held_n) = model.hit_rate(&held_samples);
-    let hand = |set: &[Start]| {
-        let used: Vec<&Start> = (set.iter())
-            .filter(|s| s.sample.ways.len() >= 2 && s.sample.on_path.contains(&true))
+    // The hand-set navigator's hit rate over the same starts and labels as the model's.
+    let hand = |set: &[Start], labels: &[Sample]| {
+        let used: Vec<(&Start, &Sample)> = (set.iter().zip(labels))
+            .filter(|(_, l)| {
+                l.ways.len() >= 2 && l.ways.len() == l.on_path.len() && l.on_path.contains(&true)
+            })
             .collect();
         let hits = (used.iter())
-            .filter(|s| s.hand_set.is_some_and(|i| s.sample.on_path[i]))
+            .filter(|(s, l)| s.hand_set.is_some_and(|i| l.on_path[i]))
             .count();
         hits as f64 / used.len().max(1) as f64
     };
@@ -207,8 +293,9 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         "hold_out": ranges,
         "model_hit_fit": fit_hit,
         "model_hit_held_out": held_hit,
-        "hand_set_hit_fit": hand(&fit_set),
-        "hand_set_hit_held_out": hand(&held),
+        "labels": if args.by_path { "path" } else { "outcome" },
+        "hand_set_hit_fit": hand(&fit_set, &samples),
+        "hand_set_hit_held_out": hand(&held, &held_samples),
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -217,15 +304,20 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         println!("| starts (with a choice) | n | learned model | hand-set navigator |");
         println!("|---|---|---|---|");
         println!(
-            "| fitted on | {fit_n} | {:.1} % | {:.1} % |",
+            "| fitted on (a way on is right {}) | {fit_n} | {:.1} % | {:.1} % |",
+            if args.by_path {
+                "on the path"
+            } else {
+                "when its episode succeeds"
+            },
             100.0 * fit_hit,
-            100.0 * hand(&fit_set)
+            100.0 * hand(&fit_set, &samples)
         );
         println!(
-            "| held out ({}) | {held_n} | {:.1} % | {:.1} % |",
+            "| held out ({}; on the path) | {held_n} | {:.1} % | {:.1} % |",
             ranges.join(", "),
             100.0 * held_hit,
-            100.0 * hand(&held)
+            100.0 * hand(&held, &held_samples)
         );
     }
     Ok(())

@@ -255,8 +255,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | World | Progress term | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | Learned first move | World | Progress term | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
         if let Some(r) = reference {
@@ -274,8 +274,14 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             let (memory, object_goal) = (f.memory, f.object_goal);
             let (pacing, clutter, free, world) = (f.pacing, f.clutter, f.free, f.world);
             let paper = PAPER_ABLATION.iter().find(|p| {
-                let ours =
-                    memory && object_goal && pacing && clutter && free && world && f.progress;
+                let ours = memory
+                    && object_goal
+                    && pacing
+                    && clutter
+                    && free
+                    && f.first_move
+                    && world
+                    && f.progress;
                 p.0 == c && p.1 == o && !psi && ours
             });
             let (psr, ptok) = match paper {
@@ -284,7 +290,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 mark(c),
                 mark(o),
@@ -294,6 +300,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(pacing),
                 mark(clutter),
                 mark(free),
+                mark(f.first_move),
                 mark(world),
                 mark(f.progress),
                 s.sr,

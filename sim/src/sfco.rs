@@ -462,6 +462,9 @@ pub struct RunConfig {
     /// Lead the robot along the first this many moves of the reference path (analysis
     /// only; [`EpisodeSim::lead_along`]).
     pub oracle_moves: usize,
+    /// Lead the episode of each `instr_id` here to this viewpoint on its first move
+    /// (analysis only, as `oracle_moves`; `sfco-sim fit-first-move --by-outcome`).
+    pub first_moves: Option<Arc<std::collections::HashMap<String, String>>>,
     /// External zenoh endpoints (an external `sfco-cloud` or router); empty: embedded.
     pub connect: Vec<String>,
     /// The planner of the embedded cloud (ignored with `connect`).
@@ -609,8 +612,11 @@ pub async fn run(
             loop {
                 let next = queue.lock().unwrap_or_else(|p| p.into_inner()).pop_front();
                 let Some((i, ep)) = next else { break };
-                let sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?
+                let mut sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?
                     .lead_along(&ep, cfg.oracle_moves);
+                if let Some(to) = cfg.first_moves.as_ref().and_then(|m| m.get(&ep.instr_id)) {
+                    sim = sim.lead_path(vec![ep.start.clone(), to.clone()]);
+                }
                 let driven =
                     drive_episode_recorded(&link, sim, &ep, &cfg.drive, cfg.recorder.as_ref())
                         .await?;
@@ -936,6 +942,7 @@ impl SfcoArgs {
             detector: sim.detector.clone(),
             seed: sim.eval.seed,
             oracle_moves: self.oracle_moves,
+            first_moves: None,
             connect: self.connect.clone(),
             planner,
             fallback,

@@ -14,7 +14,9 @@
 //! `max_moves_per_subgoal`) and
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
 //! `first_move_clutter = 0`), `free` (`no-free`: the first exploring move ignores free
-//! space, `free_weight = 0`), and `world` (`no-world`: plan requests carry no map of the
+//! space, `free_weight = 0`), `first-move` (`no-first-move`: the first move is the
+//! first subgoal's policy's, without the learned model, `first_move_model = false`),
+//! and `world` (`no-world`: plan requests carry no map of the
 //! robot's episode, the planner's input before issue 18), and one of the trigger:
 //! `progress` (`no-progress`: the bridge's confidence alone, without the progress term,
 //! `[core.bridge] progress_scale = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
@@ -61,6 +63,8 @@ pub enum Setting {
     NoClutter,
     /// The first exploring move ignores free space (`free_weight = 0`).
     NoFree,
+    /// The first move without the learned model (`first_move_model = false`).
+    NoFirstMove,
     /// Plan requests carry no world (the robot's map and progress).
     NoWorld,
     /// The trigger's confidence is the bridge's alone (`progress_scale = 0`).
@@ -82,6 +86,7 @@ impl Setting {
             Setting::NoPacing => "no-pacing".into(),
             Setting::NoClutter => "no-clutter".into(),
             Setting::NoFree => "no-free".into(),
+            Setting::NoFirstMove => "no-first-move".into(),
             Setting::NoWorld => "no-world".into(),
             Setting::NoProgress => "no-progress".into(),
         }
@@ -130,6 +135,10 @@ impl Setting {
                 core.navigator.free_weight = 0.0;
                 core.object_goal.free_weight = 0.0;
             }
+            Setting::NoFirstMove => {
+                core.navigator.first_move_model = false;
+                core.object_goal.first_move_model = false;
+            }
             Setting::NoWorld => core.options.no_world = true,
             Setting::NoProgress => core.bridge.progress_scale = 0.0,
         }
@@ -171,12 +180,13 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "pacing" | "no-pacing" => Setting::NoPacing,
             "clutter" | "no-clutter" => Setting::NoClutter,
             "free" | "no-free" => Setting::NoFree,
+            "first-move" | "no-first-move" => Setting::NoFirstMove,
             "world" | "no-world" => Setting::NoWorld,
             "progress" | "no-progress" => Setting::NoProgress,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, clutter, free, \
-                 world or progress"
+                 first-move, world or progress"
             ),
         };
         if out.contains(&setting) {
@@ -222,6 +232,8 @@ pub struct SettingFacts {
     pub clutter: bool,
     /// The first exploring move weighs free space (`free_weight > 0`).
     pub free: bool,
+    /// The first move is the learned model's (`first_move_model`).
+    pub first_move: bool,
     /// Plan requests carry the robot's world.
     pub world: bool,
     /// The trigger's confidence has the progress term (`progress_scale > 0`).
@@ -250,6 +262,7 @@ impl SettingFacts {
             pacing: nav.pace_moves > 0 || nav.pace_from_plan,
             clutter: nav.first_move_clutter > 0.0,
             free: nav.free_weight > 0.0,
+            first_move: nav.first_move_model,
             world: !core.options.no_world,
             progress: core.bridge.progress_scale > 0.0,
             robots,
@@ -408,7 +421,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 42] = [
+    const SETTING_FIELDS: [&str; 43] = [
         "agent",
         "bound",
         "build",
@@ -422,6 +435,7 @@ mod tests {
         "edge_step_us_p50",
         "edge_step_us_p99",
         "episodes_per_s",
+        "first_move",
         "free",
         "instructions",
         "invalid_actions",
@@ -621,6 +635,13 @@ mod tests {
             base.navigator.first_move_clutter
         );
         assert_eq!(parse_ablate("free").unwrap(), vec![Setting::NoFree]);
+        let fm = apply(Setting::NoFirstMove);
+        assert!(base.navigator.first_move_model && !fm.navigator.first_move_model);
+        assert_eq!(fm.navigator.free_weight, base.navigator.free_weight);
+        assert_eq!(
+            parse_ablate("no-first-move").unwrap(),
+            vec![Setting::NoFirstMove]
+        );
         let w = apply(Setting::NoWorld);
         assert!(!base.options.no_world && w.options.no_world);
         assert_eq!(parse_ablate("world").unwrap(), vec![Setting::NoWorld]);

@@ -233,22 +233,16 @@ fn without_data_the_error_says_how_to_give_it() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// `sfco-sim fit-first-move` writes a model the edge can load, fitted on the episodes
-/// not held out, and reports both hit rates; a bad range is refused before any work.
-#[test]
-fn fit_first_move_writes_a_model_the_edge_loads() {
-    let dir = std::env::temp_dir().join(format!("sfco-fit-first-move-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+/// Runs `sfco-sim fit-first-move ARGS --json --out FILE` and returns its summary and model.
+fn fit_first_move(
+    dir: &std::path::Path,
+    args: &[&str],
+) -> (serde_json::Value, sfco_edge::first_move::FirstMoveModel) {
     let out_file = dir.join("m.json");
     let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-        .args([
-            "fit-first-move",
-            "--limit",
-            "450",
-            "--hold-out",
-            "0..150",
-            "--json",
-        ])
+        .arg("fit-first-move")
+        .args(args)
+        .arg("--json")
         .arg("--out")
         .arg(&out_file)
         .env("RUST_LOG", "warn")
@@ -257,12 +251,9 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     assert!(out.status.success(), "{out:?}");
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let model = sfco_edge::first_move::FirstMoveModel::load(&out_file).unwrap();
-    let fit = summary["fit_starts"].as_u64().unwrap();
-    let held = summary["held_out_starts"].as_u64().unwrap();
-    assert_eq!(u64::from(model.samples), fit, "{summary}");
-    // Of 450 episodes, 150 held out; starts without a choice are left out of both.
-    assert!(
-        fit > 150 && fit <= 300 && held > 50 && held <= 150,
+    assert_eq!(
+        u64::from(model.samples),
+        summary["fit_starts"].as_u64().unwrap(),
         "{summary}"
     );
     for k in [
@@ -273,6 +264,35 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
         let x = summary[k].as_f64().unwrap();
         assert!((0.2..=1.0).contains(&x), "{k}: {summary}");
     }
+    (summary, model)
+}
+
+/// `sfco-sim fit-first-move` writes a model the edge can load, fitted on the episodes
+/// not held out, by the path or by outcome, and reports both hit rates; a bad range is
+/// refused before any work.
+#[test]
+fn fit_first_move_writes_a_model_the_edge_loads() {
+    let dir = std::env::temp_dir().join(format!("sfco-fit-first-move-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // By the path: of 450 episodes, 150 held out; starts without a choice are left out.
+    let (s, m) = fit_first_move(
+        &dir,
+        &["--by-path", "--limit", "450", "--hold-out", "0..150"],
+    );
+    let (fit, held) = (
+        s["fit_starts"].as_u64().unwrap(),
+        s["held_out_starts"].as_u64().unwrap(),
+    );
+    assert!(fit > 150 && fit <= 300 && held > 50 && held <= 150, "{s}");
+    assert_eq!(s["labels"], "path");
+    assert!(m.fitted_on.contains("the path"), "{}", m.fitted_on);
+    // By outcome: every start with a choice runs once per way on through the whole
+    // stack; only starts where some ways succeed and some fail are fitted on.
+    let (s, m) = fit_first_move(&dir, &["--limit", "36", "--hold-out", "0..12"]);
+    let fit = s["fit_starts"].as_u64().unwrap();
+    assert!((1..24).contains(&fit), "{s}");
+    assert_eq!(s["labels"], "outcome");
+    assert!(m.fitted_on.contains("outcome"), "{}", m.fitted_on);
     let bad = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
         .args(["fit-first-move", "--hold-out", "3000"])
         .arg("--out")

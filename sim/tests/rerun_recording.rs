@@ -39,6 +39,7 @@ fn config(recorder: Option<Recorder>) -> RunConfig {
         detector: DetectorConfig::default(),
         seed: 7,
         oracle_moves: 0,
+        first_moves: None,
         connect: vec![],
         planner: Some(Arc::new(rules)),
         fallback: None,
