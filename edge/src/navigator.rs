@@ -1276,6 +1276,15 @@ mod tests {
     use sfco_shared::graph::PerceivedObject;
     use sfco_shared::msg::{ImaginedGraph, Usage};
 
+    /// The defaults with the first move left to the subgoal's policy: these tests pin
+    /// the policies; the learned first move has its own test.
+    fn policy_cfg() -> NavigatorConfig {
+        NavigatorConfig {
+            first_move_model: false,
+            ..NavigatorConfig::default()
+        }
+    }
+
     fn cand(id: &str, bearing: f32, dist: f32, elev: f32) -> Candidate {
         Candidate {
             id: id.into(),
@@ -1351,7 +1360,7 @@ mod tests {
 
     #[test]
     fn approaches_a_seen_object_then_stops_when_reached() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -1369,7 +1378,7 @@ mod tests {
 
     #[test]
     fn turning_around_takes_the_candidate_behind_then_goes_on() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::TurnAround, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -1389,7 +1398,7 @@ mod tests {
 
     #[test]
     fn returns_over_the_map_to_a_known_waypoint_then_goes_on() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         // a -> b -> c, walking straight on towards a sofa far ahead.
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
@@ -1431,7 +1440,7 @@ mod tests {
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         assert_eq!(s.reached, ["bed"], "the waypoint is not a landmark reached");
         // A waypoint the memory does not know is skipped.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("nowhere", Skill::Return, &[]),
             ("", Skill::StopHere, &[]),
@@ -1443,7 +1452,7 @@ mod tests {
 
     #[test]
     fn stop_here_stops_at_once() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[("here", Skill::StopHere, &[])]));
         let s = nav.decide(
             "a",
@@ -1455,7 +1464,7 @@ mod tests {
 
     #[test]
     fn turns_to_the_named_side() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("", Skill::TurnRight, &[]),
             ("bed", Skill::Stop, &[]),
@@ -1471,7 +1480,7 @@ mod tests {
 
     #[test]
     fn climbs_stairs_while_there_are_any() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("stairs", Skill::Up, &[]),
             ("bed", Skill::Stop, &[]),
@@ -1494,7 +1503,7 @@ mod tests {
         for walks_on in [false, true] {
             let mut nav = Navigator::new(NavigatorConfig {
                 stop_walks_on: walks_on,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             nav.set_plan(&stop_at_sink);
             // The sink 4 m ahead, beyond reach: move to b, 2 m ahead, in either case. At
@@ -1510,7 +1519,7 @@ mod tests {
             assert_eq!(s.decision, expected, "walks_on {walks_on}");
         }
         // In view within reach: the route's stop stops, though a waypoint is nearer.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&stop_at_sink);
         let near = [cand("b", 0.0, 2.0, 0.0)];
         let s = nav.decide("a", &graph(vec![obj("sink", 0.0, 2.5)]), &near);
@@ -1524,7 +1533,7 @@ mod tests {
             let mut nav = Navigator::new(NavigatorConfig {
                 memory,
                 stop_walks_on: true,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             nav.set_plan(&stop_at_sink);
             // The sink 4 m ahead: move to b, 2 m ahead. At b the sink is hidden; d
@@ -1547,7 +1556,7 @@ mod tests {
 
     #[test]
     fn the_first_move_pays_no_path_cost_later_moves_do() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -1563,7 +1572,7 @@ mod tests {
 
     #[test]
     fn a_final_stop_after_turning_from_its_object_does_not_walk_back() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::TurnRight, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -1580,7 +1589,7 @@ mod tests {
         let s = nav.decide("r", &sofa(), &[cand("a", FRAC_PI_2, 2.0, 0.0)]);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         // Without the turn, the stop goes on to the sofa.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[("sofa", Skill::Stop, &[])]));
         let s = nav.decide(
             "r",
@@ -1604,12 +1613,12 @@ mod tests {
         corridor.free_m = 9.0;
         // At the start the way it faces is one term of the exploring score: the 9 m of
         // open space to the left win over the wall 3 m ahead.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(chain));
         let s = nav.decide("a", &graph(vec![]), &[wall.clone(), corridor.clone()]);
         assert_eq!(s.decision, Decision::Move { index: 1 });
         // Underway (after a first move for another subgoal) forward is straight on.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("", Skill::TurnRight, &[]),
             chain[0],
@@ -1630,7 +1639,7 @@ mod tests {
         for memory in [true, false] {
             let cfg = NavigatorConfig {
                 memory,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             };
             let mut nav = to_the_sofa(cfg.clone());
             // Straight ahead towards a wall 3 m off, or 1.5 rad left down a 9 m corridor.
@@ -1678,9 +1687,9 @@ mod tests {
         let g = graph(vec![]);
         let on = NavigatorConfig {
             first_move_model: true,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
-        let mut off = Navigator::new(NavigatorConfig::default());
+        let mut off = Navigator::new(policy_cfg());
         off.set_plan(&plan(chain));
         let mut learned = Navigator::new(on);
         learned.set_plan(&plan(chain));
@@ -1704,7 +1713,7 @@ mod tests {
         // Later moves are the policy's: the same as a navigator without the model that
         // was led to the same first waypoint (its only candidate at the start).
         let at = start[expected].id.clone();
-        let mut plain = Navigator::new(NavigatorConfig::default());
+        let mut plain = Navigator::new(policy_cfg());
         plain.set_plan(&plan(chain));
         let led: Vec<Candidate> = start.iter().filter(|c| c.id == at).cloned().collect();
         plain.decide("a", &g, &led);
@@ -1728,7 +1737,7 @@ mod tests {
         for memory in [true, false] {
             let mut nav = to_the_sofa(NavigatorConfig {
                 memory,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             // Straight ahead among a table and two chairs, or 1 rad off on free floor.
             let cluttered = graph(vec![
@@ -1743,7 +1752,7 @@ mod tests {
             let mut nav = to_the_sofa(NavigatorConfig {
                 memory,
                 first_move_clutter: 0.0,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             let s = nav.decide("a", &cluttered, &cands);
             assert_eq!(s.decision, Decision::Move { index: 0 }, "memory {memory}");
@@ -1752,7 +1761,7 @@ mod tests {
 
     #[test]
     fn an_earlier_landmark_out_of_view_is_not_walked_back_to() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("bed", Skill::Approach, &[]),
@@ -1780,7 +1789,7 @@ mod tests {
         let first_given_up = |pace_moves: u32| {
             let mut nav = Navigator::new(NavigatorConfig {
                 pace_moves,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             nav.set_plan(&plan(&chain));
             (0..8)
@@ -1801,7 +1810,7 @@ mod tests {
     fn object_goal_overrides_only_their_fields() {
         let base = NavigatorConfig {
             reach_m: 2.5,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
         let og: ObjectGoalConfig = toml::from_str("max_steps = 12").unwrap();
         let cfg = og.apply(&base);
@@ -1817,7 +1826,7 @@ mod tests {
         let mut nav = Navigator::new(NavigatorConfig {
             memory: false,
             imagined_weight: 1.0,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         nav.set_plan(&plan(&[(
             "oven",
@@ -1848,7 +1857,7 @@ mod tests {
         // Imagined objects weighing nothing, the way ahead wins.
         let mut plain = Navigator::new(NavigatorConfig {
             memory: false,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         plain.set_plan(&plan(&[(
             "oven",
@@ -1876,7 +1885,7 @@ mod tests {
     fn step_cap_and_empty_candidates_stop() {
         let cfg = NavigatorConfig {
             max_steps: 2,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
         let mut nav = Navigator::new(cfg);
         nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
@@ -1893,7 +1902,7 @@ mod tests {
             nav.decide("c", &graph(vec![]), &cands).decision,
             Decision::Stop(StopReason::StepCap)
         );
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
         assert_eq!(
             nav.decide("a", &graph(vec![]), &[]).decision,
@@ -1903,7 +1912,7 @@ mod tests {
 
     #[test]
     fn a_stop_before_the_end_of_the_chain_does_not_end_the_episode() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("table", Skill::Stop, &[]),
             ("bed", Skill::Approach, &[]),
@@ -1918,7 +1927,7 @@ mod tests {
         // Off: the first stop ends the episode.
         let mut nav = Navigator::new(NavigatorConfig {
             stop_only_at_end: false,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         nav.set_plan(&plan(&[
             ("table", Skill::Stop, &[]),
@@ -1935,7 +1944,7 @@ mod tests {
     fn replanning_the_same_subgoal_keeps_its_progress() {
         let cfg = NavigatorConfig {
             max_moves_per_subgoal: 2,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
         let p = plan(&[("piano", Skill::Approach, &[]), ("piano", Skill::Stop, &[])]);
         let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.0, 2.0, 0.0)];
@@ -1968,7 +1977,7 @@ mod tests {
 
     #[test]
     fn exploring_looks_ahead_along_the_chain_and_keeps_going_forward() {
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[
             ("doorway", Skill::Through, &[]),
             ("stairs", Skill::Up, &[]),
@@ -1982,7 +1991,7 @@ mod tests {
             Decision::Move { index: 1 }
         );
         // Nothing known: go on ahead rather than back.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&plan(&[("doorway", Skill::Through, &[])]));
         let cands = [cand("back", 3.0, 2.0, 0.0), cand("ahead", 0.2, 2.0, 0.0)];
         assert_eq!(
@@ -1995,7 +2004,7 @@ mod tests {
     fn the_final_stop_searches_for_an_unseen_goal_when_asked() {
         let p = plan(&[("sink", Skill::Stop, &["sink", "towel"])]);
         let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.5, 2.0, 0.0)];
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.set_plan(&p);
         assert_eq!(
             nav.decide("a", &graph(vec![]), &cands).decision,
@@ -2004,7 +2013,7 @@ mod tests {
         let mut nav = Navigator::new(NavigatorConfig {
             search_moves: 1,
             imagined_weight: 1.0,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         nav.set_plan(&p);
         let towel = graph(vec![obj("towel", 1.5, 4.0)]);
@@ -2029,7 +2038,7 @@ mod tests {
     fn the_explore_score_is_the_sum_of_its_terms() {
         let cfg = NavigatorConfig {
             imagined_weight: 1.0,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
         let active = subgoal("sofa", Skill::Approach, &["sofa", "cushion"]);
         let later = [
@@ -2092,7 +2101,7 @@ mod tests {
         let mut nav = Navigator::new(NavigatorConfig {
             max_moves_per_subgoal: 1,
             pace_moves: 0,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
@@ -2116,7 +2125,7 @@ mod tests {
         for (stop_only_at_end, skill) in [(true, Skill::Approach), (false, Skill::Stop)] {
             let mut nav = Navigator::new(NavigatorConfig {
                 stop_only_at_end,
-                ..NavigatorConfig::default()
+                ..policy_cfg()
             });
             nav.set_plan(&plan(&[
                 ("table", Skill::Stop, &[]),
@@ -2125,7 +2134,7 @@ mod tests {
             assert_eq!(nav.select_subgoal(&mut Vec::new()).unwrap().skill, skill);
         }
         // The chain run out: nothing to act on.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         assert!(nav.select_subgoal(&mut Vec::new()).is_none());
     }
 
@@ -2136,7 +2145,7 @@ mod tests {
         // Without memory: the current candidates, by the forward term alone.
         let mut nav = Navigator::new(NavigatorConfig {
             memory: false,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         });
         nav.keep_scores(true);
         nav.set_plan(&p);
@@ -2153,7 +2162,7 @@ mod tests {
         assert!(s.scores.is_empty());
 
         // With memory: the frontiers. At the start they are the candidates, no path cost.
-        let mut nav = Navigator::new(NavigatorConfig::default());
+        let mut nav = Navigator::new(policy_cfg());
         nav.keep_scores(true);
         nav.set_plan(&p);
         let s = nav.decide("a", &graph(vec![]), &cands);
@@ -2186,7 +2195,7 @@ mod tests {
     fn config_validation_names_the_field() {
         let bad = NavigatorConfig {
             reach_m: f32::NAN,
-            ..NavigatorConfig::default()
+            ..policy_cfg()
         };
         assert!(bad.validate().unwrap_err().contains("reach_m"));
         assert!(NavigatorConfig::default().validate().is_ok());

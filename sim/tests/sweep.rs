@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 60] = [
+const SUMMARY_KEYS: [&str; 61] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -63,6 +63,7 @@ const SUMMARY_KEYS: [&str; 60] = [
     "object_goal",
     "pacing",
     "clutter",
+    "first_move",
     "free",
     "robots",
     "planner_calls_per_episode",
