@@ -359,18 +359,7 @@ impl EpisodeCore {
         let id = self.next_request;
         self.next_request += 1;
         self.pending = Some(id);
-        let mut seen: Vec<SeenObject> = g
-            .objects
-            .iter()
-            .map(|o| SeenObject {
-                label: o.label.clone(),
-                dist_m: o.dist_m,
-                bearing_rad: o.bearing_rad,
-            })
-            .collect();
-        seen.sort_by(|a, b| a.dist_m.total_cmp(&b.dist_m).then(a.label.cmp(&b.label)));
-        seen.dedup_by(|a, b| a.label == b.label);
-        seen.truncate(self.cfg.max_seen_in_request);
+        let seen = seen_objects(g, self.cfg.max_seen_in_request);
         PlanRequest {
             robot: self.task.robot.clone(),
             episode: self.task.episode.clone(),
@@ -685,6 +674,22 @@ impl EpisodeCore {
         fx.action = Some(action);
         self.last_graph = held.graph;
     }
+}
+
+/// What a plan request says the robot sees (`G^p_t`, summarised): each label once, at
+/// its nearest, nearest first, at most `max`.
+pub fn seen_objects(g: &PerceivedGraph, max: usize) -> Vec<SeenObject> {
+    let mut seen: Vec<SeenObject> = (g.objects.iter())
+        .map(|o| SeenObject {
+            label: o.label.clone(),
+            dist_m: o.dist_m,
+            bearing_rad: o.bearing_rad,
+        })
+        .collect();
+    seen.sort_by(|a, b| a.dist_m.total_cmp(&b.dist_m).then(a.label.cmp(&b.label)));
+    seen.dedup_by(|a, b| a.label == b.label);
+    seen.truncate(max);
+    seen
 }
 
 #[cfg(test)]

@@ -400,30 +400,14 @@ impl FirstMoveModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sfco_shared::graph::PerceivedObject;
+    use crate::navigator::tests::obj as object;
     use sfco_shared::msg::ImaginedGraph;
 
+    /// A way on with free space beyond it.
     fn cand(id: &str, bearing: f32, dist: f32, free: f32) -> Candidate {
         Candidate {
-            id: id.into(),
-            position_m: [dist * bearing.cos(), dist * bearing.sin(), 0.0],
-            dist_m: dist,
-            bearing_rad: bearing,
-            elevation_rad: 0.0,
-            view_labels: Vec::new(),
             free_m: free,
-        }
-    }
-
-    fn object(label: &str, bearing: f32, dist: f32) -> PerceivedObject {
-        PerceivedObject {
-            label: label.into(),
-            score: 1.0,
-            position_m: [dist * bearing.cos(), dist * bearing.sin(), 0.0],
-            dist_m: dist,
-            bearing_rad: bearing,
-            elevation_rad: 0.0,
-            last_seen: 0,
+            ..crate::navigator::tests::cand(id, bearing, dist, 0.0)
         }
     }
 

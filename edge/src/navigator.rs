@@ -1271,7 +1271,7 @@ fn each_label_once<'a>(labels: impl Iterator<Item = &'a str>, weight: impl Fn(&s
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use sfco_shared::graph::PerceivedObject;
     use sfco_shared::msg::{ImaginedGraph, Usage};
@@ -1285,7 +1285,7 @@ mod tests {
         }
     }
 
-    fn cand(id: &str, bearing: f32, dist: f32, elev: f32) -> Candidate {
+    pub(crate) fn cand(id: &str, bearing: f32, dist: f32, elev: f32) -> Candidate {
         Candidate {
             id: id.into(),
             position_m: [
@@ -1301,7 +1301,7 @@ mod tests {
         }
     }
 
-    fn obj(label: &str, bearing: f32, dist: f32) -> PerceivedObject {
+    pub(crate) fn obj(label: &str, bearing: f32, dist: f32) -> PerceivedObject {
         PerceivedObject {
             label: label.into(),
             score: 1.0,

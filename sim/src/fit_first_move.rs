@@ -25,7 +25,7 @@ use sfco_edge::navigator::{Decision, Navigator};
 use sfco_planner::{Planner, RulesPlanner};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
-use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Trigger};
+use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
 use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -103,16 +103,7 @@ fn start_of(
     let mut nav_cfg = edge.core.navigator.clone();
     nav_cfg.first_move_model = false;
     let mut nav = Navigator::new(nav_cfg);
-    let mut seen: Vec<SeenObject> = (graph.objects.iter())
-        .map(|o| SeenObject {
-            label: o.label.clone(),
-            dist_m: o.dist_m,
-            bearing_rad: o.bearing_rad,
-        })
-        .collect();
-    seen.sort_by(|a, b| a.dist_m.total_cmp(&b.dist_m).then(a.label.cmp(&b.label)));
-    seen.dedup_by(|a, b| a.label == b.label);
-    seen.truncate(edge.core.max_seen_in_request);
+    let seen = sfco_edge::core::seen_objects(&graph, edge.core.max_seen_in_request);
     let req = PlanRequest {
         robot: "fit".into(),
         episode: ep.instr_id.clone(),
