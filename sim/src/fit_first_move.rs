@@ -256,6 +256,11 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         ),
     );
     model.validate().map_err(|e| anyhow!(e))?;
+    anyhow::ensure!(
+        model.samples > 0,
+        "no start left to fit on: every episode is held out (--hold-out), or none has a \
+         choice of ways on with a right one among them; nothing written"
+    );
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

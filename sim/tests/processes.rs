@@ -303,5 +303,23 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("START..END"));
     assert!(!dir.join("bad.json").exists());
+    // Everything held out: nothing to fit on, and nothing written.
+    let none = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .args([
+            "fit-first-move",
+            "--by-path",
+            "--limit",
+            "20",
+            "--hold-out",
+            "0..20",
+        ])
+        .arg("--out")
+        .arg(dir.join("none.json"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("no start left to fit on"));
+    assert!(!dir.join("none.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
