@@ -320,7 +320,9 @@ pub struct Step {
     pub reached: Vec<String>,
     /// When this step explored (stage 4): every way on it scored, by id, in the order
     /// scored; the frontiers' waypoint ids when it explored the memory, the candidates'
-    /// ids otherwise. Empty when it did not explore, or without
+    /// ids otherwise. The first move of a route with the learned model
+    /// ([`NavigatorConfig::first_move_model`]): the model's score of every candidate.
+    /// Empty when it did not explore, or without
     /// [`Navigator::keep_scores`]. For inspection only: the decision does not read it.
     pub scores: Vec<(String, f32)>,
     /// The same scores as the robot's candidates see them, by candidate id: each
@@ -705,13 +707,30 @@ impl Navigator {
     /// The learned first move ([`NavigatorConfig::first_move_model`]): the way on the
     /// model scores best, before the first move only; `policy` is the active subgoal's
     /// own choice, one of the model's features.
-    fn first_move(&self, g: &PerceivedGraph, cands: &[Candidate], policy: usize) -> Option<usize> {
+    /// With [`Self::keep_scores`], the step's scores become the model's, since they
+    /// decided.
+    fn first_move(
+        &mut self,
+        g: &PerceivedGraph,
+        cands: &[Candidate],
+        policy: usize,
+    ) -> Option<usize> {
         if self.steps > 0 || !self.cfg.first_move_model {
             return None;
         }
         let ways =
             crate::first_move::features(cands, g, &self.chain, Some(policy), self.view_geometry());
-        crate::first_move::FirstMoveModel::embedded().choose(&ways)
+        let model = crate::first_move::FirstMoveModel::embedded();
+        let choice = model.choose(&ways)?;
+        if self.keep_scores {
+            let scores: Vec<(String, f32)> = (cands.iter().zip(&ways))
+                .map(|(c, f)| (c.id.clone(), model.score(f)))
+                .collect();
+            self.candidate_scores = scores.clone();
+            self.candidate_scores.sort_by(|a, b| a.0.cmp(&b.0));
+            self.scores = scores;
+        }
+        Some(choice)
     }
 
     /// How near and how wide a way on's view is, for the first-move model's features.
@@ -1708,8 +1727,15 @@ pub(crate) mod tests {
                 learned.view_geometry(),
             ))
             .unwrap();
+        learned.keep_scores(true);
         let first = learned.decide("a", &g, &start);
         assert_eq!(first.decision, Decision::Move { index: expected });
+        // What a recording shows is the model's scores, the best being the move made.
+        assert_eq!(first.candidate_scores.len(), start.len());
+        let best = (first.candidate_scores.iter())
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        assert_eq!(best.0, start[expected].id);
         // Later moves are the policy's: the same as a navigator without the model that
         // was led to the same first waypoint (its only candidate at the start).
         let at = start[expected].id.clone();
