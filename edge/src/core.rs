@@ -678,7 +678,7 @@ impl EpisodeCore {
 
 /// What a plan request says the robot sees (`G^p_t`, summarised): each label once, at
 /// its nearest, nearest first, at most `max`.
-pub fn seen_objects(g: &PerceivedGraph, max: usize) -> Vec<SeenObject> {
+fn seen_objects(g: &PerceivedGraph, max: usize) -> Vec<SeenObject> {
     let mut seen: Vec<SeenObject> = (g.objects.iter())
         .map(|o| SeenObject {
             label: o.label.clone(),

@@ -83,6 +83,18 @@ pub struct ViewGeometry {
     pub stairs_rad: f32,
 }
 
+impl ViewGeometry {
+    /// The navigator's view: `near_candidate_m`, `view_half_angle_rad` and
+    /// `stairs_elevation_rad`.
+    pub fn of(cfg: &crate::navigator::NavigatorConfig) -> Self {
+        ViewGeometry {
+            near_m: cfg.near_candidate_m,
+            half_angle_rad: cfg.view_half_angle_rad,
+            stairs_rad: cfg.stairs_elevation_rad,
+        }
+    }
+}
+
 /// The features of each way on from the start (one row per candidate, in order);
 /// `policy` is the way on the first subgoal's own policy chose (the model learns how far
 /// to trust it: an object in view it heads for is strong evidence, a guess is not).
@@ -176,6 +188,16 @@ pub struct FirstMoveModel {
 pub struct Sample {
     pub ways: Vec<[f32; N_FEATURES]>,
     pub on_path: Vec<bool>,
+}
+
+impl Sample {
+    /// Whether the start has a choice (two ways on or more, each labelled) and a right
+    /// way on among them: the only samples a fit or a hit rate counts.
+    pub fn has_choice(&self) -> bool {
+        self.ways.len() >= 2
+            && self.ways.len() == self.on_path.len()
+            && self.on_path.contains(&true)
+    }
 }
 
 /// How the weights are fitted.
@@ -286,12 +308,7 @@ impl FirstMoveModel {
     /// Fits the weights on `samples` (those without a choice, or without a way on the
     /// path, are left out). Deterministic: the same samples give the same model.
     pub fn fit(samples: &[Sample], cfg: FitConfig, fitted_on: impl Into<String>) -> Self {
-        let used: Vec<&Sample> = samples
-            .iter()
-            .filter(|s| {
-                s.ways.len() >= 2 && s.ways.len() == s.on_path.len() && s.on_path.contains(&true)
-            })
-            .collect();
+        let used: Vec<&Sample> = samples.iter().filter(|s| s.has_choice()).collect();
         let n = N_FEATURES;
         // Standardise over every way on.
         let rows: usize = used.iter().map(|s| s.ways.len()).sum();
@@ -383,12 +400,7 @@ impl FirstMoveModel {
     /// The share of `samples` (with a choice and a way on the path) whose chosen way on
     /// is on the path, and how many there were.
     pub fn hit_rate(&self, samples: &[Sample]) -> (f64, usize) {
-        let used: Vec<&Sample> = samples
-            .iter()
-            .filter(|s| {
-                s.ways.len() >= 2 && s.ways.len() == s.on_path.len() && s.on_path.contains(&true)
-            })
-            .collect();
+        let used: Vec<&Sample> = samples.iter().filter(|s| s.has_choice()).collect();
         let hits = used
             .iter()
             .filter(|s| self.choose(&s.ways).is_some_and(|i| s.on_path[i]))

@@ -718,8 +718,8 @@ impl Navigator {
         if self.steps > 0 || !self.cfg.first_move_model {
             return None;
         }
-        let ways =
-            crate::first_move::features(cands, g, &self.chain, Some(policy), self.view_geometry());
+        let view = crate::first_move::ViewGeometry::of(&self.cfg);
+        let ways = crate::first_move::features(cands, g, &self.chain, Some(policy), view);
         let model = crate::first_move::FirstMoveModel::embedded();
         let choice = model.choose(&ways)?;
         if self.keep_scores {
@@ -731,15 +731,6 @@ impl Navigator {
             self.scores = scores;
         }
         Some(choice)
-    }
-
-    /// How near and how wide a way on's view is, for the first-move model's features.
-    pub fn view_geometry(&self) -> crate::first_move::ViewGeometry {
-        crate::first_move::ViewGeometry {
-            near_m: self.cfg.near_candidate_m,
-            half_angle_rad: self.cfg.view_half_angle_rad,
-            stairs_rad: self.cfg.stairs_elevation_rad,
-        }
     }
 
     fn step(&mut self, decision: Decision, reached: Vec<String>) -> Step {
@@ -1724,7 +1715,7 @@ pub(crate) mod tests {
                 &g,
                 &learned.chain,
                 Some(policy),
-                learned.view_geometry(),
+                crate::first_move::ViewGeometry::of(&learned.cfg),
             ))
             .unwrap();
         learned.keep_scores(true);

@@ -81,14 +81,14 @@ impl EpisodeSim {
     /// the path so far, its candidates are only the path's next viewpoint. It still
     /// decides when to stop; once it has left the path or gone `moves` moves, every
     /// candidate is back.
-    pub fn lead_along(mut self, episode: &Episode, moves: usize) -> Self {
-        self.lead = episode
+    pub fn lead_along(self, episode: &Episode, moves: usize) -> Self {
+        let path = episode
             .reference_path
             .iter()
             .take(moves + 1)
             .cloned()
             .collect();
-        self
+        self.lead_path(path)
     }
 
     /// Leads the agent along `path` (start first) as [`Self::lead_along`] does along the

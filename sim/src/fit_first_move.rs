@@ -1,10 +1,10 @@
 //! `sfco-sim fit-first-move`: fits the navigator's first-move model
 //! ([`sfco_edge::first_move`]) on R2R training starts.
 //!
-//! For each training episode the start is observed as the edge observes it (the same
-//! detector, seed and candidates as `sfco-sim eval`), the rules planner makes the
-//! initial plan from the instruction and that observation as the edge's initial
-//! request carries it, and every way on gets the model's features; the right answer
+//! For each training episode the start is observed as in `sfco-sim eval` (the same
+//! detector, seed and candidates), the edge's episode core sends its initial plan
+//! request and acts on the embedded cloud's plan, and every way on gets the model's
+//! features; the right answer
 //! is the ways on from which the episode succeeds: each start is run once per way on,
 //! led there on its first move, through the whole stack (`--by-path`: the ways on that
 //! lie on the reference path, which puts more first moves on the path but fewer
@@ -16,16 +16,16 @@
 use crate::config::SimConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::{self, Episode, SplitSpec};
+use crate::sfco::{RunConfig, SfcoArgs};
 use crate::world::World;
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
-use sfco_edge::config::EdgeConfig;
-use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample};
-use sfco_edge::navigator::{Decision, Navigator};
-use sfco_planner::{Planner, RulesPlanner};
+use sfco_cloud::backend::Backend;
+use sfco_edge::core::{CoreConfig, EpisodeCore, PlanSource};
+use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample, ViewGeometry};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
-use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
+use sfco_shared::msg::{ActionKind, Task};
 use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -88,45 +88,42 @@ struct Start {
     ids: Vec<String>,
 }
 
-/// Observes, plans and featurises the start of `ep` as the edge would.
+/// Observes, plans and featurises the start of `ep`: the edge's own episode core (with
+/// the first move left to the policy) makes the initial plan request from the first
+/// observation, the rules planner answers it, and the core's first action is the
+/// hand-set navigator's choice.
 fn start_of(
     world: &World,
     cfg: &SimConfig,
-    edge: &EdgeConfig,
-    planner: &RulesPlanner,
+    core_cfg: &CoreConfig,
+    planner: &dyn Backend,
     ep: &Episode,
 ) -> Result<Start> {
     let mut sim = EpisodeSim::from_world(world, ep, &cfg.detector, cfg.eval.seed)?;
     let (det, cands) = sim.observe("fit", 0);
-    let (graph, _) = PerceivedGraph::from_detections(&det);
-    let (valid, _) = candidates::sanitize(cands.candidates);
-    let mut nav_cfg = edge.core.navigator.clone();
-    nav_cfg.first_move_model = false;
-    let mut nav = Navigator::new(nav_cfg);
-    let seen = sfco_edge::core::seen_objects(&graph, edge.core.max_seen_in_request);
-    let req = PlanRequest {
+    let task = Task {
         robot: "fit".into(),
         episode: ep.instr_id.clone(),
-        request_id: 0,
-        step: 0,
-        trigger: Trigger::Initial,
         instruction: ep.instruction.clone(),
-        history: Vec::new(),
-        perceived: seen,
-        options: PlanOptions::default(),
-        world: nav.world_seeing(&cands.at, &graph, &valid),
+        kind: ep.kind,
     };
-    let plan = planner
-        .plan(&req)
-        .map_err(|e| anyhow!("{}: {e}", ep.instr_id))?
-        .into_plan(Default::default(), "rules");
-    nav.set_plan(&plan);
-    let geometry = nav.view_geometry();
-    let hand_set = match nav.decide(&cands.at, &graph, &valid).decision {
-        Decision::Move { index } => Some(index),
+    let mut core = EpisodeCore::start(core_cfg.clone(), task, 0);
+    let req = (core.on_observation(&det, cands.clone()).request)
+        .ok_or_else(|| anyhow!("{}: the edge sent no initial plan request", ep.instr_id))?;
+    let plan = tokio::runtime::Handle::current()
+        .block_on(planner.plan(&req))
+        .map_err(|e| anyhow!("{}: {e}", ep.instr_id))?;
+    let action = core
+        .on_plan(req.request_id, &plan, PlanSource::Cloud, 0.0)
+        .action;
+    let (graph, _) = PerceivedGraph::from_detections(&det);
+    let (valid, _) = candidates::sanitize(cands.candidates);
+    let hand_set = match action.map(|a| a.kind) {
+        Some(ActionKind::MoveTo { candidate, .. }) => valid.iter().position(|c| c.id == candidate),
         _ => None,
     };
-    let ways = first_move::features(&valid, &graph, &plan.chain, hand_set, geometry);
+    let view = ViewGeometry::of(&core_cfg.navigator);
+    let ways = first_move::features(&valid, &graph, &plan.chain, hand_set, view);
     let on_path = (valid.iter())
         .map(|c| ep.reference_path.iter().skip(1).any(|v| *v == c.id))
         .collect();
@@ -141,6 +138,7 @@ fn start_of(
 /// on, led there on its first move; a way on is right when that episode succeeded.
 fn by_outcome(
     cfg: &SimConfig,
+    run_cfg: &RunConfig,
     world: &Arc<World>,
     starts: &[(Start, &Episode)],
 ) -> Result<Vec<Sample>> {
@@ -159,11 +157,7 @@ fn by_outcome(
             copies.push(copy);
         }
     }
-    let args = crate::sfco::SfcoArgs {
-        robots: 4,
-        ..crate::sfco::SfcoArgs::default()
-    };
-    let mut run_cfg = args.run_config(cfg, world.data_dir())?;
+    let mut run_cfg = run_cfg.clone();
     run_cfg.first_moves = Some(Arc::new(lead));
     let bar = crate::progress::episode_bar(copies.len(), cfg.eval.progress);
     bar.set_message("led first moves");
@@ -214,16 +208,23 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     if let Some(n) = args.limit {
         episodes.truncate(n);
     }
-    let stats = crate::stats::train_stats(&data)?;
-    let cloud = sfco_cloud::config::CloudConfig::default();
-    let planner = RulesPlanner::new(Arc::clone(&stats), cloud.rules.clone())?;
-    let edge = EdgeConfig::default();
+    // The edge and cloud settings of `sfco-sim eval` (config/*.toml when present), for
+    // the initial plans and the led runs alike; the embedded cloud's planner answers.
+    let run_cfg = SfcoArgs {
+        robots: 4,
+        ..SfcoArgs::default()
+    }
+    .run_config(cfg, &data)?;
+    let planner = (run_cfg.planner.clone())
+        .ok_or_else(|| anyhow!("fit-first-move needs the embedded cloud's planner"))?;
+    let mut core_cfg = run_cfg.core.clone();
+    core_cfg.navigator.first_move_model = false;
     let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
     bar.set_message("first moves");
     let mut fit_set: Vec<(Start, &Episode)> = Vec::new();
     let mut held = Vec::new();
     for (i, ep) in episodes.iter().enumerate() {
-        let start = start_of(&world, cfg, &edge, &planner, ep)?;
+        let start = start_of(&world, cfg, &core_cfg, planner.as_ref(), ep)?;
         if hold_out.iter().any(|r| r.contains(&i)) {
             held.push(start);
         } else {
@@ -235,7 +236,7 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     let samples: Vec<Sample> = if args.by_path {
         fit_set.iter().map(|(s, _)| s.sample.clone()).collect()
     } else {
-        by_outcome(cfg, &world, &fit_set)?
+        by_outcome(cfg, &run_cfg, &world, &fit_set)?
     };
     let fit_set: Vec<Start> = fit_set.into_iter().map(|(s, _)| s).collect();
     let ranges: Vec<String> = hold_out
@@ -273,9 +274,7 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     // The hand-set navigator's hit rate over the same starts and labels as the model's.
     let hand = |set: &[Start], labels: &[Sample]| {
         let used: Vec<(&Start, &Sample)> = (set.iter().zip(labels))
-            .filter(|(_, l)| {
-                l.ways.len() >= 2 && l.ways.len() == l.on_path.len() && l.on_path.contains(&true)
-            })
+            .filter(|(_, l)| l.has_choice())
             .collect();
         let hits = (used.iter())
             .filter(|(s, l)| s.hand_set.is_some_and(|i| l.on_path[i]))

@@ -293,33 +293,29 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     assert!((1..24).contains(&fit), "{s}");
     assert_eq!(s["labels"], "outcome");
     assert!(m.fitted_on.contains("outcome"), "{}", m.fitted_on);
-    let bad = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-        .args(["fit-first-move", "--hold-out", "3000"])
-        .arg("--out")
-        .arg(dir.join("bad.json"))
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(!bad.status.success());
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("START..END"));
-    assert!(!dir.join("bad.json").exists());
-    // Everything held out: nothing to fit on, and nothing written.
-    let none = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-        .args([
-            "fit-first-move",
-            "--by-path",
-            "--limit",
-            "20",
-            "--hold-out",
-            "0..20",
-        ])
-        .arg("--out")
-        .arg(dir.join("none.json"))
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(!none.status.success());
-    assert!(String::from_utf8_lossy(&none.stderr).contains("no start left to fit on"));
-    assert!(!dir.join("none.json").exists());
+    // Refused, with this in the error, and nothing written.
+    let refused = |args: &[&str], why: &str| {
+        let out_file = dir.join("refused.json");
+        let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+            .arg("fit-first-move")
+            .args(args)
+            .arg("--out")
+            .arg(&out_file)
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(why),
+            "{out:?}"
+        );
+        assert!(!out_file.exists(), "{args:?}");
+    };
+    refused(&["--hold-out", "3000"], "START..END");
+    // Everything held out: nothing to fit on.
+    refused(
+        &["--by-path", "--limit", "20", "--hold-out", "0..20"],
+        "no start left to fit on",
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
