@@ -561,6 +561,10 @@ fn length(route_m: Option<f32>) -> Option<f32> {
 
 impl Navigator {
     pub fn new(cfg: NavigatorConfig) -> Self {
+        if cfg.first_move_model {
+            // Parsed once per process, at an episode's start rather than in its first step.
+            crate::first_move::FirstMoveModel::embedded();
+        }
         Navigator {
             cfg,
             goal: String::new(),
