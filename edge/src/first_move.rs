@@ -172,7 +172,7 @@ pub struct FirstMoveModel {
     pub version: u32,
     /// What it was fitted on (for people).
     pub fitted_on: String,
-    /// Starts it was fitted on (with a choice and the path's move among the ways on).
+    /// Starts it was fitted on (with a choice and a right way on among them).
     pub samples: u32,
     /// The features' names ([`FEATURES`]).
     pub features: Vec<String>,
