@@ -2,6 +2,7 @@
 //!
 //! - [`navigator`]: the fast reactive navigator (pure);
 //! - [`first_move`]: the learned first move of a route (pure);
+//! - [`pacing`]: the learned move budget of a route (pure);
 //! - [`core`]: one episode's bridge + navigator + trigger rule (pure state machine);
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
@@ -20,6 +21,7 @@ pub mod config;
 pub mod core;
 pub mod first_move;
 pub mod navigator;
+pub mod pacing;
 #[cfg(feature = "rerun")]
 pub mod recorder;
 #[cfg(not(feature = "rerun"))]

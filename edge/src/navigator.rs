@@ -70,9 +70,15 @@ pub struct NavigatorConfig {
     /// up after `ceil((pace_moves - moves made) / subgoals left before the stop)` moves
     /// (at least 1, at most `max_moves_per_subgoal`), so the chain reaches its final
     /// stop, where the robot stops on purpose, instead of running into the step cap
-    /// half way. 0 turns pacing off. A fixed budget: [`Self::pace_from_plan`] paces
-    /// over the plan's own estimate instead, and wins when the plan has one.
+    /// half way. 0: no fixed budget ([`Self::pace_prior`] gives one, else pacing is
+    /// off). [`Self::pace_from_plan`] paces over the plan's own estimate instead, and
+    /// wins when the plan has one.
     pub pace_moves: u32,
+    /// Without `pace_moves`: the budget is the learned prior's
+    /// ([`crate::pacing::PacingPrior`], fitted on R2R training episodes by outcome by
+    /// `sfco-sim fit-pacing`) for the number of subgoals before the stop in the route's
+    /// first plan, fixed for the episode.
+    pub pace_prior: bool,
     /// Pace the chain over the plan's estimate of the route's length
     /// ([`Plan::route_m`]), as `pace_moves` does over a fixed count: the moves left are
     /// `ceil((route_m - metres travelled) / metres per move)`, the metres per move being
@@ -151,7 +157,8 @@ impl Default for NavigatorConfig {
             revisit_penalty: 2.0,
             stairs_elevation_rad: 0.15,
             max_moves_per_subgoal: 4,
-            pace_moves: 7,
+            pace_moves: 0,
+            pace_prior: true,
             pace_from_plan: false,
             forward_weight: 1.0,
             lookahead_weight: 0.5,
@@ -183,6 +190,7 @@ pub struct ObjectGoalConfig {
     pub max_steps: u32,
     pub max_moves_per_subgoal: u32,
     pub pace_moves: u32,
+    pub pace_prior: bool,
     pub pace_from_plan: bool,
     pub search_moves: u32,
     pub memory: bool,
@@ -203,6 +211,7 @@ impl Default for ObjectGoalConfig {
             max_steps: 30,
             max_moves_per_subgoal: 5,
             pace_moves: 0,
+            pace_prior: false,
             pace_from_plan: false,
             search_moves: 20,
             memory: true,
@@ -226,6 +235,7 @@ impl ObjectGoalConfig {
             max_steps: base.max_steps,
             max_moves_per_subgoal: base.max_moves_per_subgoal,
             pace_moves: base.pace_moves,
+            pace_prior: base.pace_prior,
             pace_from_plan: base.pace_from_plan,
             search_moves: base.search_moves,
             memory: base.memory,
@@ -247,6 +257,7 @@ impl ObjectGoalConfig {
             max_steps: self.max_steps,
             max_moves_per_subgoal: self.max_moves_per_subgoal,
             pace_moves: self.pace_moves,
+            pace_prior: self.pace_prior,
             pace_from_plan: self.pace_from_plan,
             search_moves: self.search_moves,
             memory: self.memory,
@@ -535,6 +546,9 @@ pub struct Navigator {
     /// The plan's estimate of the route's length, metres ([`Plan::route_m`]), else
     /// `own_route_m`.
     route_m: Option<f32>,
+    /// The route's move budget, fixed by its first plan (`pace_moves`, else the learned
+    /// prior's with `pace_prior`); None: not paced by moves.
+    pace_budget: Option<u32>,
     /// The edge's own estimate, for plans that carry none ([`Self::set_route_estimate`]).
     own_route_m: Option<f32>,
     /// Metres moved so far (the candidates' distances).
@@ -561,9 +575,12 @@ fn length(route_m: Option<f32>) -> Option<f32> {
 
 impl Navigator {
     pub fn new(cfg: NavigatorConfig) -> Self {
+        // Parsed once per process, at an episode's start rather than in its first step.
         if cfg.first_move_model {
-            // Parsed once per process, at an episode's start rather than in its first step.
             crate::first_move::FirstMoveModel::embedded();
+        }
+        if cfg.pace_prior {
+            crate::pacing::PacingPrior::embedded();
         }
         Navigator {
             cfg,
@@ -573,6 +590,7 @@ impl Navigator {
             steps: 0,
             moves_on_subgoal: 0,
             route_m: None,
+            pace_budget: None,
             own_route_m: None,
             travelled_m: 0.0,
             first_hop_m: 0.0,
@@ -596,6 +614,17 @@ impl Navigator {
             && matches!((self.current(), plan.chain.first()), (Some(a), Some(b)) if same(a, b));
         self.goal = sfco_shared::labels::normalize(&plan.goal);
         self.chain = plan.chain.clone();
+        if self.pace_budget.is_none() {
+            // The route's budget comes with its first plan and holds for the episode.
+            self.pace_budget = if self.cfg.pace_moves > 0 {
+                Some(self.cfg.pace_moves)
+            } else if self.cfg.pace_prior {
+                let n = crate::pacing::subgoals_before_stop(plan.chain.len());
+                Some(crate::pacing::PacingPrior::embedded().budget(n))
+            } else {
+                None
+            };
+        }
         self.route_m = length(plan.route_m).or(self.own_route_m);
         self.idx = 0;
         if !keep {
@@ -628,6 +657,12 @@ impl Navigator {
     /// Labels of the imagined graph active now (empty without a plan).
     pub fn imagined(&self) -> &[String] {
         self.current().map_or(&[], |s| s.imagined.nodes.as_slice())
+    }
+
+    /// The route's move budget (see [`NavigatorConfig::pace_prior`]); None before the
+    /// first plan, or when moves do not pace the route.
+    pub fn pace_budget(&self) -> Option<u32> {
+        self.pace_budget
     }
 
     pub fn steps(&self) -> u32 {
@@ -830,8 +865,8 @@ impl Navigator {
         }
     }
 
-    /// Moves the active subgoal may take before it is given up (see `pace_moves` and
-    /// `pace_from_plan`).
+    /// Moves the active subgoal may take before it is given up (see `pace_moves`,
+    /// `pace_prior` and `pace_from_plan`).
     fn move_budget(&self) -> u32 {
         let cap = self.cfg.max_moves_per_subgoal;
         let hop = self.hop_m();
@@ -840,8 +875,10 @@ impl Navigator {
             .filter(|_| self.cfg.pace_from_plan && hop > 0.0);
         let moves_left = match by_plan {
             Some(route) => ((route - self.travelled_m).max(0.0) / hop).ceil() as u32,
-            None if self.cfg.pace_moves > 0 => self.cfg.pace_moves.saturating_sub(self.steps),
-            None => return cap,
+            None => match self.pace_budget {
+                Some(budget) => budget.saturating_sub(self.steps),
+                None => return cap,
+            },
         };
         // Subgoals left before the final stop, the active one included.
         let before_stop = self.chain.len().saturating_sub(self.idx + 1).max(1) as u32;
@@ -1292,9 +1329,12 @@ pub(crate) mod tests {
 
     /// The defaults with the first move left to the subgoal's policy: these tests pin
     /// the policies; the learned first move has its own test.
+    /// The route defaults without what is learned (the first-move model, the pacing
+    /// prior), so the policy tests do not move with a refit.
     fn policy_cfg() -> NavigatorConfig {
         NavigatorConfig {
             first_move_model: false,
+            pace_moves: 7,
             ..NavigatorConfig::default()
         }
     }
@@ -1810,6 +1850,7 @@ pub(crate) mod tests {
         let first_given_up = |pace_moves: u32| {
             let mut nav = Navigator::new(NavigatorConfig {
                 pace_moves,
+                pace_prior: false,
                 ..policy_cfg()
             });
             nav.set_plan(&plan(&chain));
@@ -1825,6 +1866,49 @@ pub(crate) mod tests {
         // ceil(7 / 5) = 2 moves, against max_moves_per_subgoal (4) without pacing.
         assert_eq!(first_given_up(7), 2);
         assert_eq!(first_given_up(0), 4);
+    }
+
+    #[test]
+    fn the_learned_budget_is_the_first_plans_and_holds_for_the_episode() {
+        use crate::pacing::{subgoals_before_stop, PacingPrior};
+        let prior = PacingPrior::embedded();
+        let long = [
+            ("sofa", Skill::Approach, &[][..]),
+            ("desk", Skill::Approach, &[]),
+            ("lamp", Skill::Approach, &[]),
+            ("tv", Skill::Stop, &[]),
+        ];
+        let cfg = NavigatorConfig {
+            pace_moves: 0,
+            pace_prior: true,
+            ..policy_cfg()
+        };
+        let mut nav = Navigator::new(cfg.clone());
+        assert_eq!(nav.pace_budget(), None);
+        nav.set_plan(&plan(&long));
+        let budget = prior.budget(subgoals_before_stop(long.len()));
+        assert_eq!(nav.pace_budget(), Some(budget));
+        // A re-plan with a shorter chain keeps the route's budget.
+        nav.set_plan(&plan(&long[2..]));
+        assert_eq!(nav.pace_budget(), Some(budget));
+        // A fixed budget wins over the prior; neither: not paced by moves.
+        let mut fixed = Navigator::new(NavigatorConfig {
+            pace_moves: 5,
+            ..cfg.clone()
+        });
+        fixed.set_plan(&plan(&long));
+        assert_eq!(fixed.pace_budget(), Some(5));
+        let mut off = Navigator::new(NavigatorConfig {
+            pace_prior: false,
+            ..cfg
+        });
+        off.set_plan(&plan(&long));
+        assert_eq!(off.pace_budget(), None);
+        // The route defaults pace by the prior, object-goal tasks not at all.
+        let d = NavigatorConfig::default();
+        assert!(d.pace_prior && d.pace_moves == 0);
+        let og = ObjectGoalConfig::default().apply(&d);
+        assert!(!og.pace_prior && og.pace_moves == 0 && !og.pace_from_plan);
     }
 
     #[test]

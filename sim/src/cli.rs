@@ -50,6 +50,9 @@ pub enum Command {
     /// Fit the navigator's first-move model on R2R training starts and write it (the
     /// build embeds config/first-move.json)
     FitFirstMove(crate::fit_first_move::FitFirstMoveArgs),
+    /// Fit the route's move budget by plan (the pacing prior) on R2R training episodes
+    /// by outcome and write it (the build embeds config/pacing.json)
+    FitPacing(crate::fit_pacing::FitPacingArgs),
 }
 
 #[derive(Debug, Args)]
@@ -222,6 +225,11 @@ pub async fn run(cli: Cli) -> Result<()> {
         })
         .await
         .context("fit-first-move task")?,
+        Command::FitPacing(args) => {
+            tokio::task::spawn_blocking(move || crate::fit_pacing::fit_pacing_command(&cfg, &args))
+                .await
+                .context("fit-pacing task")?
+        }
     }
 }
 

@@ -25,7 +25,7 @@ use sfco_edge::core::{CoreConfig, EpisodeCore, PlanSource};
 use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample, ViewGeometry};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
-use sfco_shared::msg::{ActionKind, Task};
+use sfco_shared::msg::{Action, ActionKind, Candidates, Detections, Plan, Task};
 use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -63,7 +63,7 @@ pub struct FitFirstMoveArgs {
     pub json: bool,
 }
 
-fn parse_range(s: &str) -> Result<Range<usize>> {
+pub(crate) fn parse_range(s: &str) -> Result<Range<usize>> {
     let (a, b) = s
         .split_once("..")
         .ok_or_else(|| anyhow!("--hold-out {s:?}: give START..END, e.g. 0..3000"))?;
@@ -88,17 +88,26 @@ struct Start {
     ids: Vec<String>,
 }
 
-/// Observes, plans and featurises the start of `ep`: the edge's own episode core (with
-/// the first move left to the policy) makes the initial plan request from the first
-/// observation, the rules planner answers it, and the core's first action is the
-/// hand-set navigator's choice.
-fn start_of(
+/// An episode's start as `sfco-sim eval` sees it, and the edge's answer to it.
+pub(crate) struct FirstPlan {
+    pub det: Detections,
+    pub cands: Candidates,
+    /// The plan the initial plan request got.
+    pub plan: Plan,
+    /// The core's first action on that plan.
+    pub action: Option<Action>,
+}
+
+/// Observes and plans the start of `ep`: the edge's own episode core makes the initial
+/// plan request from the first observation, the run's planner answers it, and the core
+/// acts on the plan.
+pub(crate) fn first_plan(
     world: &World,
     cfg: &SimConfig,
     core_cfg: &CoreConfig,
     planner: &dyn Backend,
     ep: &Episode,
-) -> Result<Start> {
+) -> Result<FirstPlan> {
     let mut sim = EpisodeSim::from_world(world, ep, &cfg.detector, cfg.eval.seed)?;
     let (det, cands) = sim.observe("fit", 0);
     let task = Task {
@@ -116,6 +125,29 @@ fn start_of(
     let action = core
         .on_plan(req.request_id, &plan, PlanSource::Cloud, 0.0)
         .action;
+    Ok(FirstPlan {
+        det,
+        cands,
+        plan,
+        action,
+    })
+}
+
+/// Observes, plans and featurises the start of `ep` ([`first_plan`], with the first move
+/// left to the policy): the core's first action is the hand-set navigator's choice.
+fn start_of(
+    world: &World,
+    cfg: &SimConfig,
+    core_cfg: &CoreConfig,
+    planner: &dyn Backend,
+    ep: &Episode,
+) -> Result<Start> {
+    let FirstPlan {
+        det,
+        cands,
+        plan,
+        action,
+    } = first_plan(world, cfg, core_cfg, planner, ep)?;
     let (graph, _) = PerceivedGraph::from_detections(&det);
     let (valid, _) = candidates::sanitize(cands.candidates);
     let hand_set = match action.map(|a| a.kind) {

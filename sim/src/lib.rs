@@ -18,6 +18,9 @@
 //! - [`serve_ros2`]: `sfco-sim serve --ros2`, that robot as a ROS 2 node on rmw_zenoh.
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
+//! - [`fit_first_move`], [`fit_pacing`]: `sfco-sim fit-first-move` and `fit-pacing`,
+//!   the edge's learned first move and route budget, fitted on R2R training episodes by
+//!   outcome through the whole stack.
 //! - [`progress`]: the progress bars of the eval commands.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
@@ -34,6 +37,7 @@ pub mod episodes;
 pub mod error;
 pub mod eval;
 pub mod fit_first_move;
+pub mod fit_pacing;
 pub mod geom;
 pub mod par;
 pub mod progress;

@@ -277,6 +277,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 let ours = memory
                     && object_goal
                     && pacing
+                    && f.pacing_prior
                     && clutter
                     && free
                     && f.first_move
@@ -297,7 +298,11 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 if psi { "psi" } else { "paper" },
                 mark(memory),
                 mark(object_goal),
-                mark(pacing),
+                match (pacing, f.pacing_prior) {
+                    (false, _) => mark(false),
+                    (true, true) => "learned",
+                    (true, false) => "fixed",
+                },
                 mark(clutter),
                 mark(free),
                 mark(f.first_move),

@@ -10,8 +10,9 @@
 //! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
 //! memory, local exploration only), `object-goal` (`no-object-goal`: REVERIE tasks run
 //! the route navigator, without the `[core.object_goal]` overrides), `pacing`
-//! (`no-pacing`: neither `pace_moves` nor `pace_from_plan`, each subgoal keeps its
-//! `max_moves_per_subgoal`) and
+//! (`no-pacing`: neither `pace_moves`, `pace_prior` nor `pace_from_plan`, each subgoal keeps its
+//! `max_moves_per_subgoal`), `pacing-prior` (`fixed-pacing`: every route gets the
+//! learned prior's pooled budget instead of its plan's, `pace_moves = pooled_moves`) and
 //! `clutter` (`no-clutter`: the first exploring move ignores clutter,
 //! `first_move_clutter = 0`), `free` (`no-free`: the first exploring move ignores free
 //! space, `free_weight = 0`), `first-move` (`no-first-move`: the first move is the
@@ -57,8 +58,11 @@ pub enum Setting {
     NoMemory,
     /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
     NoObjectGoal,
-    /// No pacing of the chain (`pace_moves = 0`, `pace_from_plan = false`).
+    /// No pacing of the chain (`pace_moves = 0`, `pace_prior` and `pace_from_plan` off).
     NoPacing,
+    /// One budget for every route instead of the learned prior's by plan: the prior's
+    /// pooled budget (`pace_moves = pooled_moves`, `pace_prior = false`).
+    FixedPacing,
     /// The first exploring move ignores clutter (`first_move_clutter = 0`).
     NoClutter,
     /// The first exploring move ignores free space (`free_weight = 0`).
@@ -84,6 +88,7 @@ impl Setting {
             Setting::NoMemory => "no-memory".into(),
             Setting::NoObjectGoal => "no-object-goal".into(),
             Setting::NoPacing => "no-pacing".into(),
+            Setting::FixedPacing => "fixed-pacing".into(),
             Setting::NoClutter => "no-clutter".into(),
             Setting::NoFree => "no-free".into(),
             Setting::NoFirstMove => "no-first-move".into(),
@@ -123,9 +128,29 @@ impl Setting {
             }
             Setting::NoPacing => {
                 core.navigator.pace_moves = 0;
+                core.navigator.pace_prior = false;
                 core.navigator.pace_from_plan = false;
                 core.object_goal.pace_moves = 0;
+                core.object_goal.pace_prior = false;
                 core.object_goal.pace_from_plan = false;
+            }
+            Setting::FixedPacing => {
+                let pooled = sfco_edge::pacing::PacingPrior::embedded().pooled_moves;
+                for (moves, prior) in [
+                    (
+                        &mut core.navigator.pace_moves,
+                        &mut core.navigator.pace_prior,
+                    ),
+                    (
+                        &mut core.object_goal.pace_moves,
+                        &mut core.object_goal.pace_prior,
+                    ),
+                ] {
+                    if *prior {
+                        *moves = pooled;
+                        *prior = false;
+                    }
+                }
             }
             Setting::NoClutter => {
                 core.navigator.first_move_clutter = 0.0;
@@ -178,6 +203,7 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "memory" | "no-memory" => Setting::NoMemory,
             "object-goal" | "no-object-goal" => Setting::NoObjectGoal,
             "pacing" | "no-pacing" => Setting::NoPacing,
+            "pacing-prior" | "no-pacing-prior" | "fixed-pacing" => Setting::FixedPacing,
             "clutter" | "no-clutter" => Setting::NoClutter,
             "free" | "no-free" => Setting::NoFree,
             "first-move" | "no-first-move" => Setting::NoFirstMove,
@@ -185,8 +211,8 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "progress" | "no-progress" => Setting::NoProgress,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
-                 chain+object-skill, bound-psi, memory, object-goal, pacing, clutter, free, \
-                 first-move, world or progress"
+                 chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
+                 clutter, free, first-move, world or progress"
             ),
         };
         if out.contains(&setting) {
@@ -226,8 +252,10 @@ pub struct SettingFacts {
     pub memory: bool,
     /// Object-goal tasks run with the `[core.object_goal]` overrides.
     pub object_goal: bool,
-    /// The chain is paced (`pace_moves > 0`).
+    /// The chain is paced (`pace_moves > 0`, `pace_prior` or `pace_from_plan`).
     pub pacing: bool,
+    /// By the learned prior's budget (`pace_prior` without `pace_moves`).
+    pub pacing_prior: bool,
     /// The first exploring move weighs clutter (`first_move_clutter > 0`).
     pub clutter: bool,
     /// The first exploring move weighs free space (`free_weight > 0`).
@@ -259,7 +287,8 @@ impl SettingFacts {
             no_object_skill: core.options.no_object_skill,
             memory: nav.memory,
             object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
-            pacing: nav.pace_moves > 0 || nav.pace_from_plan,
+            pacing: nav.pace_moves > 0 || nav.pace_prior || nav.pace_from_plan,
+            pacing_prior: nav.pace_moves == 0 && nav.pace_prior,
             clutter: nav.first_move_clutter > 0.0,
             free: nav.free_weight > 0.0,
             first_move: nav.first_move_model,
@@ -421,7 +450,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 43] = [
+    const SETTING_FIELDS: [&str; 44] = [
         "agent",
         "bound",
         "build",
@@ -444,6 +473,7 @@ mod tests {
         "no_object_skill",
         "object_goal",
         "pacing",
+        "pacing_prior",
         "planner",
         "planner_calls_per_episode",
         "progress",
@@ -614,7 +644,19 @@ mod tests {
             vec![Setting::NoMemory, Setting::NoObjectGoal]
         );
         let pc = apply(Setting::NoPacing);
-        assert!(base.navigator.pace_moves > 0 && pc.navigator.pace_moves == 0);
+        assert!(base.navigator.pace_prior && !pc.navigator.pace_prior);
+        assert_eq!(pc.navigator.pace_moves, 0);
+        let fx = apply(Setting::FixedPacing);
+        assert!(!fx.navigator.pace_prior);
+        assert_eq!(
+            fx.navigator.pace_moves,
+            sfco_edge::pacing::PacingPrior::embedded().pooled_moves
+        );
+        assert_eq!(fx.object_goal, base.object_goal);
+        assert_eq!(
+            parse_ablate("pacing-prior").unwrap(),
+            vec![Setting::FixedPacing]
+        );
         assert_eq!(
             pc.navigator.first_move_clutter,
             base.navigator.first_move_clutter

@@ -319,3 +319,85 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `sfco-sim fit-pacing` runs the episodes not held out once per budget through the
+/// whole stack and writes a prior the edge loads: a budget per group of plans, the
+/// pooled one where a group's own does not win clearly; bad arguments are refused
+/// before any work, and nothing is written.
+#[test]
+fn fit_pacing_writes_a_prior_the_edge_loads() {
+    let dir = std::env::temp_dir().join(format!("sfco-fit-pacing-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |args: &[&str], out_file: &std::path::Path| {
+        Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+            .arg("fit-pacing")
+            .args(args)
+            .arg("--out")
+            .arg(out_file)
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap()
+    };
+    let out_file = dir.join("p.json");
+    let args = [
+        "--limit",
+        "60",
+        "--hold-out",
+        "0..20",
+        "--budgets",
+        "3,7",
+        "--min-group",
+        "10",
+        "--json",
+    ];
+    let out = run(&args, &out_file);
+    assert!(out.status.success(), "{out:?}");
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let prior = sfco_edge::pacing::PacingPrior::load(&out_file).unwrap();
+    assert_eq!(s["episodes"], 40, "{s}");
+    assert!(
+        prior.fitted_on.contains("40 r2r_train episodes"),
+        "{prior:?}"
+    );
+    // The pooled budget is the better of the two over all 40 episodes.
+    let sr: Vec<f64> = (s["sr_by_budget"].as_array().unwrap().iter())
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(sr.len(), 2);
+    let pooled = if sr[1] >= sr[0] { 7 } else { 3 };
+    assert_eq!(prior.pooled_moves, pooled, "{s}");
+    let groups = s["groups"].as_array().unwrap();
+    assert_eq!(groups.len(), prior.groups.len());
+    let mut episodes = 0;
+    for (g, p) in groups.iter().zip(&prior.groups) {
+        assert_eq!(g["moves"].as_u64().unwrap(), u64::from(p.moves));
+        assert!([3, 7].contains(&p.moves), "{prior:?}");
+        // A group's own budget only where it beats the pooled one by 2 standard errors.
+        if p.moves != pooled {
+            assert!(g["z"].as_f64().unwrap() >= 2.0, "{s}");
+        }
+        episodes += g["episodes"].as_u64().unwrap();
+    }
+    assert_eq!(episodes, 40, "{s}");
+    // The same fit again gives the same file.
+    let again = dir.join("again.json");
+    assert!(run(&args, &again).status.success());
+    assert_eq!(
+        std::fs::read(&out_file).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+    let refused = |args: &[&str], why: &str| {
+        let out_file = dir.join("refused.json");
+        let out = run(args, &out_file);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(why),
+            "{out:?}"
+        );
+        assert!(!out_file.exists(), "{args:?}");
+    };
+    refused(&["--budgets", "0,7"], "at least 1 move");
+    refused(&["--limit", "20", "--hold-out", "0..20"], "no episode left");
+    refused(&["--hold-out", "7"], "START..END");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 61] = [
+const SUMMARY_KEYS: [&str; 62] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -62,6 +62,7 @@ const SUMMARY_KEYS: [&str; 61] = [
     "memory",
     "object_goal",
     "pacing",
+    "pacing_prior",
     "clutter",
     "first_move",
     "free",

@@ -1,0 +1,426 @@
+//! `sfco-sim fit-pacing`: fits the route's move budget ([`sfco_edge::pacing`]) on R2R
+//! training episodes, by outcome.
+//!
+//! Every fitting episode is planned as in `sfco-sim eval` (the edge's episode core sends
+//! the initial plan request from the first observation, the embedded cloud's planner
+//! answers) and grouped by the number of subgoals before the stop in that plan. It is
+//! then run through the whole stack once per candidate budget (`pace_moves = B`), and
+//! each group gets the budget under which most of its episodes succeed (the smaller one
+//! on a tie), if that beats the pooled budget (the best over all of them) by `--min-z`
+//! standard errors of the paired difference over the group's episodes (a sign test on
+//! the episodes that succeed under one budget only); else the pooled budget. Per-group
+//! bests that do not pass it are noise: they lose SR on the held-out slices. A group
+//! with fewer than `--min-group` episodes gets the pooled budget, and plans longer than
+//! the last group that has enough go into it. The fit leaves out the episodes the project measures on, as `fit-first-move`
+//! does.
+
+use crate::config::SimConfig;
+use crate::episodes::{self, Episode, SplitSpec};
+use crate::fit_first_move::{first_plan, parse_range};
+use crate::sfco::{RunConfig, SfcoArgs};
+use crate::world::World;
+use anyhow::{anyhow, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use sfco_edge::pacing::{subgoals_before_stop, PacingGroup, PacingPrior};
+use std::collections::HashMap;
+use std::ops::Range;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Debug, Args)]
+pub struct FitPacingArgs {
+    /// Output file (the build embeds config/pacing.json)
+    #[arg(long, value_name = "FILE", default_value = "config/pacing.json")]
+    pub out: PathBuf,
+    /// Episodes of r2r_train (in file order) left out of the fit, as START..END ranges
+    #[arg(
+        long,
+        value_name = "RANGE",
+        value_delimiter = ',',
+        default_value = "0..3000,5000..9000"
+    )]
+    pub hold_out: Vec<String>,
+    /// Only the first N episodes of r2r_train (held-out ranges count among them)
+    #[arg(long, value_name = "N")]
+    pub limit: Option<usize>,
+    /// The budgets tried, in moves
+    #[arg(
+        long,
+        value_name = "MOVES",
+        value_delimiter = ',',
+        default_value = "4,5,6,7,8,9,10,11,12"
+    )]
+    pub budgets: Vec<u32>,
+    /// A group needs this many episodes for a budget of its own
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub min_group: usize,
+    /// A group's own best budget replaces the pooled one only when it wins by this many
+    /// standard errors (paired, over the group's episodes); 0 takes every group's best
+    #[arg(long, value_name = "Z", default_value_t = 2.0)]
+    pub min_z: f64,
+    /// Print the summary as JSON instead of a table
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The budget with the most successes (the smaller on a tie), and that count.
+fn best(budgets: &[u32], successes: impl Fn(usize) -> usize) -> (u32, usize) {
+    let mut out = (budgets[0], successes(0));
+    for (k, &b) in budgets.iter().enumerate().skip(1) {
+        let n = successes(k);
+        if n > out.1 || (n == out.1 && b < out.0) {
+            out = (b, n);
+        }
+    }
+    out
+}
+
+/// One group of the fit, for the summary.
+#[derive(Debug, Serialize)]
+struct GroupFit {
+    subgoals: u32,
+    /// Also every longer plan.
+    or_more: bool,
+    episodes: usize,
+    moves: u32,
+    /// The group's own best budget, and by how many standard errors it beats the pooled
+    /// budget over the group's episodes (0 when it is the pooled budget).
+    best_moves: u32,
+    z: f64,
+    /// SR [%] of the group's episodes per budget tried.
+    sr: Vec<f64>,
+}
+
+/// By how many standard errors `a` beats `b` over the picked episodes: (wins - losses) /
+/// sqrt(wins + losses), counting the episodes that succeed under one of them only.
+fn paired_z(a: &[bool], b: &[bool], pick: impl Fn(usize) -> bool) -> f64 {
+    let (mut wins, mut losses) = (0usize, 0usize);
+    for i in (0..a.len()).filter(|&i| pick(i)) {
+        match (a[i], b[i]) {
+            (true, false) => wins += 1,
+            (false, true) => losses += 1,
+            _ => {}
+        }
+    }
+    if wins + losses == 0 {
+        return 0.0;
+    }
+    (wins as f64 - losses as f64) / ((wins + losses) as f64).sqrt()
+}
+
+/// Chooses the groups' budgets: `groups[i]` is the number of subgoals of episode `i`,
+/// `success[k][i]` whether it succeeded with `budgets[k]`.
+fn choose(
+    budgets: &[u32],
+    groups: &[u32],
+    success: &[Vec<bool>],
+    min_group: usize,
+    min_z: f64,
+) -> (u32, Vec<GroupFit>) {
+    let count = |i: usize, pick: &dyn Fn(u32) -> bool, k: usize| {
+        (0..i).filter(|&e| pick(groups[e]) && success[k][e]).count()
+    };
+    let n = groups.len();
+    let (pooled, _) = best(budgets, |k| count(n, &|_| true, k));
+    // The last group: the most subgoals that, with every longer plan, still has enough.
+    let max = groups.iter().copied().max().unwrap_or(1);
+    let last = (1..=max)
+        .rev()
+        .find(|&g| groups.iter().filter(|&&x| x >= g).count() >= min_group)
+        .unwrap_or(1);
+    let fits = (1..=last)
+        .map(|g| {
+            let pick = move |x: u32| if g == last { x >= g } else { x == g };
+            let size = groups.iter().filter(|&&x| pick(x)).count();
+            let (own, _) = best(budgets, |k| count(n, &pick, k));
+            let at = |b: u32| budgets.iter().position(|&x| x == b).unwrap_or(0);
+            let z = paired_z(&success[at(own)], &success[at(pooled)], |e| pick(groups[e]));
+            let moves = if size >= min_group && own != pooled && z >= min_z {
+                own
+            } else {
+                pooled
+            };
+            let sr = (0..budgets.len())
+                .map(|k| 100.0 * count(n, &pick, k) as f64 / size.max(1) as f64)
+                .collect();
+            GroupFit {
+                subgoals: g,
+                or_more: g == last,
+                episodes: size,
+                moves,
+                best_moves: own,
+                z,
+                sr,
+            }
+        })
+        .collect();
+    (pooled, fits)
+}
+
+/// `sfco-sim fit-pacing`.
+pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
+    anyhow::ensure!(!args.budgets.is_empty(), "--budgets: give at least one");
+    anyhow::ensure!(
+        args.budgets.iter().all(|&b| b > 0),
+        "--budgets {:?}: a budget is at least 1 move",
+        args.budgets
+    );
+    let hold_out: Vec<Range<usize>> = (args.hold_out.iter())
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| parse_range(s))
+        .collect::<Result<_>>()?;
+    let world = Arc::new(World::open(cfg.data.as_deref(), cfg.world.clone())?);
+    let data = world.data_dir().to_path_buf();
+    let mut all = episodes::load_split(&data, &SplitSpec::Named("r2r_train".into()))?;
+    if let Some(n) = args.limit {
+        all.truncate(n);
+    }
+    let fit: Vec<Episode> = (all.into_iter().enumerate())
+        .filter(|(i, _)| !hold_out.iter().any(|r| r.contains(i)))
+        .map(|(_, e)| e)
+        .collect();
+    anyhow::ensure!(
+        !fit.is_empty(),
+        "no episode left to fit on: every episode is held out (--hold-out); nothing written"
+    );
+    // The edge and cloud settings of `sfco-sim eval` (config/*.toml when present).
+    let run_cfg = SfcoArgs {
+        robots: 4,
+        ..SfcoArgs::default()
+    }
+    .run_config(cfg, &data)?;
+    let planner = (run_cfg.planner.clone())
+        .ok_or_else(|| anyhow!("fit-pacing needs the embedded cloud's planner"))?;
+
+    let bar = crate::progress::episode_bar(fit.len(), cfg.eval.progress);
+    bar.set_message("first plans");
+    let mut groups = Vec::with_capacity(fit.len());
+    for ep in &fit {
+        let first = first_plan(&world, cfg, &run_cfg.core, planner.as_ref(), ep)?;
+        groups.push(subgoals_before_stop(first.plan.chain.len()));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    let mut success = Vec::with_capacity(args.budgets.len());
+    for &budget in &args.budgets {
+        success.push(run_with_budget(cfg, &run_cfg, &world, &fit, budget)?);
+    }
+    let (pooled, fits) = choose(&args.budgets, &groups, &success, args.min_group, args.min_z);
+    let ranges: Vec<String> = hold_out
+        .iter()
+        .map(|r| format!("{}..{}", r.start, r.end))
+        .collect();
+    let prior = PacingPrior::new(
+        format!(
+            "{} r2r_train episodes without {}, by outcome over budgets {:?}, a group's own at z >= {} (sfco-sim fit-pacing)",
+            fit.len(),
+            if ranges.is_empty() {
+                "none".to_string()
+            } else {
+                ranges.join(", ")
+            },
+            args.budgets,
+            args.min_z
+        ),
+        pooled,
+        (fits.iter())
+            .map(|f| PacingGroup {
+                subgoals: f.subgoals,
+                moves: f.moves,
+                episodes: if f.moves != pooled || f.episodes >= args.min_group {
+                    f.episodes as u32
+                } else {
+                    0
+                },
+            })
+            .collect(),
+    );
+    prior.validate().map_err(|e| anyhow!(e))?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(&prior)? + "\n";
+    std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let k_pooled = args.budgets.iter().position(|&b| b == pooled).unwrap_or(0);
+    let sr_all: Vec<f64> = (0..args.budgets.len())
+        .map(|k| 100.0 * success[k].iter().filter(|&&s| s).count() as f64 / fit.len() as f64)
+        .collect();
+    let by_prior = (0..fit.len())
+        .filter(|&i| {
+            let b = prior.budget(groups[i]);
+            let k = args
+                .budgets
+                .iter()
+                .position(|&x| x == b)
+                .unwrap_or(k_pooled);
+            success[k][i]
+        })
+        .count();
+    let summary = serde_json::json!({
+        "out": args.out,
+        "episodes": fit.len(),
+        "hold_out": ranges,
+        "budgets": args.budgets,
+        "sr_by_budget": sr_all,
+        "pooled_moves": pooled,
+        "sr_pooled": sr_all[k_pooled],
+        "sr_prior": 100.0 * by_prior as f64 / fit.len() as f64,
+        "groups": fits,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    println!("pacing prior written to {}", args.out.display());
+    println!(
+        "{} fitting episodes; SR [%] of the episodes (fitted on, not held out) by budget:\n",
+        fit.len()
+    );
+    let head: Vec<String> = args.budgets.iter().map(|b| format!("{b}")).collect();
+    println!(
+        "| subgoals before the stop | episodes | {} | own best (z) | budget |",
+        head.join(" | ")
+    );
+    println!("|---|---|{}---|---|", "---|".repeat(args.budgets.len()));
+    let row = |name: String, n: usize, sr: &[f64], best: String, moves: String| {
+        let cells: Vec<String> = sr.iter().map(|v| format!("{v:.2}")).collect();
+        println!(
+            "| {name} | {n} | {} | {best} | {moves} |",
+            cells.join(" | ")
+        );
+    };
+    for f in &fits {
+        let name = format!("{}{}", f.subgoals, if f.or_more { " or more" } else { "" });
+        let moves = if f.moves == pooled {
+            format!("{} (pooled)", f.moves)
+        } else {
+            format!("{}", f.moves)
+        };
+        let best = format!("{} ({:.2})", f.best_moves, f.z);
+        row(name, f.episodes, &f.sr, best, moves);
+    }
+    row(
+        "all".into(),
+        fit.len(),
+        &sr_all,
+        format!("{pooled}"),
+        format!("{pooled} (pooled)"),
+    );
+    println!(
+        "\nSR on the fitting episodes: {:.2} with the prior, {:.2} with the pooled budget",
+        summary["sr_prior"].as_f64().unwrap_or(0.0),
+        sr_all[k_pooled]
+    );
+    Ok(())
+}
+
+/// Runs `episodes` through the whole stack with every route paced over `budget` moves;
+/// whether each succeeded, in order.
+fn run_with_budget(
+    cfg: &SimConfig,
+    run_cfg: &RunConfig,
+    world: &Arc<World>,
+    episodes: &[Episode],
+    budget: u32,
+) -> Result<Vec<bool>> {
+    let mut run_cfg = run_cfg.clone();
+    run_cfg.core.navigator.pace_moves = budget;
+    run_cfg.core.navigator.pace_prior = false;
+    let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
+    bar.set_message(format!("budget {budget} moves"));
+    let tick = bar.clone();
+    let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
+        world.clone(),
+        episodes.to_vec(),
+        run_cfg,
+        move |_, _| tick.inc(1),
+    ))?;
+    bar.finish_and_clear();
+    let records: Vec<_> = out.driven.iter().map(|(e, d)| d.record(e)).collect();
+    let (scores, _) = crate::eval::score(world, episodes, &records)?;
+    let by_id: HashMap<&str, bool> = scores
+        .iter()
+        .map(|s| (s.instr_id.as_str(), s.success))
+        .collect();
+    Ok(episodes
+        .iter()
+        .map(|e| by_id.get(e.instr_id.as_str()).copied().unwrap_or(false))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_group_gets_its_best_budget_and_small_groups_the_pooled_one() {
+        let budgets = [5, 7, 9];
+        // Six episodes of 1 subgoal, best at 9; four of 2, best at 5; one of 3 and one
+        // of 4, which go into the last group with min_group 2.
+        let groups = [1, 1, 1, 1, 1, 1, 2, 2, 2, 2, 3, 4];
+        let s5 = [0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 1, 0];
+        let s7 = [1, 1, 1, 0, 0, 0, 1, 1, 0, 0, 1, 1];
+        let s9 = [1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0];
+        let success: Vec<Vec<bool>> = [s5, s7, s9]
+            .iter()
+            .map(|s| s.iter().map(|&x| x == 1).collect())
+            .collect();
+        let (pooled, fits) = choose(&budgets, &groups, &success, 2, 0.0);
+        assert_eq!(pooled, 7);
+        let got: Vec<(u32, bool, usize, u32)> = fits
+            .iter()
+            .map(|f| (f.subgoals, f.or_more, f.episodes, f.moves))
+            .collect();
+        assert_eq!(
+            got,
+            vec![(1, false, 6, 9), (2, false, 4, 5), (3, true, 2, 7)]
+        );
+        assert!((fits[0].sr[2] - 100.0 * 4.0 / 6.0).abs() < 1e-9);
+        // A tie goes to the smaller budget; a group below min_group takes the pooled one.
+        assert_eq!(best(&[8, 6], |_| 3), (6, 3));
+        let (_, fits) = choose(&budgets, &groups, &success, 5, 0.0);
+        let got: Vec<(u32, u32)> = fits.iter().map(|f| (f.subgoals, f.moves)).collect();
+        assert_eq!(got, vec![(1, 9), (2, 5)]);
+        // One episode of 1 subgoal, best at 5, but below min_group: the pooled 7.
+        let groups = [1, 2, 2, 2, 2, 2];
+        let success = vec![
+            vec![true, true, true, true, false, false],
+            vec![false, true, true, true, true, true],
+        ];
+        let (pooled, fits) = choose(&[5, 7], &groups, &success, 5, 0.0);
+        assert_eq!(pooled, 7);
+        let got: Vec<(u32, usize, u32)> = fits
+            .iter()
+            .map(|f| (f.subgoals, f.episodes, f.moves))
+            .collect();
+        assert_eq!(got, vec![(1, 1, 7), (2, 5, 7)]);
+    }
+
+    #[test]
+    fn a_groups_own_budget_must_beat_the_pooled_one_by_min_z() {
+        // 1 subgoal (7 episodes): 9 wins 4 over 7 and loses none, z = 2. 2 subgoals (8
+        // episodes): 5 wins 3 over 7 and loses 1, z = 1. Pooled: 7 (8 successes, against
+        // 7 for 5 and for 9).
+        let groups = [1, 1, 1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2, 2, 2];
+        let s5 = [0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0];
+        let s7 = [1, 1, 1, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 1];
+        let s9 = [1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0];
+        let success: Vec<Vec<bool>> = [s5, s7, s9]
+            .iter()
+            .map(|s| s.iter().map(|&x| x == 1).collect())
+            .collect();
+        let moves = |min_z: f64| -> Vec<(u32, u32)> {
+            let (pooled, fits) = choose(&[5, 7, 9], &groups, &success, 1, min_z);
+            assert_eq!(pooled, 7);
+            assert!((fits[0].z - 2.0).abs() < 1e-9 && (fits[1].z - 1.0).abs() < 1e-9);
+            fits.iter().map(|f| (f.moves, f.best_moves)).collect()
+        };
+        assert_eq!(moves(0.0), vec![(9, 9), (5, 5)]);
+        assert_eq!(moves(2.0), vec![(9, 9), (7, 5)]);
+        assert_eq!(moves(2.5), vec![(7, 9), (7, 5)]);
+        assert_eq!(paired_z(&success[1], &success[1], |_| true), 0.0);
+    }
+}
