@@ -241,6 +241,9 @@ pub struct DecisionTrace {
     pub chosen: Option<String>,
     /// Index in the plan's chain of the subgoal active after the decision.
     pub active: Option<usize>,
+    /// Moves made after the decision, and the route's move budget (None: not paced by
+    /// moves; see [`crate::navigator::NavigatorConfig::pace_prior`]).
+    pub pace: Option<(u32, u32)>,
 }
 
 impl EpisodeCore {
@@ -624,6 +627,7 @@ impl EpisodeCore {
                 reached = ?decision.reached,
                 left = self.nav.chain_left(),
                 goal = self.nav.goal(),
+                budget = ?self.nav.pace_budget(),
                 ?seen,
                 decision = ?decision.decision,
                 "step"
@@ -647,6 +651,7 @@ impl EpisodeCore {
                     Decision::Stop(_) => None,
                 },
                 active: self.nav.active_index(),
+                pace: self.nav.pace_budget().map(|b| (self.nav.steps(), b)),
             });
         }
         let kind = match decision.decision {
@@ -822,6 +827,23 @@ mod tests {
         let action = fx.action.expect("action once the plan is in");
         assert!(matches!(action.kind, ActionKind::MoveTo { .. }));
         assert!(!fx.telemetry.unwrap().triggered);
+    }
+
+    #[test]
+    fn the_trace_shows_the_moves_made_of_the_routes_budget() {
+        for (pace_moves, pace_prior, want) in [(5, false, Some(5)), (0, false, None)] {
+            let mut cfg = CoreConfig::default();
+            cfg.navigator.pace_moves = pace_moves;
+            cfg.navigator.pace_prior = pace_prior;
+            let mut core = EpisodeCore::start(cfg, task(), 1);
+            core.keep_trace();
+            let (d, c) = obs(0, &[]);
+            let fx = core.on_observation(&d, c);
+            let fx = answer(&mut core, &fx).unwrap();
+            assert!(matches!(fx.action.unwrap().kind, ActionKind::MoveTo { .. }));
+            let pace = core.last_trace().expect("a trace").pace;
+            assert_eq!(pace, want.map(|b| (1, b)), "pace_moves {pace_moves}");
+        }
     }
 
     #[test]

@@ -732,6 +732,11 @@ impl Recorder {
             short_id(&tel.at),
             tel.subgoal.as_deref().unwrap_or("none (chain done)")
         );
+        if let Some((made, budget)) = trace.pace {
+            md.push_str(&format!(
+                "**moves:** {made} made of the route's budget of {budget}\n\n"
+            ));
+        }
         if trace.scores.is_empty() {
             md.push_str("no scored choice this step (a planned stop or a hop towards the goal on the map)\n\n");
         }
