@@ -14,19 +14,18 @@
 //! beside the navigator's hand-set first move.
 
 use crate::config::SimConfig;
-use crate::env::EpisodeSim;
-use crate::episodes::{self, Episode, SplitSpec};
-use crate::sfco::{RunConfig, SfcoArgs};
+use crate::episodes::Episode;
+use crate::fit::{first_plan, successes, write_json, FirstPlan, FitData, TrainEpisodes};
+use crate::sfco::RunConfig;
 use crate::world::World;
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use clap::Args;
 use sfco_cloud::backend::Backend;
-use sfco_edge::core::{CoreConfig, EpisodeCore, PlanSource};
+use sfco_edge::core::CoreConfig;
 use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample, ViewGeometry};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
-use sfco_shared::msg::{Action, ActionKind, Candidates, Detections, Plan, Task};
-use std::ops::Range;
+use sfco_shared::msg::ActionKind;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -35,17 +34,8 @@ pub struct FitFirstMoveArgs {
     /// Output file (the build embeds config/first-move.json)
     #[arg(long, value_name = "FILE", default_value = "config/first-move.json")]
     pub out: PathBuf,
-    /// Episodes of r2r_train (in file order) left out of the fit, as START..END ranges
-    #[arg(
-        long,
-        value_name = "RANGE",
-        value_delimiter = ',',
-        default_value = "0..3000,5000..9000"
-    )]
-    pub hold_out: Vec<String>,
-    /// Only the first N episodes of r2r_train (held-out ranges count among them)
-    #[arg(long, value_name = "N")]
-    pub limit: Option<usize>,
+    #[command(flatten)]
+    pub train: TrainEpisodes,
     /// L2 penalty on the standardised weights
     #[arg(long, default_value_t = 1e-3)]
     pub l2: f64,
@@ -63,22 +53,6 @@ pub struct FitFirstMoveArgs {
     pub json: bool,
 }
 
-pub(crate) fn parse_range(s: &str) -> Result<Range<usize>> {
-    let (a, b) = s
-        .split_once("..")
-        .ok_or_else(|| anyhow!("--hold-out {s:?}: give START..END, e.g. 0..3000"))?;
-    let (a, b): (usize, usize) = (
-        a.trim()
-            .parse()
-            .with_context(|| format!("--hold-out {s:?}: start"))?,
-        b.trim()
-            .parse()
-            .with_context(|| format!("--hold-out {s:?}: end"))?,
-    );
-    anyhow::ensure!(a <= b, "--hold-out {s:?}: the start is after the end");
-    Ok(a..b)
-}
-
 /// One start: the model's features and the hand-set navigator's choice.
 struct Start {
     sample: Sample,
@@ -86,51 +60,6 @@ struct Start {
     hand_set: Option<usize>,
     /// The ways on's ids.
     ids: Vec<String>,
-}
-
-/// An episode's start as `sfco-sim eval` sees it, and the edge's answer to it.
-pub(crate) struct FirstPlan {
-    pub det: Detections,
-    pub cands: Candidates,
-    /// The plan the initial plan request got.
-    pub plan: Plan,
-    /// The core's first action on that plan.
-    pub action: Option<Action>,
-}
-
-/// Observes and plans the start of `ep`: the edge's own episode core makes the initial
-/// plan request from the first observation, the run's planner answers it, and the core
-/// acts on the plan.
-pub(crate) fn first_plan(
-    world: &World,
-    cfg: &SimConfig,
-    core_cfg: &CoreConfig,
-    planner: &dyn Backend,
-    ep: &Episode,
-) -> Result<FirstPlan> {
-    let mut sim = EpisodeSim::from_world(world, ep, &cfg.detector, cfg.eval.seed)?;
-    let (det, cands) = sim.observe("fit", 0);
-    let task = Task {
-        robot: "fit".into(),
-        episode: ep.instr_id.clone(),
-        instruction: ep.instruction.clone(),
-        kind: ep.kind,
-    };
-    let mut core = EpisodeCore::start(core_cfg.clone(), task, 0);
-    let req = (core.on_observation(&det, cands.clone()).request)
-        .ok_or_else(|| anyhow!("{}: the edge sent no initial plan request", ep.instr_id))?;
-    let plan = tokio::runtime::Handle::current()
-        .block_on(planner.plan(&req))
-        .map_err(|e| anyhow!("{}: {e}", ep.instr_id))?;
-    let action = core
-        .on_plan(req.request_id, &plan, PlanSource::Cloud, 0.0)
-        .action;
-    Ok(FirstPlan {
-        det,
-        cands,
-        plan,
-        action,
-    })
 }
 
 /// Observes, plans and featurises the start of `ep` ([`first_plan`], with the first move
@@ -191,22 +120,7 @@ fn by_outcome(
     }
     let mut run_cfg = run_cfg.clone();
     run_cfg.first_moves = Some(Arc::new(lead));
-    let bar = crate::progress::episode_bar(copies.len(), cfg.eval.progress);
-    bar.set_message("led first moves");
-    let tick = bar.clone();
-    let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
-        world.clone(),
-        copies.clone(),
-        run_cfg,
-        move |_, _| tick.inc(1),
-    ))?;
-    bar.finish_and_clear();
-    let records: Vec<_> = out.driven.iter().map(|(e, d)| d.record(e)).collect();
-    let (scores, _) = crate::eval::score(world, &copies, &records)?;
-    let success: std::collections::HashMap<&str, bool> = scores
-        .iter()
-        .map(|s| (s.instr_id.as_str(), s.success))
-        .collect();
+    let success = successes(cfg, run_cfg, world, &copies, "led first moves".into())?;
     Ok(starts
         .iter()
         .enumerate()
@@ -230,34 +144,19 @@ fn by_outcome(
 
 /// `sfco-sim fit-first-move`.
 pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Result<()> {
-    let hold_out: Vec<Range<usize>> = (args.hold_out.iter())
-        .filter(|s| !s.trim().is_empty())
-        .map(|s| parse_range(s))
-        .collect::<Result<_>>()?;
-    let world = Arc::new(World::open(cfg.data.as_deref(), cfg.world.clone())?);
-    let data = world.data_dir().to_path_buf();
-    let mut episodes = episodes::load_split(&data, &SplitSpec::Named("r2r_train".into()))?;
-    if let Some(n) = args.limit {
-        episodes.truncate(n);
-    }
-    // The edge and cloud settings of `sfco-sim eval` (config/*.toml when present), for
-    // the initial plans and the led runs alike; the embedded cloud's planner answers.
-    let run_cfg = SfcoArgs {
-        robots: 4,
-        ..SfcoArgs::default()
-    }
-    .run_config(cfg, &data)?;
-    let planner = (run_cfg.planner.clone())
-        .ok_or_else(|| anyhow!("fit-first-move needs the embedded cloud's planner"))?;
+    // The settings of `sfco-sim eval`, for the initial plans and the led runs alike.
+    let fit = FitData::open(cfg, &args.train)?;
+    let (world, run_cfg) = (&fit.world, &fit.run_cfg);
+    let planner = fit.planner("fit-first-move")?;
     let mut core_cfg = run_cfg.core.clone();
     core_cfg.navigator.first_move_model = false;
-    let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
+    let bar = crate::progress::episode_bar(fit.episodes.len(), cfg.eval.progress);
     bar.set_message("first moves");
     let mut fit_set: Vec<(Start, &Episode)> = Vec::new();
     let mut held = Vec::new();
-    for (i, ep) in episodes.iter().enumerate() {
-        let start = start_of(&world, cfg, &core_cfg, planner.as_ref(), ep)?;
-        if hold_out.iter().any(|r| r.contains(&i)) {
+    for (i, ep) in &fit.episodes {
+        let start = start_of(world, cfg, &core_cfg, planner.as_ref(), ep)?;
+        if fit.is_held_out(*i) {
             held.push(start);
         } else {
             fit_set.push((start, ep));
@@ -268,13 +167,10 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
     let samples: Vec<Sample> = if args.by_path {
         fit_set.iter().map(|(s, _)| s.sample.clone()).collect()
     } else {
-        by_outcome(cfg, &run_cfg, &world, &fit_set)?
+        by_outcome(cfg, run_cfg, world, &fit_set)?
     };
     let fit_set: Vec<Start> = fit_set.into_iter().map(|(s, _)| s).collect();
-    let ranges: Vec<String> = hold_out
-        .iter()
-        .map(|r| format!("{}..{}", r.start, r.end))
-        .collect();
+    let ranges = fit.ranges();
     let model = FirstMoveModel::fit(
         &samples,
         FitConfig {
@@ -294,11 +190,7 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         "no start left to fit on: every episode is held out (--hold-out), or none has a \
          choice of ways on with a right one among them; nothing written"
     );
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let text = serde_json::to_string_pretty(&model)? + "\n";
-    std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
+    write_json(&args.out, &model)?;
 
     let held_samples: Vec<Sample> = held.iter().map(|s| s.sample.clone()).collect();
     let (fit_hit, fit_n) = model.hit_rate(&samples);
@@ -348,24 +240,4 @@ pub fn fit_first_move_command(cfg: &SimConfig, args: &FitFirstMoveArgs) -> Resul
         );
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn hold_out_ranges_parse_or_say_why_not() {
-        assert_eq!(parse_range("0..3000").unwrap(), 0..3000);
-        assert_eq!(parse_range(" 6000 .. 9000").unwrap(), 6000..9000);
-        assert!(parse_range("3000")
-            .unwrap_err()
-            .to_string()
-            .contains("START..END"));
-        assert!(parse_range("9..3")
-            .unwrap_err()
-            .to_string()
-            .contains("after"));
-        assert!(parse_range("a..3").is_err());
-    }
 }

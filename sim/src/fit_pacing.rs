@@ -15,35 +15,21 @@
 //! does.
 
 use crate::config::SimConfig;
-use crate::episodes::{self, Episode, SplitSpec};
-use crate::fit_first_move::{first_plan, parse_range};
-use crate::sfco::{RunConfig, SfcoArgs};
-use crate::world::World;
-use anyhow::{anyhow, Context, Result};
+use crate::episodes::Episode;
+use crate::fit::{first_plan, successes, write_json, FitData, TrainEpisodes};
+use anyhow::{anyhow, Result};
 use clap::Args;
 use serde::Serialize;
 use sfco_edge::pacing::{subgoals_before_stop, PacingGroup, PacingPrior};
-use std::collections::HashMap;
-use std::ops::Range;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 #[derive(Debug, Args)]
 pub struct FitPacingArgs {
     /// Output file (the build embeds config/pacing.json)
     #[arg(long, value_name = "FILE", default_value = "config/pacing.json")]
     pub out: PathBuf,
-    /// Episodes of r2r_train (in file order) left out of the fit, as START..END ranges
-    #[arg(
-        long,
-        value_name = "RANGE",
-        value_delimiter = ',',
-        default_value = "0..3000,5000..9000"
-    )]
-    pub hold_out: Vec<String>,
-    /// Only the first N episodes of r2r_train (held-out ranges count among them)
-    #[arg(long, value_name = "N")]
-    pub limit: Option<usize>,
+    #[command(flatten)]
+    pub train: TrainEpisodes,
     /// The budgets tried, in moves
     #[arg(
         long,
@@ -166,38 +152,23 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
         "--budgets {:?}: a budget is at least 1 move",
         args.budgets
     );
-    let hold_out: Vec<Range<usize>> = (args.hold_out.iter())
-        .filter(|s| !s.trim().is_empty())
-        .map(|s| parse_range(s))
-        .collect::<Result<_>>()?;
-    let world = Arc::new(World::open(cfg.data.as_deref(), cfg.world.clone())?);
-    let data = world.data_dir().to_path_buf();
-    let mut all = episodes::load_split(&data, &SplitSpec::Named("r2r_train".into()))?;
-    if let Some(n) = args.limit {
-        all.truncate(n);
-    }
-    let fit: Vec<Episode> = (all.into_iter().enumerate())
-        .filter(|(i, _)| !hold_out.iter().any(|r| r.contains(i)))
-        .map(|(_, e)| e)
+    let data = FitData::open(cfg, &args.train)?;
+    let (world, run_cfg) = (&data.world, &data.run_cfg);
+    let fit: Vec<Episode> = (data.episodes.iter())
+        .filter(|(i, _)| !data.is_held_out(*i))
+        .map(|(_, e)| e.clone())
         .collect();
     anyhow::ensure!(
         !fit.is_empty(),
         "no episode left to fit on: every episode is held out (--hold-out); nothing written"
     );
-    // The edge and cloud settings of `sfco-sim eval` (config/*.toml when present).
-    let run_cfg = SfcoArgs {
-        robots: 4,
-        ..SfcoArgs::default()
-    }
-    .run_config(cfg, &data)?;
-    let planner = (run_cfg.planner.clone())
-        .ok_or_else(|| anyhow!("fit-pacing needs the embedded cloud's planner"))?;
+    let planner = data.planner("fit-pacing")?;
 
     let bar = crate::progress::episode_bar(fit.len(), cfg.eval.progress);
     bar.set_message("first plans");
     let mut groups = Vec::with_capacity(fit.len());
     for ep in &fit {
-        let first = first_plan(&world, cfg, &run_cfg.core, planner.as_ref(), ep)?;
+        let first = first_plan(world, cfg, &run_cfg.core, planner.as_ref(), ep)?;
         groups.push(subgoals_before_stop(first.plan.chain.len()));
         bar.inc(1);
     }
@@ -205,13 +176,19 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
 
     let mut success = Vec::with_capacity(args.budgets.len());
     for &budget in &args.budgets {
-        success.push(run_with_budget(cfg, &run_cfg, &world, &fit, budget)?);
+        // Every route paced over `budget` moves.
+        let mut paced = run_cfg.clone();
+        paced.core.navigator.pace_moves = budget;
+        paced.core.navigator.pace_prior = false;
+        let by_id = successes(cfg, paced, world, &fit, format!("budget {budget} moves"))?;
+        success.push(
+            (fit.iter())
+                .map(|e| by_id.get(&e.instr_id).copied().unwrap_or(false))
+                .collect::<Vec<bool>>(),
+        );
     }
     let (pooled, fits) = choose(&args.budgets, &groups, &success, args.min_group, args.min_z);
-    let ranges: Vec<String> = hold_out
-        .iter()
-        .map(|r| format!("{}..{}", r.start, r.end))
-        .collect();
+    let ranges = data.ranges();
     let prior = PacingPrior::new(
         format!(
             "{} r2r_train episodes without {}, by outcome over budgets {:?}, a group's own at z >= {} (sfco-sim fit-pacing)",
@@ -238,11 +215,7 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
             .collect(),
     );
     prior.validate().map_err(|e| anyhow!(e))?;
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let text = serde_json::to_string_pretty(&prior)? + "\n";
-    std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
+    write_json(&args.out, &prior)?;
 
     let k_pooled = args.budgets.iter().position(|&b| b == pooled).unwrap_or(0);
     let sr_all: Vec<f64> = (0..args.budgets.len())
@@ -315,40 +288,6 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
         sr_all[k_pooled]
     );
     Ok(())
-}
-
-/// Runs `episodes` through the whole stack with every route paced over `budget` moves;
-/// whether each succeeded, in order.
-fn run_with_budget(
-    cfg: &SimConfig,
-    run_cfg: &RunConfig,
-    world: &Arc<World>,
-    episodes: &[Episode],
-    budget: u32,
-) -> Result<Vec<bool>> {
-    let mut run_cfg = run_cfg.clone();
-    run_cfg.core.navigator.pace_moves = budget;
-    run_cfg.core.navigator.pace_prior = false;
-    let bar = crate::progress::episode_bar(episodes.len(), cfg.eval.progress);
-    bar.set_message(format!("budget {budget} moves"));
-    let tick = bar.clone();
-    let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
-        world.clone(),
-        episodes.to_vec(),
-        run_cfg,
-        move |_, _| tick.inc(1),
-    ))?;
-    bar.finish_and_clear();
-    let records: Vec<_> = out.driven.iter().map(|(e, d)| d.record(e)).collect();
-    let (scores, _) = crate::eval::score(world, episodes, &records)?;
-    let by_id: HashMap<&str, bool> = scores
-        .iter()
-        .map(|s| (s.instr_id.as_str(), s.success))
-        .collect();
-    Ok(episodes
-        .iter()
-        .map(|e| by_id.get(e.instr_id.as_str()).copied().unwrap_or(false))
-        .collect())
 }
 
 #[cfg(test)]

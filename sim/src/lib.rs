@@ -20,7 +20,7 @@
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`fit_first_move`], [`fit_pacing`]: `sfco-sim fit-first-move` and `fit-pacing`,
 //!   the edge's learned first move and route budget, fitted on R2R training episodes by
-//!   outcome through the whole stack.
+//!   outcome through the whole stack; [`fit`]: what they share.
 //! - [`progress`]: the progress bars of the eval commands.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
@@ -36,6 +36,7 @@ pub mod env;
 pub mod episodes;
 pub mod error;
 pub mod eval;
+pub mod fit;
 pub mod fit_first_move;
 pub mod fit_pacing;
 pub mod geom;
