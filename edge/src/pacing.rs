@@ -33,7 +33,8 @@ pub struct PacingGroup {
     pub subgoals: u32,
     /// Moves the route gets.
     pub moves: u32,
-    /// Training episodes the budget was chosen on (0: the budget of all of them pooled).
+    /// Training episodes in the group (0: too few for a budget of their own, so the
+    /// group has the pooled budget).
     pub episodes: u32,
 }
 

@@ -206,7 +206,7 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
             .map(|f| PacingGroup {
                 subgoals: f.subgoals,
                 moves: f.moves,
-                episodes: if f.moves != pooled || f.episodes >= args.min_group {
+                episodes: if f.episodes >= args.min_group {
                     f.episodes as u32
                 } else {
                     0
