@@ -58,6 +58,14 @@ pub struct RunArgs {
     /// FILE`; the robot needs no benchmark data).
     #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
     pub stats: Option<PathBuf>,
+    /// A first-move model file instead of the embedded one (make it with `sfco-sim
+    /// fit-first-move --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub first_move: Option<PathBuf>,
+    /// A pacing prior file instead of the embedded one (make it with `sfco-sim fit-pacing
+    /// --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub pacing: Option<PathBuf>,
     /// Plan request timeout per attempt, milliseconds.
     #[arg(long)]
     pub plan_timeout_ms: Option<u64>,
@@ -141,6 +149,12 @@ impl RunArgs {
         if let Some(s) = &self.stats {
             cfg.stats = Some(s.clone());
         }
+        if let Some(p) = &self.first_move {
+            cfg.first_move = Some(p.clone());
+        }
+        if let Some(p) = &self.pacing {
+            cfg.pacing = Some(p.clone());
+        }
         if let Some(t) = self.plan_timeout_ms {
             cfg.client.timeout_ms = t;
         }
@@ -170,6 +184,7 @@ impl RunArgs {
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let cfg = args.config()?;
+    cfg.install_learned().map_err(|e| anyhow!(e))?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         let path = cfg.stats.as_deref().ok_or_else(|| {

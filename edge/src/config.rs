@@ -35,6 +35,12 @@ pub struct EdgeConfig {
     /// The fallback planner's object statistics file (made by `sfco-sim stats`); needed
     /// when `client.fallback` is on.
     pub stats: Option<PathBuf>,
+    /// A first-move model file (made by `sfco-sim fit-first-move`) instead of the one
+    /// the build embeds (`config/first-move.json`).
+    pub first_move: Option<PathBuf>,
+    /// A pacing prior file (made by `sfco-sim fit-pacing`) instead of the one the build
+    /// embeds (`config/pacing.json`).
+    pub pacing: Option<PathBuf>,
     /// Publish actions, telemetry and reports as JSON (`application/json`) instead of
     /// bincode, for robots without the Rust types.
     pub json_outputs: bool,
@@ -54,6 +60,8 @@ impl Default for EdgeConfig {
         EdgeConfig {
             robot: "robot1".into(),
             stats: None,
+            first_move: None,
+            pacing: None,
             json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),
@@ -65,6 +73,25 @@ impl Default for EdgeConfig {
 }
 
 impl EdgeConfig {
+    /// Loads the learned files named by `first_move` and `pacing` and makes them this
+    /// process's ([`crate::first_move::FirstMoveModel::install`],
+    /// [`crate::pacing::PacingPrior::install`]); call it before the first episode.
+    pub fn install_learned(&self) -> Result<(), String> {
+        if let Some(p) = &self.first_move {
+            let m = crate::first_move::FirstMoveModel::load(p)?;
+            tracing::info!(file = %p.display(), fitted_on = m.fitted_on, "first-move model");
+            m.install().map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+        if let Some(p) = &self.pacing {
+            let prior = crate::pacing::PacingPrior::load(p)?;
+            tracing::info!(file = %p.display(), fitted_on = prior.fitted_on, "pacing prior");
+            prior
+                .install()
+                .map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+        Ok(())
+    }
+
     /// Reads a TOML config file (no validation).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {

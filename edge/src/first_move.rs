@@ -26,6 +26,9 @@ pub const MODEL_VERSION: u32 = 1;
 /// The command that makes a model file.
 pub const MODEL_COMMAND: &str = "sfco-sim fit-first-move --out config/first-move.json";
 
+/// The model installed over the embedded one ([`FirstMoveModel::install`]).
+static ACTIVE: OnceLock<FirstMoveModel> = OnceLock::new();
+
 /// The skills whose pull on a way on's bearing the model weighs (first subgoal only).
 const BEARING_SKILLS: [(Skill, &str); 6] = [
     (Skill::TurnLeft, "turn_left"),
@@ -232,6 +235,24 @@ impl FirstMoveModel {
                 .expect("config/first-move.json is valid (a test checks it)");
             m
         })
+    }
+
+    /// The model this process takes first moves with: the one [`Self::install`]ed
+    /// (`--first-move FILE`), else the embedded one.
+    pub fn active() -> &'static FirstMoveModel {
+        ACTIVE.get().unwrap_or_else(|| Self::embedded())
+    }
+
+    /// Makes `self` the model of this process ([`Self::active`]) from now on, for
+    /// navigators made after this (call it before the first episode). A second call
+    /// with another model is refused: episodes already running use the first.
+    pub fn install(self) -> Result<(), String> {
+        self.validate()?;
+        match ACTIVE.set(self) {
+            Ok(()) => Ok(()),
+            Err(m) if ACTIVE.get() == Some(&m) => Ok(()),
+            Err(_) => Err("another first-move model is already in use in this process".into()),
+        }
     }
 
     /// Reads and checks a model file.
@@ -520,6 +541,18 @@ mod tests {
             FirstMoveModel::fit(&odd, FitConfig::default(), "x").samples,
             0
         );
+    }
+
+    #[test]
+    fn an_installed_model_is_the_active_one_and_another_is_refused() {
+        // The embedded model's copy, so the other tests of this process see no change.
+        let same = FirstMoveModel::embedded().clone();
+        assert!(same.clone().install().is_ok());
+        assert!(same.install().is_ok(), "the same again is fine");
+        assert_eq!(FirstMoveModel::active(), FirstMoveModel::embedded());
+        let mut other = FirstMoveModel::embedded().clone();
+        other.samples += 1;
+        assert!(other.install().unwrap_err().contains("already"));
     }
 
     #[test]

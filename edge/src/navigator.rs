@@ -577,10 +577,10 @@ impl Navigator {
     pub fn new(cfg: NavigatorConfig) -> Self {
         // Parsed once per process, at an episode's start rather than in its first step.
         if cfg.first_move_model {
-            crate::first_move::FirstMoveModel::embedded();
+            crate::first_move::FirstMoveModel::active();
         }
         if cfg.pace_prior {
-            crate::pacing::PacingPrior::embedded();
+            crate::pacing::PacingPrior::active();
         }
         Navigator {
             cfg,
@@ -620,7 +620,7 @@ impl Navigator {
                 Some(self.cfg.pace_moves)
             } else if self.cfg.pace_prior {
                 let n = crate::pacing::subgoals_before_stop(plan.chain.len());
-                Some(crate::pacing::PacingPrior::embedded().budget(n))
+                Some(crate::pacing::PacingPrior::active().budget(n))
             } else {
                 None
             };
@@ -759,7 +759,7 @@ impl Navigator {
         }
         let view = crate::first_move::ViewGeometry::of(&self.cfg);
         let ways = crate::first_move::features(cands, g, &self.chain, Some(policy), view);
-        let model = crate::first_move::FirstMoveModel::embedded();
+        let model = crate::first_move::FirstMoveModel::active();
         let choice = model.choose(&ways)?;
         if self.keep_scores {
             let scores: Vec<(String, f32)> = (cands.iter().zip(&ways))

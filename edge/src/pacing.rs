@@ -22,6 +22,9 @@ pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
 pub const PRIOR_VERSION: u32 = 1;
 /// The command that makes a pacing prior file.
 pub const PRIOR_COMMAND: &str = "sfco-sim fit-pacing --out config/pacing.json";
+/// The prior installed over the embedded one ([`PacingPrior::install`]).
+static ACTIVE: OnceLock<PacingPrior> = OnceLock::new();
+
 /// What a group's `subgoals` counts.
 pub const PRIOR_KEY: &str = "subgoals before the final stop in the route's first plan";
 
@@ -84,6 +87,24 @@ impl PacingPrior {
                 .expect("config/pacing.json is valid (a test checks it)");
             p
         })
+    }
+
+    /// The prior this process paces routes with: the one [`Self::install`]ed (`--pacing
+    /// FILE`), else the embedded one.
+    pub fn active() -> &'static PacingPrior {
+        ACTIVE.get().unwrap_or_else(|| Self::embedded())
+    }
+
+    /// Makes `self` the prior of this process ([`Self::active`]) from now on, for
+    /// navigators made after this (call it before the first episode). A second call
+    /// with another prior is refused: episodes already running use the first.
+    pub fn install(self) -> Result<(), String> {
+        self.validate()?;
+        match ACTIVE.set(self) {
+            Ok(()) => Ok(()),
+            Err(p) if ACTIVE.get() == Some(&p) => Ok(()),
+            Err(_) => Err("another pacing prior is already in use in this process".into()),
+        }
     }
 
     /// Reads and checks a prior file.
@@ -177,6 +198,19 @@ mod tests {
         assert_eq!(subgoals_before_stop(0), 1);
         assert_eq!(subgoals_before_stop(1), 1);
         assert_eq!(subgoals_before_stop(4), 3);
+    }
+
+    #[test]
+    fn an_installed_prior_is_the_active_one_and_another_is_refused() {
+        // The embedded prior's copy, so the other tests of this process see no change.
+        let same = PacingPrior::embedded().clone();
+        assert!(same.clone().install().is_ok());
+        assert!(same.install().is_ok(), "the same again is fine");
+        assert_eq!(PacingPrior::active(), PacingPrior::embedded());
+        let mut other = PacingPrior::embedded().clone();
+        other.pooled_moves += 1;
+        assert!(other.install().unwrap_err().contains("already"));
+        assert!(prior(&[0]).install().unwrap_err().contains("0 moves"));
     }
 
     #[test]

@@ -851,6 +851,14 @@ pub struct SfcoArgs {
     /// [sfco] No local fallback planner on the edge
     #[arg(long)]
     pub no_fallback: bool,
+    /// [sfco] A first-move model file instead of the one the build embeds (from
+    /// `sfco-sim fit-first-move --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub first_move: Option<std::path::PathBuf>,
+    /// [sfco] A pacing prior file instead of the one the build embeds (from `sfco-sim
+    /// fit-pacing --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub pacing: Option<std::path::PathBuf>,
     /// [sfco] Analysis: lead the robot along the first N moves of the reference path
     /// (its only candidate is the path's next viewpoint); it still decides when to stop
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -890,6 +898,21 @@ impl SfcoArgs {
         edge.core.navigator.max_steps = edge.core.navigator.max_steps.min(sim.eval.max_steps);
         if self.no_fallback {
             edge.client.fallback = false;
+        }
+        if let Some(p) = &self.first_move {
+            edge.first_move = Some(p.clone());
+        }
+        if let Some(p) = &self.pacing {
+            edge.pacing = Some(p.clone());
+        }
+        edge.install_learned().map_err(|e| anyhow!(e))?;
+        for (what, file) in [
+            ("first-move model", &edge.first_move),
+            ("pacing prior", &edge.pacing),
+        ] {
+            if let Some(f) = file {
+                eprintln!("{what} from {} instead of the embedded one", f.display());
+            }
         }
         if self.oracle_moves > 0 {
             eprintln!(

@@ -135,7 +135,7 @@ impl Setting {
                 core.object_goal.pace_from_plan = false;
             }
             Setting::FixedPacing => {
-                let pooled = sfco_edge::pacing::PacingPrior::embedded().pooled_moves;
+                let pooled = sfco_edge::pacing::PacingPrior::active().pooled_moves;
                 for (moves, prior) in [
                     (
                         &mut core.navigator.pace_moves,

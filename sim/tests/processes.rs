@@ -401,3 +401,86 @@ fn fit_pacing_writes_a_prior_the_edge_loads() {
     refused(&["--hold-out", "7"], "START..END");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--pacing FILE` and `--first-move FILE` replace the embedded learned files for a run
+/// (here a prior that gives every route one move), and a file that is not one is
+/// refused with the command that makes one; `sfco-edge` refuses it the same way.
+#[test]
+fn a_learned_file_given_at_run_time_replaces_the_embedded_one() {
+    let dir = std::env::temp_dir().join(format!("sfco-learned-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let eval = |extra: &[&str], out: &str| {
+        Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+            .args([
+                "eval",
+                "--split",
+                "r2r_val_seen",
+                "--limit",
+                "12",
+                "--agent",
+                "sfco",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(dir.join(out))
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap()
+    };
+    let tl = |out: &str| -> f64 {
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join(out).join("summary.json")).unwrap())
+                .unwrap();
+        s["TL"].as_f64().unwrap()
+    };
+    let mut one = sfco_edge::pacing::PacingPrior::embedded().clone();
+    one.pooled_moves = 1;
+    for g in &mut one.groups {
+        g.moves = 1;
+    }
+    let one_file = dir.join("one.json");
+    std::fs::write(&one_file, serde_json::to_vec(&one).unwrap()).unwrap();
+    let one_arg = one_file.to_str().unwrap();
+    let model_file = dir.join("model.json");
+    std::fs::write(
+        &model_file,
+        serde_json::to_vec(sfco_edge::first_move::FirstMoveModel::embedded()).unwrap(),
+    )
+    .unwrap();
+    let model_arg = model_file.to_str().unwrap();
+    assert!(eval(&[], "base").status.success());
+    let out = eval(&["--pacing", one_arg, "--first-move", model_arg], "one");
+    assert!(out.status.success(), "{out:?}");
+    // One move per route: every subgoal is given up after its first move.
+    assert!(
+        tl("one") < tl("base"),
+        "{} against {}",
+        tl("one"),
+        tl("base")
+    );
+
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, b"{\"format\": \"sfco-pacing-prior\"}").unwrap();
+    let bad_arg = bad.to_str().unwrap();
+    for (flag, command) in [
+        ("--pacing", "fit-pacing"),
+        ("--first-move", "fit-first-move"),
+    ] {
+        let out = eval(&[flag, bad_arg], "bad");
+        assert!(!out.status.success(), "{flag}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(command) && err.contains("bad.json"),
+            "{flag}: {err}"
+        );
+        let out = Command::new(sibling("sfco-edge"))
+            .args([flag, bad_arg, "--no-fallback", "--no-multicast"])
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "sfco-edge {flag}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(command), "sfco-edge {flag}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
