@@ -78,16 +78,10 @@ impl EdgeConfig {
     /// [`crate::pacing::PacingPrior::install`]); call it before the first episode.
     pub fn install_learned(&self) -> Result<(), String> {
         if let Some(p) = &self.first_move {
-            let m = crate::first_move::FirstMoveModel::load(p)?;
-            tracing::info!(file = %p.display(), fitted_on = m.fitted_on, "first-move model");
-            m.install().map_err(|e| format!("{}: {e}", p.display()))?;
+            crate::first_move::FirstMoveModel::install_file(p)?;
         }
         if let Some(p) = &self.pacing {
-            let prior = crate::pacing::PacingPrior::load(p)?;
-            tracing::info!(file = %p.display(), fitted_on = prior.fitted_on, "pacing prior");
-            prior
-                .install()
-                .map_err(|e| format!("{}: {e}", p.display()))?;
+            crate::pacing::PacingPrior::install_file(p)?;
         }
         Ok(())
     }

@@ -13,11 +13,11 @@
 //! the file this build embeds (`config/first-move.json`); the navigator uses it on
 //! routes (`[core.navigator] first_move_model`).
 
+use crate::learned::{LearnedFile, Slot};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Skill, Subgoal};
 use std::path::Path;
-use std::sync::OnceLock;
 
 /// The `format` field of a first-move model file.
 pub const MODEL_FORMAT: &str = "sfco-first-move";
@@ -26,8 +26,9 @@ pub const MODEL_VERSION: u32 = 1;
 /// The command that makes a model file.
 pub const MODEL_COMMAND: &str = "sfco-sim fit-first-move --out config/first-move.json";
 
-/// The model installed over the embedded one ([`FirstMoveModel::install`]).
-static ACTIVE: OnceLock<FirstMoveModel> = OnceLock::new();
+/// The embedded model and the one installed over it ([`FirstMoveModel::install`]).
+static SLOT: Slot<FirstMoveModel> = Slot::new();
+const EMBEDDED: &str = include_str!("../../config/first-move.json");
 
 /// The skills whose pull on a way on's bearing the model weighs (first subgoal only).
 const BEARING_SKILLS: [(Skill, &str); 6] = [
@@ -123,6 +124,9 @@ pub fn features(
         .iter()
         .enumerate()
         .map(|(i, c)| {
+            // The view as the model was fitted on it: strict bounds and the perceived
+            // objects only. The navigator's own `in_view` is inclusive and adds the
+            // candidate's view labels, so the two are not one function.
             let (cx, cy) = (c.position_m[0], c.position_m[1]);
             let mut clutter = 0usize;
             let mut in_view: Vec<&str> = Vec::new();
@@ -186,6 +190,17 @@ pub struct FirstMoveModel {
     pub weights: Vec<f32>,
 }
 
+impl LearnedFile for FirstMoveModel {
+    const WHAT: &'static str = "a first-move model";
+    const COMMAND: &'static str = MODEL_COMMAND;
+    fn validate(&self) -> Result<(), String> {
+        FirstMoveModel::validate(self)
+    }
+    fn fitted_on(&self) -> &str {
+        &self.fitted_on
+    }
+}
+
 /// One fitting start: the features of its ways on and which of them are on the path.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
@@ -226,47 +241,30 @@ impl Default for FitConfig {
 impl FirstMoveModel {
     /// The model this build embeds (`config/first-move.json`).
     pub fn embedded() -> &'static FirstMoveModel {
-        static MODEL: OnceLock<FirstMoveModel> = OnceLock::new();
-        MODEL.get_or_init(|| {
-            let m: FirstMoveModel =
-                serde_json::from_str(include_str!("../../config/first-move.json"))
-                    .expect("config/first-move.json is a first-move model (a test checks it)");
-            m.validate()
-                .expect("config/first-move.json is valid (a test checks it)");
-            m
-        })
+        SLOT.embedded(EMBEDDED)
     }
 
     /// The model this process takes first moves with: the one [`Self::install`]ed
     /// (`--first-move FILE`), else the embedded one.
     pub fn active() -> &'static FirstMoveModel {
-        ACTIVE.get().unwrap_or_else(|| Self::embedded())
+        SLOT.active(EMBEDDED)
     }
 
     /// Makes `self` the model of this process ([`Self::active`]) from now on, for
     /// navigators made after this (call it before the first episode). A second call
     /// with another model is refused: episodes already running use the first.
     pub fn install(self) -> Result<(), String> {
-        self.validate()?;
-        match ACTIVE.set(self) {
-            Ok(()) => Ok(()),
-            Err(m) if ACTIVE.get() == Some(&m) => Ok(()),
-            Err(_) => Err("another first-move model is already in use in this process".into()),
-        }
+        SLOT.install(self)
+    }
+
+    /// Reads `path` and makes it the model of this process ([`Self::install`]).
+    pub fn install_file(path: &Path) -> Result<(), String> {
+        crate::learned::install_file(&SLOT, path)
     }
 
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let m: FirstMoveModel = serde_json::from_str(&text).map_err(|e| {
-            format!(
-                "{} is not a first-move model ({e}); make one with `{MODEL_COMMAND}`",
-                path.display()
-            )
-        })?;
-        m.validate()
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(m)
+        crate::learned::load(path)
     }
 
     /// Checks format, version, feature names and that every number is usable.

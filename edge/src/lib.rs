@@ -3,6 +3,7 @@
 //! - [`navigator`]: the fast reactive navigator (pure);
 //! - [`first_move`]: the learned first move of a route (pure);
 //! - [`pacing`]: the learned move budget of a route (pure);
+//! - [`learned`]: what those two learned files share (embedded, checked, replaceable);
 //! - [`core`]: one episode's bridge + navigator + trigger rule (pure state machine);
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
@@ -20,6 +21,7 @@ pub mod confidence;
 pub mod config;
 pub mod core;
 pub mod first_move;
+pub mod learned;
 pub mod navigator;
 pub mod pacing;
 #[cfg(feature = "rerun")]

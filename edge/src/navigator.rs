@@ -1327,10 +1327,9 @@ pub(crate) mod tests {
     use sfco_shared::graph::PerceivedObject;
     use sfco_shared::msg::{ImaginedGraph, Usage};
 
-    /// The defaults with the first move left to the subgoal's policy: these tests pin
-    /// the policies; the learned first move has its own test.
     /// The route defaults without what is learned (the first-move model, the pacing
-    /// prior), so the policy tests do not move with a refit.
+    /// prior), so the policy tests do not move with a refit; the learned parts have
+    /// tests of their own.
     fn policy_cfg() -> NavigatorConfig {
         NavigatorConfig {
             first_move_model: false,

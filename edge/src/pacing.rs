@@ -12,9 +12,9 @@
 //! embeds (`config/pacing.json`), so a robot needs no file for it; a fleet whose
 //! instructions read otherwise fits its own.
 
+use crate::learned::{LearnedFile, Slot};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use std::sync::OnceLock;
 
 /// The `format` field of a pacing prior file.
 pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
@@ -22,8 +22,9 @@ pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
 pub const PRIOR_VERSION: u32 = 1;
 /// The command that makes a pacing prior file.
 pub const PRIOR_COMMAND: &str = "sfco-sim fit-pacing --out config/pacing.json";
-/// The prior installed over the embedded one ([`PacingPrior::install`]).
-static ACTIVE: OnceLock<PacingPrior> = OnceLock::new();
+/// The embedded prior and the one installed over it ([`PacingPrior::install`]).
+static SLOT: Slot<PacingPrior> = Slot::new();
+const EMBEDDED: &str = include_str!("../../config/pacing.json");
 
 /// What a group's `subgoals` counts.
 pub const PRIOR_KEY: &str = "subgoals before the final stop in the route's first plan";
@@ -59,6 +60,17 @@ pub struct PacingPrior {
     pub groups: Vec<PacingGroup>,
 }
 
+impl LearnedFile for PacingPrior {
+    const WHAT: &'static str = "a pacing prior";
+    const COMMAND: &'static str = PRIOR_COMMAND;
+    fn validate(&self) -> Result<(), String> {
+        PacingPrior::validate(self)
+    }
+    fn fitted_on(&self) -> &str {
+        &self.fitted_on
+    }
+}
+
 /// The group key of a plan of `chain_len` subgoals whose last is its stop.
 pub fn subgoals_before_stop(chain_len: usize) -> u32 {
     chain_len.saturating_sub(1).max(1).min(u32::MAX as usize) as u32
@@ -79,46 +91,35 @@ impl PacingPrior {
 
     /// The prior this build embeds (`config/pacing.json`).
     pub fn embedded() -> &'static PacingPrior {
-        static PRIOR: OnceLock<PacingPrior> = OnceLock::new();
-        PRIOR.get_or_init(|| {
-            let p: PacingPrior = serde_json::from_str(include_str!("../../config/pacing.json"))
-                .expect("config/pacing.json is a pacing prior (a test checks it)");
-            p.validate()
-                .expect("config/pacing.json is valid (a test checks it)");
-            p
-        })
+        SLOT.embedded(EMBEDDED)
     }
 
     /// The prior this process paces routes with: the one [`Self::install`]ed (`--pacing
     /// FILE`), else the embedded one.
     pub fn active() -> &'static PacingPrior {
-        ACTIVE.get().unwrap_or_else(|| Self::embedded())
+        SLOT.active(EMBEDDED)
     }
 
     /// Makes `self` the prior of this process ([`Self::active`]) from now on, for
     /// navigators made after this (call it before the first episode). A second call
     /// with another prior is refused: episodes already running use the first.
     pub fn install(self) -> Result<(), String> {
-        self.validate()?;
-        match ACTIVE.set(self) {
-            Ok(()) => Ok(()),
-            Err(p) if ACTIVE.get() == Some(&p) => Ok(()),
-            Err(_) => Err("another pacing prior is already in use in this process".into()),
-        }
+        SLOT.install(self)
+    }
+
+    /// Reads `path` and makes it the prior of this process ([`Self::install`]).
+    pub fn install_file(path: &Path) -> Result<(), String> {
+        crate::learned::install_file(&SLOT, path)
     }
 
     /// Reads and checks a prior file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+        crate::learned::load(path)
     }
 
     /// Parses and checks a prior.
     pub fn from_json(text: &str) -> Result<Self, String> {
-        let p: PacingPrior = serde_json::from_str(text)
-            .map_err(|e| format!("not a pacing prior ({e}); make one with `{PRIOR_COMMAND}`"))?;
-        p.validate()?;
-        Ok(p)
+        crate::learned::from_json(text)
     }
 
     /// Checks format, version, key and that the groups cover 1, 2, ... with budgets.

@@ -104,11 +104,13 @@ fn choose(
     min_group: usize,
     min_z: f64,
 ) -> (u32, Vec<GroupFit>) {
-    let count = |i: usize, pick: &dyn Fn(u32) -> bool, k: usize| {
-        (0..i).filter(|&e| pick(groups[e]) && success[k][e]).count()
+    // Episodes of the picked groups that succeed with budget `k`.
+    let count = |pick: &dyn Fn(u32) -> bool, k: usize| {
+        (0..groups.len())
+            .filter(|&e| pick(groups[e]) && success[k][e])
+            .count()
     };
-    let n = groups.len();
-    let (pooled, _) = best(budgets, |k| count(n, &|_| true, k));
+    let (pooled, _) = best(budgets, |k| count(&|_| true, k));
     // The last group: the most subgoals that, with every longer plan, still has enough.
     let max = groups.iter().copied().max().unwrap_or(1);
     let last = (1..=max)
@@ -119,7 +121,7 @@ fn choose(
         .map(|g| {
             let pick = move |x: u32| if g == last { x >= g } else { x == g };
             let size = groups.iter().filter(|&&x| pick(x)).count();
-            let (own, _) = best(budgets, |k| count(n, &pick, k));
+            let (own, _) = best(budgets, |k| count(&pick, k));
             let at = |b: u32| budgets.iter().position(|&x| x == b).unwrap_or(0);
             let z = paired_z(&success[at(own)], &success[at(pooled)], |e| pick(groups[e]));
             let moves = if size >= min_group && own != pooled && z >= min_z {
@@ -128,7 +130,7 @@ fn choose(
                 pooled
             };
             let sr = (0..budgets.len())
-                .map(|k| 100.0 * count(n, &pick, k) as f64 / size.max(1) as f64)
+                .map(|k| 100.0 * count(&pick, k) as f64 / size.max(1) as f64)
                 .collect();
             GroupFit {
                 subgoals: g,

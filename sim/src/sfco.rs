@@ -463,7 +463,7 @@ pub struct RunConfig {
     /// only; [`EpisodeSim::lead_along`]).
     pub oracle_moves: usize,
     /// Lead the episode of each `instr_id` here to this viewpoint on its first move
-    /// (analysis only, as `oracle_moves`; `sfco-sim fit-first-move --by-outcome`).
+    /// (analysis only, as `oracle_moves`; `sfco-sim fit-first-move` labels ways on so).
     pub first_moves: Option<Arc<std::collections::HashMap<String, String>>>,
     /// External zenoh endpoints (an external `sfco-cloud` or router); empty: embedded.
     pub connect: Vec<String>,

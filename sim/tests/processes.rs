@@ -233,21 +233,38 @@ fn without_data_the_error_says_how_to_give_it() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Runs `sfco-sim COMMAND ARGS --out FILE` (a fit command).
+fn fit(command: &str, args: &[&str], out_file: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
+        .arg(command)
+        .args(args)
+        .arg("--out")
+        .arg(out_file)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap()
+}
+
+/// `sfco-sim COMMAND ARGS` fails with `why` in its error and writes nothing.
+fn assert_fit_refused(command: &str, dir: &std::path::Path, args: &[&str], why: &str) {
+    let out_file = dir.join("refused.json");
+    let out = fit(command, args, &out_file);
+    assert!(!out.status.success(), "{command} {args:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains(why),
+        "{out:?}"
+    );
+    assert!(!out_file.exists(), "{command} {args:?}");
+}
+
 /// Runs `sfco-sim fit-first-move ARGS --json --out FILE` and returns its summary and model.
 fn fit_first_move(
     dir: &std::path::Path,
     args: &[&str],
 ) -> (serde_json::Value, sfco_edge::first_move::FirstMoveModel) {
     let out_file = dir.join("m.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-        .arg("fit-first-move")
-        .args(args)
-        .arg("--json")
-        .arg("--out")
-        .arg(&out_file)
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
+    let args: Vec<&str> = args.iter().copied().chain(["--json"]).collect();
+    let out = fit("fit-first-move", &args, &out_file);
     assert!(out.status.success(), "{out:?}");
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let model = sfco_edge::first_move::FirstMoveModel::load(&out_file).unwrap();
@@ -294,23 +311,7 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     assert_eq!(s["labels"], "outcome");
     assert!(m.fitted_on.contains("outcome"), "{}", m.fitted_on);
     // Refused, with this in the error, and nothing written.
-    let refused = |args: &[&str], why: &str| {
-        let out_file = dir.join("refused.json");
-        let out = Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-            .arg("fit-first-move")
-            .args(args)
-            .arg("--out")
-            .arg(&out_file)
-            .env("RUST_LOG", "warn")
-            .output()
-            .unwrap();
-        assert!(!out.status.success(), "{args:?}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains(why),
-            "{out:?}"
-        );
-        assert!(!out_file.exists(), "{args:?}");
-    };
+    let refused = |args: &[&str], why: &str| assert_fit_refused("fit-first-move", &dir, args, why);
     refused(&["--hold-out", "3000"], "START..END");
     // Everything held out: nothing to fit on.
     refused(
@@ -328,16 +329,7 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
 fn fit_pacing_writes_a_prior_the_edge_loads() {
     let dir = std::env::temp_dir().join(format!("sfco-fit-pacing-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let run = |args: &[&str], out_file: &std::path::Path| {
-        Command::new(env!("CARGO_BIN_EXE_sfco-sim"))
-            .arg("fit-pacing")
-            .args(args)
-            .arg("--out")
-            .arg(out_file)
-            .env("RUST_LOG", "warn")
-            .output()
-            .unwrap()
-    };
+    let run = |args: &[&str], out_file: &std::path::Path| fit("fit-pacing", args, out_file);
     let out_file = dir.join("p.json");
     let args = [
         "--limit",
@@ -386,16 +378,7 @@ fn fit_pacing_writes_a_prior_the_edge_loads() {
         std::fs::read(&out_file).unwrap(),
         std::fs::read(&again).unwrap()
     );
-    let refused = |args: &[&str], why: &str| {
-        let out_file = dir.join("refused.json");
-        let out = run(args, &out_file);
-        assert!(!out.status.success(), "{args:?}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains(why),
-            "{out:?}"
-        );
-        assert!(!out_file.exists(), "{args:?}");
-    };
+    let refused = |args: &[&str], why: &str| assert_fit_refused("fit-pacing", &dir, args, why);
     refused(&["--budgets", "0,7"], "at least 1 move");
     refused(&["--limit", "20", "--hold-out", "0..20"], "no episode left");
     refused(&["--hold-out", "7"], "START..END");
