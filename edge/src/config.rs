@@ -6,6 +6,7 @@
 
 use crate::client::ClientConfig;
 use crate::core::CoreConfig;
+use crate::learned::LearnedFile;
 use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -74,8 +75,7 @@ impl Default for EdgeConfig {
 
 impl EdgeConfig {
     /// Loads the learned files named by `first_move` and `pacing` and makes them this
-    /// process's ([`crate::first_move::FirstMoveModel::install`],
-    /// [`crate::pacing::PacingPrior::install`]); call it before the first episode.
+    /// process's ([`LearnedFile::install`]); call it before the first episode.
     pub fn install_learned(&self) -> Result<(), String> {
         if let Some(p) = &self.first_move {
             crate::first_move::FirstMoveModel::install_file(p)?;

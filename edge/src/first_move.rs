@@ -17,7 +17,6 @@ use crate::learned::{LearnedFile, Slot};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Skill, Subgoal};
-use std::path::Path;
 
 /// The `format` field of a first-move model file.
 pub const MODEL_FORMAT: &str = "sfco-first-move";
@@ -26,7 +25,7 @@ pub const MODEL_VERSION: u32 = 1;
 /// The command that makes a model file.
 pub const MODEL_COMMAND: &str = "sfco-sim fit-first-move --out config/first-move.json";
 
-/// The embedded model and the one installed over it ([`FirstMoveModel::install`]).
+/// The embedded model and the one installed over it ([`LearnedFile::install`]).
 static SLOT: Slot<FirstMoveModel> = Slot::new();
 const EMBEDDED: &str = include_str!("../../config/first-move.json");
 
@@ -199,6 +198,10 @@ impl LearnedFile for FirstMoveModel {
     fn fitted_on(&self) -> &str {
         &self.fitted_on
     }
+    const EMBEDDED: &'static str = EMBEDDED;
+    fn slot() -> &'static Slot<Self> {
+        &SLOT
+    }
 }
 
 /// One fitting start: the features of its ways on and which of them are on the path.
@@ -239,34 +242,6 @@ impl Default for FitConfig {
 }
 
 impl FirstMoveModel {
-    /// The model this build embeds (`config/first-move.json`).
-    pub fn embedded() -> &'static FirstMoveModel {
-        SLOT.embedded(EMBEDDED)
-    }
-
-    /// The model this process takes first moves with: the one [`Self::install`]ed
-    /// (`--first-move FILE`), else the embedded one.
-    pub fn active() -> &'static FirstMoveModel {
-        SLOT.active(EMBEDDED)
-    }
-
-    /// Makes `self` the model of this process ([`Self::active`]) from now on, for
-    /// navigators made after this (call it before the first episode). A second call
-    /// with another model is refused: episodes already running use the first.
-    pub fn install(self) -> Result<(), String> {
-        SLOT.install(self)
-    }
-
-    /// Reads `path` and makes it the model of this process ([`Self::install`]).
-    pub fn install_file(path: &Path) -> Result<(), String> {
-        crate::learned::install_file(&SLOT, path)
-    }
-
-    /// Reads and checks a model file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        crate::learned::load(path)
-    }
-
     /// Checks format, version, feature names and that every number is usable.
     pub fn validate(&self) -> Result<(), String> {
         if self.format != MODEL_FORMAT {

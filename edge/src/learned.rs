@@ -17,6 +17,43 @@ pub trait LearnedFile: DeserializeOwned + PartialEq + Send + Sync + 'static {
     fn validate(&self) -> Result<(), String>;
     /// What it was fitted on (for people).
     fn fitted_on(&self) -> &str;
+    /// The file the build embeds (`include_str!`).
+    const EMBEDDED: &'static str;
+    /// This kind's embedded and installed files.
+    fn slot() -> &'static Slot<Self>;
+
+    /// The file this build embeds.
+    fn embedded() -> &'static Self {
+        Self::slot().embedded(Self::EMBEDDED)
+    }
+
+    /// The file this process uses: the one [`Self::install`]ed (`--first-move FILE`,
+    /// `--pacing FILE`), else the embedded one.
+    fn active() -> &'static Self {
+        Self::slot().active(Self::EMBEDDED)
+    }
+
+    /// Makes `self` this process's file ([`Self::active`]) from now on, for navigators
+    /// made after this (call it before the first episode). A second call with another
+    /// is refused: episodes already running use the first.
+    fn install(self) -> Result<(), String> {
+        Self::slot().install(self)
+    }
+
+    /// Reads `path` and installs it, logging what it was fitted on.
+    fn install_file(path: &Path) -> Result<(), String> {
+        install_file(Self::slot(), path)
+    }
+
+    /// Reads and checks a file; errors name it.
+    fn load(path: &Path) -> Result<Self, String> {
+        load(path)
+    }
+
+    /// Parses and checks one.
+    fn from_json(text: &str) -> Result<Self, String> {
+        from_json(text)
+    }
 }
 
 /// Parses and checks one.

@@ -44,6 +44,7 @@
 //!
 //! Object-goal tasks (REVERIE) run with [`ObjectGoalConfig`]'s overrides.
 
+use crate::learned::LearnedFile;
 use crate::topo::{planar, Frontier, MapObject, TopoMap};
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph, PerceivedObject};

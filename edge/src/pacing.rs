@@ -14,7 +14,6 @@
 
 use crate::learned::{LearnedFile, Slot};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 /// The `format` field of a pacing prior file.
 pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
@@ -22,7 +21,7 @@ pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
 pub const PRIOR_VERSION: u32 = 1;
 /// The command that makes a pacing prior file.
 pub const PRIOR_COMMAND: &str = "sfco-sim fit-pacing --out config/pacing.json";
-/// The embedded prior and the one installed over it ([`PacingPrior::install`]).
+/// The embedded prior and the one installed over it ([`LearnedFile::install`]).
 static SLOT: Slot<PacingPrior> = Slot::new();
 const EMBEDDED: &str = include_str!("../../config/pacing.json");
 
@@ -69,6 +68,10 @@ impl LearnedFile for PacingPrior {
     fn fitted_on(&self) -> &str {
         &self.fitted_on
     }
+    const EMBEDDED: &'static str = EMBEDDED;
+    fn slot() -> &'static Slot<Self> {
+        &SLOT
+    }
 }
 
 /// The group key of a plan of `chain_len` subgoals whose last is its stop.
@@ -87,39 +90,6 @@ impl PacingPrior {
             pooled_moves,
             groups,
         }
-    }
-
-    /// The prior this build embeds (`config/pacing.json`).
-    pub fn embedded() -> &'static PacingPrior {
-        SLOT.embedded(EMBEDDED)
-    }
-
-    /// The prior this process paces routes with: the one [`Self::install`]ed (`--pacing
-    /// FILE`), else the embedded one.
-    pub fn active() -> &'static PacingPrior {
-        SLOT.active(EMBEDDED)
-    }
-
-    /// Makes `self` the prior of this process ([`Self::active`]) from now on, for
-    /// navigators made after this (call it before the first episode). A second call
-    /// with another prior is refused: episodes already running use the first.
-    pub fn install(self) -> Result<(), String> {
-        SLOT.install(self)
-    }
-
-    /// Reads `path` and makes it the prior of this process ([`Self::install`]).
-    pub fn install_file(path: &Path) -> Result<(), String> {
-        crate::learned::install_file(&SLOT, path)
-    }
-
-    /// Reads and checks a prior file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        crate::learned::load(path)
-    }
-
-    /// Parses and checks a prior.
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        crate::learned::from_json(text)
     }
 
     /// Checks format, version, key and that the groups cover 1, 2, ... with budgets.

@@ -38,6 +38,7 @@ use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use sfco_edge::core::CoreConfig;
+use sfco_edge::learned::LearnedFile;
 use sfco_edge::navigator::ObjectGoalConfig;
 use sfco_shared::align::BoundKind;
 use std::path::Path;

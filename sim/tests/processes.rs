@@ -4,6 +4,7 @@
 //! `cargo test --workspace` builds all three binaries before running tests; this test
 //! finds `sfco-edge` and `sfco-cloud` next to `sfco-sim`.
 
+use sfco_edge::learned::LearnedFile;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
