@@ -2,7 +2,8 @@
 //!
 //! - [`Planner`]: the one trait: a [`PlanRequest`] in, a [`PlanBody`] out, no clock, no
 //!   I/O. The caller measures latency and counts tokens ([`finish`]).
-//! - [`rules::RulesPlanner`]: the offline, deterministic planner; its word lists are data
+//! - [`rules::RulesPlanner`]: the offline, deterministic planner, over the instruction
+//!   grammar (`grammar`: sentences, landmarks, cues and the goal); its word lists are data
 //!   ([`lexicon`]).
 //! - [`stats::ObjectStats`]: the object statistics the rules planner imagines with, a
 //!   small versioned file made by `sfco-sim stats` and loaded by path.
@@ -13,6 +14,7 @@
 //!
 //! Nothing here opens a socket, reads the benchmark or looks at the time.
 
+mod grammar;
 pub mod lexicon;
 pub mod progress;
 pub mod prompt;
@@ -20,6 +22,8 @@ pub mod reply;
 pub mod route;
 pub mod rules;
 pub mod stats;
+#[cfg(test)]
+mod testkit;
 pub mod tokens;
 
 pub use reply::{PlanBody, ReplyError};

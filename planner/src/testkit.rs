@@ -1,0 +1,68 @@
+//! Test fixtures of the rules planner: a hand-made house and the plans for it.
+
+use crate::reply::PlanBody;
+use crate::rules::{RulesConfig, RulesPlanner};
+use crate::stats::ObjectStats;
+use crate::Planner;
+use sfco_shared::msg::{PlanOptions, PlanRequest, Skill, Trigger};
+use std::collections::BTreeSet;
+use std::sync::Arc;
+
+/// A hand-made house: each group of labels is seen together from six viewpoints.
+pub(crate) fn tiny_stats() -> ObjectStats {
+    let groups: &[&[&str]] = &[
+        &["sofa", "coffee table", "tv", "armchair"],
+        &["refrigerator", "kitchen cabinet", "stove", "sink"],
+        &["bed", "nightstand", "lamp", "pillow"],
+        &["toilet", "sink", "towel", "bathtub"],
+        &["stairs", "railing"],
+        &["doorway", "picture"],
+        &["desk", "office chair", "bookshelf"],
+        &["plant", "bench"],
+        &["dining table", "chair", "chandelier"],
+        &["window", "curtain"],
+        &["treadmill", "mirror"],
+    ];
+    let mut vps = Vec::new();
+    for g in groups {
+        for _ in 0..6 {
+            vps.push(g.iter().map(|s| (*s).to_owned()).collect::<BTreeSet<_>>());
+        }
+    }
+    ObjectStats::from_viewpoints(vps, 1)
+}
+
+pub(crate) fn tiny() -> RulesPlanner {
+    RulesPlanner::new(Arc::new(tiny_stats()), RulesConfig::default()).unwrap()
+}
+
+pub(crate) fn request(instruction: &str) -> PlanRequest {
+    PlanRequest {
+        robot: "r".into(),
+        episode: "e".into(),
+        request_id: 1,
+        step: 0,
+        trigger: Trigger::Initial,
+        instruction: instruction.into(),
+        history: vec![],
+        perceived: vec![],
+        options: PlanOptions::default(),
+        world: None,
+    }
+}
+
+pub(crate) fn body(instruction: &str) -> PlanBody {
+    tiny().plan(&request(instruction)).unwrap()
+}
+
+pub(crate) fn chain(instruction: &str) -> Vec<(Skill, String)> {
+    body(instruction)
+        .chain
+        .into_iter()
+        .map(|s| (s.skill, s.object))
+        .collect()
+}
+
+pub(crate) fn has(c: &[(Skill, String)], skill: Skill, object: &str) -> bool {
+    c.iter().any(|(s, o)| *s == skill && o == object)
+}
