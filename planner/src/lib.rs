@@ -25,6 +25,7 @@ pub mod stats;
 #[cfg(test)]
 mod testkit;
 pub mod tokens;
+pub mod waypoints;
 
 pub use reply::{PlanBody, ReplyError};
 pub use rules::{RulesConfig, RulesPlanner};

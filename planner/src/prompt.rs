@@ -10,6 +10,7 @@
 //! hash of [`request_hash`] is the same for the same planning problem.
 
 use crate::reply::{ReplyError, MAX_CHAIN, MAX_IMAGINED, MAX_LABEL_CHARS, MAX_REASONING_CHARS};
+use crate::waypoints::waypoint_names;
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use sfco_shared::msg::{PlanRequest, Skill, Trigger};
@@ -315,23 +316,6 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     out
 }
 
-/// The waypoint ids of a world in the order the map names them: `#1` is the first.
-/// Visits first, then the frontier, the current waypoint and the reached ones; each id
-/// once.
-pub fn waypoint_names(world: &sfco_shared::msg::WorldView) -> Vec<&str> {
-    let mut names: Vec<&str> = Vec::new();
-    let ids = (world.visited.iter().map(|w| w.id.as_str()))
-        .chain(world.frontier.iter().map(|w| w.id.as_str()))
-        .chain(world.at.as_deref())
-        .chain(world.reached.iter().map(|r| r.waypoint.as_str()));
-    for id in ids {
-        if !names.contains(&id) {
-            names.push(id);
-        }
-    }
-    names
-}
-
 /// The chat messages of the planning call for a request.
 pub fn build_messages(req: &PlanRequest) -> Vec<ChatMessage> {
     vec![
@@ -369,40 +353,9 @@ pub fn request_hash(messages: &[ChatMessage]) -> String {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-    use sfco_shared::msg::{PlanOptions, SeenObject};
-
-    pub(crate) fn req() -> PlanRequest {
-        PlanRequest {
-            robot: "r1".into(),
-            episode: "e1".into(),
-            request_id: 7,
-            step: 3,
-            trigger: Trigger::Initial,
-            instruction: "  Walk past the couch,\n and stop at the fridge. ".into(),
-            history: vec!["Couches".into()],
-            perceived: vec![
-                SeenObject {
-                    label: "kitchen#cabinet".into(),
-                    dist_m: 3.0,
-                    bearing_rad: 0.5,
-                },
-                SeenObject {
-                    label: "Fridge".into(),
-                    dist_m: 2.0,
-                    bearing_rad: -1.0,
-                },
-                SeenObject {
-                    label: "fridge".into(),
-                    dist_m: 5.0,
-                    bearing_rad: 0.0,
-                },
-            ],
-            options: PlanOptions::default(),
-            world: None,
-        }
-    }
+    use crate::testkit::prompt_request as req;
 
     #[test]
     fn prompt_holds_the_inputs_normalised() {

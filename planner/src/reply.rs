@@ -191,12 +191,14 @@ pub fn parse_reply_for(
 }
 
 /// Turns the waypoint names of `return` subgoals into ids of `world`
-/// ([`crate::prompt::waypoint_names`]); a name not on the map is an error.
+/// ([`crate::waypoints::waypoint_names`]); a name not on the map is an error.
 pub fn resolve_waypoints(
     body: &mut PlanBody,
     world: Option<&sfco_shared::msg::WorldView>,
 ) -> Result<(), ReplyError> {
-    let names = world.map(crate::prompt::waypoint_names).unwrap_or_default();
+    let names = world
+        .map(crate::waypoints::waypoint_names)
+        .unwrap_or_default();
     for (i, sg) in body.chain.iter_mut().enumerate() {
         if sg.skill != Skill::Return {
             continue;
@@ -499,7 +501,7 @@ mod tests {
                     {{"object": "here", "skill": "stop_here", "imagined": []}}]}}"#
             )
         };
-        let mut req = crate::prompt::tests::req();
+        let mut req = crate::testkit::prompt_request();
         req.world = Some(world);
         let p = parse_reply_for(&reply("#2"), &req).unwrap();
         assert_eq!(

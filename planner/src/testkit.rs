@@ -4,7 +4,7 @@ use crate::reply::PlanBody;
 use crate::rules::{RulesConfig, RulesPlanner};
 use crate::stats::ObjectStats;
 use crate::Planner;
-use sfco_shared::msg::{PlanOptions, PlanRequest, Skill, Trigger};
+use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Skill, Trigger};
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
@@ -65,4 +65,36 @@ pub(crate) fn chain(instruction: &str) -> Vec<(Skill, String)> {
 
 pub(crate) fn has(c: &[(Skill, String)], skill: Skill, object: &str) -> bool {
     c.iter().any(|(s, o)| *s == skill && o == object)
+}
+
+/// A request with raw labels to normalise (the prompt tests' request).
+pub(crate) fn prompt_request() -> PlanRequest {
+    PlanRequest {
+        robot: "r1".into(),
+        episode: "e1".into(),
+        request_id: 7,
+        step: 3,
+        trigger: Trigger::Initial,
+        instruction: "  Walk past the couch,\n and stop at the fridge. ".into(),
+        history: vec!["Couches".into()],
+        perceived: vec![
+            SeenObject {
+                label: "kitchen#cabinet".into(),
+                dist_m: 3.0,
+                bearing_rad: 0.5,
+            },
+            SeenObject {
+                label: "Fridge".into(),
+                dist_m: 2.0,
+                bearing_rad: -1.0,
+            },
+            SeenObject {
+                label: "fridge".into(),
+                dist_m: 5.0,
+                bearing_rad: 0.0,
+            },
+        ],
+        options: PlanOptions::default(),
+        world: None,
+    }
 }
