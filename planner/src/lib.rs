@@ -7,19 +7,23 @@
 //!   ([`lexicon`]).
 //! - [`stats::ObjectStats`]: the object statistics the rules planner imagines with, a
 //!   small versioned file made by `sfco-sim stats` and loaded by path.
+//! - [`alignment`]: where the robot is on the route it was told (the chain's landmarks
+//!   aligned with the waypoints it stood on); [`route_prior`]: how long a route is,
+//!   judged from the length of its instruction.
 //! - [`prompt`] and [`reply`]: the chat prompt every model planner sends and the
-//!   validator of its replies (the JSON Schema is `planner/plan.schema.json`).
+//!   validator of its replies (the JSON Schema is `planner/plan.schema.json`), which
+//!   name the robot's waypoints alike ([`waypoints`]).
 //! - [`tokens`]: token counting behind a trait, so the cloud counts with o200k and the
 //!   robot's fallback links no tokenizer.
 //!
 //! Nothing here opens a socket, reads the benchmark or looks at the time.
 
+pub mod alignment;
 mod grammar;
 pub mod lexicon;
-pub mod progress;
 pub mod prompt;
 pub mod reply;
-pub mod route;
+pub mod route_prior;
 pub mod rules;
 pub mod stats;
 #[cfg(test)]
@@ -27,7 +31,9 @@ mod testkit;
 pub mod tokens;
 pub mod waypoints;
 
+pub use alignment::ProgressConfig;
 pub use reply::{PlanBody, ReplyError};
+pub use route_prior::RoutePrior;
 pub use rules::{RulesConfig, RulesPlanner};
 pub use stats::{ObjectStats, StatsError};
 pub use tokens::TokenCounter;

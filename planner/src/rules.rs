@@ -6,7 +6,7 @@
 //! it, the planner:
 //! 1. History: subgoals already reached (matched in order) are not repeated.
 //! 2. World: landmarks the robot saw in order are passed, and a landmark that does not
-//!    appear sends it back ([`crate::progress`]).
+//!    appear sends it back ([`crate::alignment`]).
 //! 3. Each subgoal's imagined graph: the object as node 0, then (after the describing
 //!    landmarks) the top-k co-occurring objects, star edges from node 0; for rooms, the
 //!    room's typical objects.
@@ -14,11 +14,11 @@
 //! It returns the plan's body; [`crate::finish`] adds the usage (the tokens of the prompt
 //! [`crate::prompt`] would send and of the JSON reply the plan corresponds to).
 
+use crate::alignment::{align, Evidence, ProgressConfig};
 use crate::grammar::{Grammar, Step};
 use crate::lexicon::Lexicon;
-use crate::progress::{align, Evidence, ProgressConfig};
 use crate::reply::{star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS};
-use crate::route::words;
+use crate::route_prior::words;
 use crate::stats::ObjectStats;
 use crate::{PlanError, Planner};
 use serde::{Deserialize, Serialize};
@@ -34,9 +34,9 @@ pub struct RulesConfig {
     pub imagined_k: usize,
     /// Most subgoals in a chain (at most 16).
     pub max_chain: usize,
-    /// How the robot's world moves the plan on ([`crate::progress`]).
+    /// How the robot's world moves the plan on ([`crate::alignment`]).
     pub progress: ProgressConfig,
-    /// Quantile of the route prior given as the route's length ([`crate::route`]; the
+    /// Quantile of the route prior given as the route's length ([`crate::route_prior`]; the
     /// plan has none when the statistics have no prior).
     pub route_quantile: f32,
 }
@@ -210,7 +210,7 @@ impl RulesPlanner {
     }
 
     /// What the robot's world changes in the plan of `steps`, the first `start` of them
-    /// reached (see [`crate::progress`]):
+    /// reached (see [`crate::alignment`]):
     /// - passed: the landmarks from `start` on, as long as each was seen, in order, and
     ///   after the last subgoal reached (what the robot saw before that shows the way to
     ///   it, not the landmarks after it);
@@ -564,7 +564,7 @@ mod tests {
 
     #[test]
     fn the_plan_carries_the_route_prior_when_the_statistics_have_one() {
-        use crate::route::RoutePrior;
+        use crate::route_prior::RoutePrior;
         assert_eq!(body("Stop at the bed.").route_m, None);
         let prior = RoutePrior::fit((0..=10).map(|i| (4, i as f32)));
         let stats = tiny_stats().with_route(prior);

@@ -7,7 +7,7 @@
 //! - a room table: room words mapped to typical objects, seeded by hand and expanded and
 //!   ranked with the co-occurrence statistics;
 //! - a route prior: how long the training routes are for instructions of each length
-//!   ([`crate::route`]).
+//!   ([`crate::route_prior`]).
 //!
 //! `sfco-sim stats --out planner-stats.json` builds them from the benchmark's boxes
 //! ([`ObjectStats::from_viewpoints`] over per-viewpoint label sets cleaned by
@@ -21,7 +21,7 @@
 //! `wall`, `floor`, ...) or are seen from a single viewpoint only (typos) are dropped.
 
 use crate::lexicon::Lexicon;
-use crate::route::RoutePrior;
+use crate::route_prior::RoutePrior;
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};

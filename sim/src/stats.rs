@@ -8,7 +8,7 @@
 //! ([`sfco_planner::stats`]), so neither of them reads the benchmark.
 
 use crate::data::{load_boxes, load_r2r, DataError};
-use sfco_planner::route::{self, RoutePrior};
+use sfco_planner::route_prior::{words, RoutePrior};
 use sfco_planner::stats::{clean_label, ObjectStats};
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -45,9 +45,9 @@ fn scans_of(paths: &[crate::data::R2rPath]) -> Vec<String> {
 /// The route prior of R2R paths: every instruction's word count with its path's length.
 pub fn route_prior(paths: &[crate::data::R2rPath]) -> RoutePrior {
     RoutePrior::fit(
-        paths.iter().flat_map(|p| {
-            (p.instructions.iter()).map(move |i| (route::words(i), p.distance as f32))
-        }),
+        paths
+            .iter()
+            .flat_map(|p| (p.instructions.iter()).map(move |i| (words(i), p.distance as f32))),
     )
 }
 
