@@ -200,7 +200,10 @@ pub enum PlanError {
     MissingApiKey { var: String },
     /// The planner configuration is invalid.
     #[error("invalid planner config: {0}")]
-    Config(String),
+    Config(#[from] crate::openai::OpenAiConfigError),
+    /// The HTTP client could not be built (no TLS backend, for instance).
+    #[error("cannot build the HTTP client: {0}")]
+    HttpClient(#[source] reqwest::Error),
     /// The pure planner refused (an empty instruction, a bad config, no statistics).
     #[error(transparent)]
     Planner(#[from] sfco_planner::PlanError),
@@ -222,6 +225,7 @@ impl PlanError {
             | PlanError::Record { .. }
             | PlanError::MissingApiKey { .. }
             | PlanError::Config(_)
+            | PlanError::HttpClient(_)
             | PlanError::Planner(_) => false,
         }
     }

@@ -4,13 +4,13 @@
 //! `SFCO_*` environment variables < command-line flags.
 
 use crate::backend::Backend;
-use crate::openai::{OpenAiConfig, OpenAiPlanner};
+use crate::openai::{OpenAiConfig, OpenAiConfigError, OpenAiPlanner};
 use crate::record::{Recording, ReplayPlanner};
-use crate::service::ServiceConfig;
+use crate::service::{ServiceConfig, ServiceConfigError};
 use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};
 use sfco_planner::stats::STATS_COMMAND;
-use sfco_planner::{ObjectStats, RulesConfig};
+use sfco_planner::{ObjectStats, RulesConfig, RulesConfigError};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use thiserror::Error;
@@ -87,6 +87,19 @@ impl Default for CloudConfig {
     }
 }
 
+/// What is wrong with a [`CloudConfig`] ([`CloudConfig::validate`]).
+#[derive(Debug, PartialEq, Error)]
+pub enum InvalidConfig {
+    #[error(transparent)]
+    Service(#[from] ServiceConfigError),
+    #[error(transparent)]
+    Rules(#[from] RulesConfigError),
+    #[error("openai: {0}")]
+    Openai(#[from] OpenAiConfigError),
+    #[error("record and replay cannot be used together")]
+    RecordAndReplay,
+}
+
 impl CloudConfig {
     /// Reads a TOML config file (no validation).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -100,14 +113,15 @@ impl CloudConfig {
         })
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the values (pure).
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         self.service.validate()?;
         self.rules.validate()?;
         if self.planner == PlannerKind::Openai {
             self.openai.validate()?;
         }
         if self.record.is_some() && self.replay.is_some() {
-            return Err("record and replay cannot be used together".into());
+            return Err(InvalidConfig::RecordAndReplay);
         }
         Ok(())
     }
@@ -184,8 +198,9 @@ mod tests {
         assert!(toml::from_str::<CloudConfig>("planer = \"rules\"").is_err());
         assert!(toml::from_str::<CloudConfig>("planner = \"gpt\"").is_err());
         let cfg: CloudConfig = toml::from_str("record = \"a\"\nreplay = \"b\"").unwrap();
-        assert!(cfg.validate().unwrap_err().contains("record and replay"));
+        assert_eq!(cfg.validate(), Err(InvalidConfig::RecordAndReplay));
         let cfg: CloudConfig = toml::from_str("[service]\nmax_concurrency = 0").unwrap();
-        assert!(cfg.validate().unwrap_err().contains("max_concurrency"));
+        let e = cfg.validate().unwrap_err();
+        assert!(e.to_string().contains("max_concurrency"), "{e}");
     }
 }

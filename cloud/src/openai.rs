@@ -28,6 +28,7 @@ use sfco_planner::reply::parse_reply_for;
 use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::time::{Duration, Instant};
+use thiserror::Error;
 
 /// Configuration of the `openai` planner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,47 +72,56 @@ impl Default for OpenAiConfig {
     }
 }
 
+/// What is wrong with an [`OpenAiConfig`].
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum OpenAiConfigError {
+    #[error("max_response_bytes = {0} is too small for a chat completion (at least 1024)")]
+    ResponseTooSmall(usize),
+    #[error("base_url {0:?} must start with http:// or https://")]
+    BaseUrl(String),
+    #[error("model is empty")]
+    EmptyModel,
+    #[error("timeout_ms must be positive")]
+    ZeroTimeout,
+    #[error("max_retries = {0} is more than 10")]
+    TooManyRetries(u32),
+    #[error("backoff_max_ms = {max} is below backoff_ms = {min}")]
+    Backoff { min: u64, max: u64 },
+    #[error("max_tokens must be positive")]
+    ZeroMaxTokens,
+    #[error("temperature = {0} is not in [0, 2]")]
+    Temperature(f32),
+}
+
 impl OpenAiConfig {
     /// Checks the values (pure).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), OpenAiConfigError> {
         if self.max_response_bytes < 1024 {
-            return Err(format!(
-                "max_response_bytes = {} is too small for a chat completion (at least 1024)",
-                self.max_response_bytes
-            ));
+            return Err(OpenAiConfigError::ResponseTooSmall(self.max_response_bytes));
         }
         if !(self.base_url.starts_with("http://") || self.base_url.starts_with("https://")) {
-            return Err(format!(
-                "base_url {:?} must start with http:// or https://",
-                self.base_url
-            ));
+            return Err(OpenAiConfigError::BaseUrl(self.base_url.clone()));
         }
         if self.model.trim().is_empty() {
-            return Err("model is empty".into());
+            return Err(OpenAiConfigError::EmptyModel);
         }
         if self.timeout_ms == 0 {
-            return Err("timeout_ms must be positive".into());
+            return Err(OpenAiConfigError::ZeroTimeout);
         }
         if self.max_retries > 10 {
-            return Err(format!(
-                "max_retries = {} is more than 10",
-                self.max_retries
-            ));
+            return Err(OpenAiConfigError::TooManyRetries(self.max_retries));
         }
         if self.backoff_max_ms < self.backoff_ms {
-            return Err(format!(
-                "backoff_max_ms = {} is below backoff_ms = {}",
-                self.backoff_max_ms, self.backoff_ms
-            ));
+            return Err(OpenAiConfigError::Backoff {
+                min: self.backoff_ms,
+                max: self.backoff_max_ms,
+            });
         }
         if self.max_tokens == 0 {
-            return Err("max_tokens must be positive".into());
+            return Err(OpenAiConfigError::ZeroMaxTokens);
         }
         if !self.temperature.is_finite() || !(0.0..=2.0).contains(&self.temperature) {
-            return Err(format!(
-                "temperature = {} is not in [0, 2]",
-                self.temperature
-            ));
+            return Err(OpenAiConfigError::Temperature(self.temperature));
         }
         Ok(())
     }
@@ -181,11 +191,11 @@ impl OpenAiPlanner {
 
     /// Builds the planner with an explicit key (`None`: no Authorization header).
     pub fn with_api_key(cfg: OpenAiConfig, api_key: Option<String>) -> Result<Self, PlanError> {
-        cfg.validate().map_err(PlanError::Config)?;
+        cfg.validate()?;
         let client = reqwest::Client::builder()
             .connect_timeout(Duration::from_millis(cfg.timeout_ms))
             .build()
-            .map_err(|e| PlanError::Config(format!("cannot build the HTTP client: {e}")))?;
+            .map_err(PlanError::HttpClient)?;
         Ok(Self {
             url: cfg.url(),
             cfg,

@@ -240,11 +240,21 @@ impl Default for ServiceConfig {
     }
 }
 
+/// What is wrong with a [`ServiceConfig`].
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ServiceConfigError {
+    #[error("replica: {0}")]
+    Replica(#[source] keys::KeyError),
+    #[error("max_concurrency must be >= 1")]
+    NoConcurrency,
+}
+
 impl ServiceConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        keys::validate_id(&self.replica).map_err(|e| format!("replica: {e}"))?;
+    /// Checks the values (pure).
+    pub fn validate(&self) -> Result<(), ServiceConfigError> {
+        keys::validate_id(&self.replica).map_err(ServiceConfigError::Replica)?;
         if self.max_concurrency == 0 {
-            return Err("max_concurrency must be >= 1".into());
+            return Err(ServiceConfigError::NoConcurrency);
         }
         Ok(())
     }
@@ -401,55 +411,66 @@ pub async fn serve_routed(
                     return;
                 }
             };
-            if let Err(e) = limits.check(&req) {
-                tracing::warn!(robot = req.robot, request = req.request_id, %e, "request over the limits");
+            // One span per request: everything logged while it is handled names it.
+            let span = tracing::info_span!(
+                "plan",
+                request = req.request_id,
+                robot = %req.robot,
+                episode = %req.episode,
+                step = req.step,
+            );
+            async move {
+                if let Err(e) = limits.check(&req) {
+                    tracing::warn!(%e, "request over the limits");
+                    {
+                        let mut t = lock(&tally);
+                        t.stats.errors += 1;
+                        t.stats.over_limits += 1;
+                    }
+                    let reply = PlanReply {
+                        request_id: req.request_id,
+                        replica,
+                        result: Err(PlanFailure {
+                            message: e.to_string(),
+                            retryable: false,
+                        }),
+                    };
+                    send_reply(&query, &reply).await;
+                    return;
+                }
+                let start = Instant::now();
+                let result = planner.plan(&req).await;
+                let ms = start.elapsed().as_secs_f64() * 1e3;
+                if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
+                    log_served(&rec, &replica, &req, ms, &result);
+                }
                 {
                     let mut t = lock(&tally);
-                    t.stats.errors += 1;
-                    t.stats.over_limits += 1;
+                    t.latency.record_ms(ms);
+                    match &result {
+                        Ok(plan) => {
+                            t.stats.served += 1;
+                            t.stats.prompt_tokens += u64::from(plan.usage.prompt_tokens);
+                            t.stats.completion_tokens += u64::from(plan.usage.completion_tokens);
+                        }
+                        Err(e) => {
+                            t.stats.errors += 1;
+                            tracing::warn!(%e, "planner failed");
+                        }
+                    }
                 }
                 let reply = PlanReply {
                     request_id: req.request_id,
                     replica,
-                    result: Err(PlanFailure {
+                    result: result.map_err(|e| PlanFailure {
                         message: e.to_string(),
-                        retryable: false,
+                        retryable: e.retryable(),
                     }),
                 };
                 send_reply(&query, &reply).await;
-                return;
             }
-            let span = tracing::info_span!("plan", robot = req.robot, request = req.request_id);
-            let start = Instant::now();
-            let result = planner.plan(&req).instrument(span).await;
-            let ms = start.elapsed().as_secs_f64() * 1e3;
-            if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
-                log_served(&rec, &replica, &req, ms, &result);
-            }
-            {
-                let mut t = lock(&tally);
-                t.latency.record_ms(ms);
-                match &result {
-                    Ok(plan) => {
-                        t.stats.served += 1;
-                        t.stats.prompt_tokens += u64::from(plan.usage.prompt_tokens);
-                        t.stats.completion_tokens += u64::from(plan.usage.completion_tokens);
-                    }
-                    Err(e) => {
-                        t.stats.errors += 1;
-                        tracing::warn!(%e, "planner failed");
-                    }
-                }
-            }
-            let reply = PlanReply {
-                request_id: req.request_id,
-                replica,
-                result: result.map_err(|e| PlanFailure {
-                    message: e.to_string(),
-                    retryable: e.retryable(),
-                }),
-            };
-            send_reply(&query, &reply).await;
+            .instrument(span)
+            .await;
         });
     }
     // Drain: take every permit back, or give up after drain_ms.
@@ -633,6 +654,8 @@ mod tests {
             replica: "a*b".into(),
             ..ServiceConfig::default()
         };
-        assert!(bad.validate().unwrap_err().contains("replica"));
+        let e = bad.validate().unwrap_err();
+        assert!(matches!(e, ServiceConfigError::Replica(_)), "{e}");
+        assert!(e.to_string().contains("replica"), "{e}");
     }
 }

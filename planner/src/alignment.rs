@@ -16,6 +16,7 @@
 
 use serde::{Deserialize, Serialize};
 use sfco_shared::msg::Skill;
+use thiserror::Error;
 
 /// Settings of the progress estimate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,13 +44,18 @@ impl Default for ProgressConfig {
     }
 }
 
+/// What is wrong with a [`ProgressConfig`].
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ProgressConfigError {
+    #[error("progress.min_match must be in (0, 1], got {0}")]
+    MinMatch(f32),
+}
+
 impl ProgressConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the values (pure).
+    pub fn validate(&self) -> Result<(), ProgressConfigError> {
         if !(self.min_match.is_finite() && self.min_match > 0.0 && self.min_match <= 1.0) {
-            return Err(format!(
-                "progress.min_match must be in (0, 1], got {}",
-                self.min_match
-            ));
+            return Err(ProgressConfigError::MinMatch(self.min_match));
         }
         Ok(())
     }

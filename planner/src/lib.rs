@@ -34,7 +34,7 @@ pub mod waypoints;
 pub use alignment::ProgressConfig;
 pub use reply::{PlanBody, ReplyError};
 pub use route_prior::RoutePrior;
-pub use rules::{RulesConfig, RulesPlanner};
+pub use rules::{RulesConfig, RulesConfigError, RulesPlanner};
 pub use stats::{ObjectStats, StatsError};
 pub use tokens::TokenCounter;
 
@@ -81,15 +81,26 @@ impl<P: Planner + ?Sized> Planner for Box<P> {
     }
 }
 
+/// Why a plan request cannot be planned for.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum RequestError {
+    /// The instruction has no words.
+    #[error("the instruction is empty")]
+    EmptyInstruction,
+}
+
 /// Why a pure planner could not plan.
 #[derive(Debug, Error)]
 pub enum PlanError {
     /// The request cannot be planned for (e.g. an empty instruction).
     #[error("invalid plan request: {0}")]
-    InvalidRequest(String),
+    InvalidRequest(RequestError),
     /// The planner configuration is invalid.
     #[error("invalid planner config: {0}")]
-    Config(String),
+    Config(#[from] RulesConfigError),
+    /// The statistics name no object, so there is nothing to plan with.
+    #[error("invalid planner config: the object vocabulary is empty")]
+    EmptyVocabulary,
     /// The statistics the planner needs could not be loaded.
     #[error(transparent)]
     Stats(#[from] StatsError),

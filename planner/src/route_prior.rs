@@ -8,6 +8,7 @@
 //! over that distance instead of over a fixed number of moves.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 /// Upper bounds (exclusive) of the word-count bands the prior is fitted in.
 pub const BANDS: [u32; 5] = [15, 22, 30, 40, 60];
@@ -23,6 +24,21 @@ pub struct RoutePrior {
     pub deciles: Vec<[f32; 11]>,
     /// Training instructions per band.
     pub samples: Vec<u32>,
+}
+
+/// What is wrong with a [`RoutePrior`] read from a file.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum RoutePriorError {
+    #[error("the route prior's bands are not ascending")]
+    BandsNotAscending,
+    #[error("the route prior has {bands} bands but {rows} decile rows and {counts} counts")]
+    Shape {
+        bands: usize,
+        rows: usize,
+        counts: usize,
+    },
+    #[error("a route prior row is not ascending lengths >= 0")]
+    RowNotAscending,
 }
 
 /// Words of an instruction.
@@ -74,25 +90,24 @@ impl RoutePrior {
     }
 
     /// Checks a prior read from a file.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), RoutePriorError> {
         if self.bands.is_empty() && self.deciles.is_empty() && self.samples.is_empty() {
             return Ok(()); // no prior
         }
         if self.bands.windows(2).any(|w| w[0] >= w[1]) {
-            return Err("the route prior's bands are not ascending".into());
+            return Err(RoutePriorError::BandsNotAscending);
         }
         if self.deciles.len() != self.bands.len() + 1 || self.samples.len() != self.deciles.len() {
-            return Err(format!(
-                "the route prior has {} bands but {} decile rows and {} counts",
-                self.bands.len(),
-                self.deciles.len(),
-                self.samples.len()
-            ));
+            return Err(RoutePriorError::Shape {
+                bands: self.bands.len(),
+                rows: self.deciles.len(),
+                counts: self.samples.len(),
+            });
         }
         for d in &self.deciles {
             if d.iter().any(|m| !(m.is_finite() && *m >= 0.0)) || d.windows(2).any(|w| w[0] > w[1])
             {
-                return Err("a route prior row is not ascending lengths >= 0".into());
+                return Err(RoutePriorError::RowNotAscending);
             }
         }
         Ok(())
@@ -146,10 +161,20 @@ mod tests {
     fn a_bad_prior_is_refused() {
         let mut p = RoutePrior::fit([(10, 3.0), (50, 9.0)]);
         p.deciles[0][3] = f32::NAN;
-        assert!(p.validate().is_err());
+        assert_eq!(p.validate(), Err(RoutePriorError::RowNotAscending));
         let mut p = RoutePrior::fit([(10, 3.0)]);
         p.samples.pop();
-        assert!(p.validate().is_err());
+        assert_eq!(
+            p.validate(),
+            Err(RoutePriorError::Shape {
+                bands: 5,
+                rows: 6,
+                counts: 5
+            })
+        );
+        let mut p = RoutePrior::fit([(10, 3.0)]);
+        p.bands.swap(0, 1);
+        assert_eq!(p.validate(), Err(RoutePriorError::BandsNotAscending));
         assert_eq!(words("  walk  past the sofa "), 4);
     }
 }

@@ -14,17 +14,18 @@
 //! It returns the plan's body; [`crate::finish`] adds the usage (the tokens of the prompt
 //! [`crate::prompt`] would send and of the JSON reply the plan corresponds to).
 
-use crate::alignment::{align, Evidence, ProgressConfig};
+use crate::alignment::{align, Evidence, ProgressConfig, ProgressConfigError};
 use crate::grammar::{Grammar, Step};
 use crate::lexicon::Lexicon;
 use crate::reply::{star_graph, PlanBody, MAX_CHAIN, MAX_IMAGINED, MAX_REASONING_CHARS};
 use crate::route_prior::words;
 use crate::stats::ObjectStats;
-use crate::{PlanError, Planner};
+use crate::{PlanError, Planner, RequestError};
 use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use sfco_shared::msg::{PlanRequest, Skill, Subgoal, Waypoint, WorldView};
 use std::sync::Arc;
+use thiserror::Error;
 
 /// Configuration of the rules planner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -52,28 +53,35 @@ impl Default for RulesConfig {
     }
 }
 
+/// What is wrong with a [`RulesConfig`].
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RulesConfigError {
+    #[error(
+        "imagined_k = {0} is more than the {max} imagined labels a subgoal may have",
+        max = MAX_IMAGINED
+    )]
+    ImaginedK(usize),
+    #[error("max_chain = {0} must be between 2 and {max}", max = MAX_CHAIN)]
+    MaxChain(usize),
+    #[error("route_quantile = {0} must be between 0 and 1")]
+    RouteQuantile(f32),
+    #[error(transparent)]
+    Progress(#[from] ProgressConfigError),
+}
+
 impl RulesConfig {
     /// Checks the limits (pure).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), RulesConfigError> {
         if self.imagined_k > MAX_IMAGINED {
-            return Err(format!(
-                "imagined_k = {} is more than the {MAX_IMAGINED} imagined labels a subgoal may have",
-                self.imagined_k
-            ));
+            return Err(RulesConfigError::ImaginedK(self.imagined_k));
         }
         if self.max_chain < 2 || self.max_chain > MAX_CHAIN {
-            return Err(format!(
-                "max_chain = {} must be between 2 and {MAX_CHAIN}",
-                self.max_chain
-            ));
+            return Err(RulesConfigError::MaxChain(self.max_chain));
         }
         if !(0.0..=1.0).contains(&self.route_quantile) {
-            return Err(format!(
-                "route_quantile = {} must be between 0 and 1",
-                self.route_quantile
-            ));
+            return Err(RulesConfigError::RouteQuantile(self.route_quantile));
         }
-        self.progress.validate()
+        Ok(self.progress.validate()?)
     }
 }
 
@@ -107,7 +115,7 @@ impl RulesPlanner {
         cfg: RulesConfig,
         lex: Arc<Lexicon>,
     ) -> Result<Self, PlanError> {
-        cfg.validate().map_err(PlanError::Config)?;
+        cfg.validate()?;
         let grammar = Grammar::new(stats.clone(), lex)?;
         Ok(Self {
             stats,
@@ -303,7 +311,7 @@ impl RulesPlanner {
     /// The plan body for a request (pure and deterministic).
     pub fn plan_body(&self, req: &PlanRequest) -> Result<PlanBody, PlanError> {
         if req.instruction.trim().is_empty() {
-            return Err(PlanError::InvalidRequest("the instruction is empty".into()));
+            return Err(PlanError::InvalidRequest(RequestError::EmptyInstruction));
         }
         let (mut steps, goal) = self.grammar.steps(&req.instruction);
         // History: skip the subgoals already reached, matched in order.
@@ -582,24 +590,45 @@ mod tests {
     #[test]
     fn config_validation() {
         assert!(RulesConfig::default().validate().is_ok());
-        assert!(RulesConfig {
-            imagined_k: 17,
-            ..Default::default()
-        }
-        .validate()
-        .is_err());
-        assert!(RulesConfig {
-            max_chain: 1,
-            ..Default::default()
-        }
-        .validate()
-        .is_err());
+        assert_eq!(
+            RulesConfig {
+                imagined_k: 17,
+                ..Default::default()
+            }
+            .validate(),
+            Err(RulesConfigError::ImaginedK(17))
+        );
+        assert_eq!(
+            RulesConfig {
+                max_chain: 1,
+                ..Default::default()
+            }
+            .validate(),
+            Err(RulesConfigError::MaxChain(1))
+        );
         assert!(RulesConfig {
             max_chain: 17,
             ..Default::default()
         }
         .validate()
         .is_err());
+        let e = RulesConfig {
+            route_quantile: 1.5,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(e.to_string(), "route_quantile = 1.5 must be between 0 and 1");
+        let e = RulesConfig {
+            progress: ProgressConfig {
+                min_match: 0.0,
+                ..ProgressConfig::default()
+            },
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(e.to_string(), "progress.min_match must be in (0, 1], got 0");
         let cfg: RulesConfig = serde_json::from_str(r#"{"imagined_k": 3}"#).unwrap();
         assert_eq!(
             cfg,

@@ -245,7 +245,7 @@ impl ObjectStats {
                 )));
             }
         }
-        f.route.validate().map_err(invalid)?;
+        f.route.validate().map_err(|e| invalid(e.to_string()))?;
         Ok(Self {
             labels: f.labels,
             index,

@@ -107,7 +107,7 @@ impl Grammar {
                 .vocabulary()
                 .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(a.0)))
                 .map(|(l, _)| l.to_owned())
-                .ok_or_else(|| PlanError::Config("the object vocabulary is empty".into()))?
+                .ok_or(PlanError::EmptyVocabulary)?
         };
         Ok(Self {
             stats,
