@@ -40,8 +40,8 @@ pub struct Cli {
     /// Requests planned at once.
     #[arg(long)]
     pub max_concurrency: Option<usize>,
-    /// The rules planner's object statistics file (make it with `sfco-sim stats --out
-    /// FILE`).
+    /// A statistics file for the rules planner instead of the embedded one (make it with
+    /// `sfco-sim stats --out FILE`).
     #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
     pub stats: Option<PathBuf>,
     /// Stream this replica's side (requests, latency, tokens) to a Rerun viewer: host:port

@@ -7,9 +7,8 @@ use crate::backend::Backend;
 use crate::openai::{OpenAiConfig, OpenAiConfigError, OpenAiPlanner};
 use crate::record::{Recording, ReplayPlanner};
 use crate::service::{ServiceConfig, ServiceConfigError};
-use anyhow::{anyhow, Context};
+use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use sfco_planner::stats::STATS_COMMAND;
 use sfco_planner::{ObjectStats, RulesConfig, RulesConfigError};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -66,7 +65,8 @@ pub struct CloudConfig {
     pub record: Option<PathBuf>,
     /// Answer from this JSON-lines file instead of a planner.
     pub replay: Option<PathBuf>,
-    /// The rules planner's object statistics file (made by `sfco-sim stats`).
+    /// A statistics file for the rules planner (made by `sfco-sim stats`) instead of the
+    /// embedded one ([`ObjectStats::embedded`]).
     pub stats: Option<PathBuf>,
     pub service: ServiceConfig,
     pub rules: RulesConfig,
@@ -127,7 +127,8 @@ impl CloudConfig {
     }
 
     /// Builds the configured planner (wrapped for recording or replaced by a replay);
-    /// the rules planner loads its statistics from [`CloudConfig::stats`].
+    /// the rules planner loads its statistics from [`CloudConfig::stats`], else uses the
+    /// embedded ones.
     pub fn planner(&self) -> anyhow::Result<Arc<dyn Backend>> {
         self.planner_with(None)
     }
@@ -149,10 +150,7 @@ impl CloudConfig {
                         Arc::new(ObjectStats::load(path).context("the rules planner's statistics")?)
                     }
                     (None, None) => {
-                        return Err(anyhow!(
-                            "the rules planner needs its object statistics: pass --stats FILE \
-                             (make it with `{STATS_COMMAND}`), or set stats in the config"
-                        ))
+                        ObjectStats::embedded().context("the embedded planner statistics")?
                     }
                 };
                 Box::new(crate::rules_backend(stats, self.rules.clone())?)

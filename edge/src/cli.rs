@@ -54,8 +54,8 @@ pub struct RunArgs {
     /// While a plan request is pending: wait (Algorithm 2) or continue the current plan.
     #[arg(long, value_parser = parse_pending)]
     pub pending: Option<PendingPolicy>,
-    /// The fallback planner's object statistics file (make it with `sfco-sim stats --out
-    /// FILE`; the robot needs no benchmark data).
+    /// A statistics file for the fallback planner instead of the embedded one (make it
+    /// with `sfco-sim stats --out FILE`; the robot needs no benchmark data).
     #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
     pub stats: Option<PathBuf>,
     /// A first-move model file instead of the embedded one (make it with `sfco-sim
@@ -187,14 +187,8 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     cfg.install_learned().map_err(|e| anyhow!(e))?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
-        let path = cfg.stats.as_deref().ok_or_else(|| {
-            anyhow!(
-                "the fallback planner needs its object statistics: pass --stats FILE (make it \
-                 with `{}`), or --no-fallback",
-                sfco_planner::stats::STATS_COMMAND
-            )
-        })?;
-        Some(crate::fallback_planner(path, &cfg.fallback_rules).context("fallback planner")?)
+        let planner = crate::fallback_planner(cfg.stats.as_deref(), &cfg.fallback_rules);
+        Some(planner.context("fallback planner")?)
     } else {
         None
     };

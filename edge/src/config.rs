@@ -33,8 +33,8 @@ pub enum ConfigError {
 pub struct EdgeConfig {
     /// Robot id: `[A-Za-z0-9_.-]{1,64}`.
     pub robot: String,
-    /// The fallback planner's object statistics file (made by `sfco-sim stats`); needed
-    /// when `client.fallback` is on.
+    /// A statistics file for the fallback planner (made by `sfco-sim stats`) instead of
+    /// the one the build embeds (`config/stats.json`).
     pub stats: Option<PathBuf>,
     /// A first-move model file (made by `sfco-sim fit-first-move`) instead of the one
     /// the build embeds (`config/first-move.json`).

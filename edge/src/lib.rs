@@ -38,12 +38,15 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// The in-process `rules` planner the edge falls back to when the cloud cannot answer,
-/// on the statistics file made by `sfco-sim stats` (the robot carries no benchmark) and
-/// the edge config's `[fallback_rules]`.
+/// with the edge config's `[fallback_rules]`, on the statistics the build embeds or, given
+/// `stats`, on that file (made by `sfco-sim stats`; the robot carries no benchmark).
 pub fn fallback_planner(
-    stats: &Path,
+    stats: Option<&Path>,
     cfg: &RulesConfig,
 ) -> Result<Arc<dyn Planner>, sfco_planner::PlanError> {
-    let stats = ObjectStats::load(stats)?;
-    Ok(Arc::new(RulesPlanner::new(Arc::new(stats), cfg.clone())?))
+    let stats = match stats {
+        Some(path) => Arc::new(ObjectStats::load(path)?),
+        None => ObjectStats::embedded()?,
+    };
+    Ok(Arc::new(RulesPlanner::new(stats, cfg.clone())?))
 }

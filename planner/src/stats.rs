@@ -11,10 +11,11 @@
 //!
 //! `sfco-sim stats --out planner-stats.json` builds them from the benchmark's boxes
 //! ([`ObjectStats::from_viewpoints`] over per-viewpoint label sets cleaned by
-//! [`clean_label`]) and writes the file; planners load it by path with
-//! [`ObjectStats::load`], so neither the cloud nor the robot reads the benchmark. The file
-//! carries a format name and a version; another version is refused with the command
-//! that makes a current one.
+//! [`clean_label`]) and writes the file. The build embeds the one made from R2R train
+//! (`config/stats.json`, [`ObjectStats::embedded`]); a file of one's own is loaded by
+//! path with [`ObjectStats::load`] (`--stats FILE`). Neither the cloud nor the robot
+//! reads the benchmark. The file carries a format name and a version; another version is
+//! refused with the command that makes a current one.
 //!
 //! Raw Matterport labels are cleaned before [`normalize`]: `door /otherroom` becomes
 //! `door` (-> `doorway`), and labels that name no object (`unknown object`, `misc`,
@@ -26,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use sfco_shared::labels::normalize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 use thiserror::Error;
 
 /// The `format` field of a statistics file.
@@ -34,6 +36,12 @@ pub const STATS_FORMAT: &str = "sfco-planner-stats";
 pub const STATS_VERSION: u32 = 2;
 /// The command that makes a statistics file.
 pub const STATS_COMMAND: &str = "sfco-sim stats --out planner-stats.json";
+/// The statistics file this build embeds: `config/stats.json`, written by `sfco-sim
+/// stats --out config/stats.json` from the R2R training scans (a test checks that it is
+/// what the command writes now).
+pub const EMBEDDED_JSON: &str = include_str!("../../config/stats.json");
+/// Where [`EMBEDDED_JSON`] comes from, for errors.
+pub const EMBEDDED_PATH: &str = "config/stats.json";
 
 /// Why a statistics file cannot be used.
 #[derive(Debug, Error)]
@@ -128,6 +136,20 @@ pub struct ObjectStats {
 }
 
 impl ObjectStats {
+    /// The statistics this build embeds ([`EMBEDDED_JSON`]), parsed once per process:
+    /// what `sfco-cloud` and `sfco-edge` plan with unless given `--stats FILE`.
+    pub fn embedded() -> Result<Arc<Self>, StatsError> {
+        static EMBEDDED: OnceLock<Arc<ObjectStats>> = OnceLock::new();
+        if let Some(s) = EMBEDDED.get() {
+            return Ok(s.clone());
+        }
+        let stats = Arc::new(Self::from_json(
+            EMBEDDED_JSON.as_bytes(),
+            Path::new(EMBEDDED_PATH),
+        )?);
+        Ok(EMBEDDED.get_or_init(|| stats).clone())
+    }
+
     /// Loads a statistics file made by `sfco-sim stats` (see the module docs).
     pub fn load(path: &Path) -> Result<Self, StatsError> {
         let bytes = std::fs::read(path).map_err(|source| {
@@ -494,6 +516,17 @@ mod tests {
             vps.push(vp(&["toilet", "sink", "towel"]));
         }
         ObjectStats::from_viewpoints(vps, 2)
+    }
+
+    #[test]
+    fn the_embedded_file_is_current_and_parsed_once() {
+        let s = ObjectStats::embedded().unwrap();
+        assert!(s.contains("doorway") && s.contains("bed"));
+        assert!(s.vocabulary_len() > 100, "{}", s.vocabulary_len());
+        assert!(s.route().metres(20, 0.5).is_some(), "it has a route prior");
+        assert!(Arc::ptr_eq(&s, &ObjectStats::embedded().unwrap()));
+        // Written by this build's writer: parsing and writing it again changes no byte.
+        assert_eq!(s.to_json(), EMBEDDED_JSON.as_bytes());
     }
 
     #[test]

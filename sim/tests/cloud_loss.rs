@@ -80,7 +80,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
     .await
     .unwrap());
 
-    let fallback = sfco_edge::fallback_planner(&stats, &Default::default()).unwrap();
+    let fallback = sfco_edge::fallback_planner(Some(stats.as_path()), &Default::default()).unwrap();
     let cfg = RunConfig {
         robots: 1,
         core: CoreConfig::default(),
@@ -207,7 +207,7 @@ async fn timed_run(
         first_moves: None,
         connect: vec![format!("tcp/127.0.0.1:{hub_port}")],
         planner: None,
-        fallback: Some(sfco_edge::fallback_planner(stats, &Default::default()).unwrap()),
+        fallback: Some(sfco_edge::fallback_planner(Some(stats), &Default::default()).unwrap()),
         recorder: None,
     };
     let pid = cloud.id();
@@ -315,7 +315,7 @@ fn the_fallback_planner_plans_with_the_rules_it_is_given() {
     };
     let stats = common::stats_file();
     let chain = |cfg: &sfco_planner::RulesConfig| {
-        let planner = sfco_edge::fallback_planner(stats, cfg).unwrap();
+        let planner = sfco_edge::fallback_planner(Some(stats), cfg).unwrap();
         planner.plan(&req).unwrap().chain.len()
     };
     let default = chain(&Default::default());
