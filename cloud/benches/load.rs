@@ -39,7 +39,7 @@ fn env_or(name: &str, default: u64) -> u64 {
 /// The instructions of R2R train, in order: more than any run uses, so no two episodes
 /// of a run share one (the cloud's line cache sees what a fleet shows it).
 fn instructions(data: &std::path::Path) -> Result<Vec<String>> {
-    let train = sfco_sim::data::load_r2r(&data.join("r2r/R2R_train.json"))?;
+    let train = sfco_benchdata::load_r2r(&data.join("r2r/R2R_train.json"))?;
     let out: Vec<String> = train.into_iter().flat_map(|p| p.instructions).collect();
     if out.is_empty() {
         return Err(anyhow!("R2R train has no instructions"));
@@ -225,8 +225,8 @@ async fn run_mode(mode: Mode) -> Result<()> {
     let timeout = Duration::from_millis(env_or("SFCO_LOAD_TIMEOUT_MS", 2_000));
     let warmup = env_or("SFCO_LOAD_WARMUP", 2);
     let uncached = std::env::var("SFCO_LOAD_COUNT").is_ok_and(|m| m == "uncached");
-    let data = sfco_sim::data::resolve_data_dir(None)?;
-    let stats = sfco_sim::stats::train_stats(&data).unwrap();
+    let data = sfco_benchdata::resolve_data_dir(None)?;
+    let stats = sfco_benchdata::stats::train_stats(&data).unwrap();
     let rules = sfco_planner::RulesPlanner::new(stats, RulesConfig::default())?;
     let planner: Arc<dyn sfco_cloud::Backend> = if uncached {
         Arc::new(sfco_cloud::Local::new(

@@ -22,7 +22,7 @@ use sfco_planner::prompt::build_messages;
 use sfco_planner::reply::render_reply;
 use sfco_planner::{Planner, RulesConfig, RulesPlanner, TokenCounter};
 use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Trigger};
-use sfco_sim::data::{load_r2r, resolve_data_dir};
+use sfco_benchdata::{load_r2r, resolve_data_dir};
 use std::sync::Arc;
 
 const SEEN: [&str; 8] = [
@@ -155,7 +155,7 @@ fn stream<T>(
 
 fn bench(c: &mut Criterion) {
     let data = resolve_data_dir(None).unwrap();
-    let stats = sfco_sim::stats::train_stats(&data).unwrap();
+    let stats = sfco_benchdata::stats::train_stats(&data).unwrap();
     let rules = RulesPlanner::new(stats, RulesConfig::default()).unwrap();
     let cached = Local::new(rules.clone(), Arc::new(O200k::warmed()));
     let uncached = Local::new(rules.clone(), Arc::new(O200kUncached));

@@ -87,7 +87,10 @@ async fn sfco_cloud_starts_with_no_statistics_flag_and_plans() {
     let plan = reply.result.expect("the rules planner planned");
     assert_eq!(plan.planner, "rules");
     assert_eq!(plan.goal, "bed");
-    assert!(plan.route_m.is_some(), "the embedded statistics carry the route prior");
+    assert!(
+        plan.route_m.is_some(),
+        "the embedded statistics carry the route prior"
+    );
     bounded("close", session.close()).await.unwrap();
 
     // A graceful stop: SIGTERM, exit 0.

@@ -5,7 +5,7 @@ use sfco_cloud::{Backend, PlanError};
 use sfco_planner::prompt::{build_messages, request_hash};
 use sfco_planner::RulesConfig;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
-use sfco_sim::data::{load_r2r, resolve_data_dir};
+use sfco_benchdata::{load_r2r, resolve_data_dir};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -40,7 +40,7 @@ async fn bounded<T>(f: impl std::future::Future<Output = T>) -> T {
 async fn replay_reproduces_a_recorded_rules_run() {
     let data = resolve_data_dir(None).unwrap();
     let rules = sfco_cloud::rules_backend(
-        sfco_sim::stats::train_stats(&data).unwrap(),
+        sfco_benchdata::stats::train_stats(&data).unwrap(),
         RulesConfig::default(),
     )
     .unwrap();
@@ -93,7 +93,7 @@ async fn replay_reproduces_a_recorded_rules_run() {
 async fn unknown_request_is_a_clear_non_retryable_error() {
     let data = resolve_data_dir(None).unwrap();
     let rules = sfco_cloud::rules_backend(
-        sfco_sim::stats::train_stats(&data).unwrap(),
+        sfco_benchdata::stats::train_stats(&data).unwrap(),
         RulesConfig::default(),
     )
     .unwrap();

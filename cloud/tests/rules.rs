@@ -5,8 +5,8 @@ use sfco_planner::reply::{parse_reply, render_reply, MAX_CHAIN};
 use sfco_planner::{RulesConfig, RulesPlanner};
 use sfco_shared::labels::normalize;
 use sfco_shared::msg::{Plan, PlanOptions, PlanRequest, Skill, Trigger};
-use sfco_sim::data::{load_r2r, load_reverie, resolve_data_dir};
-use sfco_sim::stats::{stats_of_scans, train_scans, train_stats};
+use sfco_benchdata::{load_r2r, load_reverie, resolve_data_dir};
+use sfco_benchdata::stats::{stats_of_scans, train_scans, train_stats};
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
@@ -245,7 +245,7 @@ fn statistics_come_from_train_scans_only() {
     let d = data();
     let train = train_scans(&d).unwrap();
     assert_eq!(train.len(), 61);
-    let all = sfco_sim::data::load_scans(&d).unwrap();
+    let all = sfco_benchdata::load_scans(&d).unwrap();
     let others: Vec<String> = all.into_iter().filter(|s| !train.contains(s)).collect();
     assert!(!others.is_empty());
     let stats = planner().inner().stats();

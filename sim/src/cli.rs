@@ -66,11 +66,7 @@ pub struct StatsArgs {
 fn stats_command(cfg: &SimConfig, args: &StatsArgs) -> Result<()> {
     let data = crate::data::resolve_data_dir(cfg.data.as_deref())?;
     let t0 = Instant::now();
-    let stats = crate::stats::train_stats(&data)?;
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    stats.save(&args.out)?;
+    let stats = crate::stats::write_train_stats(&data, &args.out)?;
     let (scans, viewpoints) = stats.sources();
     let bytes = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
     let summary = serde_json::json!({

@@ -3,10 +3,11 @@
 //! - [`world::World`]: the data folder and a thread-safe cache of [`scan::Scan`]s (nav
 //!   graph, all-pairs shortest-path distances, object boxes, triangulated objects).
 //! - [`detector`]: the detector model built on the REVERIE boxes.
-//! - [`data`]: readers of the benchmark files (connectivity, boxes, R2R, REVERIE).
+//! - [`data`]: readers of the benchmark files (connectivity, boxes, R2R, REVERIE), from
+//!   `sfco-benchdata`.
 //! - [`episodes`]: R2R and REVERIE loaders and named splits.
 //! - [`stats`]: the rules planner's object statistics from the training scans, and the
-//!   file `sfco-sim stats` writes for the cloud and the robot.
+//!   file `sfco-sim stats` writes for the cloud and the robot (from `sfco-benchdata`).
 //! - [`env::EpisodeSim`]: one episode: `observe` (shared `Detections`/`Candidates`, agent
 //!   frame) and `apply` (shared `ActionKind`), trajectory and V-Time.
 //! - [`eval`]: official-semantics metrics and the result files.
