@@ -265,7 +265,10 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
     };
     // The robot publishes raw JSON text, as a Python node would.
     let det_json = String::from_utf8(wire::encode_json(&det).unwrap()).unwrap();
-    assert!(det_json.contains(&format!("\"version\":{}", sfco_shared::PROTOCOL_VERSION)));
+    assert!(det_json.contains(&format!(
+        "\"version\":{}",
+        sfco_shared::ROBOT_PROTOCOL_VERSION
+    )));
     put_json(keys::detections("py1").unwrap(), det_json.into_bytes()).await;
     put_json(
         keys::candidates("py1").unwrap(),

@@ -355,7 +355,7 @@ async fn garbage_on_every_key_leaves_edge_and_cloud_serving() {
         (b"{\"version\": 99}".to_vec(), true),
         (vec![0u8; wire::MAX_FRAME_BYTES + 10], false),
     ];
-    frame[0] = (sfco_shared::PROTOCOL_VERSION + 1) as u8; // another protocol version
+    frame[0] = (sfco_shared::ROBOT_PROTOCOL_VERSION + 1) as u8; // a robot protocol version not yet defined
     payloads.push((frame, false));
     let mut s = 0x1234_5678_9abc_def0u64;
     for _ in 0..40 {

@@ -26,7 +26,11 @@ pub struct EdgeStats {
     pub fallbacks: u32,
     /// Messages that could not be decoded (logged, then dropped).
     pub bad_messages: u32,
+    /// Detections dropped as invalid (the episode reports' sum), and detections messages
+    /// refused whole for a text over its limit.
     pub rejected_detections: u32,
+    /// Candidates dropped as invalid (the episode reports' sum), and candidates messages
+    /// refused whole for a text over its limit.
     pub rejected_candidates: u32,
     /// Plan replies that answered a request no longer pending.
     pub stale_replies: u32,
@@ -68,9 +72,10 @@ impl Recent {
     }
 }
 
-fn decode<M: Message>(sample: &Sample) -> Result<M, wire::WireError> {
+/// Decodes an input, with the robot protocol version it was written in.
+fn decode<M: Message>(sample: &Sample) -> Result<(M, u16), wire::WireError> {
     let json = sample.encoding() == &Encoding::APPLICATION_JSON;
-    wire::decode_any(&sample.payload().to_bytes(), json)
+    wire::decode_any_versioned(&sample.payload().to_bytes(), json)
 }
 
 /// Observations waiting for their other half, by step (bounded), each with the instant
@@ -126,12 +131,28 @@ fn micros(from: Instant, to: Instant) -> u32 {
     u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)
 }
 
-/// Encodes an output message: JSON (`application/json`) for robots without bincode.
-fn encode_out<M: Message>(msg: &M, json: bool) -> Result<(Vec<u8>, Encoding), wire::WireError> {
-    if json {
-        Ok((wire::encode_json(msg)?, Encoding::APPLICATION_JSON))
+/// How the edge writes its outputs (action, telemetry, report).
+#[derive(Debug, Clone, Copy)]
+struct Outputs {
+    /// JSON (`application/json`) for robots without bincode.
+    json: bool,
+    /// The robot protocol version of the robot's latest observation (today's before any):
+    /// an older robot gets frames of the version it speaks.
+    version: u16,
+}
+
+/// Encodes an output message as `out` says.
+fn encode_out<M: Message>(msg: &M, out: Outputs) -> Result<(Vec<u8>, Encoding), wire::WireError> {
+    if out.json {
+        Ok((
+            wire::encode_json_version(msg, out.version)?,
+            Encoding::APPLICATION_JSON,
+        ))
     } else {
-        Ok((wire::encode(msg)?, Encoding::ZENOH_BYTES))
+        Ok((
+            wire::encode_version(msg, out.version)?,
+            Encoding::ZENOH_BYTES,
+        ))
     }
 }
 
@@ -223,6 +244,10 @@ pub async fn run_with(
     let mut core: Option<EpisodeCore> = None;
     let mut pairing = Pairing::default();
     let mut stats = EdgeStats::default();
+    let mut out = Outputs {
+        json: json_outputs,
+        version: sfco_shared::ROBOT_PROTOCOL_VERSION,
+    };
     let (mut step_recent, mut decide_recent) = (Recent::default(), Recent::default());
     // Recording only: the step each outstanding request was made at.
     let mut request_steps: BTreeMap<u64, u32> = BTreeMap::new();
@@ -248,7 +273,7 @@ pub async fn run_with(
                 });
             }
             if let Some(action) = &fx.action {
-                let (bytes, enc) = encode_out(action, json_outputs)?;
+                let (bytes, enc) = encode_out(action, out)?;
                 action_pub.put(bytes).encoding(enc).await.map_err(z)?;
                 // `$since`: the step's (first, last) input arrivals, for a fresh action.
                 let since: Option<(Instant, Instant)> = $since;
@@ -265,7 +290,7 @@ pub async fn run_with(
                 if let (Some(r), Some(c)) = (&recorder, core.as_ref()) {
                     r.log_step(tel, cfg.tau, c.last_graph(), c.current_subgoal(), c.last_trace());
                 }
-                let (bytes, enc) = encode_out(tel, json_outputs)?;
+                let (bytes, enc) = encode_out(tel, out)?;
                 tele_pub.put(bytes).encoding(enc).await.map_err(z)?;
                 if let Some(n) = ros2.as_mut() {
                     n.on_telemetry(tel).await?;
@@ -281,7 +306,7 @@ pub async fn run_with(
                 stats.rejected_candidates += report.rejected_candidates;
                 stats.stale_replies += report.stale_replies;
                 tracing::info!(episode = report.episode, steps = report.steps, calls = report.planner_calls, stop = ?report.stop, "episode done");
-                let (bytes, enc) = encode_out(&report, json_outputs)?;
+                let (bytes, enc) = encode_out(&report, out)?;
                 report_pub.put(bytes).encoding(enc).await.map_err(z)?;
                 if let Some(n) = ros2.as_mut() {
                     n.on_report(&report).await?;
@@ -327,7 +352,7 @@ pub async fn run_with(
             s = task_sub.recv_async() => {
                 let Ok(s) = s else { break };
                 let task: Task = match decode(&s) {
-                    Ok(t) => t,
+                    Ok((t, _)) => t,
                     Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad task"); continue }
                 };
                 if task.robot != robot {
@@ -351,7 +376,8 @@ pub async fn run_with(
                 let Ok(s) = s else { break };
                 let arrived = Instant::now();
                 match decode::<Detections>(&s) {
-                    Ok(d) => { pairing.det.insert(d.step, (d, arrived)); }
+                    Ok((d, v)) => { out.version = v; pairing.det.insert(d.step, (d, arrived)); }
+                    Err(e) if e.is_invalid_content() => { stats.rejected_detections += 1; tracing::warn!(%e, "detections refused"); continue }
                     Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad detections"); continue }
                 }
                 pairing.trim();
@@ -360,7 +386,8 @@ pub async fn run_with(
                 let Ok(s) = s else { break };
                 let arrived = Instant::now();
                 match decode::<Candidates>(&s) {
-                    Ok(c) => { pairing.cands.insert(c.step, (c, arrived)); }
+                    Ok((c, v)) => { out.version = v; pairing.cands.insert(c.step, (c, arrived)); }
+                    Err(e) if e.is_invalid_content() => { stats.rejected_candidates += 1; tracing::warn!(%e, "candidates refused"); continue }
                     Err(e) => { stats.bad_messages += 1; tracing::warn!(%e, "bad candidates"); continue }
                 }
                 pairing.trim();

@@ -2,7 +2,7 @@
 //!
 //! Everything the edge, the cloud and the simulator must agree on lives here and nowhere
 //! else: the messages of every link ([`msg`]), the only codec ([`wire`]), every Zenoh key
-//! expression ([`keys`]), label normalisation ([`labels`]), the perceived graph
+//! expression ([`keys`]), the robot protocol's older layouts ([`versions`]), label normalisation ([`labels`]), the perceived graph
 //! ([`graph`]), the cleaning of candidates ([`candidates`]) and the slow-fast bridge ([`align`]).
 //!
 //! The crate is pure and synchronous: no zenoh, tokio or reqwest inside, and no reader
@@ -14,10 +14,11 @@ pub mod graph;
 pub mod keys;
 pub mod labels;
 pub mod msg;
+pub mod versions;
 pub mod wire;
 
 pub use align::{BoundKind, Bridge, BridgeReport};
-pub use msg::PROTOCOL_VERSION;
+pub use msg::{CLOUD_PROTOCOL_VERSION, ROBOT_PROTOCOL_VERSION};
 
 /// Nearest-rank percentile `p` (0-100) of unsorted samples; 0 when empty.
 pub fn percentile(samples: &[f64], p: f64) -> f64 {

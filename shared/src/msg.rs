@@ -5,35 +5,145 @@
 //! `bearing_rad = atan2(y, x)`; elevation is positive upwards. (The Matterport simulator's
 //! heading grows clockwise; `sfco-sim` converts at its boundary.)
 //!
-//! Every message travels inside a versioned frame written by [`crate::wire`], so a peer
-//! speaking another [`PROTOCOL_VERSION`] is rejected with a typed error.
+//! Every message travels inside a versioned frame written by [`crate::wire`]. There are
+//! two protocols, each with a version of its own ([`Protocol`]):
+//! - the robot protocol ([`ROBOT_PROTOCOL_VERSION`]): [`Task`], [`Detections`],
+//!   [`Candidates`], [`Action`], [`Telemetry`] and [`EpisodeReport`]. A reader takes every
+//!   version from [`OLDEST_ROBOT_PROTOCOL_VERSION`] up, so a robot keeps working across
+//!   releases: a field is only ever added, optional with a default, in a new version.
+//!   The older layouts, where they differ from today's, live in the `versions` module,
+//!   with these messages' [`Message`] impls;
+//! - the edge-cloud protocol ([`CLOUD_PROTOCOL_VERSION`]): [`PlanRequest`] and
+//!   [`PlanReply`]. Edge and cloud ship together, so another version is refused.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use thiserror::Error;
 
-/// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 5;
+/// Version of the edge-cloud protocol ([`PlanRequest`], [`PlanReply`] and the plan types
+/// inside them); bumped on any change to them. Only this exact version is read.
+pub const CLOUD_PROTOCOL_VERSION: u16 = 5;
+
+/// Version of the robot protocol (the messages a robot and its operator exchange with the
+/// edge); bumped when one of them gains a field. What each version changed is listed in
+/// `docs/robot.md` ("Versions").
+pub const ROBOT_PROTOCOL_VERSION: u16 = 5;
+
+/// Oldest robot protocol version still read (its messages mean what they meant then).
+pub const OLDEST_ROBOT_PROTOCOL_VERSION: u16 = 1;
+
+/// The protocol a message belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    /// Robot and operator <-> edge: every version from [`OLDEST_ROBOT_PROTOCOL_VERSION`]
+    /// to [`ROBOT_PROTOCOL_VERSION`] is read.
+    Robot,
+    /// Edge <-> cloud: only [`CLOUD_PROTOCOL_VERSION`] is read.
+    Cloud,
+}
+
+impl Protocol {
+    /// The version this build writes.
+    pub const fn current(self) -> u16 {
+        match self {
+            Protocol::Robot => ROBOT_PROTOCOL_VERSION,
+            Protocol::Cloud => CLOUD_PROTOCOL_VERSION,
+        }
+    }
+
+    /// The oldest version this build reads.
+    pub const fn oldest(self) -> u16 {
+        match self {
+            Protocol::Robot => OLDEST_ROBOT_PROTOCOL_VERSION,
+            Protocol::Cloud => CLOUD_PROTOCOL_VERSION,
+        }
+    }
+
+    /// True when this build reads (and can write) `version`.
+    pub const fn reads(self, version: u16) -> bool {
+        self.oldest() <= version && version <= self.current()
+    }
+
+    /// The versions read, as text: `5`, or `1 to 6`.
+    pub fn range(self) -> String {
+        if self.oldest() == self.current() {
+            self.current().to_string()
+        } else {
+            format!("{} to {}", self.oldest(), self.current())
+        }
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Protocol::Robot => "robot",
+            Protocol::Cloud => "edge-cloud",
+        })
+    }
+}
+
+/// A message text over its byte limit; the message is refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{field} has {bytes} bytes, over the limit of {limit} bytes")]
+pub struct TextTooLong {
+    /// Which text, as a path into the message (`scene`, `candidates[2].scene`).
+    pub field: String,
+    pub bytes: usize,
+    pub limit: usize,
+}
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
     /// Human-readable name, used in errors.
     const NAME: &'static str;
+    /// The protocol it belongs to, which decides the versions read.
+    const PROTOCOL: Protocol;
+
+    /// Reads the message as a peer speaking `version` (one [`Protocol::reads`]) laid it
+    /// out. The default is today's layout, right for a message that never changed.
+    fn deserialize_version<'de, D: Deserializer<'de>>(
+        version: u16,
+        de: D,
+    ) -> Result<Self, D::Error> {
+        let _ = version;
+        Self::deserialize(de)
+    }
+
+    /// Writes the message as a peer speaking `version` reads it (the fields that version
+    /// has). The default is today's layout.
+    fn serialize_version<S: Serializer>(&self, version: u16, ser: S) -> Result<S::Ok, S::Error> {
+        let _ = version;
+        self.serialize(ser)
+    }
+
+    /// Checks the limits the codec alone does not (a text's bytes); a decoded message
+    /// that fails is refused.
+    fn check(&self) -> Result<(), TextTooLong> {
+        Ok(())
+    }
 }
 
 macro_rules! message {
-    ($($t:ty => $name:literal),* $(,)?) => {
-        $(impl Message for $t { const NAME: &'static str = $name; })*
+    ($protocol:ident: $($t:ty => $name:literal),* $(,)?) => {
+        $(impl Message for $t {
+            const NAME: &'static str = $name;
+            const PROTOCOL: Protocol = Protocol::$protocol;
+        })*
     };
 }
 
+// The robot messages whose layout changed (Candidates, EpisodeReport) implement
+// `Message` in the `versions` module, beside their older layouts.
 message! {
-    Task => "Task",
+    Robot: Task => "Task",
     Detections => "Detections",
-    Candidates => "Candidates",
     Action => "Action",
-    PlanRequest => "PlanRequest",
-    PlanReply => "PlanReply",
     Telemetry => "Telemetry",
-    EpisodeReport => "EpisodeReport",
+}
+
+message! {
+    Cloud: PlanRequest => "PlanRequest",
+    PlanReply => "PlanReply",
 }
 
 // ---------------------------------------------------------------------------------------
@@ -86,7 +196,7 @@ pub struct Detection {
 }
 
 /// The objects a robot detected at one control step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Detections {
     pub robot: String,
     /// Control step this observation belongs to; the edge pairs it with the
@@ -104,7 +214,7 @@ pub struct Detections {
 }
 
 /// One navigable waypoint the robot could move to next.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Candidate {
     /// Stable id (a viewpoint id in the simulator, a waypoint id on a robot).
     pub id: String,
@@ -121,13 +231,13 @@ pub struct Candidate {
     #[serde(default)]
     pub view_labels: Vec<String>,
     /// Free space seen beyond the candidate: how far the robot sees along its direction,
-    /// metres, from the robot (a depth or laser range; 0: not known).
+    /// metres, from the robot (a depth or laser range; 0: not known). Robot protocol 5.
     #[serde(default)]
     pub free_m: f32,
 }
 
 /// The navigable candidates at one control step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Candidates {
     pub robot: String,
     pub step: u32,

@@ -20,6 +20,7 @@ fn decode_all(bytes: &[u8]) {
     let _ = wire::decode_json::<Task>(bytes);
     let _ = wire::decode_json::<Detections>(bytes);
     let _ = wire::decode_json::<Candidates>(bytes);
+    let _ = wire::decode_json::<EpisodeReport>(bytes);
 }
 
 /// Valid frames to mutate.
@@ -77,7 +78,30 @@ fn seeds() -> Vec<Vec<u8>> {
             planner: "rules".into(),
         }),
     };
+    let cands = Candidates {
+        robot: "r1".into(),
+        step: 3,
+        stamp_ns: 17,
+        at: "a".into(),
+        candidates: vec![Candidate {
+            id: "b".into(),
+            dist_m: 1.0,
+            free_m: 2.0,
+            view_labels: vec!["stairs".into()],
+            ..Default::default()
+        }],
+    };
+    let report = EpisodeReport {
+        step_us: vec![1, 2],
+        trace: vec![StepMark::default()],
+        ..Default::default()
+    };
     vec![
+        // Older robot versions' layouts too.
+        wire::encode_version(&cands, OLDEST_ROBOT_PROTOCOL_VERSION).unwrap(),
+        wire::encode(&cands).unwrap(),
+        wire::encode_version(&report, OLDEST_ROBOT_PROTOCOL_VERSION).unwrap(),
+        wire::encode_version(&report, 2).unwrap(),
         wire::encode(&det).unwrap(),
         wire::encode(&req).unwrap(),
         wire::encode(&reply).unwrap(),
@@ -93,12 +117,13 @@ proptest! {
 
     #[test]
     fn mutated_frames_never_panic(
-        which in 0usize..4,
+        which in any::<prop::sample::Index>(),
         flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..8),
         cut in any::<prop::sample::Index>(),
         tail in prop::collection::vec(any::<u8>(), 0..16),
     ) {
-        let mut bytes = seeds()[which].clone();
+        let seeds = seeds();
+        let mut bytes = seeds[which.index(seeds.len())].clone();
         for (at, value) in flips {
             let i = at.index(bytes.len());
             bytes[i] = value;

@@ -114,6 +114,7 @@ proptest! {
         let _ = wire::decode::<Action>(&bytes);
         let _ = wire::decode::<Task>(&bytes);
         let _ = wire::decode::<Telemetry>(&bytes);
+        let _ = wire::decode::<EpisodeReport>(&bytes);
         let _ = wire::decode_json::<Detections>(&bytes);
     }
 
@@ -126,6 +127,21 @@ proptest! {
     #[test]
     fn candidates_round_trip(c in candidates()) {
         prop_assert_eq!(wire::decode::<Candidates>(&wire::encode(&c).unwrap()).unwrap(), c);
+    }
+
+    #[test]
+    fn candidates_of_every_robot_version_read_back(
+        c in candidates(),
+        v in OLDEST_ROBOT_PROTOCOL_VERSION..=ROBOT_PROTOCOL_VERSION,
+    ) {
+        // A version before 5 has no free space: it reads back as not known.
+        let mut want = c.clone();
+        if v < 5 {
+            want.candidates.iter_mut().for_each(|c| c.free_m = 0.0);
+        }
+        let (got, read) = wire::decode_versioned::<Candidates>(&wire::encode_version(&c, v).unwrap()).unwrap();
+        prop_assert_eq!((got, read), (want.clone(), v));
+        prop_assert_eq!(wire::decode_json::<Candidates>(&wire::encode_json_version(&c, v).unwrap()).unwrap(), want);
     }
 
     #[test]
