@@ -51,7 +51,7 @@ def main():
     enc = zenoh.Encoding.APPLICATION_JSON
 
     def put(leaf, msg):
-        session.put(f"{root}/{leaf}", json.dumps({"version": 5, **msg}), encoding=enc)
+        session.put(f"{root}/{leaf}", json.dumps({"version": 6, **msg}), encoding=enc)
 
     put("task", {"robot": args.robot, "episode": "demo-1", "instruction": args.instruction})
     for step in range(args.steps):

@@ -236,6 +236,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
         }],
         detect_s: 0.01,
         vision_tokens: 0,
+        scene: None,
     };
     let cands = Candidates {
         robot: "py1".into(),
@@ -251,6 +252,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 elevation_rad: 0.0,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             },
             Candidate {
                 id: "wp-behind".into(),
@@ -260,6 +262,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 elevation_rad: 0.0,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             },
         ],
     };

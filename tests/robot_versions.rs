@@ -74,9 +74,11 @@ fn current(episode: &str) -> [Vec<u8>; 3] {
         episode: episode.into(),
         ..task
     };
-    let det: Detections = wire::decode_json(V1_DETECTIONS.as_bytes()).unwrap();
+    let mut det: Detections = wire::decode_json(V1_DETECTIONS.as_bytes()).unwrap();
+    det.scene = Some("a living room with a couch and a coffee table".into());
     let mut cands: Candidates = wire::decode_json(V1_CANDIDATES.as_bytes()).unwrap();
     cands.candidates[0].free_m = 7.5;
+    cands.candidates[1].scene = Some("a staircase with a wooden railing".into());
     [
         wire::encode_json(&task).unwrap(),
         wire::encode_json(&det).unwrap(),
@@ -178,10 +180,25 @@ async fn a_version_1_robot_and_a_current_one_get_their_actions_from_the_same_edg
     let action = drive(&robot, &actions, v1).await;
     check_action(&action, "demo-3", 1);
 
+    // A 1 MB caption: the message is refused and counted, the edge goes on.
+    let mut det: Detections = wire::decode_json(V1_DETECTIONS.as_bytes()).unwrap();
+    det.step = 4;
+    det.scene = Some("a kitchen ".repeat(100_000));
+    let put = robot
+        .put(
+            keys::detections(ROBOT).unwrap(),
+            wire::encode(&det).unwrap(),
+        )
+        .encoding(Encoding::ZENOH_BYTES);
+    bounded("put", put).await.unwrap();
+    let action = drive(&robot, &actions, current("demo-4")).await;
+    check_action(&action, "demo-4", ROBOT_PROTOCOL_VERSION);
+
     let _ = stop_tx.send(true);
     let stats = bounded("edge stop", edge).await.unwrap().unwrap();
     assert_eq!(stats.bad_messages, 0, "every message was read: {stats:?}");
-    assert_eq!(stats.episodes, 3, "{stats:?}");
+    assert_eq!(stats.episodes, 4, "{stats:?}");
+    assert_eq!(stats.rejected_detections, 1, "the 1 MB caption: {stats:?}");
     drop(client);
     for s in [robot, edge_s] {
         bounded("close", s.close()).await.unwrap();

@@ -217,6 +217,7 @@ fn what_the_edge_writes_decodes_in_rosbags() {
             elevation_rad: 0.0,
             view_labels: vec![],
             free_m: 0.0,
+            scene: None,
         }],
     };
     let arr = sfco_sim::serve_ros2::to_pose_array(&cands, "base_link", 7);
@@ -238,6 +239,7 @@ fn what_the_edge_writes_decodes_in_rosbags() {
         }],
         detect_s: 0.0,
         vision_tokens: 0,
+        scene: None,
     };
     let arr = sfco_sim::serve_ros2::to_detection_array(&det, "base_link", 7);
     let v = oracle(&[

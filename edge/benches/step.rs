@@ -145,6 +145,7 @@ fn observation(step: u32) -> (Detections, Candidates) {
                 elevation_rad: 0.0,
                 view_labels: vec![LABELS[(k * 3) % 20].into(), LABELS[(k * 3 + 1) % 20].into()],
                 free_m: 0.0,
+                scene: None,
             }
         })
         .collect();
@@ -156,6 +157,7 @@ fn observation(step: u32) -> (Detections, Candidates) {
             objects,
             detect_s: 0.01,
             vision_tokens: 0,
+            scene: None,
         },
         Candidates {
             robot: "bench-0".into(),

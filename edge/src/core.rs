@@ -753,6 +753,7 @@ mod tests {
                 .collect(),
             detect_s: 0.01,
             vision_tokens: 0,
+            scene: None,
         };
         let cands = Candidates {
             robot: "r1".into(),
@@ -767,6 +768,7 @@ mod tests {
                 elevation_rad: 0.0,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             }],
         };
         (det, cands)

@@ -413,6 +413,7 @@ mod tests {
     fn cand(id: &str, bearing: f32, dist: f32, free: f32) -> Candidate {
         Candidate {
             free_m: free,
+            scene: None,
             ..crate::navigator::tests::cand(id, bearing, dist, 0.0)
         }
     }

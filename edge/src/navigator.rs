@@ -1352,6 +1352,7 @@ pub(crate) mod tests {
             elevation_rad: elev,
             view_labels: vec![],
             free_m: 0.0,
+            scene: None,
         }
     }
 

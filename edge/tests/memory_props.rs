@@ -37,6 +37,7 @@ fn candidate() -> impl Strategy<Value = Candidate> {
                 elevation_rad,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             },
         )
 }

@@ -35,6 +35,7 @@ fn detections() -> Detections {
             .collect(),
         detect_s: 0.012,
         vision_tokens: 0,
+        scene: None,
     }
 }
 

@@ -9,9 +9,11 @@
 //! values, so clean input passes through unchanged. A free space (`free_m`) that is NaN,
 //! infinite or negative is only a bad range reading: the candidate stays, with its free
 //! space unknown (0) and a [`CandidateRejected::BadFreeSpace`] note; one beyond
-//! [`MAX_FREE_M`] is cut to it.
+//! [`MAX_FREE_M`] is cut to it. A scene text over [`MAX_SCENE_BYTES`] (the wire refuses
+//! such a message; this is for candidates that did not come over it) is forgotten, the
+//! candidate kept, with a [`CandidateRejected::SceneTooLong`] note.
 
-use crate::msg::Candidate;
+use crate::msg::{Candidate, MAX_SCENE_BYTES};
 
 /// Most candidates kept per step.
 pub const MAX_CANDIDATES: usize = 64;
@@ -47,6 +49,10 @@ pub enum CandidateRejected {
     BadFreeSpace {
         index: usize,
     },
+    /// Kept, without its scene text.
+    SceneTooLong {
+        index: usize,
+    },
 }
 
 impl std::fmt::Display for CandidateRejected {
@@ -70,6 +76,10 @@ impl std::fmt::Display for CandidateRejected {
             Self::BadFreeSpace { index } => write!(
                 f,
                 "candidate {index}: NaN, infinite or negative free space ignored (kept)"
+            ),
+            Self::SceneTooLong { index } => write!(
+                f,
+                "candidate {index}: scene text over {MAX_SCENE_BYTES} bytes ignored (kept)"
             ),
             Self::Clipped { dropped } => write!(
                 f,
@@ -112,6 +122,10 @@ pub fn sanitize(candidates: Vec<Candidate>) -> (Vec<Candidate>, Vec<CandidateRej
                     rejected.push(CandidateRejected::BadFreeSpace { index });
                 }
                 c.free_m = c.free_m.min(MAX_FREE_M);
+                if c.scene.as_ref().is_some_and(|t| t.len() > MAX_SCENE_BYTES) {
+                    c.scene = None;
+                    rejected.push(CandidateRejected::SceneTooLong { index });
+                }
                 ids.insert(c.id.clone());
                 kept.push(c);
             }
@@ -150,6 +164,7 @@ mod tests {
             elevation_rad: 0.0,
             view_labels: vec![],
             free_m: 0.0,
+            scene: None,
         }
     }
 
@@ -234,6 +249,22 @@ mod tests {
             rejected,
             vec![CandidateRejected::NegativeDistance { index: 0 }]
         );
+    }
+
+    #[test]
+    fn a_scene_text_passes_through_and_an_over_long_one_is_forgotten() {
+        let mut captioned = cand("kitchen", 1.0, 0.0);
+        captioned.scene = Some("a kitchen with a fridge".into());
+        let mut long = cand("long", 2.0, 0.0);
+        long.scene = Some("x".repeat(MAX_SCENE_BYTES + 1));
+        let (kept, rejected) = sanitize(vec![captioned.clone(), long]);
+        assert_eq!(kept[0], captioned);
+        assert_eq!(
+            (kept[1].id.as_str(), kept[1].scene.as_deref()),
+            ("long", None)
+        );
+        assert_eq!(rejected, vec![CandidateRejected::SceneTooLong { index: 1 }]);
+        assert!(rejected[0].to_string().contains("512 bytes"));
     }
 
     #[test]

@@ -181,6 +181,7 @@ mod tests {
             ],
             detect_s: 0.0,
             vision_tokens: 0,
+            scene: None,
         };
         let (g, rejected) = PerceivedGraph::from_detections(&d);
         assert_eq!(g.labels().collect::<Vec<_>>(), ["sofa"]);
@@ -202,6 +203,7 @@ mod tests {
             objects,
             detect_s: 0.0,
             vision_tokens: 0,
+            scene: None,
         };
         let (g, rejected) = PerceivedGraph::from_detections(&d);
         assert_eq!(g.objects.len(), MAX_OBJECTS);

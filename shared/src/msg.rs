@@ -26,7 +26,11 @@ pub const CLOUD_PROTOCOL_VERSION: u16 = 5;
 /// Version of the robot protocol (the messages a robot and its operator exchange with the
 /// edge); bumped when one of them gains a field. What each version changed is listed in
 /// `docs/robot.md` ("Versions").
-pub const ROBOT_PROTOCOL_VERSION: u16 = 5;
+pub const ROBOT_PROTOCOL_VERSION: u16 = 6;
+
+/// Longest scene text accepted ([`Detections::scene`], [`Candidate::scene`]), bytes of
+/// UTF-8: a caption of a view is a sentence. A message with a longer one is refused.
+pub const MAX_SCENE_BYTES: usize = 512;
 
 /// Oldest robot protocol version still read (its messages mean what they meant then).
 pub const OLDEST_ROBOT_PROTOCOL_VERSION: u16 = 1;
@@ -132,11 +136,10 @@ macro_rules! message {
     };
 }
 
-// The robot messages whose layout changed (Candidates, EpisodeReport) implement
-// `Message` in the `versions` module, beside their older layouts.
+// The robot messages whose layout changed (Detections, Candidates, EpisodeReport)
+// implement `Message` in the `versions` module, beside their older layouts.
 message! {
     Robot: Task => "Task",
-    Detections => "Detections",
     Action => "Action",
     Telemetry => "Telemetry",
 }
@@ -211,6 +214,29 @@ pub struct Detections {
     /// Image tokens sent to a VLM for this observation (V-Tok; 0 with a detector).
     #[serde(default)]
     pub vision_tokens: u32,
+    /// A caption of the view ahead, from the robot's captioner (None: no captioner), at
+    /// most [`MAX_SCENE_BYTES`]. Robot protocol 6.
+    #[serde(default)]
+    pub scene: Option<String>,
+}
+
+/// `text` at `field`, checked against [`MAX_SCENE_BYTES`].
+fn check_scene(text: Option<&str>, field: impl FnOnce() -> String) -> Result<(), TextTooLong> {
+    match text {
+        Some(t) if t.len() > MAX_SCENE_BYTES => Err(TextTooLong {
+            field: field(),
+            bytes: t.len(),
+            limit: MAX_SCENE_BYTES,
+        }),
+        _ => Ok(()),
+    }
+}
+
+impl Detections {
+    /// Checks the scene text's size ([`MAX_SCENE_BYTES`]).
+    pub fn check_scene(&self) -> Result<(), TextTooLong> {
+        check_scene(self.scene.as_deref(), || "scene".into())
+    }
 }
 
 /// One navigable waypoint the robot could move to next.
@@ -234,6 +260,10 @@ pub struct Candidate {
     /// metres, from the robot (a depth or laser range; 0: not known). Robot protocol 5.
     #[serde(default)]
     pub free_m: f32,
+    /// A caption of the view towards the candidate, from the robot's captioner (None: no
+    /// captioner), at most [`MAX_SCENE_BYTES`]. Robot protocol 6.
+    #[serde(default)]
+    pub scene: Option<String>,
 }
 
 /// The navigable candidates at one control step.
@@ -245,6 +275,15 @@ pub struct Candidates {
     /// Where the agent is (a viewpoint or waypoint id).
     pub at: String,
     pub candidates: Vec<Candidate>,
+}
+
+impl Candidates {
+    /// Checks every candidate's scene text size ([`MAX_SCENE_BYTES`]).
+    pub fn check_scenes(&self) -> Result<(), TextTooLong> {
+        self.candidates.iter().enumerate().try_for_each(|(i, c)| {
+            check_scene(c.scene.as_deref(), || format!("candidates[{i}].scene"))
+        })
+    }
 }
 
 // ---------------------------------------------------------------------------------------

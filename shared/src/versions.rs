@@ -9,20 +9,21 @@
 //!
 //! | message | layouts |
 //! |---|---|
-//! | `Candidates` | 1-4: no `free_m`; 5: today's |
-//! | `EpisodeReport` | 1; 2: `input_wait_us`, `rejected_candidates`, `stale_replies`; 3-5: today's (`trace`) |
-//! | `Task`, `Detections`, `Action`, `Telemetry` | one layout in every version |
+//! | `Detections` | 1-5: no `scene`; 6: today's |
+//! | `Candidates` | 1-4: no `free_m`; 5: no `scene`; 6: today's |
+//! | `EpisodeReport` | 1; 2: `input_wait_us`, `rejected_candidates`, `stale_replies`; 3 on: today's (`trace`) |
+//! | `Task`, `Action`, `Telemetry` | one layout in every version |
 //!
 //! To add an optional field to a robot message: add it with `#[serde(default)]` (and
 //! `Default` on the struct), bump [`ROBOT_PROTOCOL_VERSION`], freeze the layout it had
-//! here as `vN` (the version before), add its arm to the message's match below, and add a
-//! line to `docs/robot.md`'s "Versions". The conversions fill new fields from
+//! here as `vN` (the version before), add its line to the message's `layouts!` below, and
+//! add a line to `docs/robot.md`'s "Versions". The conversions fill new fields from
 //! `Default`, so older layouts need no change.
 //!
 //! [`OLDEST_ROBOT_PROTOCOL_VERSION`]: crate::msg::OLDEST_ROBOT_PROTOCOL_VERSION
 //! [`ROBOT_PROTOCOL_VERSION`]: crate::msg::ROBOT_PROTOCOL_VERSION
 
-use crate::msg::{self, Message, Protocol, StopReason};
+use crate::msg::{self, Message, Protocol, StopReason, TextTooLong};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// Reads `Old`'s layout and converts it up.
@@ -43,51 +44,55 @@ where
     Old::from(msg).serialize(ser)
 }
 
-impl Message for msg::Candidates {
-    const NAME: &'static str = "Candidates";
-    const PROTOCOL: Protocol = Protocol::Robot;
+/// The [`Message`] impl of a robot message with older layouts: each pattern of versions
+/// reads and writes its frozen layout, the versions after them today's.
+macro_rules! layouts {
+    ($t:ident { $($versions:pat => $old:ty,)* } $(check: $check:ident)?) => {
+        impl Message for msg::$t {
+            const NAME: &'static str = stringify!($t);
+            const PROTOCOL: Protocol = Protocol::Robot;
 
-    fn deserialize_version<'de, D: Deserializer<'de>>(
-        version: u16,
-        de: D,
-    ) -> Result<Self, D::Error> {
-        match version {
-            ..=4 => read::<CandidatesOf<v4::Candidate>, _, _>(de),
-            _ => Self::deserialize(de),
-        }
-    }
+            fn deserialize_version<'de, D: Deserializer<'de>>(
+                version: u16,
+                de: D,
+            ) -> Result<Self, D::Error> {
+                match version {
+                    $($versions => read::<$old, _, _>(de),)*
+                    _ => Self::deserialize(de),
+                }
+            }
 
-    fn serialize_version<S: Serializer>(&self, version: u16, ser: S) -> Result<S::Ok, S::Error> {
-        match version {
-            ..=4 => write::<CandidatesOf<v4::Candidate>, _, _>(self, ser),
-            _ => self.serialize(ser),
+            fn serialize_version<S: Serializer>(
+                &self,
+                version: u16,
+                ser: S,
+            ) -> Result<S::Ok, S::Error> {
+                match version {
+                    $($versions => write::<$old, _, _>(self, ser),)*
+                    _ => self.serialize(ser),
+                }
+            }
+
+            $(fn check(&self) -> Result<(), TextTooLong> {
+                self.$check()
+            })?
         }
-    }
+    };
 }
 
-impl Message for msg::EpisodeReport {
-    const NAME: &'static str = "EpisodeReport";
-    const PROTOCOL: Protocol = Protocol::Robot;
+layouts!(Detections {
+    1..=5 => v5::Detections,
+} check: check_scene);
 
-    fn deserialize_version<'de, D: Deserializer<'de>>(
-        version: u16,
-        de: D,
-    ) -> Result<Self, D::Error> {
-        match version {
-            ..=1 => read::<v1::EpisodeReport, _, _>(de),
-            2 => read::<v2::EpisodeReport, _, _>(de),
-            _ => Self::deserialize(de),
-        }
-    }
+layouts!(Candidates {
+    1..=4 => CandidatesOf<v4::Candidate>,
+    5 => CandidatesOf<v5::Candidate>,
+} check: check_scenes);
 
-    fn serialize_version<S: Serializer>(&self, version: u16, ser: S) -> Result<S::Ok, S::Error> {
-        match version {
-            ..=1 => write::<v1::EpisodeReport, _, _>(self, ser),
-            2 => write::<v2::EpisodeReport, _, _>(self, ser),
-            _ => self.serialize(ser),
-        }
-    }
-}
+layouts!(EpisodeReport {
+    1 => v1::EpisodeReport,
+    2 => v2::EpisodeReport,
+});
 
 /// `Candidates` with the `Candidate` layout `C` of an older version (the message around
 /// its candidates never changed).
@@ -182,13 +187,27 @@ mod v4 {
     use super::*;
 
     frozen!(Candidate {
-        id: String,
-        position_m: [f32; 3],
-        dist_m: f32,
-        bearing_rad: f32,
-        #[serde(default)]
-        elevation_rad: f32,
-        #[serde(default)]
-        view_labels: Vec<String>,
+        id: String, position_m: [f32; 3], dist_m: f32, bearing_rad: f32,
+        #[serde(default)] elevation_rad: f32,
+        #[serde(default)] view_labels: Vec<String>,
+    });
+}
+
+/// Robot protocol 5 and before (`Detections` before its scene text); 5 (`Candidate`
+/// before its scene text).
+mod v5 {
+    use super::*;
+
+    frozen!(Detections {
+        robot: String, step: u32, stamp_ns: u64, objects: Vec<msg::Detection>,
+        #[serde(default)] detect_s: f64,
+        #[serde(default)] vision_tokens: u32,
+    });
+
+    frozen!(Candidate {
+        id: String, position_m: [f32; 3], dist_m: f32, bearing_rad: f32,
+        #[serde(default)] elevation_rad: f32,
+        #[serde(default)] view_labels: Vec<String>,
+        #[serde(default)] free_m: f32,
     });
 }

@@ -389,6 +389,7 @@ mod tests {
                 elevation_rad: 0.1,
                 view_labels: vec!["stairs".into()],
                 free_m: 7.5,
+                scene: Some("a hallway with a door and a carpeted floor".into()),
             }],
         }
     }
@@ -415,6 +416,9 @@ mod tests {
             let mut want = c.clone();
             if v < 5 {
                 want.candidates[0].free_m = 0.0;
+            }
+            if v < 6 {
+                want.candidates[0].scene = None;
             }
             let (got, read) =
                 decode_versioned::<Candidates>(&encode_version(&c, v).unwrap()).unwrap();
@@ -452,5 +456,51 @@ mod tests {
         assert_eq!(old.candidates[0].free_m, 0.0, "version 4 had no free space");
         let new = decode_json::<Candidates>(text(5).as_bytes()).unwrap();
         assert_eq!(new.candidates[0].free_m, 3.0);
+    }
+
+    #[test]
+    fn an_over_long_scene_text_is_refused_naming_it() {
+        let det = Detections {
+            robot: "r1".into(),
+            scene: Some("a kitchen ".repeat(100_000)),
+            ..Default::default()
+        };
+        for (err, json) in [
+            (
+                decode::<Detections>(&encode(&det).unwrap()).unwrap_err(),
+                false,
+            ),
+            (
+                decode_json::<Detections>(&encode_json(&det).unwrap()).unwrap_err(),
+                true,
+            ),
+        ] {
+            assert!(err.is_invalid_content(), "{err}");
+            assert_eq!(
+                err.to_string(),
+                format!(
+                    "Detections refused: scene has 1000000 bytes, over the limit of {MAX_SCENE_BYTES} bytes"
+                ),
+                "json {json}"
+            );
+        }
+        let mut c = candidates();
+        c.candidates.push(Candidate {
+            id: "wp-19".into(),
+            scene: Some("x".repeat(MAX_SCENE_BYTES + 1)),
+            ..Default::default()
+        });
+        let err = decode::<Candidates>(&encode(&c).unwrap()).unwrap_err();
+        assert!(
+            matches!(&err, WireError::TextTooLong { source, .. } if source.field == "candidates[1].scene"),
+            "{err}"
+        );
+        // At the limit, it is read.
+        c.candidates[1].scene = Some("x".repeat(MAX_SCENE_BYTES));
+        assert_eq!(decode::<Candidates>(&encode(&c).unwrap()).unwrap(), c);
+        // Garbage is not invalid content.
+        assert!(!decode::<Candidates>(&[1, 2, 3])
+            .unwrap_err()
+            .is_invalid_content());
     }
 }

@@ -42,6 +42,7 @@ fn seeds() -> Vec<Vec<u8>> {
             .collect(),
         detect_s: 0.1,
         vision_tokens: 0,
+        scene: Some("a bedroom with a bed and a blue chair".into()),
     };
     let req = PlanRequest {
         robot: "r1".into(),
@@ -87,6 +88,7 @@ fn seeds() -> Vec<Vec<u8>> {
             id: "b".into(),
             dist_m: 1.0,
             free_m: 2.0,
+            scene: None,
             view_labels: vec!["stairs".into()],
             ..Default::default()
         }],

@@ -134,14 +134,50 @@ proptest! {
         c in candidates(),
         v in OLDEST_ROBOT_PROTOCOL_VERSION..=ROBOT_PROTOCOL_VERSION,
     ) {
-        // A version before 5 has no free space: it reads back as not known.
+        // A version before 5 has no free space, before 6 no scene text: they read back
+        // as not known.
         let mut want = c.clone();
         if v < 5 {
             want.candidates.iter_mut().for_each(|c| c.free_m = 0.0);
         }
+        if v < 6 {
+            want.candidates.iter_mut().for_each(|c| c.scene = None);
+        }
         let (got, read) = wire::decode_versioned::<Candidates>(&wire::encode_version(&c, v).unwrap()).unwrap();
         prop_assert_eq!((got, read), (want.clone(), v));
         prop_assert_eq!(wire::decode_json::<Candidates>(&wire::encode_json_version(&c, v).unwrap()).unwrap(), want);
+    }
+
+    #[test]
+    fn detections_of_every_robot_version_read_back(
+        d in detections(),
+        v in OLDEST_ROBOT_PROTOCOL_VERSION..=ROBOT_PROTOCOL_VERSION,
+    ) {
+        let want = Detections { scene: if v < 6 { None } else { d.scene.clone() }, ..d.clone() };
+        prop_assert_eq!(wire::decode::<Detections>(&wire::encode_version(&d, v).unwrap()).unwrap(), want.clone());
+        prop_assert_eq!(wire::decode_json::<Detections>(&wire::encode_json_version(&d, v).unwrap()).unwrap(), want);
+    }
+
+    #[test]
+    fn an_over_long_scene_text_is_refused_never_a_panic(
+        d in detections(),
+        c in candidates(),
+        extra in 1usize..4096,
+        at in any::<prop::sample::Index>(),
+    ) {
+        let long = "k".repeat(MAX_SCENE_BYTES + extra);
+        let d = Detections { scene: Some(long.clone()), ..d };
+        let err = wire::decode::<Detections>(&wire::encode(&d).unwrap()).unwrap_err();
+        prop_assert!(err.is_invalid_content(), "{}", err);
+        let err = wire::decode_json::<Detections>(&wire::encode_json(&d).unwrap()).unwrap_err();
+        prop_assert!(err.is_invalid_content(), "{}", err);
+        let mut c = c;
+        if !c.candidates.is_empty() {
+            let i = at.index(c.candidates.len());
+            c.candidates[i].scene = Some(long);
+            let err = wire::decode::<Candidates>(&wire::encode(&c).unwrap()).unwrap_err();
+            prop_assert!(err.to_string().contains(&format!("candidates[{i}].scene")), "{}", err);
+        }
     }
 
     #[test]
@@ -174,6 +210,11 @@ fn label() -> impl Strategy<Value = String> {
     "[a-z#_ ]{0,16}"
 }
 
+/// A caption within [`MAX_SCENE_BYTES`] (at most 100 characters of up to 4 bytes), or none.
+fn scene() -> impl Strategy<Value = Option<String>> {
+    prop::option::of(".{0,100}")
+}
+
 fn detections() -> impl Strategy<Value = Detections> {
     let det = (
         label(),
@@ -202,15 +243,17 @@ fn detections() -> impl Strategy<Value = Detections> {
         prop::collection::vec(det, 0..20),
         0.0f64..10.0,
         any::<u32>(),
+        scene(),
     )
         .prop_map(
-            |(robot, step, stamp_ns, objects, detect_s, vision_tokens)| Detections {
+            |(robot, step, stamp_ns, objects, detect_s, vision_tokens, scene)| Detections {
                 robot,
                 step,
                 stamp_ns,
                 objects,
                 detect_s,
                 vision_tokens,
+                scene,
             },
         )
 }
@@ -224,16 +267,20 @@ fn candidates() -> impl Strategy<Value = Candidates> {
         finite(),
         prop::collection::vec(label(), 0..4),
         0.0f32..60.0,
+        scene(),
     )
         .prop_map(
-            |(id, position_m, dist_m, bearing_rad, elevation_rad, view_labels, free_m)| Candidate {
-                id,
-                position_m,
-                dist_m,
-                bearing_rad,
-                elevation_rad,
-                view_labels,
-                free_m,
+            |(id, position_m, dist_m, bearing_rad, elevation_rad, view_labels, free_m, scene)| {
+                Candidate {
+                    id,
+                    position_m,
+                    dist_m,
+                    bearing_rad,
+                    elevation_rad,
+                    view_labels,
+                    free_m,
+                    scene,
+                }
             },
         );
     (

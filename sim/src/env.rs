@@ -208,6 +208,7 @@ impl EpisodeSim {
                 elevation_rad: c.elevation_rad as f32,
                 view_labels: Vec::new(),
                 free_m: c.free_m as f32,
+                scene: None,
             })
             .collect();
         (
@@ -218,6 +219,7 @@ impl EpisodeSim {
                 objects,
                 detect_s,
                 vision_tokens: 0,
+                scene: None,
             },
             Candidates {
                 robot: robot.to_owned(),

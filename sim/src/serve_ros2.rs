@@ -373,6 +373,7 @@ mod tests {
             elevation_rad: 0.0,
             view_labels: vec![],
             free_m: 0.0,
+            scene: None,
         };
         Candidates {
             robot: "r".into(),

@@ -296,6 +296,7 @@ impl Adapter {
             objects,
             detect_s: 0.0,
             vision_tokens: 0,
+            scene: None,
         })
     }
 
@@ -331,6 +332,7 @@ impl Adapter {
                 elevation_rad,
                 view_labels: Vec::new(),
                 free_m: 0.0,
+                scene: None,
             });
             poses.push(*pose);
         }
