@@ -7,7 +7,7 @@ use crate::core::PendingPolicy;
 use anyhow::{anyhow, Context};
 use clap::{Parser, Subcommand};
 use sfco_net::NetArgs;
-use sfco_shared::align::BoundKind;
+use sfco_shared::bridge::BoundKind;
 use std::path::PathBuf;
 use std::sync::Arc;
 use thiserror::Error;

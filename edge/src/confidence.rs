@@ -3,10 +3,10 @@
 //! Input: `{"perceived": [[label, ...], ...], "imagined": [[label, ...], ...]}`, one list
 //! per step (step k of "imagined" is the imagined graph active at step k). Output: one
 //! JSON object `{"n", "m", "p", "q", "psi_u", "psi_a", "exponent", "bound",
-//! "confidence"}` as [`sfco_shared::align::BridgeReport`].
+//! "confidence"}` as [`sfco_shared::bridge::BridgeReport`].
 
 use serde::Deserialize;
-use sfco_shared::align::{compute, BoundKind, Bridge, BridgeReport};
+use sfco_shared::bridge::{compute, BoundKind, Bridge, BridgeReport};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 

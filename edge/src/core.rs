@@ -17,7 +17,7 @@
 
 use crate::navigator::{Decision, Navigator, NavigatorConfig, ObjectGoalConfig};
 use serde::{Deserialize, Serialize};
-use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
+use sfco_shared::bridge::{BoundKind, Bridge, BridgeReport};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{

@@ -1,7 +1,7 @@
 //! `sfco-edge` as a user runs it: `--help`, and `confidence` checked against the
 //! reference implementation of Algorithm 1 on many inputs.
 
-use sfco_shared::align::{compute, BoundKind};
+use sfco_shared::bridge::{compute, BoundKind};
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -282,11 +282,11 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
         let prefix = format!("{path}.");
         let skill_field = format!("{path}.skill");
         let skill_raw = string(field(sg, &prefix, "skill")?, &skill_field)?;
-        let skill: Skill = skill_raw
-            .parse()
-            .map_err(|message| ReplyError::UnknownSkill {
+        let skill = skill_raw
+            .parse::<Skill>()
+            .map_err(|e| ReplyError::UnknownSkill {
                 field: skill_field.clone(),
-                message,
+                message: e.to_string(),
             })?;
         let object_v = field(sg, &prefix, "object")?;
         let object_field = format!("{path}.object");

@@ -1,7 +1,7 @@
 //! One incremental bridge step vs a full recomputation, at t = 200 steps and |O| = 100.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use sfco_shared::align::{compute, BoundKind, Bridge};
+use sfco_shared::bridge::{compute, BoundKind, Bridge};
 
 const STEPS: usize = 200;
 const OBJECTS: usize = 100;

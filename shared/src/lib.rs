@@ -3,12 +3,12 @@
 //! Everything the edge, the cloud and the simulator must agree on lives here and nowhere
 //! else: the messages of every link ([`msg`]), the only codec ([`wire`]), every Zenoh key
 //! expression ([`keys`]), the robot protocol's older layouts ([`versions`]), label normalisation ([`labels`]), the perceived graph
-//! ([`graph`]), the cleaning of candidates ([`candidates`]) and the slow-fast bridge ([`align`]).
+//! ([`graph`]), the cleaning of candidates ([`candidates`]) and the slow-fast bridge ([`bridge`]).
 //!
 //! The crate is pure and synchronous: no zenoh, tokio or reqwest inside, and no reader
 //! of the benchmark (that is the simulator's).
 
-pub mod align;
+pub mod bridge;
 pub mod candidates;
 pub mod graph;
 pub mod keys;
@@ -17,7 +17,7 @@ pub mod msg;
 pub mod versions;
 pub mod wire;
 
-pub use align::{BoundKind, Bridge, BridgeReport};
+pub use bridge::{BoundKind, Bridge, BridgeReport};
 pub use msg::{CLOUD_PROTOCOL_VERSION, ROBOT_PROTOCOL_VERSION};
 
 /// Nearest-rank percentile `p` (0-100) of unsorted samples; 0 when empty.

@@ -374,19 +374,22 @@ impl std::fmt::Display for Skill {
     }
 }
 
+/// A skill name that is none of [`Skill::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown skill {name:?}; expected one of {}", Skill::ALL.map(Skill::as_str).join(", "))]
+pub struct UnknownSkill {
+    /// The name as read (trimmed, lower case, `_` for spaces and dashes).
+    pub name: String,
+}
+
 impl std::str::FromStr for Skill {
-    type Err = String;
+    type Err = UnknownSkill;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let s = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
+        let name = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
         Skill::ALL
             .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown skill {s:?}; expected one of {}",
-                    Skill::ALL.map(Skill::as_str).join(", ")
-                )
-            })
+            .find(|k| k.as_str() == name)
+            .ok_or(UnknownSkill { name })
     }
 }
 
@@ -571,7 +574,7 @@ pub struct Telemetry {
     pub at: String,
     /// The bridge at this step; its `confidence` is the trigger's `C_t` (the bridge's,
     /// capped by the edge's progress term when that is on).
-    pub bridge: crate::align::BridgeReport,
+    pub bridge: crate::bridge::BridgeReport,
     pub triggered: bool,
     /// The subgoal being executed, as `skill object`.
     pub subgoal: Option<String>,
@@ -645,4 +648,20 @@ pub struct StepMark {
     pub confidence: f32,
     /// A low-confidence plan request went out at this step.
     pub requested: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn skills_parse_by_name_and_an_unknown_one_is_named() {
+        assert_eq!("Turn-Left ".parse::<Skill>(), Ok(Skill::TurnLeft));
+        assert_eq!("stop here".parse::<Skill>(), Ok(Skill::StopHere));
+        let err = "fly".parse::<Skill>().unwrap_err();
+        assert_eq!(err.name, "fly");
+        assert!(err
+            .to_string()
+            .starts_with("unknown skill \"fly\"; expected one of approach,"));
+    }
 }

@@ -1,7 +1,7 @@
 //! Property tests of the bridge and the codec.
 
 use proptest::prelude::*;
-use sfco_shared::align::{compute, BoundKind, Bridge};
+use sfco_shared::bridge::{compute, BoundKind, Bridge};
 use sfco_shared::msg::*;
 use sfco_shared::wire;
 

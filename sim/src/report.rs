@@ -10,7 +10,7 @@
 use crate::sfco::RunFigures;
 use crate::sweep::{Setting, SettingResult, SweepInfo};
 use anyhow::{anyhow, Context, Result};
-use sfco_shared::align::BoundKind;
+use sfco_shared::bridge::BoundKind;
 use sfco_shared::msg::TaskKind;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -834,7 +834,7 @@ pub struct SfcoArgs {
     pub tau: Option<f64>,
     /// [sfco] Error bound: paper or psi
     #[arg(long, value_parser = sfco_edge::cli::parse_bound)]
-    pub bound: Option<sfco_shared::align::BoundKind>,
+    pub bound: Option<sfco_shared::bridge::BoundKind>,
     /// [sfco] Embedded cloud's planner: rules or openai
     #[arg(long)]
     pub planner: Option<sfco_cloud::config::PlannerKind>,

@@ -40,7 +40,7 @@ use serde::Serialize;
 use sfco_edge::core::CoreConfig;
 use sfco_edge::learned::LearnedFile;
 use sfco_edge::navigator::ObjectGoalConfig;
-use sfco_shared::align::BoundKind;
+use sfco_shared::bridge::BoundKind;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
