@@ -236,6 +236,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
         }],
         detect_s: 0.01,
         vision_tokens: 0,
+        scene: None,
     };
     let cands = Candidates {
         robot: "py1".into(),
@@ -251,6 +252,7 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 elevation_rad: 0.0,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             },
             Candidate {
                 id: "wp-behind".into(),
@@ -260,12 +262,16 @@ async fn the_edge_accepts_json_detections_from_a_foreign_robot() {
                 elevation_rad: 0.0,
                 view_labels: vec![],
                 free_m: 0.0,
+                scene: None,
             },
         ],
     };
     // The robot publishes raw JSON text, as a Python node would.
     let det_json = String::from_utf8(wire::encode_json(&det).unwrap()).unwrap();
-    assert!(det_json.contains(&format!("\"version\":{}", sfco_shared::PROTOCOL_VERSION)));
+    assert!(det_json.contains(&format!(
+        "\"version\":{}",
+        sfco_shared::ROBOT_PROTOCOL_VERSION
+    )));
     put_json(keys::detections("py1").unwrap(), det_json.into_bytes()).await;
     put_json(
         keys::candidates("py1").unwrap(),

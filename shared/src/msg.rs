@@ -5,35 +5,148 @@
 //! `bearing_rad = atan2(y, x)`; elevation is positive upwards. (The Matterport simulator's
 //! heading grows clockwise; `sfco-sim` converts at its boundary.)
 //!
-//! Every message travels inside a versioned frame written by [`crate::wire`], so a peer
-//! speaking another [`PROTOCOL_VERSION`] is rejected with a typed error.
+//! Every message travels inside a versioned frame written by [`crate::wire`]. There are
+//! two protocols, each with a version of its own ([`Protocol`]):
+//! - the robot protocol ([`ROBOT_PROTOCOL_VERSION`]): [`Task`], [`Detections`],
+//!   [`Candidates`], [`Action`], [`Telemetry`] and [`EpisodeReport`]. A reader takes every
+//!   version from [`OLDEST_ROBOT_PROTOCOL_VERSION`] up, so a robot keeps working across
+//!   releases: a field is only ever added, optional with a default, in a new version.
+//!   The older layouts, where they differ from today's, live in the `versions` module,
+//!   with these messages' [`Message`] impls;
+//! - the edge-cloud protocol ([`CLOUD_PROTOCOL_VERSION`]): [`PlanRequest`] and
+//!   [`PlanReply`]. Edge and cloud ship together, so another version is refused.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use thiserror::Error;
 
-/// Version of the wire protocol; bumped on any change to a message below.
-pub const PROTOCOL_VERSION: u16 = 5;
+/// Version of the edge-cloud protocol ([`PlanRequest`], [`PlanReply`] and the plan types
+/// inside them); bumped on any change to them. Only this exact version is read.
+pub const CLOUD_PROTOCOL_VERSION: u16 = 5;
+
+/// Version of the robot protocol (the messages a robot and its operator exchange with the
+/// edge); bumped when one of them gains a field. What each version changed is listed in
+/// `docs/robot.md` ("Versions").
+pub const ROBOT_PROTOCOL_VERSION: u16 = 6;
+
+/// Longest scene text accepted ([`Detections::scene`], [`Candidate::scene`]), bytes of
+/// UTF-8: a caption of a view is a sentence. A message with a longer one is refused.
+pub const MAX_SCENE_BYTES: usize = 512;
+
+/// Oldest robot protocol version still read (its messages mean what they meant then).
+pub const OLDEST_ROBOT_PROTOCOL_VERSION: u16 = 1;
+
+/// The protocol a message belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    /// Robot and operator <-> edge: every version from [`OLDEST_ROBOT_PROTOCOL_VERSION`]
+    /// to [`ROBOT_PROTOCOL_VERSION`] is read.
+    Robot,
+    /// Edge <-> cloud: only [`CLOUD_PROTOCOL_VERSION`] is read.
+    Cloud,
+}
+
+impl Protocol {
+    /// The version this build writes.
+    pub const fn current(self) -> u16 {
+        match self {
+            Protocol::Robot => ROBOT_PROTOCOL_VERSION,
+            Protocol::Cloud => CLOUD_PROTOCOL_VERSION,
+        }
+    }
+
+    /// The oldest version this build reads.
+    pub const fn oldest(self) -> u16 {
+        match self {
+            Protocol::Robot => OLDEST_ROBOT_PROTOCOL_VERSION,
+            Protocol::Cloud => CLOUD_PROTOCOL_VERSION,
+        }
+    }
+
+    /// True when this build reads (and can write) `version`.
+    pub const fn reads(self, version: u16) -> bool {
+        self.oldest() <= version && version <= self.current()
+    }
+
+    /// The versions read, as text: `5`, or `1 to 6`.
+    pub fn range(self) -> String {
+        if self.oldest() == self.current() {
+            self.current().to_string()
+        } else {
+            format!("{} to {}", self.oldest(), self.current())
+        }
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Protocol::Robot => "robot",
+            Protocol::Cloud => "edge-cloud",
+        })
+    }
+}
+
+/// A message text over its byte limit; the message is refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{field} has {bytes} bytes, over the limit of {limit} bytes")]
+pub struct TextTooLong {
+    /// Which text, as a path into the message (`scene`, `candidates[2].scene`).
+    pub field: String,
+    pub bytes: usize,
+    pub limit: usize,
+}
 
 /// Marker for the types that may cross the wire.
 pub trait Message: Serialize + serde::de::DeserializeOwned {
     /// Human-readable name, used in errors.
     const NAME: &'static str;
+    /// The protocol it belongs to, which decides the versions read.
+    const PROTOCOL: Protocol;
+
+    /// Reads the message as a peer speaking `version` (one [`Protocol::reads`]) laid it
+    /// out. The default is today's layout, right for a message that never changed.
+    fn deserialize_version<'de, D: Deserializer<'de>>(
+        version: u16,
+        de: D,
+    ) -> Result<Self, D::Error> {
+        let _ = version;
+        Self::deserialize(de)
+    }
+
+    /// Writes the message as a peer speaking `version` reads it (the fields that version
+    /// has). The default is today's layout.
+    fn serialize_version<S: Serializer>(&self, version: u16, ser: S) -> Result<S::Ok, S::Error> {
+        let _ = version;
+        self.serialize(ser)
+    }
+
+    /// Checks the limits the codec alone does not (a text's bytes); a decoded message
+    /// that fails is refused.
+    fn check(&self) -> Result<(), TextTooLong> {
+        Ok(())
+    }
 }
 
 macro_rules! message {
-    ($($t:ty => $name:literal),* $(,)?) => {
-        $(impl Message for $t { const NAME: &'static str = $name; })*
+    ($protocol:ident: $($t:ty => $name:literal),* $(,)?) => {
+        $(impl Message for $t {
+            const NAME: &'static str = $name;
+            const PROTOCOL: Protocol = Protocol::$protocol;
+        })*
     };
 }
 
+// The robot messages whose layout changed (Detections, Candidates, EpisodeReport)
+// implement `Message` in the `versions` module, beside their older layouts.
 message! {
-    Task => "Task",
-    Detections => "Detections",
-    Candidates => "Candidates",
+    Robot: Task => "Task",
     Action => "Action",
-    PlanRequest => "PlanRequest",
-    PlanReply => "PlanReply",
     Telemetry => "Telemetry",
-    EpisodeReport => "EpisodeReport",
+}
+
+message! {
+    Cloud: PlanRequest => "PlanRequest",
+    PlanReply => "PlanReply",
 }
 
 // ---------------------------------------------------------------------------------------
@@ -86,7 +199,7 @@ pub struct Detection {
 }
 
 /// The objects a robot detected at one control step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Detections {
     pub robot: String,
     /// Control step this observation belongs to; the edge pairs it with the
@@ -101,10 +214,33 @@ pub struct Detections {
     /// Image tokens sent to a VLM for this observation (V-Tok; 0 with a detector).
     #[serde(default)]
     pub vision_tokens: u32,
+    /// A caption of the view ahead, from the robot's captioner (None: no captioner), at
+    /// most [`MAX_SCENE_BYTES`]. Robot protocol 6.
+    #[serde(default)]
+    pub scene: Option<String>,
+}
+
+/// `text` at `field`, checked against [`MAX_SCENE_BYTES`].
+fn check_scene(text: Option<&str>, field: impl FnOnce() -> String) -> Result<(), TextTooLong> {
+    match text {
+        Some(t) if t.len() > MAX_SCENE_BYTES => Err(TextTooLong {
+            field: field(),
+            bytes: t.len(),
+            limit: MAX_SCENE_BYTES,
+        }),
+        _ => Ok(()),
+    }
+}
+
+impl Detections {
+    /// Checks the scene text's size ([`MAX_SCENE_BYTES`]).
+    pub fn check_scene(&self) -> Result<(), TextTooLong> {
+        check_scene(self.scene.as_deref(), || "scene".into())
+    }
 }
 
 /// One navigable waypoint the robot could move to next.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Candidate {
     /// Stable id (a viewpoint id in the simulator, a waypoint id on a robot).
     pub id: String,
@@ -121,13 +257,17 @@ pub struct Candidate {
     #[serde(default)]
     pub view_labels: Vec<String>,
     /// Free space seen beyond the candidate: how far the robot sees along its direction,
-    /// metres, from the robot (a depth or laser range; 0: not known).
+    /// metres, from the robot (a depth or laser range; 0: not known). Robot protocol 5.
     #[serde(default)]
     pub free_m: f32,
+    /// A caption of the view towards the candidate, from the robot's captioner (None: no
+    /// captioner), at most [`MAX_SCENE_BYTES`]. Robot protocol 6.
+    #[serde(default)]
+    pub scene: Option<String>,
 }
 
 /// The navigable candidates at one control step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Candidates {
     pub robot: String,
     pub step: u32,
@@ -135,6 +275,15 @@ pub struct Candidates {
     /// Where the agent is (a viewpoint or waypoint id).
     pub at: String,
     pub candidates: Vec<Candidate>,
+}
+
+impl Candidates {
+    /// Checks every candidate's scene text size ([`MAX_SCENE_BYTES`]).
+    pub fn check_scenes(&self) -> Result<(), TextTooLong> {
+        self.candidates.iter().enumerate().try_for_each(|(i, c)| {
+            check_scene(c.scene.as_deref(), || format!("candidates[{i}].scene"))
+        })
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -225,19 +374,22 @@ impl std::fmt::Display for Skill {
     }
 }
 
+/// A skill name that is none of [`Skill::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown skill {name:?}; expected one of {}", Skill::ALL.map(Skill::as_str).join(", "))]
+pub struct UnknownSkill {
+    /// The name as read (trimmed, lower case, `_` for spaces and dashes).
+    pub name: String,
+}
+
 impl std::str::FromStr for Skill {
-    type Err = String;
+    type Err = UnknownSkill;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let s = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
+        let name = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
         Skill::ALL
             .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown skill {s:?}; expected one of {}",
-                    Skill::ALL.map(Skill::as_str).join(", ")
-                )
-            })
+            .find(|k| k.as_str() == name)
+            .ok_or(UnknownSkill { name })
     }
 }
 
@@ -422,7 +574,7 @@ pub struct Telemetry {
     pub at: String,
     /// The bridge at this step; its `confidence` is the trigger's `C_t` (the bridge's,
     /// capped by the edge's progress term when that is on).
-    pub bridge: crate::align::BridgeReport,
+    pub bridge: crate::bridge::BridgeReport,
     pub triggered: bool,
     /// The subgoal being executed, as `skill object`.
     pub subgoal: Option<String>,
@@ -496,4 +648,20 @@ pub struct StepMark {
     pub confidence: f32,
     /// A low-confidence plan request went out at this step.
     pub requested: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn skills_parse_by_name_and_an_unknown_one_is_named() {
+        assert_eq!("Turn-Left ".parse::<Skill>(), Ok(Skill::TurnLeft));
+        assert_eq!("stop here".parse::<Skill>(), Ok(Skill::StopHere));
+        let err = "fly".parse::<Skill>().unwrap_err();
+        assert_eq!(err.name, "fly");
+        assert!(err
+            .to_string()
+            .starts_with("unknown skill \"fly\"; expected one of approach,"));
+    }
 }
