@@ -5,7 +5,7 @@
 use sfco_shared::keys;
 use sfco_shared::msg::{PlanOptions, PlanReply, PlanRequest, Trigger};
 use sfco_shared::wire;
-use std::future::Future;
+use std::future::IntoFuture;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -19,8 +19,8 @@ impl Drop for Guard {
     }
 }
 
-async fn bounded<T>(what: &str, f: impl Future<Output = T>) -> T {
-    tokio::time::timeout(Duration::from_secs(20), f)
+async fn bounded<T>(what: &str, f: impl IntoFuture<Output = T>) -> T {
+    tokio::time::timeout(Duration::from_secs(20), f.into_future())
         .await
         .unwrap_or_else(|_| panic!("{what} timed out"))
 }
