@@ -227,6 +227,8 @@ pub struct EpisodeCore {
     /// Recording only: the last decision's trace, kept once [`EpisodeCore::keep_trace`].
     trace: Option<DecisionTrace>,
     keep_trace: bool,
+    /// The room words scene texts are read with.
+    places: sfco_planner::places::Places,
 }
 
 /// What the navigator weighed at the step acted on last (for the recorder).
@@ -282,6 +284,7 @@ impl EpisodeCore {
             last_graph: PerceivedGraph::default(),
             trace: None,
             keep_trace: false,
+            places: sfco_planner::places::Places::new(sfco_planner::lexicon::Lexicon::builtin()),
         }
     }
 
@@ -411,7 +414,7 @@ impl EpisodeCore {
 
     /// Bridge, trigger rule, then act (or hold for the plan just requested).
     fn process(&mut self, det: &Detections, mut cands: Candidates, fx: &mut Effects) {
-        let (graph, rejected) = PerceivedGraph::from_detections(det);
+        let (mut graph, rejected) = PerceivedGraph::from_detections(det);
         self.report.rejected_detections += rejected.len() as u32;
         let (valid, rejected) = candidates::sanitize(std::mem::take(&mut cands.candidates));
         if !rejected.is_empty() {
@@ -419,6 +422,12 @@ impl EpisodeCore {
         }
         self.report.rejected_candidates += rejected.len() as u32;
         cands.candidates = valid;
+        crate::scene::read_scenes(
+            &self.places,
+            det,
+            &mut graph.objects,
+            &mut cands.candidates,
+        );
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 

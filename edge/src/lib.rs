@@ -30,6 +30,7 @@ pub mod recorder;
 #[path = "recorder_off.rs"]
 pub mod recorder;
 pub mod recording;
+pub mod scene;
 pub mod ros2;
 pub mod topo;
 

@@ -21,6 +21,7 @@
 pub mod alignment;
 mod grammar;
 pub mod lexicon;
+pub mod places;
 pub mod prompt;
 pub mod reply;
 pub mod route_prior;

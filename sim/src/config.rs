@@ -48,6 +48,61 @@ pub struct DetectorConfig {
     pub position_noise_m: f64,
     /// Seed of the dropout and noise (mixed with the episode seed).
     pub seed: u64,
+    /// Which detector the robot runs: the REVERIE boxes, DETR's boxes of
+    /// `captions/<scan>.json`, or both.
+    pub source: DetectorSource,
+    /// DETR detections below this confidence are dropped.
+    pub detr_min_confidence: f32,
+    /// Distance given to a DETR box whose bottom edge is not below the horizon (not on
+    /// the floor, so the camera height gives no range), metres.
+    pub detr_unknown_range_m: f64,
+    /// Modelled DETR time per view it runs on, seconds, added to V-Time.
+    pub detr_s_per_view: f64,
+    /// The describer: each step the robot captions the view ahead and the view towards
+    /// each candidate (`captions/<scan>.json`) and sends the text with its observation.
+    pub captions: bool,
+    /// Vision tokens the captioner reads per caption, added to V-Tok.
+    pub caption_tokens: u32,
+    /// Modelled captioner time per caption, seconds, added to V-Time.
+    pub caption_s: f64,
+}
+
+/// The detector a simulated robot runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorSource {
+    /// REVERIE's hand-made boxes (within about 3 m), triangulated ranges.
+    #[default]
+    Reverie,
+    /// DETR's boxes, ranged from the box's bottom edge on the floor.
+    Detr,
+    /// Both lists.
+    Both,
+}
+
+impl DetectorSource {
+    pub fn reverie(self) -> bool {
+        matches!(self, DetectorSource::Reverie | DetectorSource::Both)
+    }
+
+    pub fn detr(self) -> bool {
+        matches!(self, DetectorSource::Detr | DetectorSource::Both)
+    }
+}
+
+impl std::str::FromStr for DetectorSource {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "reverie" => Ok(DetectorSource::Reverie),
+            "detr" => Ok(DetectorSource::Detr),
+            "both" => Ok(DetectorSource::Both),
+            other => Err(SimError::Config(format!(
+                "unknown detector {other:?} (reverie, detr or both)"
+            ))),
+        }
+    }
 }
 
 impl Default for DetectorConfig {
@@ -59,9 +114,27 @@ impl Default for DetectorConfig {
             dropout: 0.0,
             position_noise_m: 0.0,
             seed: 0,
+            source: DetectorSource::Reverie,
+            detr_min_confidence: 0.3,
+            detr_unknown_range_m: 1.5,
+            detr_s_per_view: DETR_S_PER_VIEW,
+            captions: false,
+            caption_tokens: BLIP_VISION_TOKENS,
+            caption_s: CAPTION_S,
         }
     }
 }
+
+/// DETR-R50 runs at 28 images per second on a V100 (Carion et al. 2020, Table 1).
+pub const DETR_S_PER_VIEW: f64 = 1.0 / 28.0;
+
+/// BLIP's ViT-B/16 reads a 384x384 view as 24 x 24 patches plus the class token.
+pub const BLIP_VISION_TOKENS: u32 = 24 * 24 + 1;
+
+/// Modelled time of one BLIP-base caption (ViT-B/16 encoder and a short greedy decode)
+/// on a robot's embedded GPU; an assumption, not a measurement: set it to your
+/// captioner's measured time.
+pub const CAPTION_S: f64 = 0.1;
 
 impl DetectorConfig {
     pub fn validate(&self) -> Result<(), SimError> {
@@ -82,6 +155,23 @@ impl DetectorConfig {
                 "detector.dropout = {} is not in [0, 1)",
                 self.dropout
             )));
+        }
+        if !(0.0..=1.0).contains(&self.detr_min_confidence) {
+            return Err(SimError::Config(format!(
+                "detector.detr_min_confidence = {} is not in [0, 1]",
+                self.detr_min_confidence
+            )));
+        }
+        for (name, v) in [
+            ("detr_unknown_range_m", self.detr_unknown_range_m),
+            ("detr_s_per_view", self.detr_s_per_view),
+            ("caption_s", self.caption_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::Config(format!(
+                    "detector.{name} = {v} must be finite and >= 0"
+                )));
+            }
         }
         if !(self.position_noise_m.is_finite() && self.position_noise_m >= 0.0) {
             return Err(SimError::Config(format!(

@@ -1,5 +1,6 @@
 //! One episode in the simulator: observe, act, record the trajectory.
 
+use crate::captions;
 use crate::config::DetectorConfig;
 use crate::detector;
 use crate::episodes::Episode;
@@ -10,6 +11,7 @@ use crate::world::World;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sfco_shared::msg::{ActionKind, Candidate, Candidates, Detection, Detections};
+use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
@@ -22,6 +24,16 @@ pub fn episode_seed(seed: u64, instr_id: &str) -> u64 {
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
     h
+}
+
+/// What the describer said at one step.
+struct Described {
+    /// The caption of the view ahead.
+    ahead: Option<String>,
+    /// The caption of the view towards each candidate, in order.
+    towards: Vec<Option<String>>,
+    /// Distinct views captioned.
+    captions: u32,
 }
 
 /// The state of one episode.
@@ -183,7 +195,7 @@ impl EpisodeSim {
                 let local = agent_from_world(d.delta_m, self.heading_rad);
                 Detection {
                     label: d.label,
-                    score: 1.0,
+                    score: d.score,
                     position_m: local.map(|v| v as f32),
                     dist_m: d.dist_m as f32,
                     bearing_rad: bearing_from_heading(d.heading_rad, self.heading_rad) as f32,
@@ -192,15 +204,17 @@ impl EpisodeSim {
                 }
             })
             .collect();
-        let detect_s = started.elapsed().as_secs_f64();
+        let led_to = self.led_to().and_then(|v| self.scan.index_of(v));
+        let nav: Vec<NavCandidate> = (self.nav_candidates().into_iter())
+            .filter(|c| led_to.is_none_or(|to| c.vp == to))
+            .collect();
+        let seen = self.describe(&nav);
+        let mut detect_s = started.elapsed().as_secs_f64();
+        detect_s += self.modelled_s(seen.captions);
         self.v_time_s += detect_s;
         self.detector_calls += 1;
-        let led_to = self.led_to().and_then(|v| self.scan.index_of(v));
-        let candidates = self
-            .nav_candidates()
-            .into_iter()
-            .filter(|c| led_to.is_none_or(|to| c.vp == to))
-            .map(|c| Candidate {
+        let candidates = (nav.into_iter().zip(seen.towards))
+            .map(|(c, scene)| Candidate {
                 id: self.scan.viewpoints[c.vp].clone(),
                 position_m: agent_from_world(c.delta_m, self.heading_rad).map(|v| v as f32),
                 dist_m: c.dist_m as f32,
@@ -208,7 +222,7 @@ impl EpisodeSim {
                 elevation_rad: c.elevation_rad as f32,
                 view_labels: Vec::new(),
                 free_m: c.free_m as f32,
-                scene: None,
+                scene,
             })
             .collect();
         (
@@ -218,8 +232,8 @@ impl EpisodeSim {
                 stamp_ns,
                 objects,
                 detect_s,
-                vision_tokens: 0,
-                scene: None,
+                vision_tokens: seen.captions * self.detector.caption_tokens,
+                scene: seen.ahead,
             },
             Candidates {
                 robot: robot.to_owned(),
@@ -229,6 +243,50 @@ impl EpisodeSim {
                 candidates,
             },
         )
+    }
+
+    /// The describer: with `captions` on, the caption of the view ahead and of the view
+    /// towards each candidate, from where the agent stands (never another viewpoint's).
+    fn describe(&self, nav: &[NavCandidate]) -> Described {
+        let none = Described {
+            ahead: None,
+            towards: vec![None; nav.len()],
+            captions: 0,
+        };
+        if !self.detector.captions {
+            return none;
+        }
+        let caption = |view: usize| {
+            (self.scan.view(self.at, view))
+                .map(|v| v.caption.clone())
+                .filter(|c| !c.is_empty())
+        };
+        let ahead_view = captions::view_towards(self.heading_rad, self.elevation_rad);
+        let views: Vec<usize> = (nav.iter())
+            .map(|c| captions::view_towards(c.heading_rad, c.elevation_rad))
+            .collect();
+        let ahead = caption(ahead_view);
+        if ahead.is_none() {
+            return none;
+        }
+        // Each distinct view is captioned once a step.
+        let distinct: BTreeSet<usize> = views.iter().copied().chain([ahead_view]).collect();
+        Described {
+            ahead,
+            towards: views.into_iter().map(caption).collect(),
+            captions: distinct.len() as u32,
+        }
+    }
+
+    /// Modelled perception time of one observation: DETR over the views it runs on,
+    /// and the captioner over `captions` views, seconds.
+    fn modelled_s(&self, captions: u32) -> f64 {
+        let mut s = f64::from(captions) * self.detector.caption_s;
+        if self.detector.source.detr() {
+            let views = (captions::VIEWS as f64 * self.detector.fov_deg / 360.0).ceil();
+            s += views * self.detector.detr_s_per_view;
+        }
+        s
     }
 
     /// Applies an action; returns whether the episode is over. A move must name a

@@ -29,6 +29,7 @@
 //! conventions of [`geom`].
 
 pub mod agents;
+pub mod captions;
 pub mod cli;
 pub mod config;
 pub mod data;

@@ -2,6 +2,7 @@
 //! REVERIE object boxes seen from each viewpoint, and object positions triangulated from
 //! those boxes. Built once per scan (see [`crate::world::World`]) and then read-only.
 
+use crate::captions::{self, ViewText};
 use crate::config::WorldConfig;
 use crate::data::{self, BoxObject, ConnectivityEntry, ScanBoxes};
 use crate::error::SimError;
@@ -94,6 +95,9 @@ pub struct Scan {
     pub sightings: Vec<Vec<Sighting>>,
     /// Every annotated object of the scan.
     pub objects: BTreeMap<String, SceneObject>,
+    /// What the captioner and DETR say of each of the 36 views of each viewpoint
+    /// ([`crate::captions`]); empty for a viewpoint without captions.
+    pub views: Vec<Vec<ViewText>>,
 }
 
 impl Scan {
@@ -107,7 +111,22 @@ impl Scan {
         }
         let entries = data::load_connectivity(data_dir, id)?;
         let boxes = data::load_boxes(data_dir, id)?;
-        Scan::from_parts(id, &entries, &boxes, cfg)
+        let views = captions::load_captions(data_dir, id)?;
+        Ok(Scan::from_parts(id, &entries, &boxes, cfg)?.with_views(views))
+    }
+
+    /// Attaches the views of `captions/<scan>.json` (viewpoints not in the graph are
+    /// skipped).
+    pub fn with_views(mut self, mut views: BTreeMap<String, Vec<ViewText>>) -> Scan {
+        self.views = (self.viewpoints.iter())
+            .map(|vp| views.remove(vp).unwrap_or_default())
+            .collect();
+        self
+    }
+
+    /// What is said of view `view` (0..35) at viewpoint `at`, if there are captions.
+    pub fn view(&self, at: usize, view: usize) -> Option<&ViewText> {
+        self.views.get(at).and_then(|v| v.get(view))
     }
 
     /// Builds a scan from parsed files (also used by tests with hand-made graphs).
@@ -237,6 +256,7 @@ impl Scan {
             dist_m,
             sightings,
             objects,
+            views: vec![Vec::new(); n],
         })
     }
 
@@ -328,8 +348,31 @@ impl Scan {
 /// image centre, then the pinhole model of a 640x480 image with a 60-degree vertical field
 /// of view, pitched by the view's row (-30, 0, +30 degrees) and turned by its column
 /// (`(i % 12) * 30` degrees).
+/// Focal length of the discretised views' pinhole, pixels.
+pub fn focal_px() -> f64 {
+    (IMAGE_H / 2.0) / (VFOV_DEG.to_radians() / 2.0).tan()
+}
+
+/// World-frame direction (not normalised) of the ray through a pixel of view `view`
+/// (0..35), given as its offset from the image centre: `right_px` to the right, `up_px`
+/// up.
+pub fn pixel_ray(view: u32, right_px: f64, up_px: f64) -> [f64; 3] {
+    let view_heading = f64::from(view % 12) * 30f64.to_radians();
+    let view_elevation = (f64::from(view / 12) - 1.0) * 30f64.to_radians();
+    let (sh, ch) = view_heading.sin_cos();
+    let (se, ce) = view_elevation.sin_cos();
+    let forward = [sh * ce, ch * ce, se];
+    let right = [ch, -sh, 0.0];
+    let up = [-sh * se, -ch * se, ce];
+    let (r, u) = (right_px / focal_px(), up_px / focal_px());
+    [
+        forward[0] + r * right[0] + u * up[0],
+        forward[1] + r * right[1] + u * up[1],
+        forward[2] + r * right[2] + u * up[2],
+    ]
+}
+
 fn sighting(object_id: &str, obj: &BoxObject) -> Option<Sighting> {
-    let focal_px = (IMAGE_H / 2.0) / (VFOV_DEG.to_radians() / 2.0).tan();
     let (view, bbox) = obj
         .visible_pos
         .iter()
@@ -341,21 +384,9 @@ fn sighting(object_id: &str, obj: &BoxObject) -> Option<Sighting> {
         })
         .min_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)))
         .map(|(v, b, _)| (v, b))?;
-    let view_heading = f64::from(view % 12) * 30f64.to_radians();
-    let view_elevation = (f64::from(view / 12) - 1.0) * 30f64.to_radians();
     let right_px = bbox[0] + bbox[2] / 2.0 - IMAGE_W / 2.0;
     let up_px = IMAGE_H / 2.0 - (bbox[1] + bbox[3] / 2.0);
-    let (sh, ch) = view_heading.sin_cos();
-    let (se, ce) = view_elevation.sin_cos();
-    let forward = [sh * ce, ch * ce, se];
-    let right = [ch, -sh, 0.0];
-    let up = [-sh * se, -ch * se, ce];
-    let (r, u) = (right_px / focal_px, up_px / focal_px);
-    let d = [
-        forward[0] + r * right[0] + u * up[0],
-        forward[1] + r * right[1] + u * up[1],
-        forward[2] + r * right[2] + u * up[2],
-    ];
+    let d = pixel_ray(view, right_px, up_px);
     Some(Sighting {
         object_id: object_id.to_owned(),
         heading_rad: heading_of(d),
