@@ -7,6 +7,8 @@
 //! - [`connectivity`]: `mp3d/connectivity/<scan>_connectivity.json` (the nav graphs) and
 //!   `mp3d/scans.txt`;
 //! - [`boxes`]: `reverie/bbox/<scan>.json` (the objects seen from each viewpoint);
+//! - [`captions`]: `captions/<scan>.json` (a captioner's and DETR's words for each of the
+//!   36 views of every viewpoint);
 //! - [`tasks`]: the R2R and REVERIE episode files (`r2r/R2R_*.json`,
 //!   `reverie/REVERIE_*.json`);
 //! - [`stats`]: the rules planner's object statistics from the R2R training scans, and
@@ -18,6 +20,7 @@
 //! `../shared/data` (`.cargo/config.toml`).
 
 pub mod boxes;
+pub mod captions;
 pub mod connectivity;
 pub mod stats;
 pub mod tasks;

@@ -1,6 +1,6 @@
 //! One episode in the simulator: observe, act, record the trajectory.
 
-use crate::captions;
+use sfco_benchdata::captions;
 use crate::config::DetectorConfig;
 use crate::detector;
 use crate::episodes::Episode;

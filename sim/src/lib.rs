@@ -29,7 +29,6 @@
 //! conventions of [`geom`].
 
 pub mod agents;
-pub mod captions;
 pub mod cli;
 pub mod config;
 pub mod data;

@@ -2,7 +2,7 @@
 //! REVERIE object boxes seen from each viewpoint, and object positions triangulated from
 //! those boxes. Built once per scan (see [`crate::world::World`]) and then read-only.
 
-use crate::captions::{self, ViewText};
+use sfco_benchdata::captions::{self, ViewText};
 use crate::config::WorldConfig;
 use crate::data::{self, BoxObject, ConnectivityEntry, ScanBoxes};
 use crate::error::SimError;

@@ -9,7 +9,7 @@
 //! A scan without a captions file has no views (hand-made test graphs); a file that does
 //! not parse, or a view whose box or confidence does not parse, is an error naming it.
 
-use crate::data::{read_json, DataError};
+use crate::{read_json, DataError};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -173,11 +173,11 @@ mod tests {
 
     #[test]
     fn a_real_scan_has_36_views_at_every_included_viewpoint() {
-        let Ok(data) = crate::data::resolve_data_dir(None) else {
+        let Ok(data) = crate::resolve_data_dir(None) else {
             panic!("the benchmark data is needed (SFCO_DATA or ../shared/data)");
         };
         let views = load_captions(&data, "17DRP5sb8fy").expect("loads");
-        let conn = crate::data::load_connectivity(&data, "17DRP5sb8fy").expect("loads");
+        let conn = crate::connectivity::load_connectivity(&data, "17DRP5sb8fy").expect("loads");
         let included = conn.iter().filter(|e| e.included).count();
         assert_eq!(views.len(), included);
         for list in views.values() {
