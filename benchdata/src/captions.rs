@@ -63,7 +63,10 @@ pub fn captions_path(data: &Path, scan: &str) -> PathBuf {
 
 /// Reads `captions/<scan>.json` into `viewpoint -> 36 views` (index = view number). A
 /// missing file gives an empty map.
-pub fn load_captions(data: &Path, scan: &str) -> Result<BTreeMap<String, Vec<ViewText>>, DataError> {
+pub fn load_captions(
+    data: &Path,
+    scan: &str,
+) -> Result<BTreeMap<String, Vec<ViewText>>, DataError> {
     let path = captions_path(data, scan);
     if !path.exists() {
         return Ok(BTreeMap::new());
@@ -107,7 +110,8 @@ fn parse_box(b: RawBox) -> Result<ViewBox, String> {
     let bbox_px: [f64; 4] = c
         .try_into()
         .map_err(|_| format!("box {:?} is not four numbers", b.coordinates))?;
-    if bbox_px.iter().any(|v| !v.is_finite()) || bbox_px[2] < bbox_px[0] || bbox_px[3] < bbox_px[1] {
+    if bbox_px.iter().any(|v| !v.is_finite()) || bbox_px[2] < bbox_px[0] || bbox_px[3] < bbox_px[1]
+    {
         return Err(format!("box {:?} is not x1 y1 x2 y2", b.coordinates));
     }
     let confidence: f32 = b
@@ -165,9 +169,15 @@ mod tests {
         let b = parse_box(raw("10 20 30 40", "0.5")).expect("parses");
         assert_eq!(b.bbox_px, [10.0, 20.0, 30.0, 40.0]);
         assert_eq!(b.confidence, 0.5);
-        assert!(parse_box(raw("10 20 30", "0.5")).unwrap_err().contains("four numbers"));
-        assert!(parse_box(raw("30 20 10 40", "0.5")).unwrap_err().contains("x1 y1 x2 y2"));
-        assert!(parse_box(raw("10 20 30 40", "1.5")).unwrap_err().contains("confidence"));
+        assert!(parse_box(raw("10 20 30", "0.5"))
+            .unwrap_err()
+            .contains("four numbers"));
+        assert!(parse_box(raw("30 20 10 40", "0.5"))
+            .unwrap_err()
+            .contains("x1 y1 x2 y2"));
+        assert!(parse_box(raw("10 20 30 40", "1.5"))
+            .unwrap_err()
+            .contains("confidence"));
         assert!(parse_box(raw("10 20 30 nan", "0.5")).is_err());
     }
 

@@ -16,13 +16,13 @@
 //! plans of one R2R train instruction each (the default threshold's rate).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use sfco_benchdata::{load_r2r, resolve_data_dir};
 use sfco_cloud::tokens::{O200k, O200kUncached};
 use sfco_cloud::Local;
 use sfco_planner::prompt::build_messages;
 use sfco_planner::reply::render_reply;
 use sfco_planner::{Planner, RulesConfig, RulesPlanner, TokenCounter};
 use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Trigger};
-use sfco_benchdata::{load_r2r, resolve_data_dir};
 use std::sync::Arc;
 
 const SEEN: [&str; 8] = [

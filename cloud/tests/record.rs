@@ -1,11 +1,11 @@
 //! Record then replay reproduces plans and usage exactly.
 
+use sfco_benchdata::{load_r2r, resolve_data_dir};
 use sfco_cloud::record::{RecordLine, Recording, ReplayPlanner};
 use sfco_cloud::{Backend, PlanError};
 use sfco_planner::prompt::{build_messages, request_hash};
 use sfco_planner::RulesConfig;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Trigger};
-use sfco_benchdata::{load_r2r, resolve_data_dir};
 use std::path::PathBuf;
 use std::time::Duration;
 

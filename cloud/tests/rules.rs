@@ -1,12 +1,12 @@
 //! The rules planner on real instructions of R2R and REVERIE val-seen.
 
+use sfco_benchdata::stats::{stats_of_scans, train_scans, train_stats};
+use sfco_benchdata::{load_r2r, load_reverie, resolve_data_dir};
 use sfco_cloud::{rules_backend, Backend, Local};
 use sfco_planner::reply::{parse_reply, render_reply, MAX_CHAIN};
 use sfco_planner::{RulesConfig, RulesPlanner};
 use sfco_shared::labels::normalize;
 use sfco_shared::msg::{Plan, PlanOptions, PlanRequest, Skill, Trigger};
-use sfco_benchdata::{load_r2r, load_reverie, resolve_data_dir};
-use sfco_benchdata::stats::{stats_of_scans, train_scans, train_stats};
 use std::path::PathBuf;
 use std::sync::OnceLock;
 

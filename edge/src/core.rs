@@ -422,12 +422,7 @@ impl EpisodeCore {
         }
         self.report.rejected_candidates += rejected.len() as u32;
         cands.candidates = valid;
-        crate::scene::read_scenes(
-            &self.places,
-            det,
-            &mut graph.objects,
-            &mut cands.candidates,
-        );
+        crate::scene::read_scenes(&self.places, det, &mut graph.objects, &mut cands.candidates);
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 

@@ -30,8 +30,8 @@ pub mod recorder;
 #[path = "recorder_off.rs"]
 pub mod recorder;
 pub mod recording;
-pub mod scene;
 pub mod ros2;
+pub mod scene;
 pub mod topo;
 
 use sfco_planner::{ObjectStats, Planner, RulesConfig, RulesPlanner};

@@ -30,8 +30,8 @@ pub fn read_scenes(
     objects: &mut Vec<PerceivedObject>,
     cands: &mut [Candidate],
 ) {
-    let node = |label: String, position_m: [f32; 3], dist_m: f32, bearing_rad: f32| {
-        PerceivedObject {
+    let node =
+        |label: String, position_m: [f32; 3], dist_m: f32, bearing_rad: f32| PerceivedObject {
             label,
             score: PLACE_SCORE,
             position_m,
@@ -39,8 +39,7 @@ pub fn read_scenes(
             bearing_rad,
             elevation_rad: 0.0,
             last_seen: det.step,
-        }
-    };
+        };
     if let Some(text) = det.scene.as_deref() {
         for room in places.in_text(text) {
             objects.push(node(room, [0.0; 3], 0.0, 0.0));
@@ -105,9 +104,14 @@ mod tests {
             &mut objects,
             &mut cands,
         );
-        let labels: Vec<(&str, f32)> = objects.iter().map(|o| (o.label.as_str(), o.dist_m)).collect();
+        let labels: Vec<(&str, f32)> = objects
+            .iter()
+            .map(|o| (o.label.as_str(), o.dist_m))
+            .collect();
         assert_eq!(labels, [("hallway", 0.0), ("kitchen", 2.0)]);
-        assert!(objects.iter().all(|o| o.last_seen == 3 && o.score == PLACE_SCORE));
+        assert!(objects
+            .iter()
+            .all(|o| o.last_seen == 3 && o.score == PLACE_SCORE));
         assert_eq!(objects[1].position_m, cands[0].position_m);
         for want in ["kitchen", "stove", "refrigerator"] {
             assert!(cands[0].view_labels.iter().any(|l| l == want), "{want}");

@@ -94,8 +94,8 @@ pub fn scene_labels(places: &Places, text: &str) -> Vec<String> {
 
 /// The words a captioner joins its nouns with; never a landmark.
 const FUNCTION_WORDS: &[&str] = &[
-    "and", "are", "for", "from", "has", "into", "its", "next", "that", "the", "there",
-    "this", "with", "filled", "sitting", "standing", "close", "view", "room",
+    "and", "are", "for", "from", "has", "into", "its", "next", "that", "the", "there", "this",
+    "with", "filled", "sitting", "standing", "close", "view", "room",
 ];
 
 /// Lower-case words of letters (and inner apostrophes dropped).
@@ -117,9 +117,15 @@ mod tests {
     #[test]
     fn rooms_are_found_with_their_synonyms_longest_first() {
         let p = places();
-        assert_eq!(p.in_text("a hallway leading to a bathroom"), ["hallway", "bathroom"]);
+        assert_eq!(
+            p.in_text("a hallway leading to a bathroom"),
+            ["hallway", "bathroom"]
+        );
         assert_eq!(p.in_text("A RESTROOM with a sink"), ["bathroom"]);
-        assert_eq!(p.in_text("a living room filled with furniture"), ["living room"]);
+        assert_eq!(
+            p.in_text("a living room filled with furniture"),
+            ["living room"]
+        );
         assert_eq!(p.in_text("a powder room and a washroom"), ["bathroom"]);
         assert_eq!(p.in_text("a dining room table"), ["dining room"]);
         assert!(p.in_text("a white wall with a picture").is_empty());

@@ -618,7 +618,10 @@ mod tests {
         }
         .validate()
         .unwrap_err();
-        assert_eq!(e.to_string(), "route_quantile = 1.5 must be between 0 and 1");
+        assert_eq!(
+            e.to_string(),
+            "route_quantile = 1.5 must be between 0 and 1"
+        );
         let e = RulesConfig {
             progress: ProgressConfig {
                 min_match: 0.0,

@@ -17,8 +17,8 @@
 use crate::config::DetectorConfig;
 use crate::geom::{self, direction, elevation_of, heading_of, wrap_rad};
 use crate::scan::{pixel_ray, Scan, IMAGE_H, IMAGE_W};
-use sfco_shared::labels;
 use rand::Rng;
+use sfco_shared::labels;
 use std::collections::BTreeSet;
 
 /// One detected object, simulator convention.
@@ -173,7 +173,11 @@ pub fn detr(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
             let delta_m = if depression > MIN_DEPRESSION_RAD && height > 0.0 {
                 let ground_m = height / depression.tan();
                 let d = direction(heading_rad, 0.0);
-                [d[0] * ground_m, d[1] * ground_m, ground_m * elevation_rad.tan()]
+                [
+                    d[0] * ground_m,
+                    d[1] * ground_m,
+                    ground_m * elevation_rad.tan(),
+                ]
             } else {
                 let d = direction(heading_rad, elevation_rad);
                 d.map(|v| v * cfg.detr_unknown_range_m)

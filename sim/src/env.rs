@@ -1,6 +1,5 @@
 //! One episode in the simulator: observe, act, record the trajectory.
 
-use sfco_benchdata::captions;
 use crate::config::DetectorConfig;
 use crate::detector;
 use crate::episodes::Episode;
@@ -10,6 +9,7 @@ use crate::scan::{NavCandidate, Scan};
 use crate::world::World;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use sfco_benchdata::captions;
 use sfco_shared::msg::{ActionKind, Candidate, Candidates, Detection, Detections};
 use std::collections::BTreeSet;
 use std::sync::Arc;

@@ -2,12 +2,12 @@
 //! REVERIE object boxes seen from each viewpoint, and object positions triangulated from
 //! those boxes. Built once per scan (see [`crate::world::World`]) and then read-only.
 
-use sfco_benchdata::captions::{self, ViewText};
 use crate::config::WorldConfig;
 use crate::data::{self, BoxObject, ConnectivityEntry, ScanBoxes};
 use crate::error::SimError;
 use crate::geom::{self, direction, elevation_of, heading_of, wrap_rad};
 use nalgebra::{Matrix3, Vector3};
+use sfco_benchdata::captions::{self, ViewText};
 use sfco_shared::labels;
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
