@@ -175,6 +175,13 @@ pub struct EvalArgs {
     /// Detector field of view, degrees (360 = panorama)
     #[arg(long)]
     pub fov_deg: Option<f64>,
+    /// Detector the robot runs: reverie, detr or both [default: from the config]
+    #[arg(long)]
+    pub detector: Option<crate::config::DetectorSource>,
+    /// The describer: captions of the view ahead and towards each candidate, true or
+    /// false [default: from the config]
+    #[arg(long)]
+    pub captions: Option<bool>,
     /// Detector range for line-of-sight objects, metres
     #[arg(long)]
     pub range_m: Option<f64>,
@@ -233,6 +240,8 @@ pub async fn run(cli: Cli) -> Result<()> {
 pub fn apply_overrides(cfg: &mut SimConfig, args: &EvalArgs) -> Result<()> {
     let d = &mut cfg.detector;
     d.fov_deg = args.fov_deg.unwrap_or(d.fov_deg);
+    d.source = args.detector.unwrap_or(d.source);
+    d.captions = args.captions.unwrap_or(d.captions);
     d.range_m = args.range_m.unwrap_or(d.range_m);
     d.dropout = args.dropout.unwrap_or(d.dropout);
     d.position_noise_m = args.noise_m.unwrap_or(d.position_noise_m);
