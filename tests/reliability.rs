@@ -2,9 +2,11 @@
 //! liveliness and failed over, a replica that never answers, garbage on every key, and
 //! LLM faults that end in the edge's fallback planner. Every await is under a timeout.
 
+mod common;
 use axum::http::StatusCode;
 use axum::routing::post;
 use axum::Router;
+use common::{bounded, peer};
 use sfco_cloud::openai::{OpenAiConfig, OpenAiPlanner};
 use sfco_cloud::service::{serve, ServeStats, ServiceConfig};
 use sfco_cloud::Backend;
@@ -15,7 +17,6 @@ use sfco_net as net;
 use sfco_planner::RulesPlanner;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Task, Trigger};
 use sfco_shared::{keys, wire};
-use std::future::IntoFuture;
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 use tokio::sync::watch;
@@ -36,17 +37,6 @@ fn rules() -> Arc<Local<RulesPlanner>> {
             )
         })
         .clone()
-}
-
-async fn bounded<F: IntoFuture>(what: &str, f: F) -> F::Output {
-    tokio::time::timeout(Duration::from_secs(60), f)
-        .await
-        .unwrap_or_else(|_| panic!("{what} timed out"))
-}
-
-async fn peer(listen: Option<u16>, connect: &[u16]) -> Session {
-    let cfg = net::loopback(listen, connect).unwrap();
-    bounded("open", zenoh::open(cfg)).await.unwrap()
 }
 
 /// A planner replica on its own session; stop it with the returned sender.

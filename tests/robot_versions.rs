@@ -3,13 +3,14 @@
 //! speaks robot protocol version 1 exactly as `docs/robot.md` described it at 368e24f,
 //! and one that speaks today's version, each in the version it spoke.
 
+mod common;
+use common::{bounded, peer};
 use serde_json::Value;
 use sfco_edge::client::{ClientConfig, PlanClient};
 use sfco_edge::core::CoreConfig;
 use sfco_net as net;
 use sfco_shared::msg::{Candidates, Detections, Task, ROBOT_PROTOCOL_VERSION};
 use sfco_shared::{keys, wire};
-use std::future::IntoFuture;
 use std::sync::Arc;
 use std::time::Duration;
 use zenoh::bytes::Encoding;
@@ -17,22 +18,9 @@ use zenoh::Session;
 
 const ROBOT: &str = "spot1";
 
-async fn bounded<F: IntoFuture>(what: &str, f: F) -> F::Output {
-    tokio::time::timeout(Duration::from_secs(60), f)
-        .await
-        .unwrap_or_else(|_| panic!("{what} timed out"))
-}
-
-async fn peer(listen: Option<u16>, connect: &[u16]) -> Session {
-    let cfg = net::loopback(listen, connect).unwrap();
-    bounded("open", zenoh::open(cfg)).await.unwrap()
-}
-
+/// The edge's own local planner, on the statistics the build embeds.
 fn fallback() -> Arc<dyn sfco_planner::Planner> {
-    let data = sfco_sim::data::resolve_data_dir(None).expect("benchmark data in ../shared/data");
-    let stats = sfco_sim::stats::train_stats(&data).unwrap();
-    let rules = sfco_cloud::rules_backend(stats, Default::default()).expect("rules");
-    Arc::new(rules.inner().clone())
+    sfco_edge::fallback_planner(None, &Default::default()).expect("embedded statistics")
 }
 
 /// The task, detections and candidates of `docs/robot.md` at 368e24f, word for word.

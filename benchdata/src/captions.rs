@@ -134,7 +134,7 @@ fn parse_box(b: RawBox) -> Result<ViewBox, String> {
 /// nearest the elevation (rows at -30, 0 and +30 degrees).
 pub fn view_towards(heading_rad: f64, elevation_rad: f64) -> usize {
     let step = 30f64.to_radians();
-    let col = (heading_rad / step).round().rem_euclid(12.0) as usize % 12;
+    let col = (heading_rad / step).round().rem_euclid(12.0) as usize;
     let row = ((elevation_rad / step).round().clamp(-1.0, 1.0) + 1.0) as usize;
     row * 12 + col
 }

@@ -227,8 +227,6 @@ pub struct EpisodeCore {
     /// Recording only: the last decision's trace, kept once [`EpisodeCore::keep_trace`].
     trace: Option<DecisionTrace>,
     keep_trace: bool,
-    /// The room words scene texts are read with.
-    places: sfco_planner::places::Places,
 }
 
 /// What the navigator weighed at the step acted on last (for the recorder).
@@ -284,7 +282,6 @@ impl EpisodeCore {
             last_graph: PerceivedGraph::default(),
             trace: None,
             keep_trace: false,
-            places: sfco_planner::places::Places::new(sfco_planner::lexicon::Lexicon::builtin()),
         }
     }
 
@@ -422,7 +419,12 @@ impl EpisodeCore {
         }
         self.report.rejected_candidates += rejected.len() as u32;
         cands.candidates = valid;
-        crate::scene::read_scenes(&self.places, det, &mut graph.objects, &mut cands.candidates);
+        crate::scene::read_scenes(
+            sfco_planner::places::Places::builtin(),
+            det,
+            &mut graph.objects,
+            &mut cands.candidates,
+        );
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 

@@ -15,7 +15,7 @@
 //!
 //! Without captions nothing changes.
 
-use sfco_planner::places::{scene_labels, Places};
+use sfco_planner::places::{word_labels, Places};
 use sfco_shared::graph::PerceivedObject;
 use sfco_shared::msg::{Candidate, Detections};
 
@@ -49,13 +49,14 @@ pub fn read_scenes(
         let Some(text) = c.scene.as_deref() else {
             continue;
         };
-        for room in places.in_text(text) {
-            objects.push(node(room, c.position_m, c.dist_m, c.bearing_rad));
-        }
-        for label in scene_labels(places, text) {
+        let rooms = places.in_text(text);
+        for label in rooms.iter().cloned().chain(word_labels(text)) {
             if !c.view_labels.contains(&label) {
                 c.view_labels.push(label);
             }
+        }
+        for room in rooms {
+            objects.push(node(room, c.position_m, c.dist_m, c.bearing_rad));
         }
     }
 }
@@ -63,7 +64,6 @@ pub fn read_scenes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sfco_planner::lexicon::Lexicon;
 
     fn cand(id: &str, bearing: f32, scene: Option<&str>) -> Candidate {
         Candidate {
@@ -92,14 +92,14 @@ mod tests {
 
     #[test]
     fn rooms_become_nodes_where_they_are_seen_and_labels_of_their_candidate() {
-        let places = Places::new(Lexicon::builtin());
+        let places = Places::builtin();
         let mut objects = Vec::new();
         let mut cands = vec![
             cand("a", 0.0, Some("a kitchen with a stove and a refrigerator")),
             cand("b", 1.5, None),
         ];
         read_scenes(
-            &places,
+            places,
             &det(Some("a long hallway with a door")),
             &mut objects,
             &mut cands,
@@ -121,11 +121,11 @@ mod tests {
 
     #[test]
     fn without_captions_nothing_changes() {
-        let places = Places::new(Lexicon::builtin());
+        let places = Places::builtin();
         let mut objects = Vec::new();
         let mut cands = vec![cand("a", 0.0, None)];
         let before = cands.clone();
-        read_scenes(&places, &det(None), &mut objects, &mut cands);
+        read_scenes(places, &det(None), &mut objects, &mut cands);
         assert!(objects.is_empty());
         assert_eq!(cands, before);
     }

@@ -9,6 +9,7 @@
 use crate::lexicon::Lexicon;
 use sfco_shared::labels;
 use std::collections::BTreeMap;
+use std::sync::OnceLock;
 
 /// Longest room phrase, words.
 const MAX_WORDS: usize = 3;
@@ -32,14 +33,15 @@ impl Places {
         Places { rooms }
     }
 
+    /// The places of the shipped lexicon ([`Lexicon::builtin`]), built once.
+    pub fn builtin() -> &'static Places {
+        static PLACES: OnceLock<Places> = OnceLock::new();
+        PLACES.get_or_init(|| Places::new(Lexicon::builtin()))
+    }
+
     /// The room a normalised phrase names, if any.
     pub fn room(&self, phrase: &str) -> Option<&str> {
         self.rooms.get(phrase).map(String::as_str)
-    }
-
-    /// Every room `room` can be called (the canonical name included).
-    pub fn is_room(&self, label: &str) -> bool {
-        self.rooms.values().any(|r| r == label)
     }
 
     /// The rooms named in `text`, in order of first mention, each once: at each word the
@@ -69,15 +71,26 @@ impl Places {
 }
 
 /// What a caption names, as labels the navigator can match against a landmark: its
-/// rooms, then each word and each pair of adjacent words, normalised (so "a blue couch"
-/// gives `sofa` and "night stand" gives `nightstand`). Words of one or two letters and
-/// the caption's function words are left out.
+/// rooms, then its [`word_labels`].
 pub fn scene_labels(places: &Places, text: &str) -> Vec<String> {
+    let mut out = places.in_text(text);
+    for label in word_labels(text) {
+        if !out.contains(&label) {
+            out.push(label);
+        }
+    }
+    out
+}
+
+/// Each word of a caption and each pair of adjacent words, normalised (so "a blue couch"
+/// gives `sofa` and "night stand" gives `nightstand`), each once. Words of one or two
+/// letters and the caption's function words are left out.
+pub fn word_labels(text: &str) -> Vec<String> {
     let words: Vec<String> = words(text)
         .into_iter()
         .filter(|w| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
         .collect();
-    let mut out = places.in_text(text);
+    let mut out: Vec<String> = Vec::new();
     let mut push = |label: String| {
         if !label.is_empty() && !out.contains(&label) {
             out.push(label);
@@ -130,7 +143,6 @@ mod tests {
         assert_eq!(p.in_text("a dining room table"), ["dining room"]);
         assert!(p.in_text("a white wall with a picture").is_empty());
         assert!(p.in_text("").is_empty());
-        assert!(p.is_room("kitchen") && !p.is_room("sofa"));
     }
 
     #[test]

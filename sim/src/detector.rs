@@ -154,9 +154,7 @@ const MIN_DEPRESSION_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 ///   [`SAME_OBJECT_RAD`]) is kept once, from the more confident box.
 /// - Objects beyond `range_m` are dropped, like the REVERIE line-of-sight objects.
 pub fn detr(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
-    let Some(views) = scan.views.get(at) else {
-        return Vec::new();
-    };
+    let views = scan.views_at(at);
     let height = scan.heights_m.get(at).copied().unwrap_or(0.0);
     let mut found: Vec<SimDetection> = Vec::new();
     for (view, text) in views.iter().enumerate() {

@@ -62,6 +62,11 @@ impl EpisodeSim {
         seed: u64,
     ) -> Result<EpisodeSim, SimError> {
         let at = scan.require(&episode.start)?;
+        if detector.captions || detector.source.detr() {
+            // Read once per scan, here, so a bad captions file is an error of the episode's
+            // start rather than silence at a step.
+            scan.views()?;
+        }
         let mix = seed ^ detector.seed.wrapping_mul(0xd134_2543_de82_ef95);
         Ok(EpisodeSim {
             rng: ChaCha8Rng::seed_from_u64(episode_seed(mix, &episode.instr_id)),
@@ -257,7 +262,7 @@ impl EpisodeSim {
             return none;
         }
         let caption = |view: usize| {
-            (self.scan.view(self.at, view))
+            (self.scan.views_at(self.at).get(view))
                 .map(|v| v.caption.clone())
                 .filter(|c| !c.is_empty())
         };

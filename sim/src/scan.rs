@@ -11,7 +11,8 @@ use sfco_benchdata::captions::{self, ViewText};
 use sfco_shared::labels;
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 /// Width and height of the discretised views the boxes are drawn in, pixels.
 pub const IMAGE_W: f64 = 640.0;
@@ -96,8 +97,11 @@ pub struct Scan {
     /// Every annotated object of the scan.
     pub objects: BTreeMap<String, SceneObject>,
     /// What the captioner and DETR say of each of the 36 views of each viewpoint
-    /// ([`crate::captions`]); empty for a viewpoint without captions.
-    pub views: Vec<Vec<ViewText>>,
+    /// ([`sfco_benchdata::captions`]), read on first use by [`Scan::views`]: only a run
+    /// with the describer or DETR reads `captions/<scan>.json`.
+    views: OnceLock<Vec<Vec<ViewText>>>,
+    /// Where the captions are read from (`None`: a scan built from parts has none).
+    data_dir: Option<PathBuf>,
 }
 
 impl Scan {
@@ -111,22 +115,33 @@ impl Scan {
         }
         let entries = data::load_connectivity(data_dir, id)?;
         let boxes = data::load_boxes(data_dir, id)?;
-        let views = captions::load_captions(data_dir, id)?;
-        Ok(Scan::from_parts(id, &entries, &boxes, cfg)?.with_views(views))
+        let mut scan = Scan::from_parts(id, &entries, &boxes, cfg)?;
+        scan.data_dir = Some(data_dir.to_path_buf());
+        Ok(scan)
     }
 
-    /// Attaches the views of `captions/<scan>.json` (viewpoints not in the graph are
-    /// skipped).
-    pub fn with_views(mut self, mut views: BTreeMap<String, Vec<ViewText>>) -> Scan {
-        self.views = (self.viewpoints.iter())
-            .map(|vp| views.remove(vp).unwrap_or_default())
+    /// The views of every viewpoint (index = viewpoint index; empty for a viewpoint
+    /// without captions), reading `captions/<scan>.json` the first time.
+    pub fn views(&self) -> Result<&[Vec<ViewText>], SimError> {
+        if let Some(v) = self.views.get() {
+            return Ok(v);
+        }
+        let mut read = match &self.data_dir {
+            Some(dir) => captions::load_captions(dir, &self.id)?,
+            None => BTreeMap::new(),
+        };
+        let list = (self.viewpoints.iter())
+            .map(|vp| read.remove(vp).unwrap_or_default())
             .collect();
-        self
+        Ok(self.views.get_or_init(|| list))
     }
 
-    /// What is said of view `view` (0..35) at viewpoint `at`, if there are captions.
-    pub fn view(&self, at: usize, view: usize) -> Option<&ViewText> {
-        self.views.get(at).and_then(|v| v.get(view))
+    /// The views at viewpoint `at`: empty until [`Scan::views`] has read them, or when
+    /// it has no captions.
+    pub fn views_at(&self, at: usize) -> &[ViewText] {
+        (self.views.get())
+            .and_then(|v| v.get(at))
+            .map_or(&[], Vec::as_slice)
     }
 
     /// Builds a scan from parsed files (also used by tests with hand-made graphs).
@@ -256,7 +271,8 @@ impl Scan {
             dist_m,
             sightings,
             objects,
-            views: vec![Vec::new(); n],
+            views: OnceLock::new(),
+            data_dir: None,
         })
     }
 
