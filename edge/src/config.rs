@@ -144,6 +144,34 @@ mod tests {
     }
 
     #[test]
+    fn object_goal_keys_are_read_over_the_preset_of_the_route_navigator() {
+        let text = "[core.navigator]\nreach_m = 2.5\nmax_steps = 9\n\n[core.object_goal]\nsearch_moves = 7\n";
+        let cfg: EdgeConfig = toml::from_str(text).unwrap();
+        let (nav, og) = (&cfg.core.navigator, &cfg.core.object_goal);
+        assert_eq!((nav.reach_m, nav.max_steps), (2.5, 9));
+        assert_eq!(og.search_moves, 7, "written");
+        assert_eq!(og.reach_m, 2.5, "not in the preset: the route's");
+        assert_eq!(og.max_steps, 30, "the preset's");
+        let want = crate::navigator::NavigatorConfig {
+            search_moves: 7,
+            ..nav.object_goal()
+        };
+        assert_eq!(*og, want);
+        // Unknown keys and values of the wrong kind are refused, naming the table.
+        let e = toml::from_str::<EdgeConfig>("[core.object_goal]\nmax_step = 1").unwrap_err();
+        let e = e.to_string();
+        assert!(e.contains("object_goal") && e.contains("max_step"), "{e}");
+        assert!(toml::from_str::<EdgeConfig>("[core]\nobject_goal = 3").is_err());
+        assert!(toml::from_str::<EdgeConfig>("[core]\ntua = 0.5").is_err());
+        // Written out in full and read back, the settings are the same.
+        let text = toml::to_string(&cfg.core).unwrap();
+        assert_eq!(
+            toml::from_str::<crate::core::CoreConfig>(&text).unwrap(),
+            cfg.core
+        );
+    }
+
+    #[test]
     fn unknown_fields_and_bad_values_are_rejected() {
         assert!(toml::from_str::<EdgeConfig>("robto = \"x\"").is_err());
         let cfg: EdgeConfig = toml::from_str("[core]\ntau = 1.5").unwrap();

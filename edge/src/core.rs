@@ -15,8 +15,8 @@
 //! reply is in, so every step sees the same plan state. `continue` trades that for never
 //! holding an action.
 
-use crate::navigator::{Decision, Navigator, NavigatorConfig, ObjectGoalConfig};
-use serde::{Deserialize, Serialize};
+use crate::navigator::{Decision, Navigator, NavigatorConfig};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
@@ -37,8 +37,12 @@ pub enum PendingPolicy {
 }
 
 /// Settings of the pure core.
+///
+/// In TOML, `[core.object_goal]` holds only the navigator keys object-goal tasks set
+/// otherwise: they are read over [`NavigatorConfig::object_goal`], the preset over
+/// `[core.navigator]` as read, so a key left out keeps the preset's value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
 pub struct CoreConfig {
     /// Confidence threshold `tau`: plan when `C_t <= tau` (1.0: every step).
     pub tau: f64,
@@ -50,8 +54,10 @@ pub struct CoreConfig {
     /// The navigator for route instructions ([`TaskKind::R2r`]).
     pub navigator: NavigatorConfig,
     /// The navigator for object-goal instructions ([`TaskKind::Reverie`]), which name
-    /// where to end but not how to get there.
-    pub object_goal: ObjectGoalConfig,
+    /// where to end but not how to get there: by default
+    /// [`NavigatorConfig::object_goal`] over `navigator`.
+    #[serde(skip_deserializing)]
+    pub object_goal: NavigatorConfig,
     /// What goes into the bridge's graphs, and when it may trigger.
     pub bridge: BridgeConfig,
 }
@@ -132,9 +138,39 @@ impl Default for CoreConfig {
             options: PlanOptions::default(),
             max_seen_in_request: 24,
             navigator: NavigatorConfig::default(),
-            object_goal: ObjectGoalConfig::default(),
+            object_goal: NavigatorConfig::default().object_goal(),
             bridge: BridgeConfig::default(),
         }
+    }
+}
+
+impl Serialize for CoreConfig {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        CoreConfig::serialize(self, s)
+    }
+}
+
+impl<'de> Deserialize<'de> for CoreConfig {
+    /// The derived reading of every field but `object_goal`, whose keys are then read
+    /// over the object-goal preset of `navigator` (see [`CoreConfig`]).
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut table = toml::Table::deserialize(d)?;
+        let keys = match table.remove("object_goal") {
+            None => toml::Table::new(),
+            Some(toml::Value::Table(keys)) => keys,
+            Some(other) => {
+                return Err(D::Error::custom(format!(
+                    "object_goal: expected a table of navigator settings, found a {}",
+                    other.type_str()
+                )))
+            }
+        };
+        let mut cfg =
+            CoreConfig::deserialize(toml::Value::Table(table)).map_err(D::Error::custom)?;
+        cfg.object_goal = (cfg.navigator.object_goal().with_keys(&keys))
+            .map_err(|e| D::Error::custom(format!("object_goal: {e}")))?;
+        Ok(cfg)
     }
 }
 
@@ -157,7 +193,6 @@ impl CoreConfig {
         }
         self.navigator.validate()?;
         self.object_goal
-            .apply(&self.navigator)
             .validate()
             .map_err(|e| e.replace("navigator.", "object_goal."))
     }
@@ -264,7 +299,7 @@ impl EpisodeCore {
             bridge_subgoal: None,
             nav: Navigator::new(match task.kind {
                 TaskKind::R2r => cfg.navigator.clone(),
-                TaskKind::Reverie => cfg.object_goal.apply(&cfg.navigator),
+                TaskKind::Reverie => cfg.object_goal.clone(),
             }),
             cfg,
             task,

@@ -406,14 +406,14 @@ impl FirstMoveModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::navigator::tests::obj as object;
+    use crate::fixtures::obj as object;
     use sfco_shared::msg::ImaginedGraph;
 
     /// A way on with free space beyond it.
     fn cand(id: &str, bearing: f32, dist: f32, free: f32) -> Candidate {
         Candidate {
             free_m: free,
-            ..crate::navigator::tests::cand(id, bearing, dist, 0.0)
+            ..crate::fixtures::cand(id, bearing, dist, 0.0)
         }
     }
 

@@ -21,6 +21,8 @@ pub mod confidence;
 pub mod config;
 pub mod core;
 pub mod first_move;
+#[cfg(test)]
+mod fixtures;
 pub mod learned;
 pub mod navigator;
 pub mod pacing;

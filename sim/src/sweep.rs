@@ -9,7 +9,7 @@
 //! the bridge's bound `exp(2 ln n - 2 m psi_a - n psi_u)` instead of the paper's
 //! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
 //! memory, local exploration only), `object-goal` (`no-object-goal`: REVERIE tasks run
-//! the route navigator, without the `[core.object_goal]` overrides), `pacing`
+//! the route navigator, without the object-goal preset), `pacing`
 //! (`no-pacing`: neither `pace_moves`, `pace_prior` nor `pace_from_plan`, each subgoal keeps its
 //! `max_moves_per_subgoal`), `pacing-prior` (`fixed-pacing`: every route gets the
 //! learned prior's pooled budget instead of its plan's, `pace_moves = pooled_moves`) and
@@ -39,7 +39,6 @@ use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use sfco_edge::core::CoreConfig;
 use sfco_edge::learned::LearnedFile;
-use sfco_edge::navigator::ObjectGoalConfig;
 use sfco_shared::align::BoundKind;
 use std::path::Path;
 use std::sync::Arc;
@@ -57,7 +56,7 @@ pub enum Setting {
     BoundPsi,
     /// The navigator without its topological memory (local exploration only).
     NoMemory,
-    /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
+    /// Object-goal tasks run the route navigator (no object-goal preset).
     NoObjectGoal,
     /// No pacing of the chain (`pace_moves = 0`, `pace_prior` and `pace_from_plan` off).
     NoPacing,
@@ -125,7 +124,7 @@ impl Setting {
                 core.object_goal.memory = false;
             }
             Setting::NoObjectGoal => {
-                core.object_goal = ObjectGoalConfig::same_as(&core.navigator);
+                core.object_goal = core.navigator.clone();
             }
             Setting::NoPacing => {
                 core.navigator.pace_moves = 0;
@@ -251,7 +250,7 @@ pub struct SettingFacts {
     pub no_object_skill: bool,
     /// The navigator keeps its topological memory.
     pub memory: bool,
-    /// Object-goal tasks run with the `[core.object_goal]` overrides.
+    /// Object-goal tasks run with their own navigator settings (`[core.object_goal]`).
     pub object_goal: bool,
     /// The chain is paced (`pace_moves > 0`, `pace_prior` or `pace_from_plan`).
     pub pacing: bool,
@@ -287,7 +286,7 @@ impl SettingFacts {
             no_chain: core.options.no_chain,
             no_object_skill: core.options.no_object_skill,
             memory: nav.memory,
-            object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
+            object_goal: core.object_goal != *nav,
             pacing: nav.pace_moves > 0 || nav.pace_prior || nav.pace_from_plan,
             pacing_prior: nav.pace_moves == 0 && nav.pace_prior,
             clutter: nav.first_move_clutter > 0.0,
@@ -638,8 +637,8 @@ mod tests {
         assert!(base.navigator.memory && !m.navigator.memory && !m.object_goal.memory);
         assert_eq!(m.tau, base.tau);
         let g = apply(Setting::NoObjectGoal);
-        assert_eq!(g.object_goal.apply(&g.navigator), g.navigator);
-        assert_ne!(base.object_goal.apply(&base.navigator), base.navigator);
+        assert_eq!(g.object_goal, g.navigator);
+        assert_ne!(base.object_goal, base.navigator);
         assert_eq!(
             parse_ablate("memory,no-object-goal").unwrap(),
             vec![Setting::NoMemory, Setting::NoObjectGoal]
