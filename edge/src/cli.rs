@@ -183,8 +183,8 @@ impl RunArgs {
 
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
-    let cfg = args.config()?;
-    cfg.install_learned().map_err(|e| anyhow!(e))?;
+    let mut cfg = args.config()?;
+    cfg.load_learned().map_err(|e| anyhow!(e))?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         let path = cfg.stats.as_deref().ok_or_else(|| {

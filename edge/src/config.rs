@@ -6,7 +6,7 @@
 
 use crate::client::ClientConfig;
 use crate::core::CoreConfig;
-use crate::learned::LearnedFile;
+use crate::navigator::Learned;
 use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -74,15 +74,10 @@ impl Default for EdgeConfig {
 }
 
 impl EdgeConfig {
-    /// Loads the learned files named by `first_move` and `pacing` and makes them this
-    /// process's ([`LearnedFile::install`]); call it before the first episode.
-    pub fn install_learned(&self) -> Result<(), String> {
-        if let Some(p) = &self.first_move {
-            crate::first_move::FirstMoveModel::install_file(p)?;
-        }
-        if let Some(p) = &self.pacing {
-            crate::pacing::PacingPrior::install_file(p)?;
-        }
+    /// Reads the learned files named by `first_move` and `pacing` into `core.learned`
+    /// (the embedded ones where none is named).
+    pub fn load_learned(&mut self) -> Result<(), String> {
+        self.core.learned = Learned::load(self.first_move.as_deref(), self.pacing.as_deref())?;
         Ok(())
     }
 

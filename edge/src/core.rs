@@ -15,7 +15,7 @@
 //! reply is in, so every step sees the same plan state. `continue` trades that for never
 //! holding an action.
 
-use crate::navigator::{Decision, Navigator, NavigatorConfig};
+use crate::navigator::{Decision, Learned, Navigator, NavigatorConfig};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use sfco_shared::align::{BoundKind, Bridge, BridgeReport};
 use sfco_shared::candidates;
@@ -60,6 +60,11 @@ pub struct CoreConfig {
     pub object_goal: NavigatorConfig,
     /// What goes into the bridge's graphs, and when it may trigger.
     pub bridge: BridgeConfig,
+    /// The learned files the navigators decide with; not in TOML: the edge config's
+    /// `first_move` and `pacing` name files to read instead of the embedded ones
+    /// ([`crate::config::EdgeConfig::load_learned`]).
+    #[serde(skip)]
+    pub learned: Learned,
 }
 
 /// When the bridge's time nodes start over.
@@ -140,6 +145,7 @@ impl Default for CoreConfig {
             navigator: NavigatorConfig::default(),
             object_goal: NavigatorConfig::default().object_goal(),
             bridge: BridgeConfig::default(),
+            learned: Learned::embedded(),
         }
     }
 }
@@ -297,10 +303,13 @@ impl EpisodeCore {
             reached: Vec::new(),
             restart_due: false,
             bridge_subgoal: None,
-            nav: Navigator::new(match task.kind {
-                TaskKind::R2r => cfg.navigator.clone(),
-                TaskKind::Reverie => cfg.object_goal.clone(),
-            }),
+            nav: Navigator::new(
+                match task.kind {
+                    TaskKind::R2r => cfg.navigator.clone(),
+                    TaskKind::Reverie => cfg.object_goal.clone(),
+                },
+                cfg.learned.clone(),
+            ),
             cfg,
             task,
             history: Vec::new(),

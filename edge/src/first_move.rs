@@ -13,7 +13,7 @@
 //! the file this build embeds (`config/first-move.json`); the navigator uses it on
 //! routes (`[core.navigator] first_move_model`).
 
-use crate::learned::{LearnedFile, Slot};
+use crate::learned::LearnedFile;
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Skill, Subgoal};
@@ -25,8 +25,6 @@ pub const MODEL_VERSION: u32 = 1;
 /// The command that makes a model file.
 pub const MODEL_COMMAND: &str = "sfco-sim fit-first-move --out config/first-move.json";
 
-/// The embedded model and the one installed over it ([`LearnedFile::install`]).
-static SLOT: Slot<FirstMoveModel> = Slot::new();
 const EMBEDDED: &str = include_str!("../../config/first-move.json");
 
 /// The skills whose pull on a way on's bearing the model weighs (first subgoal only).
@@ -199,9 +197,6 @@ impl LearnedFile for FirstMoveModel {
         &self.fitted_on
     }
     const EMBEDDED: &'static str = EMBEDDED;
-    fn slot() -> &'static Slot<Self> {
-        &SLOT
-    }
 }
 
 /// One fitting start: the features of its ways on and which of them are on the path.
@@ -517,20 +512,8 @@ mod tests {
     }
 
     #[test]
-    fn an_installed_model_is_the_active_one_and_another_is_refused() {
-        // The embedded model's copy, so the other tests of this process see no change.
-        let same = FirstMoveModel::embedded().clone();
-        assert!(same.clone().install().is_ok());
-        assert!(same.install().is_ok(), "the same again is fine");
-        assert_eq!(FirstMoveModel::active(), FirstMoveModel::embedded());
-        let mut other = FirstMoveModel::embedded().clone();
-        other.samples += 1;
-        assert!(other.install().unwrap_err().contains("already"));
-    }
-
-    #[test]
     fn the_embedded_model_is_valid_and_bad_files_are_refused() {
-        let m = FirstMoveModel::embedded();
+        let m = &FirstMoveModel::embedded();
         m.validate().unwrap();
         assert!(m.samples > 1000, "fitted on {} starts", m.samples);
         let mut bad = m.clone();

@@ -12,7 +12,7 @@
 //! embeds (`config/pacing.json`), so a robot needs no file for it; a fleet whose
 //! instructions read otherwise fits its own.
 
-use crate::learned::{LearnedFile, Slot};
+use crate::learned::LearnedFile;
 use serde::{Deserialize, Serialize};
 
 /// The `format` field of a pacing prior file.
@@ -21,8 +21,6 @@ pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
 pub const PRIOR_VERSION: u32 = 1;
 /// The command that makes a pacing prior file.
 pub const PRIOR_COMMAND: &str = "sfco-sim fit-pacing --out config/pacing.json";
-/// The embedded prior and the one installed over it ([`LearnedFile::install`]).
-static SLOT: Slot<PacingPrior> = Slot::new();
 const EMBEDDED: &str = include_str!("../../config/pacing.json");
 
 /// What a group's `subgoals` counts.
@@ -69,9 +67,6 @@ impl LearnedFile for PacingPrior {
         &self.fitted_on
     }
     const EMBEDDED: &'static str = EMBEDDED;
-    fn slot() -> &'static Slot<Self> {
-        &SLOT
-    }
 }
 
 /// The group key of a plan of `chain_len` subgoals whose last is its stop.
@@ -172,21 +167,8 @@ mod tests {
     }
 
     #[test]
-    fn an_installed_prior_is_the_active_one_and_another_is_refused() {
-        // The embedded prior's copy, so the other tests of this process see no change.
-        let same = PacingPrior::embedded().clone();
-        assert!(same.clone().install().is_ok());
-        assert!(same.install().is_ok(), "the same again is fine");
-        assert_eq!(PacingPrior::active(), PacingPrior::embedded());
-        let mut other = PacingPrior::embedded().clone();
-        other.pooled_moves += 1;
-        assert!(other.install().unwrap_err().contains("already"));
-        assert!(prior(&[0]).install().unwrap_err().contains("0 moves"));
-    }
-
-    #[test]
     fn the_embedded_prior_is_valid_and_bad_files_are_refused() {
-        let p = PacingPrior::embedded();
+        let p = &PacingPrior::embedded();
         assert!(p.validate().is_ok());
         assert!(p.groups.iter().all(|g| g.moves > 0));
         let text = serde_json::to_string(p).unwrap();

@@ -905,7 +905,7 @@ impl SfcoArgs {
         if let Some(p) = &self.pacing {
             edge.pacing = Some(p.clone());
         }
-        edge.install_learned().map_err(|e| anyhow!(e))?;
+        edge.load_learned().map_err(|e| anyhow!(e))?;
         for (what, file) in [
             ("first-move model", &edge.first_move),
             ("pacing prior", &edge.pacing),

@@ -38,7 +38,6 @@ use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use sfco_edge::core::CoreConfig;
-use sfco_edge::learned::LearnedFile;
 use sfco_shared::align::BoundKind;
 use std::path::Path;
 use std::sync::Arc;
@@ -135,7 +134,7 @@ impl Setting {
                 core.object_goal.pace_from_plan = false;
             }
             Setting::FixedPacing => {
-                let pooled = sfco_edge::pacing::PacingPrior::active().pooled_moves;
+                let pooled = core.learned.pacing.pooled_moves;
                 for (moves, prior) in [
                     (
                         &mut core.navigator.pace_moves,
@@ -648,9 +647,17 @@ mod tests {
         assert_eq!(pc.navigator.pace_moves, 0);
         let fx = apply(Setting::FixedPacing);
         assert!(!fx.navigator.pace_prior);
+        assert_eq!(fx.navigator.pace_moves, base.learned.pacing.pooled_moves);
+        // The pooled budget is the core's own prior's, not the embedded one's.
+        let mut refit = base.clone();
+        let mut prior = (*refit.learned.pacing).clone();
+        prior.pooled_moves += 5;
+        refit.learned.pacing = Arc::new(prior);
+        let mut fx = refit.clone();
+        Setting::FixedPacing.apply_core(&mut fx);
         assert_eq!(
             fx.navigator.pace_moves,
-            sfco_edge::pacing::PacingPrior::embedded().pooled_moves
+            base.learned.pacing.pooled_moves + 5
         );
         assert_eq!(fx.object_goal, base.object_goal);
         assert_eq!(

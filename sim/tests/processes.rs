@@ -417,7 +417,7 @@ fn a_learned_file_given_at_run_time_replaces_the_embedded_one() {
                 .unwrap();
         s["TL"].as_f64().unwrap()
     };
-    let mut one = sfco_edge::pacing::PacingPrior::embedded().clone();
+    let mut one = sfco_edge::pacing::PacingPrior::embedded();
     one.pooled_moves = 1;
     for g in &mut one.groups {
         g.moves = 1;
@@ -428,7 +428,7 @@ fn a_learned_file_given_at_run_time_replaces_the_embedded_one() {
     let model_file = dir.join("model.json");
     std::fs::write(
         &model_file,
-        serde_json::to_vec(sfco_edge::first_move::FirstMoveModel::embedded()).unwrap(),
+        serde_json::to_vec(&sfco_edge::first_move::FirstMoveModel::embedded()).unwrap(),
     )
     .unwrap();
     let model_arg = model_file.to_str().unwrap();

@@ -337,12 +337,12 @@ mod tests {
     use super::*;
     use crate::fixtures::{cand, obj};
     use crate::navigator::fixtures::*;
-    use crate::navigator::{Decision, Navigator, NavigatorConfig};
+    use crate::navigator::{Decision, NavigatorConfig};
     use sfco_shared::msg::Skill;
 
     #[test]
     fn the_first_move_pays_no_path_cost_later_moves_do() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -413,7 +413,7 @@ mod tests {
 
     #[test]
     fn explores_towards_imagined_objects_and_avoids_revisits() {
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             memory: false,
             imagined_weight: 1.0,
             ..policy_cfg()
@@ -445,7 +445,7 @@ mod tests {
             Decision::Move { index: 0 }
         );
         // Imagined objects weighing nothing, the way ahead wins.
-        let mut plain = Navigator::new(NavigatorConfig {
+        let mut plain = navigator(NavigatorConfig {
             memory: false,
             ..policy_cfg()
         });
@@ -473,7 +473,7 @@ mod tests {
 
     #[test]
     fn exploring_looks_ahead_along_the_chain_and_keeps_going_forward() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("doorway", Skill::Through, &[]),
             ("stairs", Skill::Up, &[]),
@@ -487,7 +487,7 @@ mod tests {
             Decision::Move { index: 1 }
         );
         // Nothing known: go on ahead rather than back.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[("doorway", Skill::Through, &[])]));
         let cands = [cand("back", 3.0, 2.0, 0.0), cand("ahead", 0.2, 2.0, 0.0)];
         assert_eq!(
@@ -563,7 +563,7 @@ mod tests {
         let p = plan(&[("sofa", Skill::Approach, &[]), ("sofa", Skill::Stop, &[])]);
         let cands = [cand("ahead", 0.0, 2.0, 0.0), cand("left", 1.0, 2.0, 0.0)];
         // Without memory: the current candidates, by the forward term alone.
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             memory: false,
             ..policy_cfg()
         });
@@ -582,7 +582,7 @@ mod tests {
         assert!(s.scores.is_empty());
 
         // With memory: the frontiers. At the start they are the candidates, no path cost.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.keep_scores(true);
         nav.set_plan(&p);
         let s = nav.decide("a", &graph(vec![]), &cands);

@@ -1,6 +1,6 @@
 //! What the navigator's tests share.
 
-use super::{Navigator, NavigatorConfig, Step};
+use super::{Learned, Navigator, NavigatorConfig, Step};
 use crate::fixtures::cand;
 use sfco_shared::graph::{PerceivedGraph, PerceivedObject};
 use sfco_shared::msg::{ImaginedGraph, Plan, Skill, Subgoal, Usage};
@@ -14,6 +14,11 @@ pub(super) fn policy_cfg() -> NavigatorConfig {
         pace_moves: 7,
         ..NavigatorConfig::default()
     }
+}
+
+/// A navigator deciding with the embedded learned files.
+pub(super) fn navigator(cfg: NavigatorConfig) -> Navigator {
+    Navigator::new(cfg, Learned::embedded())
 }
 
 pub(super) fn plan(chain: &[(&str, Skill, &[&str])]) -> Plan {
@@ -63,7 +68,7 @@ pub(super) fn see_then_lose(
 
 /// A navigator on "approach the sofa, stop at it".
 pub(super) fn to_the_sofa(cfg: NavigatorConfig) -> Navigator {
-    let mut nav = Navigator::new(cfg);
+    let mut nav = navigator(cfg);
     nav.set_plan(&plan(&[
         ("sofa", Skill::Approach, &[]),
         ("sofa", Skill::Stop, &[]),

@@ -49,13 +49,14 @@ mod config;
 mod explore;
 #[cfg(test)]
 mod fixtures;
+mod learned;
 mod policy;
 mod select;
 
 pub use config::NavigatorConfig;
 pub use explore::{ExploreScorer, Outset, WayOn, TARGET_WEIGHT};
+pub use learned::Learned;
 
-use crate::learned::LearnedFile;
 use crate::topo::TopoMap;
 use policy::Action;
 use sfco_shared::graph::PerceivedGraph;
@@ -96,6 +97,8 @@ pub struct Step {
 #[derive(Debug, Clone)]
 pub struct Navigator {
     cfg: NavigatorConfig,
+    /// The first-move model and the pacing prior.
+    learned: Learned,
     goal: String,
     chain: Vec<Subgoal>,
     idx: usize,
@@ -132,16 +135,11 @@ fn length(route_m: Option<f32>) -> Option<f32> {
 }
 
 impl Navigator {
-    pub fn new(cfg: NavigatorConfig) -> Self {
-        // Parsed once per process, at an episode's start rather than in its first step.
-        if cfg.first_move_model {
-            crate::first_move::FirstMoveModel::active();
-        }
-        if cfg.pace_prior {
-            crate::pacing::PacingPrior::active();
-        }
+    /// A navigator for one episode, deciding with `learned`'s model and prior.
+    pub fn new(cfg: NavigatorConfig, learned: Learned) -> Self {
         Navigator {
             cfg,
+            learned,
             goal: String::new(),
             chain: Vec::new(),
             idx: 0,
@@ -178,7 +176,7 @@ impl Navigator {
                 Some(self.cfg.pace_moves)
             } else if self.cfg.pace_prior {
                 let n = crate::pacing::subgoals_before_stop(plan.chain.len());
-                Some(crate::pacing::PacingPrior::active().budget(n))
+                Some(self.learned.pacing.budget(n))
             } else {
                 None
             };
@@ -317,7 +315,7 @@ impl Navigator {
         }
         let view = crate::first_move::ViewGeometry::of(&self.cfg);
         let ways = crate::first_move::features(cands, g, &self.chain, Some(policy), view);
-        let model = crate::first_move::FirstMoveModel::active();
+        let model = &self.learned.first_move;
         let choice = model.choose(&ways)?;
         if self.keep_scores {
             let scores: Vec<(String, f32)> = (cands.iter().zip(&ways))
@@ -419,12 +417,12 @@ mod tests {
     use super::*;
     use crate::fixtures::cand;
     use crate::navigator::fixtures::*;
-    use crate::navigator::{Decision, Navigator, NavigatorConfig};
+    use crate::navigator::{Decision, NavigatorConfig};
     use sfco_shared::msg::{Skill, StopReason};
 
     #[test]
     fn the_learned_first_move_overrules_the_policy_at_the_start_only() {
-        use crate::first_move::{features, FirstMoveModel};
+        use crate::first_move::features;
         let chain: &[(&str, Skill, &[&str])] = &[
             ("sofa", Skill::Approach, &[]),
             ("", Skill::TurnLeft, &[]),
@@ -449,9 +447,9 @@ mod tests {
             first_move_model: true,
             ..policy_cfg()
         };
-        let mut off = Navigator::new(policy_cfg());
+        let mut off = navigator(policy_cfg());
         off.set_plan(&plan(chain));
-        let mut learned = Navigator::new(on);
+        let mut learned = navigator(on);
         learned.set_plan(&plan(chain));
         let start = ways(0);
         let Decision::Move { index: policy } = off.decide("a", &g, &start).decision else {
@@ -459,7 +457,7 @@ mod tests {
         };
         // The first move is the model's choice over the start's features, the policy's
         // own choice among them.
-        let expected = FirstMoveModel::embedded()
+        let expected = (learned.learned.first_move)
             .choose(&features(
                 &start,
                 &g,
@@ -480,7 +478,7 @@ mod tests {
         // Later moves are the policy's: the same as a navigator without the model that
         // was led to the same first waypoint (its only candidate at the start).
         let at = start[expected].id.clone();
-        let mut plain = Navigator::new(policy_cfg());
+        let mut plain = navigator(policy_cfg());
         plain.set_plan(&plan(chain));
         let led: Vec<Candidate> = start.iter().filter(|c| c.id == at).cloned().collect();
         plain.decide("a", &g, &led);
@@ -495,7 +493,7 @@ mod tests {
             max_steps: 2,
             ..policy_cfg()
         };
-        let mut nav = Navigator::new(cfg);
+        let mut nav = navigator(cfg);
         nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
         let cands = [cand("x", 0.0, 2.0, 0.0)];
         assert!(matches!(
@@ -510,7 +508,7 @@ mod tests {
             nav.decide("c", &graph(vec![]), &cands).decision,
             Decision::Stop(StopReason::StepCap)
         );
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[("piano", Skill::Approach, &[])]));
         assert_eq!(
             nav.decide("a", &graph(vec![]), &[]).decision,

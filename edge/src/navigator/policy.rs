@@ -276,12 +276,12 @@ mod tests {
     use super::*;
     use crate::fixtures::{cand, obj};
     use crate::navigator::fixtures::*;
-    use crate::navigator::{Decision, Navigator, NavigatorConfig};
+    use crate::navigator::{Decision, NavigatorConfig};
     use sfco_shared::msg::{Skill, StopReason};
 
     #[test]
     fn approaches_a_seen_object_then_stops_when_reached() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -299,7 +299,7 @@ mod tests {
 
     #[test]
     fn turning_around_takes_the_candidate_behind_then_goes_on() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::TurnAround, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -319,7 +319,7 @@ mod tests {
 
     #[test]
     fn returns_over_the_map_to_a_known_waypoint_then_goes_on() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         // a -> b -> c, walking straight on towards a sofa far ahead.
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
@@ -361,7 +361,7 @@ mod tests {
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         assert_eq!(s.reached, ["bed"], "the waypoint is not a landmark reached");
         // A waypoint the memory does not know is skipped.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("nowhere", Skill::Return, &[]),
             ("", Skill::StopHere, &[]),
@@ -373,7 +373,7 @@ mod tests {
 
     #[test]
     fn stop_here_stops_at_once() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[("here", Skill::StopHere, &[])]));
         let s = nav.decide(
             "a",
@@ -385,7 +385,7 @@ mod tests {
 
     #[test]
     fn turns_to_the_named_side() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("", Skill::TurnRight, &[]),
             ("bed", Skill::Stop, &[]),
@@ -401,7 +401,7 @@ mod tests {
 
     #[test]
     fn climbs_stairs_while_there_are_any() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("stairs", Skill::Up, &[]),
             ("bed", Skill::Stop, &[]),
@@ -422,7 +422,7 @@ mod tests {
     fn on_a_route_the_final_stop_goes_to_its_object_in_view_but_not_back_to_one_remembered() {
         let stop_at_sink = plan(&[("sink", Skill::Stop, &[])]);
         for walks_on in [false, true] {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = navigator(NavigatorConfig {
                 stop_walks_on: walks_on,
                 ..policy_cfg()
             });
@@ -440,7 +440,7 @@ mod tests {
             assert_eq!(s.decision, expected, "walks_on {walks_on}");
         }
         // In view within reach: the route's stop stops, though a waypoint is nearer.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&stop_at_sink);
         let near = [cand("b", 0.0, 2.0, 0.0)];
         let s = nav.decide("a", &graph(vec![obj("sink", 0.0, 2.5)]), &near);
@@ -451,7 +451,7 @@ mod tests {
     fn with_memory_the_final_stop_goes_on_to_a_goal_out_of_view() {
         let stop_at_sink = plan(&[("sink", Skill::Stop, &[])]);
         for memory in [true, false] {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = navigator(NavigatorConfig {
                 memory,
                 stop_walks_on: true,
                 ..policy_cfg()
@@ -477,7 +477,7 @@ mod tests {
 
     #[test]
     fn a_final_stop_after_turning_from_its_object_does_not_walk_back() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::TurnRight, &[]),
             ("sofa", Skill::Stop, &[]),
@@ -494,7 +494,7 @@ mod tests {
         let s = nav.decide("r", &sofa(), &[cand("a", FRAC_PI_2, 2.0, 0.0)]);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         // Without the turn, the stop goes on to the sofa.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[("sofa", Skill::Stop, &[])]));
         let s = nav.decide(
             "r",
@@ -518,12 +518,12 @@ mod tests {
         corridor.free_m = 9.0;
         // At the start the way it faces is one term of the exploring score: the 9 m of
         // open space to the left win over the wall 3 m ahead.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(chain));
         let s = nav.decide("a", &graph(vec![]), &[wall.clone(), corridor.clone()]);
         assert_eq!(s.decision, Decision::Move { index: 1 });
         // Underway (after a first move for another subgoal) forward is straight on.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("", Skill::TurnRight, &[]),
             chain[0],
@@ -541,7 +541,7 @@ mod tests {
 
     #[test]
     fn an_earlier_landmark_out_of_view_is_not_walked_back_to() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("sofa", Skill::Approach, &[]),
             ("bed", Skill::Approach, &[]),
@@ -556,7 +556,7 @@ mod tests {
 
     #[test]
     fn a_stop_before_the_end_of_the_chain_does_not_end_the_episode() {
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&plan(&[
             ("table", Skill::Stop, &[]),
             ("bed", Skill::Approach, &[]),
@@ -569,7 +569,7 @@ mod tests {
         assert_eq!(s.decision, Decision::Move { index: 0 });
         assert_eq!(s.reached, ["table"]);
         // Off: the first stop ends the episode.
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             stop_only_at_end: false,
             ..policy_cfg()
         });
@@ -588,13 +588,13 @@ mod tests {
     fn the_final_stop_searches_for_an_unseen_goal_when_asked() {
         let p = plan(&[("sink", Skill::Stop, &["sink", "towel"])]);
         let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.5, 2.0, 0.0)];
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         nav.set_plan(&p);
         assert_eq!(
             nav.decide("a", &graph(vec![]), &cands).decision,
             Decision::Stop(StopReason::Planned)
         );
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             search_moves: 1,
             imagined_weight: 1.0,
             ..policy_cfg()

@@ -80,9 +80,9 @@ impl Navigator {
 #[cfg(test)]
 mod tests {
     use crate::fixtures::cand;
-    use crate::learned::LearnedFile;
+
     use crate::navigator::fixtures::*;
-    use crate::navigator::{Decision, Navigator, NavigatorConfig};
+    use crate::navigator::{Decision, Learned, Navigator, NavigatorConfig};
     use sfco_shared::msg::{Skill, StopReason};
 
     #[test]
@@ -98,7 +98,7 @@ mod tests {
         ];
         // The decide call at which the first subgoal is given up.
         let first_given_up = |pace_moves: u32| {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = navigator(NavigatorConfig {
                 pace_moves,
                 pace_prior: false,
                 ..policy_cfg()
@@ -120,8 +120,8 @@ mod tests {
 
     #[test]
     fn the_learned_budget_is_the_first_plans_and_holds_for_the_episode() {
-        use crate::pacing::{subgoals_before_stop, PacingPrior};
-        let prior = PacingPrior::embedded();
+        use crate::pacing::subgoals_before_stop;
+        let prior = Learned::embedded().pacing;
         let long = [
             ("sofa", Skill::Approach, &[][..]),
             ("desk", Skill::Approach, &[]),
@@ -133,7 +133,7 @@ mod tests {
             pace_prior: true,
             ..policy_cfg()
         };
-        let mut nav = Navigator::new(cfg.clone());
+        let mut nav = navigator(cfg.clone());
         assert_eq!(nav.pace_budget(), None);
         nav.set_plan(&plan(&long));
         let budget = prior.budget(subgoals_before_stop(long.len()));
@@ -142,18 +142,28 @@ mod tests {
         nav.set_plan(&plan(&long[2..]));
         assert_eq!(nav.pace_budget(), Some(budget));
         // A fixed budget wins over the prior; neither: not paced by moves.
-        let mut fixed = Navigator::new(NavigatorConfig {
+        let mut fixed = navigator(NavigatorConfig {
             pace_moves: 5,
             ..cfg.clone()
         });
         fixed.set_plan(&plan(&long));
         assert_eq!(fixed.pace_budget(), Some(5));
-        let mut off = Navigator::new(NavigatorConfig {
+        let mut off = navigator(NavigatorConfig {
             pace_prior: false,
-            ..cfg
+            ..cfg.clone()
         });
         off.set_plan(&plan(&long));
         assert_eq!(off.pace_budget(), None);
+        // The prior is the one the navigator was made with.
+        let mut own = (*prior).clone();
+        own.groups.iter_mut().for_each(|g| g.moves = budget + 3);
+        let learned = Learned {
+            pacing: std::sync::Arc::new(own),
+            ..Learned::embedded()
+        };
+        let mut refit = Navigator::new(cfg, learned);
+        refit.set_plan(&plan(&long));
+        assert_eq!(refit.pace_budget(), Some(budget + 3));
         // The route defaults pace by the prior, object-goal tasks not at all.
         let d = NavigatorConfig::default();
         assert!(d.pace_prior && d.pace_moves == 0);
@@ -169,7 +179,7 @@ mod tests {
         };
         let p = plan(&[("piano", Skill::Approach, &[]), ("piano", Skill::Stop, &[])]);
         let cands = [cand("x", 0.0, 2.0, 0.0), cand("y", 1.0, 2.0, 0.0)];
-        let mut nav = Navigator::new(cfg.clone());
+        let mut nav = navigator(cfg.clone());
         nav.set_plan(&p);
         for at in ["a", "b"] {
             assert!(matches!(
@@ -182,7 +192,7 @@ mod tests {
         let s = nav.decide("c", &graph(vec![]), &cands);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
         // Without keep_progress the re-plans restart the count: still searching.
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             keep_progress: false,
             ..cfg
         });
@@ -198,7 +208,7 @@ mod tests {
 
     #[test]
     fn subgoal_selection_gives_up_spent_subgoals_but_never_the_final_stop() {
-        let mut nav = Navigator::new(NavigatorConfig {
+        let mut nav = navigator(NavigatorConfig {
             max_moves_per_subgoal: 1,
             pace_moves: 0,
             ..policy_cfg()
@@ -223,7 +233,7 @@ mod tests {
         assert_eq!(reached, ["sofa"]);
         // A stop before the end acts as approach, unless any stop may end the episode.
         for (stop_only_at_end, skill) in [(true, Skill::Approach), (false, Skill::Stop)] {
-            let mut nav = Navigator::new(NavigatorConfig {
+            let mut nav = navigator(NavigatorConfig {
                 stop_only_at_end,
                 ..policy_cfg()
             });
@@ -234,7 +244,7 @@ mod tests {
             assert_eq!(nav.select_subgoal(&mut Vec::new()).unwrap().skill, skill);
         }
         // The chain run out: nothing to act on.
-        let mut nav = Navigator::new(policy_cfg());
+        let mut nav = navigator(policy_cfg());
         assert!(nav.select_subgoal(&mut Vec::new()).is_none());
     }
 }
