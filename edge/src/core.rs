@@ -1,6 +1,6 @@
 //! One robot's episode: bridge + navigator + the trigger rule, as a pure state machine.
 //!
-//! The async shell ([`crate::app`]) feeds it observations and plan replies and carries
+//! The async shell (the `app` module) feeds it observations and plan replies and carries
 //! out what it returns; nothing in here blocks, sleeps or reads a clock (the shell passes
 //! durations in), so a plan request never stalls the control loop: it is returned as data
 //! and answered later through [`EpisodeCore::on_plan`].
@@ -62,7 +62,7 @@ pub struct CoreConfig {
     pub bridge: BridgeConfig,
     /// The learned files the navigators decide with; not in TOML: the edge config's
     /// `first_move` and `pacing` name files to read instead of the embedded ones
-    /// ([`crate::config::EdgeConfig::load_learned`]).
+    /// (`EdgeConfig::load_learned`).
     #[serde(skip)]
     pub learned: Learned,
 }

@@ -1,8 +1,8 @@
 //! The first move of a route, learned (pure).
 //!
 //! Before its first move the robot has no way it came from, and the heading it was put
-//! down in says little, so the hand-set score that explores underway
-//! ([`crate::navigator::ExploreScorer`]) is a weak guide there. [`FirstMoveModel`] is a
+//! down in says little, so the hand-set score that explores underway (the navigator's
+//! `ExploreScorer`) is a weak guide there. [`FirstMoveModel`] is a
 //! conditional logit over the start's ways on instead: each candidate gets
 //! [`FEATURES`] (its bearing, length, slope and free space, the objects in its view and
 //! whether they are the plan's, and the first skill's pull on the bearing), and the
@@ -73,7 +73,8 @@ pub const FEATURES: [&str; N_FEATURES] = [
     "policy_choice",
 ];
 
-/// How near and how wide a way on's view is.
+/// How near and how wide a way on's view is (the navigator's is
+/// `NavigatorConfig::view_geometry`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewGeometry {
     /// An object within this planar distance of a way on is in its view (and clutter).
@@ -82,18 +83,6 @@ pub struct ViewGeometry {
     pub half_angle_rad: f32,
     /// A way on steeper than this is stairs, radians.
     pub stairs_rad: f32,
-}
-
-impl ViewGeometry {
-    /// The navigator's view: `near_candidate_m`, `view_half_angle_rad` and
-    /// `stairs_elevation_rad`.
-    pub fn of(cfg: &crate::navigator::NavigatorConfig) -> Self {
-        ViewGeometry {
-            near_m: cfg.near_candidate_m,
-            half_angle_rad: cfg.view_half_angle_rad,
-            stairs_rad: cfg.stairs_elevation_rad,
-        }
-    }
 }
 
 /// The features of each way on from the start (one row per candidate, in order);

@@ -1,8 +1,8 @@
-//! What the learned files of the edge share ([`crate::first_move::FirstMoveModel`],
-//! [`crate::pacing::PacingPrior`]): a small versioned JSON file that the build embeds,
+//! What the learned files of the edge share (the first-move model and the pacing
+//! prior): a small versioned JSON file that the build embeds,
 //! checked when read, which a robot may replace with a file of its own (`--first-move
-//! FILE`, `--pacing FILE`). [`crate::navigator::Learned`] carries the ones in use into
-//! the navigator.
+//! FILE`, `--pacing FILE`). The navigator's `Learned` carries the ones in use into
+//! it.
 
 use serde::de::DeserializeOwned;
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! The route's move budget, learned (pure).
 //!
-//! A route's subgoals before its final stop are paced over a budget of moves (see
-//! [`crate::navigator::NavigatorConfig::pace_prior`]): a subgoal that does not show
+//! A route's subgoals before its final stop are paced over a budget of moves (the
+//! navigator's `pace_prior`): a subgoal that does not show
 //! itself is given up after its share of the moves left, so the chain reaches its stop
 //! rather than the step cap. [`PacingPrior`] says how many moves a route of a given
 //! plan gets, by the number of subgoals before the stop in the route's first plan.

@@ -22,7 +22,7 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 use sfco_cloud::backend::Backend;
 use sfco_edge::core::CoreConfig;
-use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample, ViewGeometry};
+use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::ActionKind;
@@ -83,7 +83,7 @@ fn start_of(
         Some(ActionKind::MoveTo { candidate, .. }) => valid.iter().position(|c| c.id == candidate),
         _ => None,
     };
-    let view = ViewGeometry::of(&core_cfg.navigator);
+    let view = core_cfg.navigator.view_geometry();
     let ways = first_move::features(&valid, &graph, &plan.chain, hand_set, view);
     let on_path = (valid.iter())
         .map(|c| ep.reference_path.iter().skip(1).any(|v| *v == c.id))

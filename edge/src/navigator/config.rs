@@ -1,5 +1,6 @@
 //! The navigator's settings, and the object-goal preset over them.
 
+use crate::first_move::ViewGeometry;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,6 +132,16 @@ impl Default for NavigatorConfig {
 }
 
 impl NavigatorConfig {
+    /// The view of a way on the first-move model sees: `near_candidate_m`,
+    /// `view_half_angle_rad` and `stairs_elevation_rad`.
+    pub fn view_geometry(&self) -> ViewGeometry {
+        ViewGeometry {
+            near_m: self.near_candidate_m,
+            half_angle_rad: self.view_half_angle_rad,
+            stairs_rad: self.stairs_elevation_rad,
+        }
+    }
+
     /// The object-goal preset over these route settings, for tasks such as REVERIE's ("go
     /// to the bathroom and clean the sink"): the route is not described, so the robot
     /// searches longer, keeps going the way it faces, judges frontiers by more of their

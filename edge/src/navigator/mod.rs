@@ -197,7 +197,7 @@ impl Navigator {
     }
 
     /// The route's length estimate for plans that carry none (the edge's own; see
-    /// [`crate::core::EpisodeCore::with_route_estimate`]), from the next plan on.
+    /// `EpisodeCore::with_route_estimate`), from the next plan on.
     pub fn set_route_estimate(&mut self, route_m: Option<f32>) {
         self.own_route_m = length(route_m);
     }
@@ -313,7 +313,7 @@ impl Navigator {
         if self.steps > 0 || !self.cfg.first_move_model {
             return None;
         }
-        let view = crate::first_move::ViewGeometry::of(&self.cfg);
+        let view = self.cfg.view_geometry();
         let ways = crate::first_move::features(cands, g, &self.chain, Some(policy), view);
         let model = &self.learned.first_move;
         let choice = model.choose(&ways)?;
@@ -463,7 +463,7 @@ mod tests {
                 &g,
                 &learned.chain,
                 Some(policy),
-                crate::first_move::ViewGeometry::of(&learned.cfg),
+                learned.cfg.view_geometry(),
             ))
             .unwrap();
         learned.keep_scores(true);
