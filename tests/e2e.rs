@@ -5,7 +5,7 @@ use sfco_cloud::record::{Recording, ReplayPlanner};
 use sfco_cloud::Backend;
 use sfco_cloud::Local;
 use sfco_edge::client::ClientConfig;
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_net as net;
 use sfco_planner::RulesPlanner;
 use sfco_shared::msg::{Action, ActionKind, Candidate, Candidates, Detection, Detections, Task};

@@ -10,7 +10,7 @@ use sfco_cloud::service::{serve, ServeStats, ServiceConfig};
 use sfco_cloud::Backend;
 use sfco_cloud::Local;
 use sfco_edge::client::{ClientConfig, PlanClient};
-use sfco_edge::core::{CoreConfig, PlanSource};
+use sfco_edge::episode::{CoreConfig, PlanSource};
 use sfco_net as net;
 use sfco_planner::RulesPlanner;
 use sfco_shared::msg::{PlanOptions, PlanRequest, Task, Trigger};

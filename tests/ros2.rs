@@ -3,7 +3,7 @@
 //! ROS is installed; `.ci/run` installs the two Python packages, and these tests fail
 //! (they do not skip) when they are missing.
 
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_edge::ros2::convert::Adapter;
 use sfco_edge::ros2::msgs::{
     self, Detection3DArray, Header, Pose, PoseArray, PoseStamped, RosMessage, StringMsg, Time,

@@ -8,7 +8,7 @@
 //! `allocations per step`), measured on the same warmed core as the timings.
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
-use sfco_edge::core::{CoreConfig, EpisodeCore, PendingPolicy, PlanSource};
+use sfco_edge::episode::{CoreConfig, EpisodeCore, PendingPolicy, PlanSource};
 use sfco_shared::msg::{
     Action, Candidate, Candidates, Detection, Detections, ImaginedGraph, Plan, Skill, Subgoal,
     Task, TaskKind, Usage,

@@ -2,7 +2,7 @@
 //! replies, shutdown) merged into one event loop that drives [`EpisodeCore`].
 
 use crate::client::{Outcome, PlanClient};
-use crate::core::{CoreConfig, Effects, EpisodeCore};
+use crate::episode::{CoreConfig, Effects, EpisodeCore};
 use crate::recorder::Recorder;
 use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};

@@ -1,9 +1,11 @@
 //! Command line of `sfco-edge`.
 
+pub mod confidence;
+
 use crate::app;
 use crate::client::PlanClient;
 use crate::config::EdgeConfig;
-use crate::core::PendingPolicy;
+use crate::episode::PendingPolicy;
 use anyhow::{anyhow, Context};
 use clap::{Parser, Subcommand};
 use sfco_net::NetArgs;

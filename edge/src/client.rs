@@ -19,7 +19,7 @@
 //! A reply must answer the request it was sent for (`request_id`); one that does not is
 //! treated as a bad reply from that replica.
 
-use crate::core::PlanSource;
+use crate::episode::PlanSource;
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
 use sfco_planner::Planner;

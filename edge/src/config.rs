@@ -5,7 +5,7 @@
 //! the flags that have one, so a flag beats its variable).
 
 use crate::client::ClientConfig;
-use crate::core::CoreConfig;
+use crate::episode::CoreConfig;
 use crate::navigator::Learned;
 use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
@@ -161,7 +161,7 @@ mod tests {
         // Written out in full and read back, the settings are the same.
         let text = toml::to_string(&cfg.core).unwrap();
         assert_eq!(
-            toml::from_str::<crate::core::CoreConfig>(&text).unwrap(),
+            toml::from_str::<crate::episode::CoreConfig>(&text).unwrap(),
             cfg.core
         );
     }

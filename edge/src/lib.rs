@@ -3,8 +3,9 @@
 //! - [`navigator`]: the fast reactive navigator (pure);
 //! - [`first_move`]: the learned first move of a route (pure);
 //! - [`pacing`]: the learned move budget of a route (pure);
-//! - [`learned`]: what those two learned files share (embedded, checked, replaceable);
-//! - [`core`]: one episode's bridge + navigator + trigger rule (pure state machine);
+//! - [`learned`]: what those two learned files share (embedded, checked, replaceable;
+//!   [`navigator::Learned`] carries them into the navigator);
+//! - [`episode`]: one episode's bridge + navigator + trigger rule (pure state machine);
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
 //! - [`config`]: the edge's configuration;
@@ -12,14 +13,14 @@
 //!   Rerun SDK is linked only with the `rerun` feature (the robot build leaves it out);
 //! - [`recording`]: the recording flags and `[recorder]` config;
 //! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node;
-//! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
+//! - [`cli`]: the command line; [`cli::confidence`] is `sfco-edge confidence`, the
+//!   bridge math checked from outside.
 
 pub mod app;
 pub mod cli;
 pub mod client;
-pub mod confidence;
 pub mod config;
-pub mod core;
+pub mod episode;
 pub mod first_move;
 #[cfg(test)]
 mod fixtures;

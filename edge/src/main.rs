@@ -8,7 +8,7 @@ async fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Confidence { input, bound }) => {
-            match sfco_edge::confidence::from_file(&input, bound) {
+            match sfco_edge::cli::confidence::from_file(&input, bound) {
                 Ok(report) => match serde_json::to_string(&report) {
                     Ok(json) => {
                         println!("{json}");

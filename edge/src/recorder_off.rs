@@ -6,7 +6,7 @@
 //! that enables it. [`Recorder`] cannot be constructed, so every call site's
 //! `Option<Recorder>` is always `None`.
 
-use crate::core::{DecisionTrace, PlanSource};
+use crate::episode::{DecisionTrace, PlanSource};
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{Plan, PlanRequest, Subgoal, Task, Telemetry};
 use std::convert::Infallible;

@@ -10,7 +10,7 @@ use crate::world::World;
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use sfco_cloud::backend::Backend;
-use sfco_edge::core::{CoreConfig, EpisodeCore, PlanSource};
+use sfco_edge::episode::{CoreConfig, EpisodeCore, PlanSource};
 use sfco_shared::msg::{Action, Candidates, Detections, Plan, Task};
 use std::collections::HashMap;
 use std::ops::Range;

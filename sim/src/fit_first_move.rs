@@ -21,7 +21,7 @@ use crate::world::World;
 use anyhow::{anyhow, Result};
 use clap::Args;
 use sfco_cloud::backend::Backend;
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_edge::first_move::{self, FirstMoveModel, FitConfig, Sample};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;

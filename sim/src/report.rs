@@ -729,7 +729,7 @@ mod tests {
     use crate::eval::Summary;
 
     fn result(setting: Setting, sr: f64, u_tok: f64, step_p99: f64) -> SettingResult {
-        let mut core = sfco_edge::core::CoreConfig::default();
+        let mut core = sfco_edge::episode::CoreConfig::default();
         setting.apply_core(&mut core);
         let perf = crate::sweep::Performance {
             run: RunFigures {

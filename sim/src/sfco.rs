@@ -17,7 +17,7 @@ use anyhow::{anyhow, Context};
 use sfco_cloud::service::{self, ServeStats, ServiceConfig};
 use sfco_cloud::Backend;
 use sfco_edge::client::{ClientConfig, PlanClient};
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_edge::recorder::Recorder;
 use sfco_net as net;
 use sfco_shared::msg::{Action, ActionKind, EpisodeReport, Task};

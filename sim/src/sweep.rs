@@ -37,7 +37,7 @@ use crate::sfco::{self, Driven, RunConfig, RunFigures};
 use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_shared::align::BoundKind;
 use std::path::Path;
 use std::sync::Arc;

@@ -4,7 +4,7 @@
 //! the edge uses the cloud again without being restarted.
 
 use sfco_edge::client::ClientConfig;
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_net as net;
 use sfco_sim::config::{DetectorConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, SplitSpec};

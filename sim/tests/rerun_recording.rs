@@ -3,7 +3,7 @@
 //! each with its layout (blueprint) and the story of its wrong turns.
 
 use sfco_edge::client::ClientConfig;
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_edge::recorder::{episode_file, RecordArgs, Recorder, RecorderConfig};
 use sfco_sim::config::{DetectorConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, Episode, SplitSpec};

@@ -44,7 +44,7 @@
 pub mod blueprint;
 pub mod graphs;
 
-use crate::core::{DecisionTrace, PlanSource};
+use crate::episode::{DecisionTrace, PlanSource};
 use anyhow::{anyhow, Context};
 use rerun::external::re_uri::ProxyUri;
 use rerun::{EntityPath, EntityPathPart, RecordingStream, RecordingStreamBuilder};
