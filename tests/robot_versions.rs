@@ -7,7 +7,7 @@ mod common;
 use common::{bounded, peer};
 use serde_json::Value;
 use sfco_edge::client::{ClientConfig, PlanClient};
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_net as net;
 use sfco_shared::msg::{Candidates, Detections, Task, ROBOT_PROTOCOL_VERSION};
 use sfco_shared::{keys, wire};

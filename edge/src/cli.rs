@@ -1,9 +1,11 @@
 //! Command line of `sfco-edge`.
 
+pub mod confidence;
+
 use crate::app;
 use crate::client::PlanClient;
 use crate::config::EdgeConfig;
-use crate::core::PendingPolicy;
+use crate::episode::PendingPolicy;
 use anyhow::{anyhow, Context};
 use clap::{Parser, Subcommand};
 use sfco_net::NetArgs;
@@ -183,8 +185,8 @@ impl RunArgs {
 
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
-    let cfg = args.config()?;
-    cfg.install_learned().map_err(|e| anyhow!(e))?;
+    let mut cfg = args.config()?;
+    cfg.load_learned().map_err(|e| anyhow!(e))?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         let planner = crate::fallback_planner(cfg.stats.as_deref(), &cfg.fallback_rules);

@@ -5,8 +5,8 @@
 //! the flags that have one, so a flag beats its variable).
 
 use crate::client::ClientConfig;
-use crate::core::CoreConfig;
-use crate::learned::LearnedFile;
+use crate::episode::CoreConfig;
+use crate::navigator::Learned;
 use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -74,15 +74,10 @@ impl Default for EdgeConfig {
 }
 
 impl EdgeConfig {
-    /// Loads the learned files named by `first_move` and `pacing` and makes them this
-    /// process's ([`LearnedFile::install`]); call it before the first episode.
-    pub fn install_learned(&self) -> Result<(), String> {
-        if let Some(p) = &self.first_move {
-            crate::first_move::FirstMoveModel::install_file(p)?;
-        }
-        if let Some(p) = &self.pacing {
-            crate::pacing::PacingPrior::install_file(p)?;
-        }
+    /// Reads the learned files named by `first_move` and `pacing` into `core.learned`
+    /// (the embedded ones where none is named).
+    pub fn load_learned(&mut self) -> Result<(), String> {
+        self.core.learned = Learned::load(self.first_move.as_deref(), self.pacing.as_deref())?;
         Ok(())
     }
 
@@ -141,6 +136,34 @@ mod tests {
             "{e}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn object_goal_keys_are_read_over_the_preset_of_the_route_navigator() {
+        let text = "[core.navigator]\nreach_m = 2.5\nmax_steps = 9\n\n[core.object_goal]\nsearch_moves = 7\n";
+        let cfg: EdgeConfig = toml::from_str(text).unwrap();
+        let (nav, og) = (&cfg.core.navigator, &cfg.core.object_goal);
+        assert_eq!((nav.reach_m, nav.max_steps), (2.5, 9));
+        assert_eq!(og.search_moves, 7, "written");
+        assert_eq!(og.reach_m, 2.5, "not in the preset: the route's");
+        assert_eq!(og.max_steps, 30, "the preset's");
+        let want = crate::navigator::NavigatorConfig {
+            search_moves: 7,
+            ..nav.object_goal()
+        };
+        assert_eq!(*og, want);
+        // Unknown keys and values of the wrong kind are refused, naming the table.
+        let e = toml::from_str::<EdgeConfig>("[core.object_goal]\nmax_step = 1").unwrap_err();
+        let e = e.to_string();
+        assert!(e.contains("object_goal") && e.contains("max_step"), "{e}");
+        assert!(toml::from_str::<EdgeConfig>("[core]\nobject_goal = 3").is_err());
+        assert!(toml::from_str::<EdgeConfig>("[core]\ntua = 0.5").is_err());
+        // Written out in full and read back, the settings are the same.
+        let text = toml::to_string(&cfg.core).unwrap();
+        assert_eq!(
+            toml::from_str::<crate::episode::CoreConfig>(&text).unwrap(),
+            cfg.core
+        );
     }
 
     #[test]

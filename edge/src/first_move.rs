@@ -1,8 +1,8 @@
 //! The first move of a route, learned (pure).
 //!
 //! Before its first move the robot has no way it came from, and the heading it was put
-//! down in says little, so the hand-set score that explores underway
-//! ([`crate::navigator::ExploreScorer`]) is a weak guide there. [`FirstMoveModel`] is a
+//! down in says little, so the hand-set score that explores underway (the navigator's
+//! `ExploreScorer`) is a weak guide there. [`FirstMoveModel`] is a
 //! conditional logit over the start's ways on instead: each candidate gets
 //! [`FEATURES`] (its bearing, length, slope and free space, the objects in its view and
 //! whether they are the plan's, and the first skill's pull on the bearing), and the
@@ -13,7 +13,7 @@
 //! the file this build embeds (`config/first-move.json`); the navigator uses it on
 //! routes (`[core.navigator] first_move_model`).
 
-use crate::learned::{LearnedFile, Slot};
+use crate::learned::LearnedFile;
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Skill, Subgoal};
@@ -25,8 +25,6 @@ pub const MODEL_VERSION: u32 = 1;
 /// The command that makes a model file.
 pub const MODEL_COMMAND: &str = "sfco-sim fit-first-move --out config/first-move.json";
 
-/// The embedded model and the one installed over it ([`LearnedFile::install`]).
-static SLOT: Slot<FirstMoveModel> = Slot::new();
 const EMBEDDED: &str = include_str!("../../config/first-move.json");
 
 /// The skills whose pull on a way on's bearing the model weighs (first subgoal only).
@@ -75,7 +73,8 @@ pub const FEATURES: [&str; N_FEATURES] = [
     "policy_choice",
 ];
 
-/// How near and how wide a way on's view is.
+/// How near and how wide a way on's view is (the navigator's is
+/// `NavigatorConfig::view_geometry`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewGeometry {
     /// An object within this planar distance of a way on is in its view (and clutter).
@@ -84,18 +83,6 @@ pub struct ViewGeometry {
     pub half_angle_rad: f32,
     /// A way on steeper than this is stairs, radians.
     pub stairs_rad: f32,
-}
-
-impl ViewGeometry {
-    /// The navigator's view: `near_candidate_m`, `view_half_angle_rad` and
-    /// `stairs_elevation_rad`.
-    pub fn of(cfg: &crate::navigator::NavigatorConfig) -> Self {
-        ViewGeometry {
-            near_m: cfg.near_candidate_m,
-            half_angle_rad: cfg.view_half_angle_rad,
-            stairs_rad: cfg.stairs_elevation_rad,
-        }
-    }
 }
 
 /// The features of each way on from the start (one row per candidate, in order);
@@ -199,9 +186,6 @@ impl LearnedFile for FirstMoveModel {
         &self.fitted_on
     }
     const EMBEDDED: &'static str = EMBEDDED;
-    fn slot() -> &'static Slot<Self> {
-        &SLOT
-    }
 }
 
 /// One fitting start: the features of its ways on and which of them are on the path.
@@ -406,15 +390,14 @@ impl FirstMoveModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::navigator::tests::obj as object;
+    use crate::fixtures::obj as object;
     use sfco_shared::msg::ImaginedGraph;
 
     /// A way on with free space beyond it.
     fn cand(id: &str, bearing: f32, dist: f32, free: f32) -> Candidate {
         Candidate {
             free_m: free,
-            scene: None,
-            ..crate::navigator::tests::cand(id, bearing, dist, 0.0)
+            ..crate::fixtures::cand(id, bearing, dist, 0.0)
         }
     }
 
@@ -518,20 +501,8 @@ mod tests {
     }
 
     #[test]
-    fn an_installed_model_is_the_active_one_and_another_is_refused() {
-        // The embedded model's copy, so the other tests of this process see no change.
-        let same = FirstMoveModel::embedded().clone();
-        assert!(same.clone().install().is_ok());
-        assert!(same.install().is_ok(), "the same again is fine");
-        assert_eq!(FirstMoveModel::active(), FirstMoveModel::embedded());
-        let mut other = FirstMoveModel::embedded().clone();
-        other.samples += 1;
-        assert!(other.install().unwrap_err().contains("already"));
-    }
-
-    #[test]
     fn the_embedded_model_is_valid_and_bad_files_are_refused() {
-        let m = FirstMoveModel::embedded();
+        let m = &FirstMoveModel::embedded();
         m.validate().unwrap();
         assert!(m.samples > 1000, "fitted on {} starts", m.samples);
         let mut bad = m.clone();

@@ -17,7 +17,7 @@ use anyhow::{anyhow, Context};
 use sfco_cloud::service::{self, ServeStats, ServiceConfig};
 use sfco_cloud::Backend;
 use sfco_edge::client::{ClientConfig, PlanClient};
-use sfco_edge::core::CoreConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_edge::recorder::Recorder;
 use sfco_net as net;
 use sfco_shared::msg::{Action, ActionKind, EpisodeReport, Task};
@@ -905,7 +905,7 @@ impl SfcoArgs {
         if let Some(p) = &self.pacing {
             edge.pacing = Some(p.clone());
         }
-        edge.install_learned().map_err(|e| anyhow!(e))?;
+        edge.load_learned().map_err(|e| anyhow!(e))?;
         for (what, file) in [
             ("first-move model", &edge.first_move),
             ("pacing prior", &edge.pacing),

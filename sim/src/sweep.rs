@@ -9,7 +9,7 @@
 //! the bridge's bound `exp(2 ln n - 2 m psi_a - n psi_u)` instead of the paper's
 //! `2 n p11` term), and two of the navigator: `memory` (`no-memory`: no topological
 //! memory, local exploration only), `object-goal` (`no-object-goal`: REVERIE tasks run
-//! the route navigator, without the `[core.object_goal]` overrides), `pacing`
+//! the route navigator, without the object-goal preset), `pacing`
 //! (`no-pacing`: neither `pace_moves`, `pace_prior` nor `pace_from_plan`, each subgoal keeps its
 //! `max_moves_per_subgoal`), `pacing-prior` (`fixed-pacing`: every route gets the
 //! learned prior's pooled budget instead of its plan's, `pace_moves = pooled_moves`) and
@@ -37,9 +37,7 @@ use crate::sfco::{self, Driven, RunConfig, RunFigures};
 use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
-use sfco_edge::core::CoreConfig;
-use sfco_edge::learned::LearnedFile;
-use sfco_edge::navigator::ObjectGoalConfig;
+use sfco_edge::episode::CoreConfig;
 use sfco_shared::bridge::BoundKind;
 use std::path::Path;
 use std::sync::Arc;
@@ -57,7 +55,7 @@ pub enum Setting {
     BoundPsi,
     /// The navigator without its topological memory (local exploration only).
     NoMemory,
-    /// Object-goal tasks run the route navigator (no `[core.object_goal]` overrides).
+    /// Object-goal tasks run the route navigator (no object-goal preset).
     NoObjectGoal,
     /// No pacing of the chain (`pace_moves = 0`, `pace_prior` and `pace_from_plan` off).
     NoPacing,
@@ -125,7 +123,7 @@ impl Setting {
                 core.object_goal.memory = false;
             }
             Setting::NoObjectGoal => {
-                core.object_goal = ObjectGoalConfig::same_as(&core.navigator);
+                core.object_goal = core.navigator.clone();
             }
             Setting::NoPacing => {
                 core.navigator.pace_moves = 0;
@@ -136,7 +134,7 @@ impl Setting {
                 core.object_goal.pace_from_plan = false;
             }
             Setting::FixedPacing => {
-                let pooled = sfco_edge::pacing::PacingPrior::active().pooled_moves;
+                let pooled = core.learned.pacing.pooled_moves;
                 for (moves, prior) in [
                     (
                         &mut core.navigator.pace_moves,
@@ -251,7 +249,7 @@ pub struct SettingFacts {
     pub no_object_skill: bool,
     /// The navigator keeps its topological memory.
     pub memory: bool,
-    /// Object-goal tasks run with the `[core.object_goal]` overrides.
+    /// Object-goal tasks run with their own navigator settings (`[core.object_goal]`).
     pub object_goal: bool,
     /// The chain is paced (`pace_moves > 0`, `pace_prior` or `pace_from_plan`).
     pub pacing: bool,
@@ -287,7 +285,7 @@ impl SettingFacts {
             no_chain: core.options.no_chain,
             no_object_skill: core.options.no_object_skill,
             memory: nav.memory,
-            object_goal: core.object_goal != ObjectGoalConfig::same_as(nav),
+            object_goal: core.object_goal != *nav,
             pacing: nav.pace_moves > 0 || nav.pace_prior || nav.pace_from_plan,
             pacing_prior: nav.pace_moves == 0 && nav.pace_prior,
             clutter: nav.first_move_clutter > 0.0,
@@ -638,8 +636,8 @@ mod tests {
         assert!(base.navigator.memory && !m.navigator.memory && !m.object_goal.memory);
         assert_eq!(m.tau, base.tau);
         let g = apply(Setting::NoObjectGoal);
-        assert_eq!(g.object_goal.apply(&g.navigator), g.navigator);
-        assert_ne!(base.object_goal.apply(&base.navigator), base.navigator);
+        assert_eq!(g.object_goal, g.navigator);
+        assert_ne!(base.object_goal, base.navigator);
         assert_eq!(
             parse_ablate("memory,no-object-goal").unwrap(),
             vec![Setting::NoMemory, Setting::NoObjectGoal]
@@ -649,9 +647,17 @@ mod tests {
         assert_eq!(pc.navigator.pace_moves, 0);
         let fx = apply(Setting::FixedPacing);
         assert!(!fx.navigator.pace_prior);
+        assert_eq!(fx.navigator.pace_moves, base.learned.pacing.pooled_moves);
+        // The pooled budget is the core's own prior's, not the embedded one's.
+        let mut refit = base.clone();
+        let mut prior = (*refit.learned.pacing).clone();
+        prior.pooled_moves += 5;
+        refit.learned.pacing = Arc::new(prior);
+        let mut fx = refit.clone();
+        Setting::FixedPacing.apply_core(&mut fx);
         assert_eq!(
             fx.navigator.pace_moves,
-            sfco_edge::pacing::PacingPrior::embedded().pooled_moves
+            base.learned.pacing.pooled_moves + 5
         );
         assert_eq!(fx.object_goal, base.object_goal);
         assert_eq!(
