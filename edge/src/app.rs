@@ -3,9 +3,9 @@
 
 use crate::client::{Outcome, PlanClient};
 use crate::core::{CoreConfig, Effects, EpisodeCore};
-use crate::recorder::Recorder;
 use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};
+use sfco_record::Recorder;
 use sfco_shared::msg::{Candidates, Detections, EpisodeReport, Message, Task};
 use sfco_shared::{keys, wire};
 use std::collections::BTreeMap;

@@ -90,7 +90,7 @@ pub struct RunArgs {
     pub ros2_namespace: Option<String>,
     /// Rerun recording: --rrd FILE, --rerun ADDR, --recording-id ID (off by default).
     #[command(flatten)]
-    pub record: crate::recorder::RecordArgs,
+    pub record: sfco_record::RecordArgs,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -199,7 +199,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
         None
     };
     let client = Arc::new(PlanClient::new(session.clone(), cfg.client.clone(), fallback).await?);
-    let recorder = crate::recorder::Recorder::open(&args.record, &cfg.recorder)?;
+    let recorder = sfco_record::Recorder::open(&args.record, &cfg.recorder)?;
     let ros2 = if cfg.ros2.enabled {
         Some(
             crate::ros2::node::EdgeNode::declare(&session, &cfg.robot, &cfg.ros2)

@@ -7,8 +7,8 @@
 use crate::client::ClientConfig;
 use crate::core::CoreConfig;
 use crate::learned::LearnedFile;
-use crate::recorder::RecorderConfig;
 use serde::{Deserialize, Serialize};
+use sfco_record::RecorderConfig;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -101,7 +101,7 @@ impl EdgeConfig {
     pub fn validate(&self) -> Result<(), String> {
         sfco_shared::keys::validate_id(&self.robot).map_err(|e| format!("robot: {e}"))?;
         self.core.validate()?;
-        self.recorder.validate()?;
+        self.recorder.validate().map_err(|e| e.to_string())?;
         self.ros2.validate().map_err(|e| e.to_string())?;
         (self.fallback_rules.validate()).map_err(|e| format!("fallback_rules: {e}"))?;
         self.client.validate()

@@ -8,9 +8,9 @@
 //! - [`client`]: plan requests to cloud replicas over Zenoh, with retries and fallback;
 //! - [`app`]: the async event loop of one robot;
 //! - [`config`]: the edge's configuration;
-//! - [`recorder`]: Rerun recordings (`--rrd`, `--rrd-dir`, `--rerun`), off by default; the
-//!   Rerun SDK is linked only with the `rerun` feature (the robot build leaves it out);
-//! - [`recording`]: the recording flags and `[recorder]` config;
+//! - Rerun recordings (`--rrd`, `--rrd-dir`, `--rerun`) are `sfco-record`'s, off by
+//!   default; the Rerun SDK is linked only with the `rerun` feature (the robot build
+//!   leaves it out);
 //! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node;
 //! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
 
@@ -24,12 +24,6 @@ pub mod first_move;
 pub mod learned;
 pub mod navigator;
 pub mod pacing;
-#[cfg(feature = "rerun")]
-pub mod recorder;
-#[cfg(not(feature = "rerun"))]
-#[path = "recorder_off.rs"]
-pub mod recorder;
-pub mod recording;
 pub mod ros2;
 pub mod topo;
 

@@ -15,6 +15,8 @@
 //!   and `sfco-cloud` (embedded in this process, or external).
 //! - [`serve`]: `sfco-sim serve`, one simulated robot for an external edge.
 //! - [`route`]: where a trajectory leaves the reference path (marked in recordings).
+//! - [`record_world`]: the simulator's side of a Rerun recording (the world, the route,
+//!   the outcome).
 //! - [`serve_ros2`]: `sfco-sim serve --ros2`, that robot as a ROS 2 node on rmw_zenoh.
 //! - [`sweep`], [`report`]: `eval --sweep/--ablate`, several settings over the same
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
@@ -42,6 +44,7 @@ pub mod fit_pacing;
 pub mod geom;
 pub mod par;
 pub mod progress;
+pub mod record_world;
 pub mod report;
 pub mod route;
 pub mod scan;

@@ -7,6 +7,9 @@
 //! of a reference path are about 2 m apart, so a point on the route is never more than
 //! about 1 m from one of them and the limit does not fire between them.
 
+use crate::episodes::Episode;
+use crate::scan::Scan;
+
 /// The limit past which the agent has left the route, metres (the R2R success radius).
 pub const OFF_ROUTE_M: f64 = 3.0;
 
@@ -19,6 +22,14 @@ pub fn off_route_m(p: [f64; 3], reference: &[[f64; 3]]) -> f64 {
             (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+/// The episode's reference path as positions, metres (for the distance from the route).
+pub fn reference_positions(scan: &Scan, episode: &Episode) -> Vec<[f64; 3]> {
+    (episode.reference_path.iter())
+        .filter_map(|v| scan.index_of(v))
+        .map(|i| scan.positions_m[i])
+        .collect()
 }
 
 /// Follows one episode step by step.

@@ -48,7 +48,7 @@ pub struct ServeArgs {
     /// Rerun recording of the simulator's side (world/*): --rrd FILE, --rerun ADDR,
     /// --recording-id ID (the edge's id merges both into one recording)
     #[command(flatten)]
-    pub record: sfco_edge::recorder::RecordArgs,
+    pub record: sfco_record::RecordArgs,
     /// --ros2: play the robot on ROS 2 (rmw_zenoh) topics instead of the native keys
     #[command(flatten)]
     pub ros2: crate::serve_ros2::Ros2Args,
@@ -118,10 +118,8 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         max_steps: cfg.eval.max_steps + 1,
         ..DriveConfig::default()
     };
-    let recorder = sfco_edge::recorder::Recorder::open(
-        &args.record,
-        &sfco_edge::recorder::RecorderConfig::default(),
-    )?;
+    let recorder =
+        sfco_record::Recorder::open(&args.record, &sfco_record::RecorderConfig::default())?;
     let bar = crate::progress::episode_bar(episodes.len(), !args.no_progress && episodes.len() > 1);
     bar.set_message(format!("serve {}", args.robot));
     let started = Instant::now();

@@ -285,7 +285,7 @@ pub async fn drive_episode(
     let mut stopped = false;
     let mut step: u32 = 0;
     // Where the robot was at each step, for the trigger's AUROC.
-    let reference = crate::sfco::reference_positions(sim.scan(), episode);
+    let reference = crate::route::reference_positions(sim.scan(), episode);
     let mut observed = Vec::new();
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe("ros2", step);

@@ -10,7 +10,7 @@
 use crate::config::DetectorConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::Episode;
-use crate::route::RouteWatch;
+use crate::record_world;
 use crate::stats::train_stats;
 use crate::world::World;
 use anyhow::{anyhow, Context};
@@ -18,8 +18,8 @@ use sfco_cloud::service::{self, ServeStats, ServiceConfig};
 use sfco_cloud::Backend;
 use sfco_edge::client::{ClientConfig, PlanClient};
 use sfco_edge::core::CoreConfig;
-use sfco_edge::recorder::Recorder;
 use sfco_net as net;
+use sfco_record::Recorder;
 use sfco_shared::msg::{Action, ActionKind, EpisodeReport, Task};
 use sfco_shared::{keys, wire};
 use std::collections::VecDeque;
@@ -94,14 +94,6 @@ pub(crate) fn observed_at(
     )
 }
 
-/// The episode's reference path as positions, metres (for the distance from the route).
-pub fn reference_positions(scan: &crate::scan::Scan, episode: &Episode) -> Vec<[f64; 3]> {
-    (episode.reference_path.iter())
-        .filter_map(|v| scan.index_of(v))
-        .map(|i| scan.positions_m[i])
-        .collect()
-}
-
 /// One simulated robot's Zenoh endpoints.
 pub struct RobotLink {
     robot: String,
@@ -145,99 +137,6 @@ pub async fn drive_episode(
     drive_episode_recorded(link, sim, episode, cfg, None).await
 }
 
-/// World-frame positions (metres, `f32`) of viewpoints by index.
-fn positions_f32(scan: &crate::scan::Scan) -> Vec<[f32; 3]> {
-    scan.positions_m
-        .iter()
-        .map(|p| p.map(|v| v as f32))
-        .collect()
-}
-
-/// The static `world/*` entities of an episode (nav graph, goal, reference path), and a
-/// watch on its reference route.
-fn log_world(rec: &Recorder, sim: &EpisodeSim, episode: &Episode) -> RouteWatch {
-    let scan = sim.scan();
-    let pos = positions_f32(scan);
-    let edges: Vec<[usize; 2]> = scan
-        .neighbours
-        .iter()
-        .enumerate()
-        .flat_map(|(a, ns)| {
-            ns.iter()
-                .filter(move |(b, _)| a < *b)
-                .map(move |(b, _)| [a, *b])
-        })
-        .collect();
-    let goal = scan.index_of(episode.goal()).map(|i| pos[i]);
-    let reference: Vec<[f32; 3]> = episode
-        .reference_path
-        .iter()
-        .filter_map(|v| scan.index_of(v))
-        .map(|i| pos[i])
-        .collect();
-    rec.log_nav_graph(
-        &episode.instr_id,
-        &pos,
-        &scan.viewpoints,
-        &edges,
-        goal,
-        &reference,
-    );
-    rec.log_event(
-        &episode.instr_id,
-        0,
-        &format!("episode start: {}", episode.instruction),
-    );
-    RouteWatch::new(
-        reference_positions(scan, episode),
-        crate::route::OFF_ROUTE_M,
-    )
-}
-
-/// The agent's path so far, its pose, its distance from the route and (with `det`) the
-/// objects detected at `step`.
-fn log_world_step(
-    rec: &Recorder,
-    route: &mut RouteWatch,
-    sim: &EpisodeSim,
-    episode: &Episode,
-    step: u32,
-    det: Option<&sfco_shared::msg::Detections>,
-) {
-    let scan = sim.scan();
-    let here = scan.positions_m[sim.at()];
-    let here_f32 = here.map(|v| v as f32);
-    rec.log_agent(&episode.instr_id, step, here_f32, sim.heading_rad());
-    let (off_m, left) = route.observe(step, here);
-    if off_m.is_finite() {
-        rec.log_route(
-            &episode.instr_id,
-            step,
-            off_m,
-            route.limit_m(),
-            left.then_some(here_f32),
-        );
-    }
-    let path: Vec<[f32; 3]> = sim
-        .trajectory()
-        .iter()
-        .filter_map(|(vp, _, _)| scan.index_of(vp))
-        .map(|i| scan.positions_m[i].map(|v| v as f32))
-        .collect();
-    rec.log_trajectory(&episode.instr_id, step, &path);
-    if let Some(det) = det {
-        let objects: Vec<([f32; 3], String)> = det
-            .objects
-            .iter()
-            .filter_map(|d| {
-                let o = scan.objects.get(d.track_id.as_deref()?)?;
-                Some((o.position_m.map(|v| v as f32), o.label.clone()))
-            })
-            .collect();
-        rec.log_objects(&episode.instr_id, step, &objects);
-    }
-}
-
 /// [`drive_episode`], also logging the world-frame entities (`world/*`) to `rec`.
 pub async fn drive_episode_recorded(
     link: &RobotLink,
@@ -259,21 +158,21 @@ pub async fn drive_episode_recorded(
     };
     // Recording only: the episode's own recorder (None when it is not recorded).
     let rec = rec.filter(|r| r.records(&episode.instr_id));
-    let mut route = rec.map(|r| log_world(r, &sim, episode));
+    let mut route = rec.map(|r| record_world::log_world(r, &sim, episode));
     link.put(keys::task(robot)?, &task).await?;
 
     let mut invalid_actions = 0;
     let mut timed_out = false;
     let mut action_rtt_us = Vec::new();
     let mut observed = Vec::new();
-    let reference = reference_positions(sim.scan(), episode);
+    let reference = crate::route::reference_positions(sim.scan(), episode);
     let mut step: u32 = 0;
     let mut stopped = false;
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(robot, step);
         observed.push(observed_at(&sim, step, &reference));
         if let (Some(r), Some(route)) = (rec, route.as_mut()) {
-            log_world_step(r, route, &sim, episode, step, Some(&det));
+            record_world::log_world_step(r, route, &sim, episode, step, Some(&det));
         }
         let det_bytes = wire::encode(&det)?;
         let cand_bytes = wire::encode(&cands)?;
@@ -331,7 +230,7 @@ pub async fn drive_episode_recorded(
     }
     if let (Some(r), Some(route)) = (rec, route.as_mut()) {
         // Where the last action took the agent.
-        log_world_step(r, route, &sim, episode, step, None);
+        record_world::log_world_step(r, route, &sim, episode, step, None);
     }
     let (report, report_received) = if timed_out {
         (EpisodeReport::default(), false)
@@ -356,7 +255,7 @@ pub async fn drive_episode_recorded(
     if let (Some(r), Some(route)) = (rec, route.as_ref()) {
         // How the episode ended; after the edge's report, so that the edge has logged
         // its last step before the episode's own file is completed.
-        log_outcome(r, route, &sim, episode, step);
+        record_world::finish(r, route, &sim, episode, step);
     }
     Ok(Driven {
         trajectory: sim.trajectory().to_vec(),
@@ -374,38 +273,6 @@ pub async fn drive_episode_recorded(
 /// A duration in whole microseconds, saturating.
 fn micros(d: Duration) -> u32 {
     u32::try_from(d.as_micros()).unwrap_or(u32::MAX)
-}
-
-/// The episode's outcome text (official metrics of its trajectory), then its layout.
-fn log_outcome(rec: &Recorder, route: &RouteWatch, sim: &EpisodeSim, episode: &Episode, step: u32) {
-    match crate::eval::score_episode(sim.scan(), episode, sim.trajectory()) {
-        Ok(s) => {
-            let success_rule = match episode.kind {
-                sfco_shared::msg::TaskKind::R2r => {
-                    format!("NE < {} m", crate::eval::SUCCESS_RADIUS_M)
-                }
-                sfco_shared::msg::TaskKind::Reverie => {
-                    "the final viewpoint sees the target object".to_owned()
-                }
-            };
-            rec.log_outcome(
-                &episode.instr_id,
-                step,
-                &sfco_edge::recorder::Outcome {
-                    instruction: episode.instruction.clone(),
-                    success: s.success,
-                    success_rule,
-                    final_dist_m: s.ne_m,
-                    path_m: s.tl_m,
-                    steps: sim.steps(),
-                    left_route: route.left(),
-                    off_route_limit_m: route.limit_m(),
-                },
-            );
-        }
-        Err(e) => tracing::warn!(%e, episode = episode.instr_id, "no outcome to record"),
-    }
-    rec.finish_episode(&episode.instr_id);
 }
 
 async fn next_action(
@@ -866,7 +733,7 @@ pub struct SfcoArgs {
     /// [sfco] Rerun recording of the run: --rrd FILE, --rrd-dir DIR, --rrd-episodes ID,..,
     /// --rerun ADDR, --recording-id ID
     #[command(flatten)]
-    pub rerun_rec: sfco_edge::recorder::RecordArgs,
+    pub rerun_rec: sfco_record::RecordArgs,
 }
 
 fn default_file(name: &str) -> Option<std::path::PathBuf> {

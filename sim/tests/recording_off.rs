@@ -4,7 +4,7 @@
 //! counted.
 
 use clap::Parser;
-use sfco_edge::recorder::Recorder;
+use sfco_record::Recorder;
 use sfco_sim::cli::{run, Cli};
 
 async fn eval(out: &std::path::Path, extra: &[&str]) {

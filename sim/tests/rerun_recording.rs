@@ -4,7 +4,7 @@
 
 use sfco_edge::client::ClientConfig;
 use sfco_edge::core::CoreConfig;
-use sfco_edge::recorder::{episode_file, RecordArgs, Recorder, RecorderConfig};
+use sfco_record::{episode_file, RecordArgs, Recorder, RecorderConfig};
 use sfco_sim::config::{DetectorConfig, WorldConfig};
 use sfco_sim::episodes::{load_split, Episode, SplitSpec};
 use sfco_sim::sfco::{run, DriveConfig, RunConfig, RunOutput};
@@ -173,7 +173,7 @@ impl Rrd {
     }
 }
 
-/// Views in one episode's layout (see `sfco_edge::recorder::blueprint`).
+/// Views in one episode's layout (see `sfco_record::blueprint`).
 const VIEWS_PER_EPISODE: usize = 10;
 /// Containers in one episode's layout.
 const CONTAINERS_PER_EPISODE: usize = 6;

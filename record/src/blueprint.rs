@@ -69,7 +69,7 @@ pub fn send(rec: &RecordingStream, episodes: &[EpisodeLayout]) -> RecordingStrea
         .map(|e| e.episode.as_str())
         .collect::<Vec<_>>()
         .join("\n");
-    let (bp_rec, storage) = RecordingStreamBuilder::new(super::APP_ID)
+    let (bp_rec, storage) = RecordingStreamBuilder::new(crate::stream::APP_ID)
         .recording_id(format!("blueprint-{}", hex_id(&seed, "blueprint")))
         .blueprint()
         .memory()?;
@@ -112,7 +112,7 @@ pub fn send(rec: &RecordingStream, episodes: &[EpisodeLayout]) -> RecordingStrea
         "time_panel",
         &bp::TimePanelBlueprint::new()
             .with_state(bpc::PanelState::Collapsed)
-            .with_timeline(bpc::TimelineName::from(super::STEP))
+            .with_timeline(bpc::TimelineName::from(crate::stream::STEP))
             // Open at the end of the episode: the whole path and the outcome.
             .with_play_state(bpc::PlayState::Following),
     )?;
@@ -145,8 +145,8 @@ impl Builder<'_> {
     /// The layout of one episode; returns its container's blueprint path.
     fn episode(&self, e: &EpisodeLayout) -> RecordingStreamResult<String> {
         let ep = e.episode.as_str();
-        let root = super::entity(ep, "").to_string();
-        let at = |rest: &str| super::entity(ep, rest).to_string();
+        let root = crate::stream::entity(ep, "").to_string();
+        let at = |rest: &str| crate::stream::entity(ep, rest).to_string();
 
         let mut eye = bp::EyeControls3D::new()
             .with_kind(bpc::Eye3DKind::Orbital)
@@ -171,7 +171,7 @@ impl Builder<'_> {
 
         // Node positions are laid out by the recorder (labels apart, see `graphs`); the
         // viewer keeps nodes that have a position where they are, and shows a fixed box.
-        let [hx, hy] = super::graphs::VIEW_HALF;
+        let [hx, hy] = crate::graphs::VIEW_HALF;
         let bounds = bp::VisualBounds2D::new(bpc::VisualBounds2D(datatypes::Range2D {
             x_range: datatypes::Range1D([-f64::from(hx), f64::from(hx)]),
             y_range: datatypes::Range1D([-f64::from(hy), f64::from(hy)]),
@@ -462,7 +462,7 @@ mod tests {
 
     #[test]
     fn a_blueprint_is_sent_in_its_own_store() {
-        let (rec, storage) = RecordingStreamBuilder::new(super::super::APP_ID)
+        let (rec, storage) = RecordingStreamBuilder::new(crate::stream::APP_ID)
             .memory()
             .unwrap();
         let layout = EpisodeLayout {

@@ -1,6 +1,6 @@
 //! The recording settings: the flags and the `[recorder]` config. They need no Rerun
-//! SDK, so they exist whether or not the edge is built with its `rerun` feature (without
-//! it, asking for a recording is a clear error, see [`crate::recorder`]).
+//! SDK, so they exist whether or not this crate is built with its `rerun` feature
+//! (without it, asking for a recording is a clear error, see [`crate::Recorder`]).
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -49,11 +49,35 @@ impl Default for RecorderConfig {
     }
 }
 
+/// A `[recorder]` setting out of range.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RecorderConfigError {
+    #[error("recorder.perceived_max must be at least 1")]
+    NoPerceived,
+}
+
 impl RecorderConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), RecorderConfigError> {
         if self.perceived_max == 0 {
-            return Err("recorder.perceived_max must be at least 1".into());
+            return Err(RecorderConfigError::NoPerceived);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn at_least_one_perceived_object_is_drawn() {
+        assert_eq!(RecorderConfig::default().validate(), Ok(()));
+        let none = RecorderConfig { perceived_max: 0 };
+        assert_eq!(none.validate(), Err(RecorderConfigError::NoPerceived));
+        assert!(none
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("perceived_max"));
     }
 }

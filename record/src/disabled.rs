@@ -1,20 +1,16 @@
-//! The recorder of an edge built without its `rerun` feature (the robot's default build:
-//! no Rerun SDK, and with it no gRPC or HTTP stack, is linked).
+//! The recorder when this crate is built without its `rerun` feature (the robot's default
+//! build: no Rerun SDK, and with it no gRPC or HTTP stack, is linked).
 //!
 //! A run without recording flags behaves exactly as with the feature; a run that asks for
 //! a recording (`--rrd`, `--rrd-dir`, `--rerun`) fails at start-up with the build command
 //! that enables it. [`Recorder`] cannot be constructed, so every call site's
 //! `Option<Recorder>` is always `None`.
 
-use crate::core::{DecisionTrace, PlanSource};
+use crate::settings::{RecordArgs, RecorderConfig};
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{Plan, PlanRequest, Subgoal, Task, Telemetry};
+use sfco_shared::trace::{DecisionTrace, PlanSource};
 use std::convert::Infallible;
-
-pub use crate::recording::{RecordArgs, RecorderConfig};
-
-/// Rerun application id of every SFCo-Nav recording.
-pub const APP_ID: &str = "sfco_nav";
 
 /// No recorder: an edge without the `rerun` feature records nothing.
 #[derive(Clone)]
@@ -26,7 +22,7 @@ impl Recorder {
     /// `Ok(None)` when no recording is asked for; an error naming the build that records
     /// otherwise.
     pub fn open(args: &RecordArgs, cfg: &RecorderConfig) -> anyhow::Result<Option<Recorder>> {
-        cfg.validate().map_err(|e| anyhow::anyhow!(e))?;
+        cfg.validate()?;
         if args.is_on() {
             anyhow::bail!(
                 "this sfco-edge was built without Rerun recording; build it with \
