@@ -18,10 +18,9 @@
 mod config;
 #[cfg(test)]
 mod tests;
-mod trace;
 
 pub use config::{BridgeConfig, CoreConfig, ImaginedSource, PendingPolicy, Restart};
-pub use trace::DecisionTrace;
+pub use sfco_shared::trace::{DecisionTrace, PlanSource};
 
 use crate::navigator::{Decision, Navigator};
 use sfco_shared::bridge::{Bridge, BridgeReport};
@@ -31,13 +30,6 @@ use sfco_shared::msg::{
     Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanRequest, SeenObject,
     StepMark, StopReason, Task, TaskKind, Telemetry, Trigger, MAX_TRACE,
 };
-
-/// Where a plan came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlanSource {
-    Cloud,
-    Fallback,
-}
 
 /// What the shell must do after a call into the core.
 #[derive(Debug, Clone, Default)]
