@@ -4,13 +4,13 @@
 //! (they do not skip) when they are missing.
 
 use sfco_edge::core::CoreConfig;
-use sfco_edge::ros2::convert::Adapter;
-use sfco_edge::ros2::msgs::{
+use sfco_edge::ros2::EdgeNode;
+use sfco_net as net;
+use sfco_ros2::convert::Adapter;
+use sfco_ros2::msgs::{
     self, Detection3DArray, Header, Pose, PoseArray, PoseStamped, RosMessage, StringMsg, Time,
 };
-use sfco_edge::ros2::node::EdgeNode;
-use sfco_edge::ros2::Ros2Config;
-use sfco_net as net;
+use sfco_ros2::Ros2Config;
 use sfco_shared::msg::{Action, ActionKind};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -76,11 +76,11 @@ fn type_hashes_equal_rosbags_hash_rihs01() {
         );
     }
     // And the keys carry them.
-    let key = sfco_edge::ros2::keys::topic(
+    let key = sfco_ros2::keys::topic(
         0,
         "/sfco/detections",
         "vision_msgs/msg/Detection3DArray",
-        sfco_edge::ros2::Distro::Jazzy,
+        sfco_ros2::Distro::Jazzy,
     )
     .unwrap();
     assert_eq!(

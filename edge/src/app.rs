@@ -44,7 +44,7 @@ pub struct EdgeStats {
     pub decide_us_p99: u32,
     /// The ROS 2 side's counts, when `--ros2` is on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ros2: Option<crate::ros2::Ros2Stats>,
+    pub ros2: Option<sfco_ros2::Ros2Stats>,
 }
 
 /// The latest samples of a per-step figure, bounded, for the exit line's percentiles.
@@ -182,7 +182,7 @@ pub async fn run_with(
     session: Session,
     client: Arc<PlanClient>,
     recorder: Option<Recorder>,
-    mut ros2: Option<crate::ros2::node::EdgeNode>,
+    mut ros2: Option<crate::ros2::EdgeNode>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<EdgeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
@@ -337,8 +337,8 @@ pub async fn run_with(
                 }
                 start!(task);
             }
-            Some(input) = crate::ros2::node::recv(ros2.as_mut()) => {
-                use crate::ros2::node::Input;
+            Some(input) = crate::ros2::recv(ros2.as_mut()) => {
+                use crate::ros2::Input;
                 match input {
                     Input::Task(task) => { start!(task); continue }
                     Input::Detections(d) => { pairing.det.insert(d.step, (d, Instant::now())); }

@@ -81,7 +81,7 @@ pub struct RunArgs {
     pub ros2: bool,
     /// ROS 2 distro of the robot, for the keys' type hashes: jazzy or humble.
     #[arg(long, value_name = "DISTRO", value_parser = parse_distro)]
-    pub ros2_distro: Option<crate::ros2::Distro>,
+    pub ros2_distro: Option<sfco_ros2::Distro>,
     /// ROS 2 domain id (ROS_DOMAIN_ID).
     #[arg(long, value_name = "ID", env = "ROS_DOMAIN_ID")]
     pub ros2_domain_id: Option<u32>,
@@ -114,7 +114,7 @@ pub fn parse_bound(s: &str) -> Result<BoundKind, FlagError> {
 }
 
 /// `--ros2-distro jazzy|humble`.
-fn parse_distro(s: &str) -> Result<crate::ros2::Distro, crate::ros2::Ros2Error> {
+fn parse_distro(s: &str) -> Result<sfco_ros2::Distro, sfco_ros2::Ros2Error> {
     s.parse()
 }
 
@@ -202,7 +202,7 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let recorder = crate::recorder::Recorder::open(&args.record, &cfg.recorder)?;
     let ros2 = if cfg.ros2.enabled {
         Some(
-            crate::ros2::node::EdgeNode::declare(&session, &cfg.robot, &cfg.ros2)
+            crate::ros2::EdgeNode::declare(&session, &cfg.robot, &cfg.ros2)
                 .await
                 .context("ros2 node")?,
         )

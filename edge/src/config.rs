@@ -50,7 +50,7 @@ pub struct EdgeConfig {
     /// What Rerun recordings show (when `--rrd`, `--rrd-dir` or `--rerun` is on).
     pub recorder: RecorderConfig,
     /// ROS 2 over rmw_zenoh (`--ros2`), beside the native keys.
-    pub ros2: crate::ros2::Ros2Config,
+    pub ros2: sfco_ros2::Ros2Config,
     /// The local rules planner used when the cloud cannot answer (`[client] fallback`):
     /// the same settings as `sfco-cloud`'s `[rules]`.
     pub fallback_rules: sfco_planner::RulesConfig,
@@ -67,7 +67,7 @@ impl Default for EdgeConfig {
             core: CoreConfig::default(),
             client: ClientConfig::default(),
             recorder: RecorderConfig::default(),
-            ros2: crate::ros2::Ros2Config::default(),
+            ros2: sfco_ros2::Ros2Config::default(),
             fallback_rules: sfco_planner::RulesConfig::default(),
         }
     }

@@ -11,7 +11,7 @@
 //! - [`recorder`]: Rerun recordings (`--rrd`, `--rrd-dir`, `--rerun`), off by default; the
 //!   Rerun SDK is linked only with the `rerun` feature (the robot build leaves it out);
 //! - [`recording`]: the recording flags and `[recorder]` config;
-//! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node;
+//! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node (over the `sfco-ros2` crate);
 //! - [`confidence`]: `sfco-edge confidence`, the bridge math checked from outside.
 
 pub mod app;

@@ -15,13 +15,13 @@ use crate::env::EpisodeSim;
 use crate::episodes::Episode;
 use crate::sfco::{DriveConfig, Driven};
 use anyhow::{anyhow, Context};
-use sfco_edge::ros2::keys;
-use sfco_edge::ros2::msgs::{
-    Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped, RosMessage,
-    StringMsg, Time,
+use sfco_ros2::keys;
+use sfco_ros2::msgs::{
+    dds_type_name, Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped,
+    RosMessage, StringMsg, Time,
 };
-use sfco_edge::ros2::node::{decode_sample, RmwNode, RmwPublisher};
-use sfco_edge::ros2::{Distro, Ros2Config};
+use sfco_ros2::node::{decode_sample, RmwNode, RmwPublisher};
+use sfco_ros2::{Distro, Ros2Config, Ros2Error};
 use sfco_shared::msg::{ActionKind, Candidates, Detections, EpisodeReport};
 use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannelHandler;
@@ -48,8 +48,7 @@ pub struct Ros2Args {
 }
 
 fn parse_distro(s: &str) -> Result<Distro, String> {
-    s.parse()
-        .map_err(|e: sfco_edge::ros2::Ros2Error| e.to_string())
+    s.parse().map_err(|e: Ros2Error| e.to_string())
 }
 
 impl Ros2Args {
@@ -195,7 +194,7 @@ impl Ros2Robot {
             self.cfg.domain_id,
             keys::mangle(&keys::namespace(&self.cfg.namespace)?),
             keys::mangle(&topics.waypoints),
-            sfco_edge::ros2::msgs::dds_type_name(PoseArray::TYPE),
+            dds_type_name(PoseArray::TYPE),
             keys::type_hash(self.cfg.distro, PoseArray::TYPE)?
         ))
     }

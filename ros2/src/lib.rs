@@ -1,5 +1,6 @@
-//! `sfco-edge --ros2`: the edge as an rmw_zenoh ROS 2 node, so a ROS 2 robot
-//! (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`) talks to it with no relay.
+//! SFCo-Nav on ROS 2: the rmw_zenoh wire layer both `sfco-edge --ros2` (the edge as a
+//! ROS 2 node) and `sfco-sim serve --ros2` (a simulated ROS 2 robot) speak, so a ROS 2
+//! robot (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`) talks to the edge with no relay.
 //!
 //! | topic (default) | type | direction |
 //! |---|---|---|
@@ -9,13 +10,13 @@
 //! | `goal_pose` | `geometry_msgs/msg/PoseStamped` | edge -> Nav2 |
 //! | `sfco/status` | `std_msgs/msg/String` (JSON) | edge -> anyone |
 //!
-//! Relative names resolve under `[ros2] namespace`. The native `sfco/robot/<id>/*` keys
-//! keep working beside these. Modules:
+//! Relative names resolve under `[ros2] namespace`. Modules:
 //! - [`cdr`]: the CDR codec; [`msgs`]: the messages and their RIHS01 type hashes;
 //! - [`keys`]: rmw_zenoh's topic keys, liveliness tokens and attachment;
-//! - [`convert`]: ROS messages <-> the edge's messages (pure: frames, step pairing,
-//!   waypoint ids);
-//! - [`node`]: the Zenoh side (subscribers, publishers, tokens).
+//! - [`convert`]: ROS messages <-> `sfco_shared::msg` messages (pure: frames, step
+//!   pairing, waypoint ids);
+//! - [`node`]: the Zenoh side of a node (liveliness tokens, publishers, subscriptions,
+//!   received samples).
 
 pub mod cdr;
 pub mod convert;
@@ -48,7 +49,8 @@ impl std::str::FromStr for Distro {
     }
 }
 
-#[derive(Debug, Error, PartialEq, Eq)]
+/// A name, value or message the ROS 2 side refused.
+#[derive(Debug, Clone, Error, PartialEq, Eq)]
 pub enum Ros2Error {
     #[error("unknown ROS 2 distro {0:?}: expected jazzy or humble")]
     Distro(String),
@@ -156,8 +158,9 @@ impl Ros2Config {
     }
 }
 
-/// What the ROS 2 side counted over the edge's lifetime.
+/// What the ROS 2 side of a node counted over its lifetime.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Ros2Stats {
     /// Messages received on the three input topics.
     pub received: u32,

@@ -24,8 +24,8 @@
 //! - **Task.** `std_msgs/String` holding the instruction as plain text, or a JSON object
 //!   `{"instruction": ..., "episode": ..., "kind": "r2r" | "reverie"}`.
 
-use super::msgs::{Detection3DArray, Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
-use super::{Ros2Config, Ros2Stats};
+use crate::msgs::{Detection3DArray, Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
+use crate::{Ros2Config, Ros2Stats};
 use sfco_shared::msg::{
     Action, ActionKind, Candidate, Candidates, Detection, Detections, EpisodeReport, Task,
     TaskKind, Telemetry,
@@ -412,8 +412,8 @@ impl Adapter {
 
 #[cfg(test)]
 mod tests {
-    use super::super::msgs::{Detection3D, Hypothesis};
     use super::*;
+    use crate::msgs::{Detection3D, Hypothesis};
 
     fn adapter() -> Adapter {
         let mut a = Adapter::new("r1", &Ros2Config::default());

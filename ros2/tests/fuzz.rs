@@ -2,13 +2,13 @@
 //! what is encoded decodes to the same message.
 
 use proptest::prelude::*;
-use sfco_edge::ros2::convert::Adapter;
-use sfco_edge::ros2::keys::Attachment;
-use sfco_edge::ros2::msgs::{
+use sfco_ros2::convert::Adapter;
+use sfco_ros2::keys::Attachment;
+use sfco_ros2::msgs::{
     Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped, RosMessage,
     StringMsg, Time,
 };
-use sfco_edge::ros2::Ros2Config;
+use sfco_ros2::Ros2Config;
 
 fn decode_all(bytes: &[u8]) {
     let _ = Detection3DArray::from_cdr(bytes);

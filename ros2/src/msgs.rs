@@ -12,7 +12,7 @@
 //! layout `rosidl_generator_type_description` writes (Python's `json.dumps` separators,
 //! referenced types sorted by name, field types as ROS `type_id` codes).
 
-use super::cdr::{CdrError, Reader, Writer};
+use crate::cdr::{CdrError, Reader, Writer};
 use sha2::{Digest, Sha256};
 
 // ---------------------------------------------------------------------------------------

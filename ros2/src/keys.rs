@@ -15,7 +15,7 @@
 //! An entity's GID is the XXH3-128 of its token key, low half first, as rmw_zenoh
 //! derives it.
 
-use super::{Distro, Ros2Error};
+use crate::{Distro, Ros2Error};
 
 /// The hermetic admin space of rmw_zenoh's liveliness tokens.
 const ADMIN_SPACE: &str = "@ros2_lv";
@@ -128,7 +128,7 @@ pub fn fully_qualified(ns: &str, topic: &str) -> Result<String, Ros2Error> {
 pub fn type_hash(distro: Distro, type_name: &str) -> Result<String, Ros2Error> {
     match distro {
         Distro::Humble => Ok("TypeHashNotSupported".to_owned()),
-        Distro::Jazzy => super::msgs::type_hash(type_name)
+        Distro::Jazzy => crate::msgs::type_hash(type_name)
             .ok_or_else(|| Ros2Error::UnknownType(type_name.to_owned())),
     }
 }
@@ -143,7 +143,7 @@ pub fn topic(
     Ok(format!(
         "{domain_id}/{}/{}/{}",
         fq_topic.trim_start_matches('/'),
-        super::msgs::dds_type_name(type_name),
+        crate::msgs::dds_type_name(type_name),
         type_hash(distro, type_name)?
     ))
 }
@@ -201,7 +201,7 @@ pub fn entity_token(
         mangle(&n.namespace),
         mangle(&n.name),
         mangle(fq_topic),
-        super::msgs::dds_type_name(type_name),
+        crate::msgs::dds_type_name(type_name),
         type_hash(distro, type_name)?
     ))
 }
