@@ -13,6 +13,8 @@ the edge.
                                     play a small scripted robot as an rmw_zenoh node:
                                     publish task, detections and waypoints, follow the
                                     PoseStamped goals, print what happened as JSON
+                                    (the task goes with the labelled attachment of
+                                    rmw_zenoh Jazzy 0.2.0-0.2.3)
 
 Needs: pip install rosbags eclipse-zenoh==1.10.2
 """
@@ -177,6 +179,20 @@ def attachment(seq, gid):
     return struct.pack("<qqB", seq, time.time_ns(), 16) + gid
 
 
+def legacy_attachment(seq, gid):
+    """The labelled attachment of rmw_zenoh Jazzy 0.2.0-0.2.3: each value after its name,
+    strings and the GID with a length byte (zenoh-ext serialization), integers as i64 LE."""
+
+    def label(text):
+        return bytes([len(text)]) + text.encode()
+
+    return (
+        label("sequence_number") + struct.pack("<q", seq)
+        + label("source_timestamp") + struct.pack("<q", time.time_ns())
+        + label("source_gid") + bytes([16]) + gid
+    )
+
+
 def parse_attachment(b):
     if b is None:
         return None
@@ -273,10 +289,11 @@ def cmd_robot(a):
         gid = bytes((i * 17 + k) % 256 for k in range(16))
         pubs[name] = [session.declare_publisher(topic_key(d, fq, t, ts)), gid, 0]
 
-    def put(name, payload):
+    def put(name, payload, legacy=False):
         p = pubs[name]
         p[2] += 1
-        p[0].put(payload, attachment=attachment(p[2], p[1]))
+        make = legacy_attachment if legacy else attachment
+        p[0].put(payload, attachment=make(p[2], p[1]))
 
     goals = session.declare_subscriber(topic_key(d, *topics["goal"], ts))
     status = session.declare_subscriber(topic_key(d, *topics["status"], ts))
@@ -300,7 +317,9 @@ def cmd_robot(a):
         return 1
 
     task = "Walk past the table and stop at the sofa."
-    put("task", m.cdr(m.string(task)))
+    # The task carries an older rmw_zenoh's attachment: the edge must still take it (it
+    # counts it), or no episode starts.
+    put("task", m.cdr(m.string(task)), legacy=True)
     # Noise the edge must drop and count: bytes that are not CDR, a wrong frame.
     put("detections", b"\x00\x01\x00\x00\xff\xff\xff\x7f")
     put("waypoints", m.cdr(m.poses(1, "map", [((1.0, 0.0, 0.0), 0.0)])))

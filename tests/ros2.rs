@@ -261,7 +261,8 @@ fn what_the_edge_writes_decodes_in_rosbags() {
 
 /// A Python eclipse-zenoh process posing as an rmw_zenoh robot drives an episode
 /// through the edge and the cloud (each a Zenoh session of its own on loopback) and
-/// reads the PoseStamped goals back.
+/// reads the PoseStamped goals back. Its task carries the labelled attachment of
+/// rmw_zenoh Jazzy 0.2.0-0.2.3, which the edge must take (else no episode starts).
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     // Before any session: a missing Python package fails here, clearly.
@@ -422,6 +423,8 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     assert_eq!(r.bad_messages, 1, "{r:?}");
     assert_eq!(r.wrong_frame, 1, "{r:?}");
     assert_eq!(r.no_attachment, 0, "every input had its attachment");
+    // The task came with an older rmw_zenoh's labelled attachment: taken and counted.
+    assert_eq!(r.bad_attachments, 1, "{r:?}");
     assert_eq!(r.goals as usize, goals.len());
     assert_eq!(stats.episodes, 1);
     assert!(stats.bad_messages >= 2);

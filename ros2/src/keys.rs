@@ -1,5 +1,16 @@
-//! rmw_zenoh's key expressions, liveliness tokens and publication attachment, as its
-//! `docs/design.md` specifies them. Every ROS 2 key of the system is built here.
+//! rmw_zenoh's key expressions, liveliness tokens and publication attachment. Every
+//! ROS 2 key of the system is built here.
+//!
+//! The formats follow rmw_zenoh (github.com/ros2/rmw_zenoh) as of Jazzy 0.2.5 and
+//! Rolling 0.6.0, the versions this speaks to:
+//! - `docs/design.md`, sections "Topic and Service name mapping to Zenoh key
+//!   expressions" and "Graph Cache" (the examples the tests below check);
+//! - `rmw_zenoh_cpp/src/detail/liveliness_utils.cpp`: `TopicInfo::TopicInfo` builds the
+//!   topic key, `Entity::Entity` the token key and the GID from it (with
+//!   `simplified_xxhash3.cpp`), `qos_to_keyexpr` the QoS field, `mangle_name` the `%`;
+//! - `rmw_zenoh_cpp/src/detail/attachment_helpers.cpp`:
+//!   `AttachmentData::serialize_to_zbytes` writes the attachment, with the source time
+//!   from `get_system_time_in_ns` in `rmw_zenoh_cpp/src/detail/zenoh_utils.cpp`.
 //!
 //! - Topic: `<domain_id>/<fully qualified topic, without the leading slash>/<DDS type
 //!   name>/<type hash>`, e.g. `0/chatter/std_msgs::msg::dds_::String_/RIHS01_df66...`.
@@ -13,7 +24,10 @@
 //! QoS field lists, in rmw_zenoh's compact form, what differs from its defaults
 //! (reliable, volatile, keep-last 42): the edge uses keep-last 10, `::,10:,:,:,,`.
 //! An entity's GID is the XXH3-128 of its token key, low half first, as rmw_zenoh
-//! derives it.
+//! derives it. The attachment is the sequence number and the source time (both `i64`
+//! little-endian), then the GID with its length; rmw_zenoh Jazzy 0.2.0-0.2.3 wrote a
+//! labelled layout instead (`"sequence_number"`, ...), which [`Attachment::from_bytes`]
+//! refuses and a subscription still takes (see `node::SampleAttachment`).
 
 use crate::{Distro, Ros2Error};
 

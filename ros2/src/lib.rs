@@ -164,7 +164,7 @@ impl Ros2Config {
 pub struct Ros2Stats {
     /// Messages received on the three input topics.
     pub received: u32,
-    /// Messages that did not decode (CDR, attachment, JSON task): dropped.
+    /// Messages that did not decode (CDR, JSON task): dropped.
     pub bad_messages: u32,
     /// Messages in another frame than the base frame: dropped.
     pub wrong_frame: u32,
@@ -176,6 +176,9 @@ pub struct Ros2Stats {
     pub rejected_waypoints: u32,
     /// Inputs that came without an rmw_zenoh attachment (accepted).
     pub no_attachment: u32,
+    /// Inputs whose attachment is not rmw_zenoh's 33-byte layout, e.g. the labelled one
+    /// of rmw_zenoh Jazzy 0.2.0-0.2.3 (accepted: nothing reads the attachment's values).
+    pub bad_attachments: u32,
     pub goals: u32,
     pub statuses: u32,
 }

@@ -45,7 +45,8 @@ pub enum SampleAttachment {
     Missing,
     /// rmw_zenoh's attachment (Jazzy >= 0.2.5, Rolling >= 0.6.0).
     Parsed(Attachment),
-    /// Bytes of another layout.
+    /// Bytes of another layout, such as the labelled one of rmw_zenoh Jazzy
+    /// 0.2.0-0.2.3. The message is still good: nothing reads the attachment's values.
     Unparsed(Ros2Error),
 }
 
@@ -63,9 +64,9 @@ pub fn decode_sample<M: RosMessage>(s: &Sample) -> Result<(M, SampleAttachment),
 }
 
 impl Ros2Stats {
-    /// Takes a sample received on `topic`: counts it, and decodes it. A missing
-    /// attachment is counted and the message kept; a payload or an attachment that does
-    /// not decode is counted, logged and dropped (`None`).
+    /// Takes a sample received on `topic`: counts it, and decodes it. A missing or
+    /// unparsed attachment is counted and the message kept; a payload that does not
+    /// decode is counted, logged and dropped (`None`).
     pub fn take<M: RosMessage>(&mut self, s: &Sample, topic: &str) -> Option<M> {
         self.received += 1;
         match decode_sample::<M>(s) {
@@ -74,9 +75,8 @@ impl Ros2Stats {
                     SampleAttachment::Parsed(_) => {}
                     SampleAttachment::Missing => self.no_attachment += 1,
                     SampleAttachment::Unparsed(e) => {
-                        self.bad_messages += 1;
-                        tracing::warn!(%e, topic, "bad ros2 message dropped");
-                        return None;
+                        self.bad_attachments += 1;
+                        tracing::debug!(%e, topic, "ros2 attachment not parsed, message kept");
                     }
                 }
                 Some(m)
