@@ -47,8 +47,9 @@ pub struct Ros2Args {
     pub ros2_namespace: Option<String>,
 }
 
-fn parse_distro(s: &str) -> Result<Distro, String> {
-    s.parse().map_err(|e: Ros2Error| e.to_string())
+/// `--ros2-distro jazzy|humble`.
+fn parse_distro(s: &str) -> Result<Distro, Ros2Error> {
+    s.parse()
 }
 
 impl Ros2Args {
