@@ -4,13 +4,13 @@
 //! (they do not skip) when they are missing.
 
 use sfco_edge::episode::CoreConfig;
-use sfco_edge::ros2::convert::Adapter;
-use sfco_edge::ros2::msgs::{
+use sfco_edge::ros2::EdgeNode;
+use sfco_net as net;
+use sfco_ros2::convert::Adapter;
+use sfco_ros2::msgs::{
     self, Detection3DArray, Header, Pose, PoseArray, PoseStamped, RosMessage, StringMsg, Time,
 };
-use sfco_edge::ros2::node::EdgeNode;
-use sfco_edge::ros2::Ros2Config;
-use sfco_net as net;
+use sfco_ros2::Ros2Config;
 use sfco_shared::msg::{Action, ActionKind};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -76,11 +76,11 @@ fn type_hashes_equal_rosbags_hash_rihs01() {
         );
     }
     // And the keys carry them.
-    let key = sfco_edge::ros2::keys::topic(
+    let key = sfco_ros2::keys::topic(
         0,
         "/sfco/detections",
         "vision_msgs/msg/Detection3DArray",
-        sfco_edge::ros2::Distro::Jazzy,
+        sfco_ros2::Distro::Jazzy,
     )
     .unwrap();
     assert_eq!(
@@ -263,7 +263,8 @@ fn what_the_edge_writes_decodes_in_rosbags() {
 
 /// A Python eclipse-zenoh process posing as an rmw_zenoh robot drives an episode
 /// through the edge and the cloud (each a Zenoh session of its own on loopback) and
-/// reads the PoseStamped goals back.
+/// reads the PoseStamped goals back. Its task carries the labelled attachment of
+/// rmw_zenoh Jazzy 0.2.0-0.2.3, which the edge must take (else no episode starts).
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     // Before any session: a missing Python package fails here, clearly.
@@ -424,6 +425,8 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     assert_eq!(r.bad_messages, 1, "{r:?}");
     assert_eq!(r.wrong_frame, 1, "{r:?}");
     assert_eq!(r.no_attachment, 0, "every input had its attachment");
+    // The task came with an older rmw_zenoh's labelled attachment: taken and counted.
+    assert_eq!(r.bad_attachments, 1, "{r:?}");
     assert_eq!(r.goals as usize, goals.len());
     assert_eq!(stats.episodes, 1);
     assert!(stats.bad_messages >= 2);

@@ -12,7 +12,7 @@
 //! - Rerun recordings (`--rrd`, `--rrd-dir`, `--rerun`) are `sfco-record`'s, off by
 //!   default; the Rerun SDK is linked only with the `rerun` feature (the robot build
 //!   leaves it out);
-//! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node;
+//! - [`ros2`]: `--ros2`, the edge as an rmw_zenoh ROS 2 node (over the `sfco-ros2` crate);
 //! - [`cli`]: the command line; [`cli::confidence`] is `sfco-edge confidence`, the
 //!   bridge math checked from outside.
 

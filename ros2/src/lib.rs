@@ -1,5 +1,6 @@
-//! `sfco-edge --ros2`: the edge as an rmw_zenoh ROS 2 node, so a ROS 2 robot
-//! (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`) talks to it with no relay.
+//! SFCo-Nav on ROS 2: the rmw_zenoh wire layer both `sfco-edge --ros2` (the edge as a
+//! ROS 2 node) and `sfco-sim serve --ros2` (a simulated ROS 2 robot) speak, so a ROS 2
+//! robot (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`) talks to the edge with no relay.
 //!
 //! | topic (default) | type | direction |
 //! |---|---|---|
@@ -9,13 +10,13 @@
 //! | `goal_pose` | `geometry_msgs/msg/PoseStamped` | edge -> Nav2 |
 //! | `sfco/status` | `std_msgs/msg/String` (JSON) | edge -> anyone |
 //!
-//! Relative names resolve under `[ros2] namespace`. The native `sfco/robot/<id>/*` keys
-//! keep working beside these. Modules:
+//! Relative names resolve under `[ros2] namespace`. Modules:
 //! - [`cdr`]: the CDR codec; [`msgs`]: the messages and their RIHS01 type hashes;
 //! - [`keys`]: rmw_zenoh's topic keys, liveliness tokens and attachment;
-//! - [`convert`]: ROS messages <-> the edge's messages (pure: frames, step pairing,
-//!   waypoint ids);
-//! - [`node`]: the Zenoh side (subscribers, publishers, tokens).
+//! - [`convert`]: ROS messages <-> `sfco_shared::msg` messages (pure: frames, step
+//!   pairing, waypoint ids);
+//! - [`node`]: the Zenoh side of a node (liveliness tokens, publishers, subscriptions,
+//!   received samples).
 
 pub mod cdr;
 pub mod convert;
@@ -48,7 +49,8 @@ impl std::str::FromStr for Distro {
     }
 }
 
-#[derive(Debug, Error, PartialEq, Eq)]
+/// A name, value or message the ROS 2 side refused.
+#[derive(Debug, Clone, Error, PartialEq, Eq)]
 pub enum Ros2Error {
     #[error("unknown ROS 2 distro {0:?}: expected jazzy or humble")]
     Distro(String),
@@ -156,12 +158,13 @@ impl Ros2Config {
     }
 }
 
-/// What the ROS 2 side counted over the edge's lifetime.
+/// What the ROS 2 side of a node counted over its lifetime.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Ros2Stats {
     /// Messages received on the three input topics.
     pub received: u32,
-    /// Messages that did not decode (CDR, attachment, JSON task): dropped.
+    /// Messages that did not decode (CDR, JSON task): dropped.
     pub bad_messages: u32,
     /// Messages in another frame than the base frame: dropped.
     pub wrong_frame: u32,
@@ -173,6 +176,9 @@ pub struct Ros2Stats {
     pub rejected_waypoints: u32,
     /// Inputs that came without an rmw_zenoh attachment (accepted).
     pub no_attachment: u32,
+    /// Inputs whose attachment is not rmw_zenoh's 33-byte layout, e.g. the labelled one
+    /// of rmw_zenoh Jazzy 0.2.0-0.2.3 (accepted: nothing reads the attachment's values).
+    pub bad_attachments: u32,
     pub goals: u32,
     pub statuses: u32,
 }
