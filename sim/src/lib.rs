@@ -35,6 +35,7 @@ pub mod cli;
 pub mod config;
 pub mod data;
 pub mod detector;
+pub mod drive;
 pub mod env;
 pub mod episodes;
 pub mod error;

@@ -7,10 +7,11 @@
 //! the edge measured it and as the simulator saw it across the process boundary).
 
 use crate::config::SimConfig;
+use crate::drive::{drive_episode, DriveConfig, RobotLink};
 use crate::env::EpisodeSim;
 use crate::episodes::{self, SplitSpec};
 use crate::eval;
-use crate::sfco::{describe, drive_episode_recorded, DriveConfig, RobotLink, RunOutput};
+use crate::sfco::{describe, RunOutput};
 use crate::world::World;
 use anyhow::{anyhow, Context};
 use sfco_net::NetArgs;
@@ -91,7 +92,7 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         true => Some(crate::serve_ros2::Ros2Robot::new(&session, &ros2).await?),
         false => None,
     };
-    let link = RobotLink::new(session.clone(), &args.robot).await?;
+    let mut link = RobotLink::new(session.clone(), &args.robot).await?;
 
     // Wait for the edge (on ROS 2: a node subscribed to the waypoints).
     let alive = match &ros2_robot {
@@ -127,8 +128,8 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     for episode in &episodes {
         let sim = EpisodeSim::from_world(&world, episode, &cfg.detector, cfg.eval.seed)?;
         let d = match ros2_robot.as_mut() {
-            Some(r) => crate::serve_ros2::drive_episode(r, sim, episode, &drive).await?,
-            None => drive_episode_recorded(&link, sim, episode, &drive, recorder.as_ref()).await?,
+            Some(r) => drive_episode(r, sim, episode, &drive, recorder.as_ref()).await?,
+            None => drive_episode(&mut link, sim, episode, &drive, recorder.as_ref()).await?,
         };
         driven.push((episode.clone(), d));
         bar.inc(1);

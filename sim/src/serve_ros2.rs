@@ -11,10 +11,9 @@
 //! A waypoint's orientation is the heading the robot has on arrival: the direction of
 //! travel, as the simulator turns the agent.
 
-use crate::env::EpisodeSim;
+use crate::drive::{Answer, RobotPort};
 use crate::episodes::Episode;
-use crate::sfco::{DriveConfig, Driven};
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use sfco_ros2::keys;
 use sfco_ros2::msgs::{
     dds_type_name, Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped,
@@ -23,7 +22,7 @@ use sfco_ros2::msgs::{
 use sfco_ros2::node::{decode_sample, RmwNode, RmwPublisher};
 use sfco_ros2::{Distro, Ros2Config, Ros2Error};
 use sfco_shared::msg::{ActionKind, Candidates, Detections, EpisodeReport};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
@@ -209,28 +208,83 @@ impl Ros2Robot {
         self.last_stamp_ns = now.max(self.last_stamp_ns + 1);
         self.last_stamp_ns
     }
+}
 
-    async fn next_goal(&self, stamp: Time, wait: Duration) -> anyhow::Result<Option<PoseStamped>> {
+/// One step's observation as ROS 2 messages, with the candidates a goal must name.
+pub struct Ros2Observation {
+    detections: Detection3DArray,
+    waypoints: PoseArray,
+    stamp: Time,
+    offered: Candidates,
+}
+
+impl RobotPort for Ros2Robot {
+    type Sent = Ros2Observation;
+
+    fn robot(&self) -> &str {
+        "ros2"
+    }
+
+    async fn begin(&mut self, episode: &Episode) -> anyhow::Result<()> {
+        while let Ok(Some(_)) = self.status.try_recv() {}
+        while let Ok(Some(_)) = self.goals.try_recv() {}
+        let task = serde_json::json!({
+            "instruction": episode.instruction,
+            "episode": episode.instr_id,
+            "kind": episode.kind,
+        });
+        self.task
+            .put(&StringMsg {
+                data: task.to_string(),
+            })
+            .await?;
+        Ok(())
+    }
+
+    fn prepare(&mut self, det: &Detections, cands: &Candidates) -> anyhow::Result<Self::Sent> {
+        let stamp_ns = self.next_stamp();
+        let frame = &self.cfg.base_frame;
+        Ok(Ros2Observation {
+            detections: to_detection_array(det, frame, stamp_ns),
+            waypoints: to_pose_array(cands, frame, stamp_ns),
+            stamp: Time::from_ns(stamp_ns),
+            offered: cands.clone(),
+        })
+    }
+
+    async fn send(&mut self, sent: &Self::Sent) -> anyhow::Result<()> {
+        self.detections.put(&sent.detections).await?;
+        self.waypoints.put(&sent.waypoints).await?;
+        Ok(())
+    }
+
+    async fn answer(
+        &self,
+        _episode: &str,
+        _step: u32,
+        sent: &Self::Sent,
+        wait: Duration,
+    ) -> anyhow::Result<Option<Answer>> {
         let deadline = tokio::time::Instant::now() + wait;
-        loop {
+        let goal = loop {
             let s = match tokio::time::timeout_at(deadline, self.goals.recv_async()).await {
                 Err(_) => return Ok(None),
                 Ok(Err(e)) => return Err(anyhow!("goal subscriber closed: {e}")),
                 Ok(Ok(s)) => s,
             };
             match decode_sample::<PoseStamped>(&s) {
-                Ok((g, _)) if g.header.stamp == stamp => return Ok(Some(g)),
+                Ok((g, _)) if g.header.stamp == sent.stamp => break g,
                 Ok(_) => {} // an older step's goal
                 Err(e) => tracing::warn!(%e, "bad goal ignored"),
             }
-        }
+        };
+        Ok(Some(match action_of_goal(&goal, &sent.offered) {
+            Some(kind) => Answer::Act(kind),
+            None => Answer::NotOffered(format!("goal at {:?}", goal.pose.position)),
+        }))
     }
 
-    async fn wait_report(
-        &self,
-        episode: &str,
-        wait: Duration,
-    ) -> anyhow::Result<Option<EpisodeReport>> {
+    async fn report(&self, episode: &str, wait: Duration) -> anyhow::Result<Option<EpisodeReport>> {
         #[derive(serde::Deserialize)]
         struct Status {
             kind: String,
@@ -256,107 +310,6 @@ impl Ros2Robot {
             }
         }
     }
-}
-
-/// Plays one episode for the edge as a ROS 2 robot.
-pub async fn drive_episode(
-    robot: &mut Ros2Robot,
-    mut sim: EpisodeSim,
-    episode: &Episode,
-    cfg: &DriveConfig,
-) -> anyhow::Result<Driven> {
-    let start = Instant::now();
-    while let Ok(Some(_)) = robot.status.try_recv() {}
-    while let Ok(Some(_)) = robot.goals.try_recv() {}
-    let task = serde_json::json!({
-        "instruction": episode.instruction,
-        "episode": episode.instr_id,
-        "kind": episode.kind,
-    });
-    robot
-        .task
-        .put(&StringMsg {
-            data: task.to_string(),
-        })
-        .await?;
-    let frame = robot.cfg.base_frame.clone();
-    let mut invalid_actions = 0;
-    let mut timed_out = false;
-    let mut stopped = false;
-    let mut step: u32 = 0;
-    // Where the robot was at each step, for the trigger's AUROC.
-    let reference = crate::route::reference_positions(sim.scan(), episode);
-    let mut observed = Vec::new();
-    while !stopped && !sim.is_done() && step < cfg.max_steps {
-        let (det, cands) = sim.observe("ros2", step);
-        observed.push(crate::sfco::observed_at(&sim, step, &reference));
-        let stamp_ns = robot.next_stamp();
-        let dets = to_detection_array(&det, &frame, stamp_ns);
-        let poses = to_pose_array(&cands, &frame, stamp_ns);
-        let step_start = Instant::now();
-        let goal = loop {
-            robot.detections.put(&dets).await?;
-            robot.waypoints.put(&poses).await?;
-            match robot
-                .next_goal(
-                    Time::from_ns(stamp_ns),
-                    Duration::from_millis(cfg.resend_ms),
-                )
-                .await?
-            {
-                Some(g) => break Some(g),
-                None if step_start.elapsed() >= Duration::from_millis(cfg.step_timeout_ms) => {
-                    break None
-                }
-                None => tracing::debug!(step, "no goal yet, re-sending observation"),
-            }
-        };
-        let Some(goal) = goal else {
-            tracing::warn!(episode = episode.instr_id, step, "edge did not answer");
-            timed_out = true;
-            break;
-        };
-        match action_of_goal(&goal, &cands) {
-            Some(kind) => match sim.apply(&kind) {
-                Ok(done) => stopped = done || matches!(kind, ActionKind::Stop),
-                Err(e) => {
-                    invalid_actions += 1;
-                    tracing::warn!(step, %e, "goal refused");
-                }
-            },
-            None => {
-                invalid_actions += 1;
-                tracing::warn!(step, ?goal, "goal is no offered waypoint");
-            }
-        }
-        step += 1;
-    }
-    let (report, report_received) = if timed_out || !stopped {
-        (EpisodeReport::default(), false)
-    } else {
-        match robot
-            .wait_report(
-                &episode.instr_id,
-                Duration::from_millis(cfg.report_timeout_ms),
-            )
-            .await
-            .context("episode report")?
-        {
-            Some(r) => (r, true),
-            None => (EpisodeReport::default(), false),
-        }
-    };
-    Ok(Driven {
-        trajectory: sim.trajectory().to_vec(),
-        report,
-        report_received,
-        v_time_s: sim.v_time_s(),
-        invalid_actions,
-        timed_out,
-        wall_s: start.elapsed().as_secs_f64(),
-        action_rtt_us: Vec::new(),
-        observed,
-    })
 }
 
 #[cfg(test)]
