@@ -200,7 +200,7 @@ pub enum PlanError {
     MissingApiKey { var: String },
     /// The planner configuration is invalid.
     #[error("invalid planner config: {0}")]
-    Config(#[from] crate::openai::OpenAiConfigError),
+    Config(#[from] crate::openai::config::OpenAiConfigError),
     /// The HTTP client could not be built (no TLS backend, for instance).
     #[error("cannot build the HTTP client: {0}")]
     HttpClient(#[source] reqwest::Error),

@@ -19,118 +19,18 @@
 //!   received, counted with [`crate::tokens`]. The provider's own `usage` is summed and
 //!   kept in [`Exchange::provider_usage`] (and in recordings).
 
+pub mod config;
+
+pub use config::{OpenAiConfig, OpenAiConfigError};
+
 use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
 use crate::tokens::O200k;
-use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use sfco_planner::prompt::{build_messages, repair_messages, ChatMessage};
 use sfco_planner::reply::parse_reply_for;
 use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::time::{Duration, Instant};
-use thiserror::Error;
-
-/// Configuration of the `openai` planner.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OpenAiConfig {
-    /// Base URL of the API, without `/chat/completions`
-    /// (e.g. `https://api.openai.com/v1`, `http://127.0.0.1:11434/v1`).
-    pub base_url: String,
-    pub model: String,
-    /// Name of the environment variable holding the API key; empty for no key.
-    pub api_key_env: String,
-    /// Timeout of one HTTP call, milliseconds.
-    pub timeout_ms: u64,
-    /// Retries after the first call (on 429, 5xx, timeouts, broken connections).
-    pub max_retries: u32,
-    /// First backoff delay, milliseconds; doubles on every retry.
-    pub backoff_ms: u64,
-    /// Cap of one backoff delay (also of `Retry-After`), milliseconds.
-    pub backoff_max_ms: u64,
-    /// `max_tokens` of the completion.
-    pub max_tokens: u32,
-    pub temperature: f32,
-    /// Largest response body read, bytes; a longer one is refused unread.
-    pub max_response_bytes: usize,
-}
-
-impl Default for OpenAiConfig {
-    fn default() -> Self {
-        Self {
-            base_url: "https://api.openai.com/v1".into(),
-            model: "gpt-4o".into(),
-            api_key_env: "OPENAI_API_KEY".into(),
-            timeout_ms: 60_000,
-            max_retries: 3,
-            backoff_ms: 500,
-            backoff_max_ms: 8_000,
-            max_tokens: 1024,
-            temperature: 0.0,
-            max_response_bytes: 1 << 20,
-        }
-    }
-}
-
-/// What is wrong with an [`OpenAiConfig`].
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum OpenAiConfigError {
-    #[error("max_response_bytes = {0} is too small for a chat completion (at least 1024)")]
-    ResponseTooSmall(usize),
-    #[error("base_url {0:?} must start with http:// or https://")]
-    BaseUrl(String),
-    #[error("model is empty")]
-    EmptyModel,
-    #[error("timeout_ms must be positive")]
-    ZeroTimeout,
-    #[error("max_retries = {0} is more than 10")]
-    TooManyRetries(u32),
-    #[error("backoff_max_ms = {max} is below backoff_ms = {min}")]
-    Backoff { min: u64, max: u64 },
-    #[error("max_tokens must be positive")]
-    ZeroMaxTokens,
-    #[error("temperature = {0} is not in [0, 2]")]
-    Temperature(f32),
-}
-
-impl OpenAiConfig {
-    /// Checks the values (pure).
-    pub fn validate(&self) -> Result<(), OpenAiConfigError> {
-        if self.max_response_bytes < 1024 {
-            return Err(OpenAiConfigError::ResponseTooSmall(self.max_response_bytes));
-        }
-        if !(self.base_url.starts_with("http://") || self.base_url.starts_with("https://")) {
-            return Err(OpenAiConfigError::BaseUrl(self.base_url.clone()));
-        }
-        if self.model.trim().is_empty() {
-            return Err(OpenAiConfigError::EmptyModel);
-        }
-        if self.timeout_ms == 0 {
-            return Err(OpenAiConfigError::ZeroTimeout);
-        }
-        if self.max_retries > 10 {
-            return Err(OpenAiConfigError::TooManyRetries(self.max_retries));
-        }
-        if self.backoff_max_ms < self.backoff_ms {
-            return Err(OpenAiConfigError::Backoff {
-                min: self.backoff_ms,
-                max: self.backoff_max_ms,
-            });
-        }
-        if self.max_tokens == 0 {
-            return Err(OpenAiConfigError::ZeroMaxTokens);
-        }
-        if !self.temperature.is_finite() || !(0.0..=2.0).contains(&self.temperature) {
-            return Err(OpenAiConfigError::Temperature(self.temperature));
-        }
-        Ok(())
-    }
-
-    /// The chat-completions URL.
-    pub fn url(&self) -> String {
-        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
-    }
-}
 
 /// An API key; never printed.
 #[derive(Clone)]
