@@ -53,6 +53,7 @@ async fn replay_reproduces_a_recorded_rules_run() {
             no_chain: k % 5 == 1,
             no_object_skill: k % 7 == 2,
             no_world: false,
+            places: false,
         };
         requests.push(req(&p.instructions[0], &[], options));
         requests.push(req(
@@ -118,6 +119,7 @@ async fn unknown_request_is_a_clear_non_retryable_error() {
             no_chain: true,
             no_object_skill: false,
             no_world: false,
+            places: false,
         },
     );
     assert!(bounded(replay.plan(&other)).await.is_err());

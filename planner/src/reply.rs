@@ -543,6 +543,7 @@ mod tests {
                 no_chain: true,
                 no_object_skill: false,
                 no_world: false,
+                places: false,
             },
         )
         .unwrap();
@@ -554,6 +555,7 @@ mod tests {
                 no_chain: false,
                 no_object_skill: true,
                 no_world: false,
+                places: false,
             },
         )
         .unwrap();

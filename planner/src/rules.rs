@@ -40,6 +40,10 @@ pub struct RulesConfig {
     /// Quantile of the route prior given as the route's length ([`crate::route_prior`]; the
     /// plan has none when the statistics have no prior).
     pub route_quantile: f32,
+    /// For a robot that describes what it sees ([`sfco_shared::msg::PlanOptions::places`]),
+    /// a room's subgoal is the room by name instead of an object typical of it. Off by
+    /// default: measured, it has not yet paid (docs/benchmark.md).
+    pub rooms_by_name: bool,
 }
 
 impl Default for RulesConfig {
@@ -49,6 +53,7 @@ impl Default for RulesConfig {
             max_chain: MAX_CHAIN,
             progress: ProgressConfig::default(),
             route_quantile: 0.5,
+            rooms_by_name: false,
         }
     }
 }
@@ -313,7 +318,10 @@ impl RulesPlanner {
         if req.instruction.trim().is_empty() {
             return Err(PlanError::InvalidRequest(RequestError::EmptyInstruction));
         }
-        let (mut steps, goal) = self.grammar.steps(&req.instruction);
+        let (mut steps, mut goal) = self.grammar.steps(&req.instruction);
+        if req.options.places && self.cfg.rooms_by_name {
+            crate::grammar::rooms_by_name(&mut steps, &mut goal);
+        }
         // History: skip the subgoals already reached, matched in order.
         let mut start = 0;
         let mut reached: Vec<String> = Vec::new();

@@ -21,7 +21,7 @@ use thiserror::Error;
 
 /// Version of the edge-cloud protocol ([`PlanRequest`], [`PlanReply`] and the plan types
 /// inside them); bumped on any change to them. Only this exact version is read.
-pub const CLOUD_PROTOCOL_VERSION: u16 = 5;
+pub const CLOUD_PROTOCOL_VERSION: u16 = 6;
 
 /// Version of the robot protocol (the messages a robot and its operator exchange with the
 /// edge); bumped when one of them gains a field. What each version changed is listed in
@@ -476,6 +476,12 @@ pub struct PlanOptions {
     /// instruction, the subgoals reached and what the robot sees now.
     #[serde(default)]
     pub no_world: bool,
+    /// The robot describes what it sees (scene text on its detections or candidates), so
+    /// a place ("the kitchen") is a landmark it can find by name: the planner then gives
+    /// a room's subgoal the room itself instead of an object typical of it. Set by the
+    /// edge, not a config value.
+    #[serde(default)]
+    pub places: bool,
 }
 
 /// Waypoints a [`WorldView`] lists at most, of each kind.

@@ -394,6 +394,7 @@ fn plan_request() -> impl Strategy<Value = PlanRequest> {
                     no_chain,
                     no_object_skill,
                     no_world: false,
+                    places: false,
                 },
                 world: None,
             },

@@ -27,8 +27,8 @@ use sfco_shared::bridge::{Bridge, BridgeReport};
 use sfco_shared::candidates;
 use sfco_shared::graph::PerceivedGraph;
 use sfco_shared::msg::{
-    Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanRequest, SeenObject,
-    StepMark, StopReason, Task, TaskKind, Telemetry, Trigger, MAX_TRACE,
+    Action, ActionKind, Candidates, Detections, EpisodeReport, Plan, PlanOptions, PlanRequest,
+    SeenObject, StepMark, StopReason, Task, TaskKind, Telemetry, Trigger, MAX_TRACE,
 };
 
 /// What the shell must do after a call into the core.
@@ -78,6 +78,8 @@ pub struct EpisodeCore {
     queued: Option<(Detections, Candidates)>,
     /// The initial plan request went out (with the first observation).
     initial_asked: bool,
+    /// The robot sent scene text in this episode: places are landmarks it can find.
+    describes_places: bool,
     /// A processed step waiting for the plan it triggered.
     held: Option<Held>,
     last_step: Option<u32>,
@@ -122,6 +124,7 @@ impl EpisodeCore {
             exhausted_at: None,
             queued: None,
             initial_asked: false,
+            describes_places: false,
             held: None,
             last_step: None,
             done: false,
@@ -219,7 +222,10 @@ impl EpisodeCore {
             instruction: self.task.instruction.clone(),
             history: self.history.clone(),
             perceived: seen,
-            options: self.cfg.options,
+            options: PlanOptions {
+                places: self.describes_places,
+                ..self.cfg.options
+            },
             world: world.filter(|_| !self.cfg.options.no_world).map(|mut w| {
                 w.reached = self.reached.clone();
                 w
@@ -230,6 +236,8 @@ impl EpisodeCore {
     /// One observation (detections and candidates of the same step).
     pub fn on_observation(&mut self, det: &Detections, cands: Candidates) -> Effects {
         let mut fx = Effects::default();
+        self.describes_places |=
+            det.scene.is_some() || cands.candidates.iter().any(|c| c.scene.is_some());
         if self.last_step == Some(det.step) {
             // The robot re-sent its latest observation: our action was lost on the way.
             if let Some(a) = self.last_action.as_ref().filter(|a| a.step == det.step) {

@@ -167,6 +167,20 @@ impl Grammar {
     }
 }
 
+/// For a robot that describes what it sees: each step whose landmark is a room gets the
+/// room itself as its object, in place of the object typical of it (the room's objects
+/// stay in its imagined graph), and so does the goal when the last step is a room.
+pub(crate) fn rooms_by_name(steps: &mut [Step], goal: &mut String) {
+    if let Some(r) = steps.last().and_then(|s| s.room.clone()) {
+        *goal = r;
+    }
+    for s in steps.iter_mut() {
+        if let Some(r) = &s.room {
+            s.object = r.clone();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use crate::lexicon::Lexicon;
@@ -190,6 +204,44 @@ mod tests {
         assert_eq!(c[0].1, "kitchen cabinet", "{c:?}");
         let b = body("Go into the kitchen and stop at the sofa.");
         assert!(b.reasoning.contains("kitchen"), "{}", b.reasoning);
+    }
+
+    #[test]
+    fn a_robot_that_describes_places_gets_rooms_by_name() {
+        let cfg = RulesConfig {
+            rooms_by_name: true,
+            ..RulesConfig::default()
+        };
+        let planner = RulesPlanner::new(Arc::new(crate::testkit::tiny_stats()), cfg).unwrap();
+        let ask = |instruction: &str, places: bool| {
+            let mut req = request(instruction);
+            req.options.places = places;
+            planner.plan_body(&req).unwrap()
+        };
+        let objects = |b: &crate::reply::PlanBody| -> Vec<String> {
+            b.chain.iter().map(|s| s.object.clone()).collect()
+        };
+        // Without scene text the room is its anchor object, as before.
+        let without = ask("Go into the kitchen and stop at the sofa.", false);
+        assert_eq!(objects(&without)[0], "kitchen cabinet");
+        // So it is by default, scene text or not.
+        let mut req = request("Go into the kitchen and stop at the sofa.");
+        req.options.places = true;
+        let default = crate::testkit::tiny().plan_body(&req).unwrap();
+        assert_eq!(objects(&default)[0], "kitchen cabinet");
+        // With it, the room itself; its typical objects stay in the imagined graph.
+        let with = ask("Go into the kitchen and stop at the sofa.", true);
+        assert_eq!(objects(&with)[0], "kitchen", "{:?}", with.chain);
+        let labels = &with.chain[0].imagined.nodes;
+        assert!(labels.iter().any(|l| l == "kitchen cabinet"), "{labels:?}");
+        assert_eq!(with.goal, "sofa");
+        // A room as the goal is the goal by name.
+        let room_goal = ask("Walk down the hall and into the bedroom.", true);
+        assert_eq!(room_goal.goal, "bedroom", "{:?}", room_goal.chain);
+        assert_eq!(
+            objects(&room_goal).last().map(String::as_str),
+            Some("bedroom")
+        );
     }
 
     #[test]
