@@ -315,16 +315,16 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
         ..Ros2Config::default()
     };
     let node = EdgeNode::declare(&edge_s, "ros1", &cfg).await.unwrap();
-    let edge = tokio::spawn(sfco_edge::app::run_with(
-        "ros1".into(),
-        CoreConfig::default(),
-        false,
-        edge_s.clone(),
-        client.clone(),
-        None,
-        Some(node),
-        stopped(stop_rx.clone()),
-    ));
+    let parts = sfco_edge::app::RunParts {
+        robot: "ros1".into(),
+        cfg: CoreConfig::default(),
+        json_outputs: false,
+        session: edge_s.clone(),
+        client: client.clone(),
+        recorder: None,
+        ros2: Some(node),
+    };
+    let edge = tokio::spawn(sfco_edge::app::run_with(parts, stopped(stop_rx.clone())));
 
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let robot = tokio::task::spawn_blocking(move || {

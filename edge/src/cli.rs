@@ -205,17 +205,16 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let stats = app::run_with(
-        cfg.robot.clone(),
-        cfg.core.clone(),
-        cfg.json_outputs,
-        session.clone(),
+    let parts = app::RunParts {
+        robot: cfg.robot.clone(),
+        cfg: cfg.core.clone(),
+        json_outputs: cfg.json_outputs,
+        session: session.clone(),
         client,
-        recorder.clone(),
+        recorder: recorder.clone(),
         ros2,
-        sfco_net::shutdown_signal(),
-    )
-    .await?;
+    };
+    let stats = app::run_with(parts, sfco_net::shutdown_signal()).await?;
     if let Some(r) = recorder {
         r.finish_run();
     }

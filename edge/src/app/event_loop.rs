@@ -1,0 +1,500 @@
+//! One robot's event loop: its inputs merged into one stream of [`Event`]s, dispatched
+//! by one `match` to the handlers of [`EdgeLoop`], which holds the loop's state.
+//!
+//! Each episode has a `tracing` span (robot, episode id, task kind): everything the loop
+//! does for the episode (its observations, plan replies and requests, effects and
+//! report) runs inside it.
+
+use super::pairing::{micros, Pairing, Recent, MAX_UNPAIRED};
+use super::{EdgeStats, RunParts};
+use crate::client::{Outcome, PlanClient};
+use crate::episode::{CoreConfig, Effects, EpisodeCore};
+use crate::ros2::{EdgeNode, Input};
+use anyhow::{anyhow, Context};
+use sfco_record::Recorder;
+use sfco_shared::msg::{Candidates, Detections, Message, Task};
+use sfco_shared::{keys, wire};
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::Instant;
+use tokio::sync::mpsc;
+use tracing::{Instrument, Span};
+use zenoh::bytes::Encoding;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+
+/// One input of the loop.
+enum Event {
+    /// The shutdown future resolved.
+    Shutdown,
+    /// One of the native subscriptions closed (the session is gone).
+    Closed,
+    /// A sample on the task key, not yet decoded.
+    Task(Sample),
+    /// A sample on the detections key, with its arrival.
+    Detections(Sample, Instant),
+    /// A sample on the candidates key, with its arrival.
+    Candidates(Sample, Instant),
+    /// An input from the ROS 2 node.
+    Ros2(Input),
+    /// The outcome of a plan request.
+    Plan(Outcome),
+}
+
+/// How the edge writes its outputs (action, telemetry, report).
+#[derive(Debug, Clone, Copy)]
+struct Outputs {
+    /// JSON (`application/json`) for robots without bincode.
+    json: bool,
+    /// The robot protocol version of the robot's latest observation (today's before any):
+    /// an older robot gets frames of the version it speaks.
+    version: u16,
+}
+
+/// Encodes an output message as `out` says.
+fn encode_out<M: Message>(msg: &M, out: Outputs) -> Result<(Vec<u8>, Encoding), wire::WireError> {
+    if out.json {
+        Ok((
+            wire::encode_json_version(msg, out.version)?,
+            Encoding::APPLICATION_JSON,
+        ))
+    } else {
+        Ok((
+            wire::encode_version(msg, out.version)?,
+            Encoding::ZENOH_BYTES,
+        ))
+    }
+}
+
+/// Decodes an input, with the robot protocol version it was written in.
+fn decode<M: Message>(sample: &Sample) -> Result<(M, u16), wire::WireError> {
+    let json = sample.encoding() == &Encoding::APPLICATION_JSON;
+    wire::decode_any_versioned(&sample.payload().to_bytes(), json)
+}
+
+/// The robot's native Zenoh endpoints (`sfco/robot/<id>/*`) and its liveliness token.
+struct Ports {
+    task: Subscriber<FifoChannelHandler<Sample>>,
+    detections: Subscriber<FifoChannelHandler<Sample>>,
+    candidates: Subscriber<FifoChannelHandler<Sample>>,
+    action: Publisher<'static>,
+    telemetry: Publisher<'static>,
+    report: Publisher<'static>,
+    _alive: LivelinessToken,
+}
+
+impl Ports {
+    async fn declare(session: &zenoh::Session, robot: &str) -> anyhow::Result<Self> {
+        let key =
+            |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
+        let z = |e: zenoh::Error| anyhow!(e);
+        Ok(Ports {
+            task: session
+                .declare_subscriber(key(keys::task(robot))?)
+                .await
+                .map_err(z)?,
+            detections: session
+                .declare_subscriber(key(keys::detections(robot))?)
+                .await
+                .map_err(z)?,
+            candidates: session
+                .declare_subscriber(key(keys::candidates(robot))?)
+                .await
+                .map_err(z)?,
+            action: session
+                .declare_publisher(key(keys::action(robot))?)
+                .await
+                .map_err(z)?,
+            telemetry: session
+                .declare_publisher(key(keys::telemetry(robot))?)
+                .await
+                .map_err(z)?,
+            report: session
+                .declare_publisher(key(keys::report(robot))?)
+                .await
+                .map_err(z)?,
+            _alive: session
+                .liveliness()
+                .declare_token(key(keys::edge_alive(robot))?)
+                .await
+                .map_err(z)?,
+        })
+    }
+}
+
+/// Publishes `bytes` on `publisher` with `enc`.
+async fn put(publisher: &Publisher<'_>, (bytes, enc): (Vec<u8>, Encoding)) -> anyhow::Result<()> {
+    publisher
+        .put(bytes)
+        .encoding(enc)
+        .await
+        .map_err(|e| anyhow!(e))
+}
+
+/// The state of one robot's event loop, with a handler per [`Event`].
+pub(super) struct EdgeLoop {
+    robot: String,
+    cfg: CoreConfig,
+    client: Arc<PlanClient>,
+    recorder: Option<Recorder>,
+    ros2: Option<EdgeNode>,
+    ports: Ports,
+    plan_tx: mpsc::UnboundedSender<Outcome>,
+    plan_rx: mpsc::UnboundedReceiver<Outcome>,
+    /// The current (or last) episode.
+    core: Option<EpisodeCore>,
+    /// The span the loop was made in: the parent of every episode's span.
+    root: Span,
+    /// The current (or last) episode's span; none before the first task.
+    span: Span,
+    pairing: Pairing,
+    stats: EdgeStats,
+    out: Outputs,
+    step_recent: Recent,
+    decide_recent: Recent,
+    /// Recording only: the step each outstanding request was made at.
+    request_steps: BTreeMap<u64, u32>,
+}
+
+impl EdgeLoop {
+    /// Checks the config and declares the robot's endpoints.
+    pub(super) async fn open(parts: RunParts) -> anyhow::Result<Self> {
+        let RunParts {
+            robot,
+            cfg,
+            json_outputs,
+            session,
+            client,
+            recorder,
+            ros2,
+        } = parts;
+        cfg.validate().map_err(|e| anyhow!(e))?;
+        let ports = Ports::declare(&session, &robot).await?;
+        tracing::info!(robot, tau = cfg.tau, "edge ready");
+        let (plan_tx, plan_rx) = mpsc::unbounded_channel::<Outcome>();
+        Ok(EdgeLoop {
+            robot,
+            cfg,
+            client,
+            recorder,
+            ros2,
+            ports,
+            plan_tx,
+            plan_rx,
+            core: None,
+            root: Span::current(),
+            span: Span::none(),
+            pairing: Pairing::default(),
+            stats: EdgeStats::default(),
+            out: Outputs {
+                json: json_outputs,
+                version: sfco_shared::ROBOT_PROTOCOL_VERSION,
+            },
+            step_recent: Recent::default(),
+            decide_recent: Recent::default(),
+            request_steps: BTreeMap::new(),
+        })
+    }
+
+    /// Runs until `shutdown` resolves or the session closes; cancels the episode left
+    /// running and returns the totals.
+    pub(super) async fn run(
+        mut self,
+        shutdown: impl Future<Output = ()>,
+    ) -> anyhow::Result<EdgeStats> {
+        tokio::pin!(shutdown);
+        loop {
+            let event = self.next_event(shutdown.as_mut()).await;
+            // Each event is handled in the span of the episode current when it arrives
+            // (a task's own episode gets a span of its own as it starts).
+            let span = self.span.clone();
+            match event {
+                Event::Shutdown | Event::Closed => break,
+                Event::Task(sample) => self.on_task(&sample).instrument(span).await?,
+                Event::Ros2(input) => self.on_ros2(input).instrument(span).await?,
+                Event::Detections(sample, arrived) => {
+                    self.on_detections(&sample, arrived)
+                        .instrument(span)
+                        .await?;
+                }
+                Event::Candidates(sample, arrived) => {
+                    self.on_candidates(&sample, arrived)
+                        .instrument(span)
+                        .await?;
+                }
+                Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
+            }
+        }
+        self.cancel().await?;
+        let mut stats = self.stats;
+        stats.ros2 = self.ros2.as_ref().map(|n| n.stats().clone());
+        stats.step_us_p50 = self.step_recent.percentile(50.0);
+        stats.step_us_p99 = self.step_recent.percentile(99.0);
+        stats.decide_us_p50 = self.decide_recent.percentile(50.0);
+        stats.decide_us_p99 = self.decide_recent.percentile(99.0);
+        Ok(stats)
+    }
+
+    /// The next input. Biased: a task is handled before observations that arrived after
+    /// it (Zenoh delivers in order, but into separate channels).
+    async fn next_event(&mut self, shutdown: Pin<&mut impl Future<Output = ()>>) -> Event {
+        let ports = &self.ports;
+        tokio::select! {
+            biased;
+            () = shutdown => Event::Shutdown,
+            s = ports.task.recv_async() => s.map_or(Event::Closed, Event::Task),
+            Some(input) = crate::ros2::recv(self.ros2.as_mut()) => Event::Ros2(input),
+            s = ports.detections.recv_async() => {
+                s.map_or(Event::Closed, |s| Event::Detections(s, Instant::now()))
+            }
+            s = ports.candidates.recv_async() => {
+                s.map_or(Event::Closed, |s| Event::Candidates(s, Instant::now()))
+            }
+            Some(outcome) = self.plan_rx.recv() => Event::Plan(outcome),
+        }
+    }
+
+    /// A task on the native key: starts its episode unless it cannot be read or is for
+    /// another robot.
+    async fn on_task(&mut self, sample: &Sample) -> anyhow::Result<()> {
+        let task: Task = match decode(sample) {
+            Ok((t, _)) => t,
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                tracing::warn!(%e, "bad task");
+                return Ok(());
+            }
+        };
+        if task.robot != self.robot {
+            self.stats.bad_messages += 1;
+            tracing::warn!(robot = task.robot, "task for another robot ignored");
+            return Ok(());
+        }
+        self.start(task).await
+    }
+
+    /// Starts the episode of a task (from the native key or from ROS 2), after ending
+    /// the one before: its last report goes out before the new episode starts.
+    async fn start(&mut self, task: Task) -> anyhow::Result<()> {
+        self.cancel().await?;
+        self.span = tracing::info_span!(
+            parent: &self.root,
+            "episode",
+            robot = %self.robot,
+            episode = %task.episode,
+            kind = ?task.kind,
+        );
+        self.span.clone().in_scope(|| self.begin(task));
+        Ok(())
+    }
+
+    /// Makes the episode of `task` the current one.
+    fn begin(&mut self, task: Task) {
+        tracing::info!(episode = task.episode, "episode start");
+        self.pairing = Pairing::default();
+        if let Some(r) = &self.recorder {
+            r.log_task(&task);
+        }
+        // Request ids keep increasing across episodes, so a late reply to the last
+        // episode can never be taken for one of this episode.
+        let first_id = self.core.as_ref().map_or(1, EpisodeCore::next_request_id);
+        let recorded = (self.recorder.as_ref()).is_some_and(|r| r.records(&task.episode));
+        // The initial plan request goes out with the episode's first observation.
+        let route = self.client.route_estimate(&task.instruction);
+        let mut c = EpisodeCore::start(self.cfg.clone(), task, first_id).with_route_estimate(route);
+        if recorded {
+            c.keep_trace();
+        }
+        self.core = Some(c);
+    }
+
+    /// Cancels the current episode, in its span (nothing once it is done).
+    async fn cancel(&mut self) -> anyhow::Result<()> {
+        if let Some(c) = self.core.as_mut() {
+            let fx = c.cancel();
+            let span = self.span.clone();
+            self.apply(fx, None).instrument(span).await?;
+        }
+        Ok(())
+    }
+
+    /// An input from the ROS 2 node.
+    async fn on_ros2(&mut self, input: Input) -> anyhow::Result<()> {
+        match input {
+            Input::Task(task) => return self.start(task).await,
+            Input::Detections(d) => {
+                self.pairing.det.insert(d.step, (d, Instant::now()));
+            }
+            Input::Candidates(c) => {
+                self.pairing.cands.insert(c.step, (c, Instant::now()));
+            }
+            Input::Dropped => {
+                self.stats.bad_messages += 1;
+                return Ok(());
+            }
+        }
+        self.pairing.trim();
+        self.act_if_ready().await
+    }
+
+    async fn on_detections(&mut self, sample: &Sample, arrived: Instant) -> anyhow::Result<()> {
+        match decode::<Detections>(sample) {
+            Ok((d, v)) => {
+                self.out.version = v;
+                self.pairing.det.insert(d.step, (d, arrived));
+            }
+            Err(e) if e.is_invalid_content() => {
+                self.stats.rejected_detections += 1;
+                tracing::warn!(%e, "detections refused");
+                return Ok(());
+            }
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                tracing::warn!(%e, "bad detections");
+                return Ok(());
+            }
+        }
+        self.pairing.trim();
+        self.act_if_ready().await
+    }
+
+    async fn on_candidates(&mut self, sample: &Sample, arrived: Instant) -> anyhow::Result<()> {
+        match decode::<Candidates>(sample) {
+            Ok((c, v)) => {
+                self.out.version = v;
+                self.pairing.cands.insert(c.step, (c, arrived));
+            }
+            Err(e) if e.is_invalid_content() => {
+                self.stats.rejected_candidates += 1;
+                tracing::warn!(%e, "candidates refused");
+                return Ok(());
+            }
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                tracing::warn!(%e, "bad candidates");
+                return Ok(());
+            }
+        }
+        self.pairing.trim();
+        self.act_if_ready().await
+    }
+
+    /// After an observation: acts on the latest step whose two inputs are both in.
+    async fn act_if_ready(&mut self) -> anyhow::Result<()> {
+        let (Some(step), Some(c)) = (self.pairing.ready(), self.core.as_mut()) else {
+            return Ok(());
+        };
+        let Some(p) = self.pairing.take(step) else {
+            return Ok(());
+        };
+        let decide_start = Instant::now();
+        let fx = c.on_observation(&p.det, p.cands);
+        let decide_us = micros(decide_start, Instant::now());
+        let held = fx.action.is_none() || fx.resent;
+        if !held {
+            self.decide_recent.push(decide_us);
+        }
+        self.apply(fx, if held { None } else { Some((p.first, p.last)) })
+            .await
+    }
+
+    /// The outcome of a plan request.
+    async fn on_plan(&mut self, outcome: Outcome) -> anyhow::Result<()> {
+        let Some(c) = self.core.as_mut() else {
+            return Ok(());
+        };
+        let fx = match outcome.result {
+            Ok(plan) => {
+                if let Some(r) = &self.recorder {
+                    let step = self.request_steps.remove(&outcome.request_id);
+                    if c.pending() == Some(outcome.request_id) {
+                        let ep = c.task().episode.clone();
+                        let rtt_ms = outcome.rtt.as_secs_f64() * 1e3;
+                        r.log_plan(&ep, step.unwrap_or(0), &plan, outcome.source, rtt_ms);
+                    }
+                }
+                let rtt_s = outcome.rtt.as_secs_f64();
+                c.on_plan(outcome.request_id, &plan, outcome.source, rtt_s)
+            }
+            Err(e) => {
+                // No cloud and no fallback: the episode cannot go on.
+                tracing::error!(%e, "no plan");
+                c.cancel()
+            }
+        };
+        self.apply(fx, None).await
+    }
+
+    /// Carries out what the core asked for. `since`: the step's (first, last) input
+    /// arrivals, for a fresh action.
+    async fn apply(
+        &mut self,
+        fx: Effects,
+        since: Option<(Instant, Instant)>,
+    ) -> anyhow::Result<()> {
+        if let Some(req) = fx.request {
+            if let Some(r) = &self.recorder {
+                r.log_request(&req);
+                self.request_steps.insert(req.request_id, req.step);
+                while self.request_steps.len() > MAX_UNPAIRED {
+                    self.request_steps.pop_first();
+                }
+            }
+            let client = self.client.clone();
+            let tx = self.plan_tx.clone();
+            // The request is the episode's: it runs in the episode's span.
+            let request = async move {
+                let outcome = client.request(&req).await;
+                let _ = tx.send(outcome);
+            };
+            tokio::spawn(request.instrument(Span::current()));
+        }
+        if let Some(action) = &fx.action {
+            put(&self.ports.action, encode_out(action, self.out)?).await?;
+            if let (Some((first, last)), Some(c)) = (since, self.core.as_mut()) {
+                let step_us = micros(last, Instant::now());
+                c.record_step_latency(step_us, micros(first, last));
+                self.step_recent.push(step_us);
+            }
+            if let Some(n) = self.ros2.as_mut() {
+                n.on_action(action).await?;
+            }
+        }
+        if let Some(tel) = &fx.telemetry {
+            if let (Some(r), Some(c)) = (&self.recorder, self.core.as_ref()) {
+                let (graph, subgoal) = (c.last_graph(), c.current_subgoal());
+                r.log_step(tel, self.cfg.tau, graph, subgoal, c.last_trace());
+            }
+            put(&self.ports.telemetry, encode_out(tel, self.out)?).await?;
+            if let Some(n) = self.ros2.as_mut() {
+                n.on_telemetry(tel).await?;
+            }
+        }
+        if let Some(report) = fx.report {
+            let stats = &mut self.stats;
+            stats.episodes += 1;
+            stats.steps += report.steps;
+            stats.planner_calls += report.planner_calls;
+            stats.fallbacks += report.fallbacks;
+            stats.rejected_detections += report.rejected_detections;
+            stats.rejected_candidates += report.rejected_candidates;
+            stats.stale_replies += report.stale_replies;
+            tracing::info!(
+                episode = report.episode,
+                steps = report.steps,
+                calls = report.planner_calls,
+                stop = ?report.stop,
+                "episode done"
+            );
+            put(&self.ports.report, encode_out(&report, self.out)?).await?;
+            if let Some(n) = self.ros2.as_mut() {
+                n.on_report(&report).await?;
+            }
+        }
+        Ok(())
+    }
+}

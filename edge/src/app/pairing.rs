@@ -1,0 +1,90 @@
+//! The event loop's bookkeeping: observations waiting for their other half, and the
+//! latest per-step latencies.
+
+use sfco_shared::msg::{Candidates, Detections};
+use std::collections::{BTreeMap, VecDeque};
+use std::time::Instant;
+
+/// How many steps of unpaired observations (and of recorded request steps) are kept.
+pub(super) const MAX_UNPAIRED: usize = 8;
+
+/// The latest samples of a per-step figure, bounded, for the exit line's percentiles.
+#[derive(Default)]
+pub(super) struct Recent(VecDeque<u32>);
+
+impl Recent {
+    pub(super) const CAP: usize = 8192;
+
+    pub(super) fn push(&mut self, v: u32) {
+        if self.0.len() == Self::CAP {
+            self.0.pop_front();
+        }
+        self.0.push_back(v);
+    }
+
+    /// Nearest-rank percentile ([`sfco_shared::percentile`]; 0 without samples).
+    pub(super) fn percentile(&self, p: f64) -> u32 {
+        let v: Vec<f64> = self.0.iter().map(|&u| f64::from(u)).collect();
+        sfco_shared::percentile(&v, p) as u32
+    }
+}
+
+/// Observations waiting for their other half, by step (bounded), each with the instant
+/// its message arrived (taken on receipt, before decoding).
+#[derive(Default)]
+pub(super) struct Pairing {
+    pub(super) det: BTreeMap<u32, (Detections, Instant)>,
+    pub(super) cands: BTreeMap<u32, (Candidates, Instant)>,
+}
+
+/// A step whose two inputs are both in.
+pub(super) struct Paired {
+    pub(super) det: Detections,
+    pub(super) cands: Candidates,
+    /// The arrival of the step's first input.
+    pub(super) first: Instant,
+    /// The arrival of its last input: where the edge step starts.
+    pub(super) last: Instant,
+}
+
+impl Pairing {
+    pub(super) fn trim(&mut self) {
+        while self.det.len() > MAX_UNPAIRED {
+            self.det.pop_first();
+        }
+        while self.cands.len() > MAX_UNPAIRED {
+            self.cands.pop_first();
+        }
+    }
+
+    /// The latest step with both halves in.
+    pub(super) fn ready(&self) -> Option<u32> {
+        self.det
+            .keys()
+            .rev()
+            .copied()
+            .find(|s| self.cands.contains_key(s))
+    }
+
+    pub(super) fn take(&mut self, step: u32) -> Option<Paired> {
+        if self.det.contains_key(&step) && self.cands.contains_key(&step) {
+            let (det, td) = self.det.remove(&step)?;
+            let (cands, tc) = self.cands.remove(&step)?;
+            // Anything older can never be used now.
+            self.det.retain(|s, _| *s > step);
+            self.cands.retain(|s, _| *s > step);
+            return Some(Paired {
+                det,
+                cands,
+                first: td.min(tc),
+                last: td.max(tc),
+            });
+        }
+        None
+    }
+}
+
+/// Microseconds from `from` to `to`, saturating at `u32::MAX`.
+pub(super) fn micros(from: Instant, to: Instant) -> u32 {
+    u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)
+}
