@@ -88,7 +88,7 @@ pub fn load_captions(
             let boxes = view
                 .dense_cap
                 .into_iter()
-                .map(|b| parse_box(b).map_err(&invalid))
+                .map(|b| parse_box(b).map_err(|e| invalid(e.to_string())))
                 .collect::<Result<Vec<_>, _>>()?;
             list[i] = ViewText {
                 caption: view.global_cap,
@@ -100,19 +100,31 @@ pub fn load_captions(
     Ok(out)
 }
 
-fn parse_box(b: RawBox) -> Result<ViewBox, String> {
+/// What is wrong with a box of a view.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum BadBox {
+    #[error("box {0:?} is not four numbers")]
+    NotFourNumbers(String),
+    /// Not finite, or a corner after the other.
+    #[error("box {0:?} is not x1 y1 x2 y2")]
+    NotCorners(String),
+    #[error("confidence {0:?} is not in [0, 1]")]
+    Confidence(String),
+}
+
+fn parse_box(b: RawBox) -> Result<ViewBox, BadBox> {
     let c: Vec<f64> = b
         .coordinates
         .split_whitespace()
         .map(str::parse)
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("box {:?} is not four numbers", b.coordinates))?;
+        .map_err(|_| BadBox::NotFourNumbers(b.coordinates.clone()))?;
     let bbox_px: [f64; 4] = c
         .try_into()
-        .map_err(|_| format!("box {:?} is not four numbers", b.coordinates))?;
+        .map_err(|_| BadBox::NotFourNumbers(b.coordinates.clone()))?;
     if bbox_px.iter().any(|v| !v.is_finite()) || bbox_px[2] < bbox_px[0] || bbox_px[3] < bbox_px[1]
     {
-        return Err(format!("box {:?} is not x1 y1 x2 y2", b.coordinates));
+        return Err(BadBox::NotCorners(b.coordinates));
     }
     let confidence: f32 = b
         .confidence
@@ -120,7 +132,7 @@ fn parse_box(b: RawBox) -> Result<ViewBox, String> {
         .parse()
         .ok()
         .filter(|c: &f32| (0.0..=1.0).contains(c))
-        .ok_or_else(|| format!("confidence {:?} is not in [0, 1]", b.confidence))?;
+        .ok_or_else(|| BadBox::Confidence(b.confidence.clone()))?;
     Ok(ViewBox {
         class: b.obj_class,
         bbox_px,
@@ -169,16 +181,17 @@ mod tests {
         let b = parse_box(raw("10 20 30 40", "0.5")).expect("parses");
         assert_eq!(b.bbox_px, [10.0, 20.0, 30.0, 40.0]);
         assert_eq!(b.confidence, 0.5);
-        assert!(parse_box(raw("10 20 30", "0.5"))
-            .unwrap_err()
-            .contains("four numbers"));
-        assert!(parse_box(raw("30 20 10 40", "0.5"))
-            .unwrap_err()
-            .contains("x1 y1 x2 y2"));
-        assert!(parse_box(raw("10 20 30 40", "1.5"))
-            .unwrap_err()
-            .contains("confidence"));
-        assert!(parse_box(raw("10 20 30 nan", "0.5")).is_err());
+        let e = parse_box(raw("10 20 30", "0.5")).unwrap_err();
+        assert_eq!(e, BadBox::NotFourNumbers("10 20 30".into()));
+        assert_eq!(e.to_string(), "box \"10 20 30\" is not four numbers");
+        let e = parse_box(raw("30 20 10 40", "0.5")).unwrap_err();
+        assert_eq!(e, BadBox::NotCorners("30 20 10 40".into()));
+        assert!(e.to_string().contains("x1 y1 x2 y2"), "{e}");
+        let e = parse_box(raw("10 20 30 40", "1.5")).unwrap_err();
+        assert_eq!(e, BadBox::Confidence("1.5".into()));
+        assert_eq!(e.to_string(), "confidence \"1.5\" is not in [0, 1]");
+        let e = parse_box(raw("10 20 30 nan", "0.5")).unwrap_err();
+        assert_eq!(e, BadBox::NotCorners("10 20 30 nan".into()));
     }
 
     #[test]

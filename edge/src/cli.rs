@@ -178,7 +178,7 @@ impl RunArgs {
         if let Some(ns) = &self.ros2_namespace {
             cfg.ros2.namespace = ns.clone();
         }
-        cfg.validate().map_err(|e| anyhow!(e))?;
+        cfg.validate()?;
         Ok(cfg)
     }
 }
@@ -186,7 +186,7 @@ impl RunArgs {
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let mut cfg = args.config()?;
-    cfg.load_learned().map_err(|e| anyhow!(e))?;
+    cfg.load_learned()?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         let planner = crate::fallback_planner(cfg.stats.as_deref(), &cfg.fallback_rules);

@@ -65,13 +65,29 @@ impl Default for ClientConfig {
     }
 }
 
+/// What is wrong with the `[client]` settings.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum ClientConfigError {
+    #[error("client.timeout_ms must be > 0")]
+    ZeroTimeout,
+    #[error("client.backoff_max_ms must be >= client.backoff_ms")]
+    BackoffMax {
+        backoff_ms: u64,
+        backoff_max_ms: u64,
+    },
+}
+
 impl ClientConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the timeout and the backoff bounds.
+    pub fn validate(&self) -> Result<(), ClientConfigError> {
         if self.timeout_ms == 0 {
-            return Err("client.timeout_ms must be > 0".into());
+            return Err(ClientConfigError::ZeroTimeout);
         }
         if self.backoff_max_ms < self.backoff_ms {
-            return Err("client.backoff_max_ms must be >= client.backoff_ms".into());
+            return Err(ClientConfigError::BackoffMax {
+                backoff_ms: self.backoff_ms,
+                backoff_max_ms: self.backoff_max_ms,
+            });
         }
         Ok(())
     }
@@ -232,7 +248,7 @@ impl PlanClient {
         cfg: ClientConfig,
         fallback: Option<Arc<dyn Planner>>,
     ) -> anyhow::Result<Self> {
-        cfg.validate().map_err(|e| anyhow!(e))?;
+        cfg.validate()?;
         let replicas = Arc::new(Replicas::default());
         let sub = session
             .liveliness()

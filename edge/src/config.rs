@@ -4,9 +4,9 @@
 //! `SFCO_*` environment variables < command-line flags (clap reads the env variables of
 //! the flags that have one, so a flag beats its variable).
 
-use crate::client::ClientConfig;
-use crate::episode::CoreConfig;
-use crate::navigator::Learned;
+use crate::client::{ClientConfig, ClientConfigError};
+use crate::episode::{CoreConfig, CoreConfigError};
+use crate::navigator::{Learned, LearnedFilesError};
 use serde::{Deserialize, Serialize};
 use sfco_record::RecorderConfig;
 use std::path::{Path, PathBuf};
@@ -26,6 +26,23 @@ pub enum ConfigError {
         path: PathBuf,
         error: toml::de::Error,
     },
+}
+
+/// What is wrong with an edge config, by the part it is in.
+#[derive(Debug, Error)]
+pub enum InvalidConfig {
+    #[error("robot: {0}")]
+    Robot(sfco_shared::keys::KeyError),
+    #[error(transparent)]
+    Core(#[from] CoreConfigError),
+    #[error(transparent)]
+    Recorder(#[from] sfco_record::RecorderConfigError),
+    #[error(transparent)]
+    Ros2(#[from] sfco_ros2::Ros2Error),
+    #[error("fallback_rules: {0}")]
+    FallbackRules(sfco_planner::RulesConfigError),
+    #[error(transparent)]
+    Client(#[from] ClientConfigError),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,7 +93,7 @@ impl Default for EdgeConfig {
 impl EdgeConfig {
     /// Reads the learned files named by `first_move` and `pacing` into `core.learned`
     /// (the embedded ones where none is named).
-    pub fn load_learned(&mut self) -> Result<(), String> {
+    pub fn load_learned(&mut self) -> Result<(), LearnedFilesError> {
         self.core.learned = Learned::load(self.first_move.as_deref(), self.pacing.as_deref())?;
         Ok(())
     }
@@ -93,13 +110,14 @@ impl EdgeConfig {
         })
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        sfco_shared::keys::validate_id(&self.robot).map_err(|e| format!("robot: {e}"))?;
+    /// Checks every part (pure).
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        sfco_shared::keys::validate_id(&self.robot).map_err(InvalidConfig::Robot)?;
         self.core.validate()?;
-        self.recorder.validate().map_err(|e| e.to_string())?;
-        self.ros2.validate().map_err(|e| e.to_string())?;
-        (self.fallback_rules.validate()).map_err(|e| format!("fallback_rules: {e}"))?;
-        self.client.validate()
+        self.recorder.validate()?;
+        self.ros2.validate()?;
+        (self.fallback_rules.validate()).map_err(InvalidConfig::FallbackRules)?;
+        Ok(self.client.validate()?)
     }
 }
 
@@ -170,8 +188,29 @@ mod tests {
     fn unknown_fields_and_bad_values_are_rejected() {
         assert!(toml::from_str::<EdgeConfig>("robto = \"x\"").is_err());
         let cfg: EdgeConfig = toml::from_str("[core]\ntau = 1.5").unwrap();
-        assert!(cfg.validate().unwrap_err().contains("tau"));
+        let e = cfg.validate().unwrap_err();
+        assert!(
+            matches!(e, InvalidConfig::Core(CoreConfigError::Tau(t)) if t == 1.5),
+            "{e}"
+        );
+        assert_eq!(e.to_string(), "tau must lie in [0, 1], got 1.5");
         let cfg: EdgeConfig = toml::from_str("robot = \"a/b\"").unwrap();
-        assert!(cfg.validate().unwrap_err().contains("robot"));
+        let e = cfg.validate().unwrap_err();
+        assert!(matches!(e, InvalidConfig::Robot(_)), "{e}");
+        assert!(e.to_string().starts_with("robot: "), "{e}");
+        let cfg: EdgeConfig = toml::from_str("[core.object_goal]\nreach_m = 0.0").unwrap();
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "object_goal.reach_m must be a positive number, got 0"
+        );
+        let cfg: EdgeConfig =
+            toml::from_str("[client]\nbackoff_ms = 9\nbackoff_max_ms = 3").unwrap();
+        let e = cfg.validate().unwrap_err();
+        let want = ClientConfigError::BackoffMax {
+            backoff_ms: 9,
+            backoff_max_ms: 3,
+        };
+        assert!(matches!(e, InvalidConfig::Client(c) if c == want));
     }
 }

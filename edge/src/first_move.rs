@@ -17,6 +17,7 @@ use crate::learned::LearnedFile;
 use serde::{Deserialize, Serialize};
 use sfco_shared::graph::{wrap_angle, PerceivedGraph};
 use sfco_shared::msg::{Candidate, Skill, Subgoal};
+use thiserror::Error;
 
 /// The `format` field of a first-move model file.
 pub const MODEL_FORMAT: &str = "sfco-first-move";
@@ -157,6 +158,30 @@ pub fn features(
         .collect()
 }
 
+/// What is wrong with a first-move model.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum FirstMoveError {
+    #[error("format is {0:?}, not {MODEL_FORMAT:?}")]
+    Format(String),
+    #[error(
+        "a first-move model of version {0}, this build reads version {MODEL_VERSION}; \
+         make a new one with `{MODEL_COMMAND}`"
+    )]
+    Version(u32),
+    /// The features named are not [`FEATURES`].
+    #[error("its features are not this build's ({})", FEATURES.join(", "))]
+    Features(Vec<String>),
+    /// The lengths of `mean`, `scale` and `weights`, one of them not [`N_FEATURES`].
+    #[error("mean, scale and weights must have {N_FEATURES} values each")]
+    Lengths {
+        mean: usize,
+        scale: usize,
+        weights: usize,
+    },
+    #[error("a mean, scale or weight is not a finite number (scales > 0)")]
+    NotFinite,
+}
+
 /// A conditional logit over the ways on from the start, as a small versioned file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -179,7 +204,8 @@ pub struct FirstMoveModel {
 impl LearnedFile for FirstMoveModel {
     const WHAT: &'static str = "a first-move model";
     const COMMAND: &'static str = MODEL_COMMAND;
-    fn validate(&self) -> Result<(), String> {
+    type Invalid = FirstMoveError;
+    fn validate(&self) -> Result<(), FirstMoveError> {
         FirstMoveModel::validate(self)
     }
     fn fitted_on(&self) -> &str {
@@ -227,39 +253,34 @@ impl Default for FitConfig {
 
 impl FirstMoveModel {
     /// Checks format, version, feature names and that every number is usable.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FirstMoveError> {
         if self.format != MODEL_FORMAT {
-            return Err(format!("format is {:?}, not {MODEL_FORMAT:?}", self.format));
+            return Err(FirstMoveError::Format(self.format.clone()));
         }
         if self.version != MODEL_VERSION {
-            return Err(format!(
-                "a first-move model of version {}, this build reads version {MODEL_VERSION}; \
-                 make a new one with `{MODEL_COMMAND}`",
-                self.version
-            ));
+            return Err(FirstMoveError::Version(self.version));
         }
         if self.features.len() != N_FEATURES
             || self.features.iter().zip(FEATURES).any(|(a, b)| a != b)
         {
-            return Err(format!(
-                "its features are not this build's ({})",
-                FEATURES.join(", ")
-            ));
+            return Err(FirstMoveError::Features(self.features.clone()));
         }
         if [&self.mean, &self.scale, &self.weights]
             .iter()
             .any(|v| v.len() != N_FEATURES)
         {
-            return Err(format!(
-                "mean, scale and weights must have {N_FEATURES} values each"
-            ));
+            return Err(FirstMoveError::Lengths {
+                mean: self.mean.len(),
+                scale: self.scale.len(),
+                weights: self.weights.len(),
+            });
         }
         let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
         if !(finite(&self.mean)
             && finite(&self.weights)
             && self.scale.iter().all(|s| s.is_finite() && *s > 0.0))
         {
-            return Err("a mean, scale or weight is not a finite number (scales > 0)".into());
+            return Err(FirstMoveError::NotFinite);
         }
         Ok(())
     }
@@ -391,6 +412,7 @@ impl FirstMoveModel {
 mod tests {
     use super::*;
     use crate::fixtures::obj as object;
+    use crate::learned::LoadError;
     use sfco_shared::msg::ImaginedGraph;
 
     /// A way on with free space beyond it.
@@ -507,23 +529,38 @@ mod tests {
         assert!(m.samples > 1000, "fitted on {} starts", m.samples);
         let mut bad = m.clone();
         bad.version = MODEL_VERSION + 1;
-        assert!(bad.validate().unwrap_err().contains("fit-first-move"));
+        let e = bad.validate().unwrap_err();
+        assert_eq!(e, FirstMoveError::Version(MODEL_VERSION + 1));
+        assert!(e.to_string().contains("fit-first-move"), "{e}");
         let mut bad = m.clone();
         bad.weights[3] = f32::NAN;
-        assert!(bad.validate().is_err());
+        assert_eq!(bad.validate(), Err(FirstMoveError::NotFinite));
         let mut bad = m.clone();
         bad.features.swap(0, 1);
-        assert!(bad.validate().unwrap_err().contains("features"));
+        let e = bad.validate().unwrap_err();
+        assert_eq!(e, FirstMoveError::Features(bad.features.clone()));
+        assert!(e.to_string().contains("features"), "{e}");
         let mut bad = m.clone();
         bad.scale[0] = 0.0;
-        assert!(bad.validate().is_err());
+        assert_eq!(bad.validate(), Err(FirstMoveError::NotFinite));
+        let mut bad = m.clone();
+        bad.mean.pop();
+        let e = bad.validate().unwrap_err();
+        let n = N_FEATURES;
+        let want = FirstMoveError::Lengths {
+            mean: n - 1,
+            scale: n,
+            weights: n,
+        };
+        assert_eq!(e, want);
         let dir = std::env::temp_dir().join(format!("sfco-first-move-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("m.json");
         std::fs::write(&path, "{\"format\": 1}").unwrap();
-        assert!(FirstMoveModel::load(&path)
-            .unwrap_err()
-            .contains("fit-first-move"));
+        let e = FirstMoveModel::load(&path).unwrap_err();
+        assert!(matches!(e, LoadError::Bad { .. }), "{e}");
+        assert!(e.to_string().contains("m.json"), "{e}");
+        assert!(e.to_string().contains("fit-first-move"), "{e}");
         std::fs::write(&path, serde_json::to_string(m).unwrap()).unwrap();
         assert_eq!(&FirstMoveModel::load(&path).unwrap(), m);
         let _ = std::fs::remove_dir_all(&dir);

@@ -14,6 +14,7 @@
 
 use crate::learned::LearnedFile;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 /// The `format` field of a pacing prior file.
 pub const PRIOR_FORMAT: &str = "sfco-pacing-prior";
@@ -25,6 +26,33 @@ const EMBEDDED: &str = include_str!("../../config/pacing.json");
 
 /// What a group's `subgoals` counts.
 pub const PRIOR_KEY: &str = "subgoals before the final stop in the route's first plan";
+
+/// What is wrong with a pacing prior.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum PacingError {
+    #[error("format is {0:?}, not {PRIOR_FORMAT:?}")]
+    Format(String),
+    #[error(
+        "a pacing prior of version {0}, this build reads version {PRIOR_VERSION}; \
+         make a new one with `{PRIOR_COMMAND}`"
+    )]
+    Version(u32),
+    /// The groups count something else than [`PRIOR_KEY`].
+    #[error(
+        "groups by {0:?}, this build groups by {PRIOR_KEY:?}; make a new one with \
+         `{PRIOR_COMMAND}`"
+    )]
+    Key(String),
+    #[error("no groups")]
+    NoGroups,
+    #[error("the pooled budget is 0 moves")]
+    PooledZero,
+    /// Group `group` (from 1) is not for `group` subgoals.
+    #[error("group {group} is for {subgoals} subgoals, expected {group}")]
+    Gap { group: usize, subgoals: u32 },
+    #[error("the budget for {subgoals} subgoals is 0 moves")]
+    ZeroBudget { subgoals: u32 },
+}
 
 /// The plans with this many subgoals before their stop (the last group: this many or
 /// more), and their budget.
@@ -60,7 +88,8 @@ pub struct PacingPrior {
 impl LearnedFile for PacingPrior {
     const WHAT: &'static str = "a pacing prior";
     const COMMAND: &'static str = PRIOR_COMMAND;
-    fn validate(&self) -> Result<(), String> {
+    type Invalid = PacingError;
+    fn validate(&self) -> Result<(), PacingError> {
         PacingPrior::validate(self)
     }
     fn fitted_on(&self) -> &str {
@@ -88,41 +117,33 @@ impl PacingPrior {
     }
 
     /// Checks format, version, key and that the groups cover 1, 2, ... with budgets.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PacingError> {
         if self.format != PRIOR_FORMAT {
-            return Err(format!("format is {:?}, not {PRIOR_FORMAT:?}", self.format));
+            return Err(PacingError::Format(self.format.clone()));
         }
         if self.version != PRIOR_VERSION {
-            return Err(format!(
-                "a pacing prior of version {}, this build reads version {PRIOR_VERSION}; \
-                 make a new one with `{PRIOR_COMMAND}`",
-                self.version
-            ));
+            return Err(PacingError::Version(self.version));
         }
         if self.key != PRIOR_KEY {
-            return Err(format!(
-                "groups by {:?}, this build groups by {PRIOR_KEY:?}; make a new one with \
-                 `{PRIOR_COMMAND}`",
-                self.key
-            ));
+            return Err(PacingError::Key(self.key.clone()));
         }
         if self.groups.is_empty() {
-            return Err("no groups".into());
+            return Err(PacingError::NoGroups);
         }
         if self.pooled_moves == 0 {
-            return Err("the pooled budget is 0 moves".into());
+            return Err(PacingError::PooledZero);
         }
         for (i, g) in self.groups.iter().enumerate() {
             if g.subgoals as usize != i + 1 {
-                return Err(format!(
-                    "group {} is for {} subgoals, expected {}",
-                    i + 1,
-                    g.subgoals,
-                    i + 1
-                ));
+                return Err(PacingError::Gap {
+                    group: i + 1,
+                    subgoals: g.subgoals,
+                });
             }
             if g.moves == 0 {
-                return Err(format!("the budget for {} subgoals is 0 moves", g.subgoals));
+                return Err(PacingError::ZeroBudget {
+                    subgoals: g.subgoals,
+                });
             }
         }
         Ok(())
@@ -138,6 +159,7 @@ impl PacingPrior {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learned::LearnedError;
 
     fn prior(moves: &[u32]) -> PacingPrior {
         PacingPrior::new(
@@ -177,16 +199,30 @@ mod tests {
         let mut old = p.clone();
         old.version = PRIOR_VERSION + 1;
         let e = old.validate().unwrap_err();
-        assert!(e.contains("fit-pacing"), "{e}");
+        assert_eq!(e, PacingError::Version(PRIOR_VERSION + 1));
+        assert!(e.to_string().contains("fit-pacing"), "{e}");
         let e = PacingPrior::from_json("{\"format\": 1}").unwrap_err();
-        assert!(e.contains("fit-pacing"), "{e}");
+        assert!(matches!(e, LearnedError::Parse { .. }), "{e}");
+        assert!(e.to_string().contains("fit-pacing"), "{e}");
         let mut gap = prior(&[8, 7]);
         gap.groups[1].subgoals = 3;
-        assert!(gap.validate().unwrap_err().contains("expected 2"));
-        assert!(prior(&[8, 0]).validate().unwrap_err().contains("0 moves"));
-        assert!(prior(&[]).validate().is_err());
+        let e = gap.validate().unwrap_err();
+        assert_eq!(
+            e,
+            PacingError::Gap {
+                group: 2,
+                subgoals: 3
+            }
+        );
+        assert_eq!(e.to_string(), "group 2 is for 3 subgoals, expected 2");
+        let e = prior(&[8, 0]).validate().unwrap_err();
+        assert_eq!(e, PacingError::ZeroBudget { subgoals: 2 });
+        assert_eq!(e.to_string(), "the budget for 2 subgoals is 0 moves");
+        assert_eq!(prior(&[]).validate(), Err(PacingError::NoGroups));
         let mut key = prior(&[7]);
         key.key = "words".into();
-        assert!(key.validate().unwrap_err().contains("fit-pacing"));
+        let e = key.validate().unwrap_err();
+        assert_eq!(e, PacingError::Key("words".into()));
+        assert!(e.to_string().contains("fit-pacing"), "{e}");
     }
 }

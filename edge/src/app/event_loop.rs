@@ -172,7 +172,7 @@ impl EdgeLoop {
             recorder,
             ros2,
         } = parts;
-        cfg.validate().map_err(|e| anyhow!(e))?;
+        cfg.validate()?;
         let ports = Ports::declare(&session, &robot).await?;
         tracing::info!(robot, tau = cfg.tau, "edge ready");
         let (plan_tx, plan_rx) = mpsc::unbounded_channel::<Outcome>();

@@ -1,9 +1,24 @@
 //! The settings of one episode's state machine (`[core]` in the edge config).
 
-use crate::navigator::{Learned, NavigatorConfig};
+use crate::navigator::{Learned, NavigatorConfig, NavigatorConfigError};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use sfco_shared::bridge::BoundKind;
 use sfco_shared::msg::PlanOptions;
+use thiserror::Error;
+
+/// What is wrong with the `[core]` settings.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CoreConfigError {
+    #[error("tau must lie in [0, 1], got {0}")]
+    Tau(f64),
+    #[error("bridge.perceived_within_m must be a distance >= 0, got {0}")]
+    PerceivedWithin(f32),
+    #[error("bridge.progress_scale must be a number >= 0 (0: off), got {0}")]
+    ProgressScale(f32),
+    /// `[core.navigator]` or `[core.object_goal]`.
+    #[error(transparent)]
+    Navigator(#[from] NavigatorConfigError),
+}
 
 /// What the edge does while a plan request is outstanding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -161,25 +176,20 @@ impl<'de> Deserialize<'de> for CoreConfig {
 }
 
 impl CoreConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the ranges of the settings, the two navigators' included.
+    pub fn validate(&self) -> Result<(), CoreConfigError> {
         if !(0.0..=1.0).contains(&self.tau) {
-            return Err(format!("tau must lie in [0, 1], got {}", self.tau));
+            return Err(CoreConfigError::Tau(self.tau));
         }
         let within = self.bridge.perceived_within_m;
         if !(within.is_finite() && within >= 0.0) {
-            return Err(format!(
-                "bridge.perceived_within_m must be a distance >= 0, got {within}"
-            ));
+            return Err(CoreConfigError::PerceivedWithin(within));
         }
         let scale = self.bridge.progress_scale;
         if !(scale.is_finite() && scale >= 0.0) {
-            return Err(format!(
-                "bridge.progress_scale must be a number >= 0 (0: off), got {scale}"
-            ));
+            return Err(CoreConfigError::ProgressScale(scale));
         }
         self.navigator.validate()?;
-        self.object_goal
-            .validate()
-            .map_err(|e| e.replace("navigator.", "object_goal."))
+        Ok(self.object_goal.validate_in("object_goal")?)
     }
 }

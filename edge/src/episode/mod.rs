@@ -19,7 +19,9 @@ mod config;
 #[cfg(test)]
 mod tests;
 
-pub use config::{BridgeConfig, CoreConfig, ImaginedSource, PendingPolicy, Restart};
+pub use config::{
+    BridgeConfig, CoreConfig, CoreConfigError, ImaginedSource, PendingPolicy, Restart,
+};
 pub use sfco_shared::trace::{DecisionTrace, PlanSource};
 
 use crate::navigator::{Decision, Navigator};

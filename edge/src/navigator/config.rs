@@ -2,6 +2,32 @@
 
 use crate::first_move::ViewGeometry;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// What is wrong with navigator settings; `table` is where they were read
+/// (`navigator`, or `object_goal` for the object-goal navigator).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum NavigatorConfigError {
+    #[error("{table}.{field} must be a positive number, got {value}")]
+    NotPositive {
+        table: &'static str,
+        field: &'static str,
+        value: f32,
+    },
+    #[error("{table}.{field} must be >= 0, got {value}")]
+    Negative {
+        table: &'static str,
+        field: &'static str,
+        value: f32,
+    },
+    /// `max_steps` or `max_moves_per_subgoal` is 0.
+    #[error("{table}.max_steps and max_moves_per_subgoal must be >= 1")]
+    NoMoves {
+        table: &'static str,
+        max_steps: u32,
+        max_moves_per_subgoal: u32,
+    },
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -182,17 +208,25 @@ impl NavigatorConfig {
 }
 
 impl NavigatorConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the ranges of the `[core.navigator]` settings.
+    pub fn validate(&self) -> Result<(), NavigatorConfigError> {
+        self.validate_in("navigator")
+    }
+
+    /// Checks the ranges, naming the settings as keys of `table`.
+    pub(crate) fn validate_in(&self, table: &'static str) -> Result<(), NavigatorConfigError> {
         let positive = [
             ("reach_m", self.reach_m),
             ("view_half_angle_rad", self.view_half_angle_rad),
             ("stairs_elevation_rad", self.stairs_elevation_rad),
         ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "navigator.{name} must be a positive number, got {v}"
-                ));
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(NavigatorConfigError::NotPositive {
+                    table,
+                    field,
+                    value,
+                });
             }
         }
         let non_negative = [
@@ -207,13 +241,21 @@ impl NavigatorConfig {
             ("first_move_clutter", self.first_move_clutter),
             ("free_weight", self.free_weight),
         ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("navigator.{name} must be >= 0, got {v}"));
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(NavigatorConfigError::Negative {
+                    table,
+                    field,
+                    value,
+                });
             }
         }
         if self.max_steps == 0 || self.max_moves_per_subgoal == 0 {
-            return Err("navigator.max_steps and max_moves_per_subgoal must be >= 1".into());
+            return Err(NavigatorConfigError::NoMoves {
+                table,
+                max_steps: self.max_steps,
+                max_moves_per_subgoal: self.max_moves_per_subgoal,
+            });
         }
         Ok(())
     }
@@ -222,7 +264,7 @@ impl NavigatorConfig {
 #[cfg(test)]
 mod tests {
     use crate::navigator::fixtures::*;
-    use crate::navigator::NavigatorConfig;
+    use crate::navigator::{NavigatorConfig, NavigatorConfigError};
 
     #[test]
     fn object_goal_overrides_only_their_fields() {
@@ -248,7 +290,49 @@ mod tests {
             reach_m: f32::NAN,
             ..policy_cfg()
         };
-        assert!(bad.validate().unwrap_err().contains("reach_m"));
+        let e = bad.validate().unwrap_err();
+        let want = NavigatorConfigError::NotPositive {
+            table: "navigator",
+            field: "reach_m",
+            value: f32::NAN,
+        };
+        // NaN is not equal to itself: compare the names, then the text.
+        assert!(
+            matches!(e, NavigatorConfigError::NotPositive { field: "reach_m", value, .. } if value.is_nan()),
+            "{e:?}"
+        );
+        assert_eq!(e.to_string(), want.to_string());
+        assert_eq!(
+            e.to_string(),
+            "navigator.reach_m must be a positive number, got NaN"
+        );
+        let bad = NavigatorConfig {
+            free_weight: -1.0,
+            ..policy_cfg()
+        };
+        assert_eq!(
+            bad.validate_in("object_goal"),
+            Err(NavigatorConfigError::Negative {
+                table: "object_goal",
+                field: "free_weight",
+                value: -1.0
+            })
+        );
+        let bad = NavigatorConfig {
+            max_moves_per_subgoal: 0,
+            ..policy_cfg()
+        };
+        let e = bad.validate().unwrap_err();
+        assert!(
+            matches!(
+                e,
+                NavigatorConfigError::NoMoves {
+                    max_moves_per_subgoal: 0,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(NavigatorConfig::default().validate().is_ok());
     }
 }

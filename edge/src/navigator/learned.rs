@@ -1,10 +1,20 @@
 //! The learned files a navigator decides with, passed in when it is made.
 
-use crate::first_move::FirstMoveModel;
-use crate::learned::LearnedFile;
-use crate::pacing::PacingPrior;
+use crate::first_move::{FirstMoveError, FirstMoveModel};
+use crate::learned::{LearnedFile, LoadError};
+use crate::pacing::{PacingError, PacingPrior};
 use std::path::Path;
 use std::sync::Arc;
+use thiserror::Error;
+
+/// Why the learned files named cannot be used: the file that is wrong, and how.
+#[derive(Debug, Error)]
+pub enum LearnedFilesError {
+    #[error(transparent)]
+    FirstMove(#[from] LoadError<FirstMoveError>),
+    #[error(transparent)]
+    Pacing(#[from] LoadError<PacingError>),
+}
 
 /// The learned files a navigator decides with: the first-move model (used with
 /// [`super::NavigatorConfig::first_move_model`]) and the pacing prior (with
@@ -28,7 +38,10 @@ impl Learned {
     /// The files at these paths (made by `sfco-sim fit-first-move` and `sfco-sim
     /// fit-pacing`), the embedded one where a path is None; logs what each file read was
     /// fitted on.
-    pub fn load(first_move: Option<&Path>, pacing: Option<&Path>) -> Result<Self, String> {
+    pub fn load(
+        first_move: Option<&Path>,
+        pacing: Option<&Path>,
+    ) -> Result<Self, LearnedFilesError> {
         Ok(Learned {
             first_move: Arc::new(file_or_embedded(first_move)?),
             pacing: Arc::new(file_or_embedded(pacing)?),
@@ -52,7 +65,7 @@ impl std::fmt::Debug for Learned {
     }
 }
 
-fn file_or_embedded<T: LearnedFile>(path: Option<&Path>) -> Result<T, String> {
+fn file_or_embedded<T: LearnedFile>(path: Option<&Path>) -> Result<T, LoadError<T::Invalid>> {
     let Some(path) = path else {
         return Ok(T::embedded());
     };
@@ -64,6 +77,7 @@ fn file_or_embedded<T: LearnedFile>(path: Option<&Path>) -> Result<T, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learned::LearnedError;
 
     #[test]
     fn a_file_given_replaces_the_embedded_one_and_a_bad_one_is_refused() {
@@ -80,9 +94,24 @@ mod tests {
         prior.groups[0].moves = 0;
         std::fs::write(&path, serde_json::to_string(&prior).unwrap()).unwrap();
         let e = Learned::load(None, Some(&path)).unwrap_err();
+        let LearnedFilesError::Pacing(LoadError::Bad { path: named, error }) = &e else {
+            panic!("not a bad pacing file: {e:?}");
+        };
+        assert_eq!(named, &path);
+        let zero = PacingError::ZeroBudget { subgoals: 1 };
+        assert!(
+            matches!(error, LearnedError::Invalid(z) if *z == zero),
+            "{e}"
+        );
+        let e = e.to_string();
         assert!(e.contains("pacing.json") && e.contains("0 moves"), "{e}");
         let e = Learned::load(Some(&path), None).unwrap_err();
-        assert!(e.contains("fit-first-move"), "{e}");
+        assert!(matches!(e, LearnedFilesError::FirstMove(_)), "{e}");
+        assert!(e.to_string().contains("fit-first-move"), "{e}");
+        let missing = dir.join("missing.json");
+        let e = Learned::load(Some(&missing), None).unwrap_err();
+        let read = matches!(&e, LearnedFilesError::FirstMove(LoadError::Read { .. }));
+        assert!(read, "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

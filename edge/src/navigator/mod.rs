@@ -54,8 +54,9 @@ mod policy;
 mod select;
 
 pub use config::NavigatorConfig;
+pub use config::NavigatorConfigError;
 pub use explore::{ExploreScorer, Outset, WayOn, TARGET_WEIGHT};
-pub use learned::Learned;
+pub use learned::{Learned, LearnedFilesError};
 
 use crate::topo::TopoMap;
 use policy::Action;
