@@ -76,6 +76,32 @@ fn decode<M: Message>(sample: &Sample) -> Result<(M, u16), wire::WireError> {
     wire::decode_any_versioned(&sample.payload().to_bytes(), json)
 }
 
+/// What differs between the two halves of a step's observation, which the loop pairs
+/// by step.
+struct Half<H> {
+    /// Its name in logs.
+    name: &'static str,
+    step: fn(&H) -> u32,
+    /// Where it waits for its other half.
+    slot: fn(&mut Pairing) -> &mut BTreeMap<u32, (H, Instant)>,
+    /// The count of messages of its kind refused whole.
+    refused: fn(&mut EdgeStats) -> &mut u32,
+}
+
+const DETECTIONS: Half<Detections> = Half {
+    name: "detections",
+    step: |d| d.step,
+    slot: |p| &mut p.det,
+    refused: |s| &mut s.rejected_detections,
+};
+
+const CANDIDATES: Half<Candidates> = Half {
+    name: "candidates",
+    step: |c| c.step,
+    slot: |p| &mut p.cands,
+    refused: |s| &mut s.rejected_candidates,
+};
+
 /// The robot's native Zenoh endpoints (`sfco/robot/<id>/*`) and its liveliness token.
 struct Ports {
     task: Subscriber<FifoChannelHandler<Sample>>,
@@ -92,33 +118,16 @@ impl Ports {
         let key =
             |k: Result<String, keys::KeyError>| k.with_context(|| format!("robot id {robot:?}"));
         let z = |e: zenoh::Error| anyhow!(e);
+        let subscriber = |k| async { session.declare_subscriber(key(k)?).await.map_err(z) };
+        let publisher = |k| async { session.declare_publisher(key(k)?).await.map_err(z) };
         Ok(Ports {
-            task: session
-                .declare_subscriber(key(keys::task(robot))?)
-                .await
-                .map_err(z)?,
-            detections: session
-                .declare_subscriber(key(keys::detections(robot))?)
-                .await
-                .map_err(z)?,
-            candidates: session
-                .declare_subscriber(key(keys::candidates(robot))?)
-                .await
-                .map_err(z)?,
-            action: session
-                .declare_publisher(key(keys::action(robot))?)
-                .await
-                .map_err(z)?,
-            telemetry: session
-                .declare_publisher(key(keys::telemetry(robot))?)
-                .await
-                .map_err(z)?,
-            report: session
-                .declare_publisher(key(keys::report(robot))?)
-                .await
-                .map_err(z)?,
-            _alive: session
-                .liveliness()
+            task: subscriber(keys::task(robot)).await?,
+            detections: subscriber(keys::detections(robot)).await?,
+            candidates: subscriber(keys::candidates(robot)).await?,
+            action: publisher(keys::action(robot)).await?,
+            telemetry: publisher(keys::telemetry(robot)).await?,
+            report: publisher(keys::report(robot)).await?,
+            _alive: (session.liveliness())
                 .declare_token(key(keys::edge_alive(robot))?)
                 .await
                 .map_err(z)?,
@@ -217,14 +226,12 @@ impl EdgeLoop {
                 Event::Task(sample) => self.on_task(&sample).instrument(span).await?,
                 Event::Ros2(input) => self.on_ros2(input).instrument(span).await?,
                 Event::Detections(sample, arrived) => {
-                    self.on_detections(&sample, arrived)
-                        .instrument(span)
-                        .await?;
+                    let handled = self.on_half(DETECTIONS, &sample, arrived);
+                    handled.instrument(span).await?;
                 }
                 Event::Candidates(sample, arrived) => {
-                    self.on_candidates(&sample, arrived)
-                        .instrument(span)
-                        .await?;
+                    let handled = self.on_half(CANDIDATES, &sample, arrived);
+                    handled.instrument(span).await?;
                 }
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
             }
@@ -341,41 +348,27 @@ impl EdgeLoop {
         self.act_if_ready().await
     }
 
-    async fn on_detections(&mut self, sample: &Sample, arrived: Instant) -> anyhow::Result<()> {
-        match decode::<Detections>(sample) {
-            Ok((d, v)) => {
+    /// A sample on the detections or the candidates key: paired with its other half if
+    /// it decodes, else counted and logged.
+    async fn on_half<H: Message>(
+        &mut self,
+        half: Half<H>,
+        sample: &Sample,
+        arrived: Instant,
+    ) -> anyhow::Result<()> {
+        match decode::<H>(sample) {
+            Ok((h, v)) => {
                 self.out.version = v;
-                self.pairing.det.insert(d.step, (d, arrived));
+                (half.slot)(&mut self.pairing).insert((half.step)(&h), (h, arrived));
             }
             Err(e) if e.is_invalid_content() => {
-                self.stats.rejected_detections += 1;
-                tracing::warn!(%e, "detections refused");
+                *(half.refused)(&mut self.stats) += 1;
+                tracing::warn!(%e, "{} refused", half.name);
                 return Ok(());
             }
             Err(e) => {
                 self.stats.bad_messages += 1;
-                tracing::warn!(%e, "bad detections");
-                return Ok(());
-            }
-        }
-        self.pairing.trim();
-        self.act_if_ready().await
-    }
-
-    async fn on_candidates(&mut self, sample: &Sample, arrived: Instant) -> anyhow::Result<()> {
-        match decode::<Candidates>(sample) {
-            Ok((c, v)) => {
-                self.out.version = v;
-                self.pairing.cands.insert(c.step, (c, arrived));
-            }
-            Err(e) if e.is_invalid_content() => {
-                self.stats.rejected_candidates += 1;
-                tracing::warn!(%e, "candidates refused");
-                return Ok(());
-            }
-            Err(e) => {
-                self.stats.bad_messages += 1;
-                tracing::warn!(%e, "bad candidates");
+                tracing::warn!(%e, "bad {}", half.name);
                 return Ok(());
             }
         }
