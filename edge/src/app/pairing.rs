@@ -88,3 +88,61 @@ impl Pairing {
 pub(super) fn micros(from: Instant, to: Instant) -> u32 {
     u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pairing(det: &[u32], cands: &[u32], now: Instant) -> Pairing {
+        let mut p = Pairing::default();
+        for &step in det {
+            let d = Detections {
+                step,
+                ..Detections::default()
+            };
+            p.det.insert(step, (d, now));
+        }
+        for &step in cands {
+            let c = Candidates {
+                step,
+                ..Candidates::default()
+            };
+            p.cands.insert(step, (c, now));
+        }
+        p
+    }
+
+    #[test]
+    fn the_latest_complete_step_is_taken_and_older_halves_dropped() {
+        let now = Instant::now();
+        let mut p = pairing(&[1, 2, 3], &[1, 2, 4], now);
+        assert_eq!(p.ready(), Some(2));
+        let taken = p.take(2).expect("both halves of step 2");
+        assert_eq!((taken.det.step, taken.cands.step), (2, 2));
+        assert_eq!(p.det.keys().copied().collect::<Vec<_>>(), [3]);
+        assert_eq!(p.cands.keys().copied().collect::<Vec<_>>(), [4]);
+        assert_eq!(p.ready(), None);
+        assert!(p.take(3).is_none(), "step 3 has no candidates");
+    }
+
+    #[test]
+    fn unpaired_halves_are_bounded_oldest_first() {
+        let steps: Vec<u32> = (0..12).collect();
+        let mut p = pairing(&steps, &[], Instant::now());
+        p.trim();
+        assert_eq!(p.det.len(), MAX_UNPAIRED);
+        assert_eq!(p.det.keys().next(), Some(&4));
+    }
+
+    #[test]
+    fn recent_keeps_the_latest_and_gives_nearest_rank_percentiles() {
+        let mut r = Recent::default();
+        assert_eq!(r.percentile(50.0), 0, "no samples");
+        for v in 1..=(Recent::CAP as u32 + 10) {
+            r.push(v);
+        }
+        assert_eq!(r.0.len(), Recent::CAP);
+        assert_eq!(r.0.front(), Some(&11), "the 10 oldest went");
+        assert_eq!(r.percentile(100.0), Recent::CAP as u32 + 10);
+    }
+}
