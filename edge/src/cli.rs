@@ -178,7 +178,7 @@ impl RunArgs {
         if let Some(ns) = &self.ros2_namespace {
             cfg.ros2.namespace = ns.clone();
         }
-        cfg.validate().map_err(|e| anyhow!(e))?;
+        cfg.validate()?;
         Ok(cfg)
     }
 }
@@ -186,7 +186,7 @@ impl RunArgs {
 /// Runs the edge until SIGINT/SIGTERM; prints one JSON line of totals.
 pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     let mut cfg = args.config()?;
-    cfg.load_learned().map_err(|e| anyhow!(e))?;
+    cfg.load_learned()?;
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let fallback = if cfg.client.fallback {
         let planner = crate::fallback_planner(cfg.stats.as_deref(), &cfg.fallback_rules);
@@ -205,17 +205,16 @@ pub async fn run(args: RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let stats = app::run_with(
-        cfg.robot.clone(),
-        cfg.core.clone(),
-        cfg.json_outputs,
-        session.clone(),
+    let parts = app::RunParts {
+        robot: cfg.robot.clone(),
+        cfg: cfg.core.clone(),
+        json_outputs: cfg.json_outputs,
+        session: session.clone(),
         client,
-        recorder.clone(),
+        recorder: recorder.clone(),
         ros2,
-        sfco_net::shutdown_signal(),
-    )
-    .await?;
+    };
+    let stats = app::run_with(parts, sfco_net::shutdown_signal()).await?;
     if let Some(r) = recorder {
         r.finish_run();
     }
