@@ -417,3 +417,27 @@ fn an_exhausted_chain_asks_for_the_rest_instead_of_stopping() {
     assert_eq!(fx.action.map(|a| a.kind), Some(ActionKind::Stop));
     assert!(core.is_done());
 }
+
+#[test]
+fn a_robot_that_sends_scene_text_is_planned_for_with_places() {
+    // No scene text: the requests say so.
+    let mut core = EpisodeCore::start(CoreConfig::default(), task(), 1);
+    let (d, c) = obs(0, &["sofa"]);
+    let fx = core.on_observation(&d, c);
+    assert!(!fx.request.expect("initial request").options.places);
+    // A caption on one candidate's view is enough, from the first request on.
+    let mut core = EpisodeCore::start(CoreConfig::default(), task(), 1);
+    let (d, mut c) = obs(0, &["sofa"]);
+    c.candidates[0].scene = Some("a kitchen with a stove".into());
+    let fx = core.on_observation(&d, c);
+    let req = fx.request.expect("initial request");
+    assert!(req.options.places);
+    // The edge's own ablations are kept beside it.
+    assert_eq!(
+        PlanOptions {
+            places: false,
+            ..req.options
+        },
+        CoreConfig::default().options
+    );
+}
