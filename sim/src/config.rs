@@ -229,6 +229,10 @@ impl WorldConfig {
 pub struct EvalConfig {
     /// Step cap per episode (moves; the R2R random agent also counts its turns).
     pub max_steps: u32,
+    /// The SFCo-Nav agent's reach (the edge's `reach_m`, route and object-goal alike),
+    /// metres: R2R and REVERIE count a stop within 3 m of the goal as success, so the
+    /// benchmark's robot need not close in further, where a robot's default does.
+    pub reach_m: f32,
     /// Seed of the agents (mixed with each episode's `instr_id`, so results do not depend
     /// on the order or parallelism of the run).
     pub seed: u64,
@@ -242,6 +246,7 @@ impl Default for EvalConfig {
     fn default() -> Self {
         EvalConfig {
             max_steps: 30,
+            reach_m: 3.0,
             seed: 0,
             reverie_instructions: ReverieInstructions::Short,
             progress: true,
@@ -253,6 +258,12 @@ impl EvalConfig {
     pub fn validate(&self) -> Result<(), SimError> {
         if self.max_steps == 0 {
             return Err(SimError::Config("eval.max_steps must be > 0".into()));
+        }
+        if !(self.reach_m.is_finite() && self.reach_m > 0.0) {
+            return Err(SimError::Config(format!(
+                "eval.reach_m must be a positive number of metres, got {}",
+                self.reach_m
+            )));
         }
         Ok(())
     }

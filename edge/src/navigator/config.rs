@@ -32,7 +32,10 @@ pub enum NavigatorConfigError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NavigatorConfig {
-    /// A subgoal object is reached within this distance, metres.
+    /// A subgoal object is reached within this distance, metres: near enough for a person
+    /// who asked the robot to go to it. The final `stop` closes in on its object while a
+    /// candidate is nearer to it than the robot. (R2R and REVERIE count a stop within 3 m
+    /// as success; `sfco-sim` sets its own reach, `[eval] reach_m` of `config/sim.toml`.)
     pub reach_m: f32,
     /// Step cap per episode.
     pub max_steps: u32,
@@ -129,7 +132,7 @@ pub struct NavigatorConfig {
 impl Default for NavigatorConfig {
     fn default() -> Self {
         NavigatorConfig {
-            reach_m: 3.0,
+            reach_m: 1.0,
             max_steps: 15,
             view_half_angle_rad: 0.6,
             revisit_penalty: 2.0,

@@ -101,7 +101,7 @@ impl Navigator {
             // In view beyond reach: go to it; within reach, or only remembered: here.
             Some(_) if !self.cfg.stop_walks_on => seen
                 .filter(|o| o.dist_m > self.cfg.reach_m)
-                .and_then(|o| self.towards(o.position_m, cands)),
+                .and_then(|o| self.nearer(o.position_m, cands)),
             Some(p) => (self.map)
                 .hop_towards(p, self.cfg.stop_closer_m)
                 .and_then(|id| cands.iter().position(|c| c.id == id)),
@@ -121,8 +121,10 @@ impl Navigator {
         cands: &[Candidate],
     ) -> Action {
         match seen {
-            Some(o) if o.dist_m > self.cfg.reach_m => {
-                Action::move_to(self.towards(o.position_m, cands))
+            Some(o)
+                if o.dist_m > self.cfg.reach_m && self.nearer(o.position_m, cands).is_some() =>
+            {
+                Action::move_to(self.nearer(o.position_m, cands))
             }
             None if self.searching(a) => Action::move_to(self.explore(a, g, cands)),
             _ => seen
@@ -244,6 +246,14 @@ impl Navigator {
     /// The candidate nearest to a point of the agent frame.
     fn towards(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
         self.best(cands, |c| -planar(c.position_m, p))
+    }
+
+    /// [`Self::towards`], but only a candidate nearer to `p` than the robot is: the final
+    /// `stop` closes in on its object and never walks away from it.
+    fn nearer(&self, p: [f32; 3], cands: &[Candidate]) -> Option<usize> {
+        let here = planar([0.0; 3], p);
+        self.towards(p, cands)
+            .filter(|&i| planar(cands[i].position_m, p) < here)
     }
 
     /// The candidate that continues past a point: far from the agent along the point's
@@ -442,9 +452,41 @@ mod tests {
         // In view within reach: the route's stop stops, though a waypoint is nearer.
         let mut nav = navigator(policy_cfg());
         nav.set_plan(&stop_at_sink);
-        let near = [cand("b", 0.0, 2.0, 0.0)];
-        let s = nav.decide("a", &graph(vec![obj("sink", 0.0, 2.5)]), &near);
+        let near = [cand("b", 0.0, 1.5, 0.0)];
+        let s = nav.decide("a", &graph(vec![obj("sink", 0.0, 0.8)]), &near);
         assert_eq!(s.decision, Decision::Stop(StopReason::Planned));
+    }
+
+    #[test]
+    fn told_to_go_to_the_fridge_the_robot_closes_in_and_never_walks_away() {
+        let stop_at_fridge = plan(&[("refrigerator", Skill::Stop, &[])]);
+        let cfg = NavigatorConfig::default();
+        assert_eq!(cfg.reach_m, 1.0, "a robot's reach");
+        // The fridge 2.1 m ahead and in view; b brings the robot to 0.7 m of it, c (to
+        // the side) takes it further away.
+        let fridge = || graph(vec![obj("refrigerator", 0.0, 2.1)]);
+        let ways = [cand("c", 1.6, 2.0, 0.0), cand("b", 0.0, 1.4, 0.0)];
+        for memory in [false, true] {
+            let mut nav = navigator(NavigatorConfig {
+                memory,
+                ..policy_cfg()
+            });
+            nav.set_plan(&stop_at_fridge);
+            let s = nav.decide("a", &fridge(), &ways);
+            assert_eq!(s.decision, Decision::Move { index: 1 }, "memory {memory}");
+            // Only a way that takes it further from the fridge: it stops where it is.
+            let mut nav = navigator(NavigatorConfig {
+                memory,
+                ..policy_cfg()
+            });
+            nav.set_plan(&stop_at_fridge);
+            let s = nav.decide("a", &fridge(), &ways[..1]);
+            assert_eq!(
+                s.decision,
+                Decision::Stop(StopReason::Planned),
+                "memory {memory}"
+            );
+        }
     }
 
     #[test]

@@ -86,6 +86,8 @@ impl SfcoArgs {
             edge.core.bound = b;
         }
         edge.core.navigator.max_steps = edge.core.navigator.max_steps.min(sim.eval.max_steps);
+        edge.core.navigator.reach_m = sim.eval.reach_m;
+        edge.core.object_goal.reach_m = sim.eval.reach_m;
         if self.no_fallback {
             edge.client.fallback = false;
         }
