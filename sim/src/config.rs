@@ -88,6 +88,15 @@ impl DetectorSource {
     pub fn detr(self) -> bool {
         matches!(self, DetectorSource::Detr | DetectorSource::Both)
     }
+
+    /// The name of the setting: reverie, detr or both.
+    pub fn name(self) -> &'static str {
+        match self {
+            DetectorSource::Reverie => "reverie",
+            DetectorSource::Detr => "detr",
+            DetectorSource::Both => "both",
+        }
+    }
 }
 
 impl std::str::FromStr for DetectorSource {

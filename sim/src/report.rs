@@ -255,8 +255,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | Learned first move | World | Progress term | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | Learned first move | World | Progress term | Captions | Detector | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
         if let Some(r) = reference {
@@ -282,7 +282,9 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                     && free
                     && f.first_move
                     && world
-                    && f.progress;
+                    && f.progress
+                    && !f.captions
+                    && f.detector == "reverie";
                 p.0 == c && p.1 == o && !psi && ours
             });
             let (psr, ptok) = match paper {
@@ -291,7 +293,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 mark(c),
                 mark(o),
@@ -308,6 +310,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(f.first_move),
                 mark(world),
                 mark(f.progress),
+                mark(f.captions),
+                f.detector,
                 s.sr,
                 s.spl,
                 tok(s.u_tok),

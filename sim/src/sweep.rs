@@ -72,6 +72,9 @@ pub enum Setting {
     NoWorld,
     /// The trigger's confidence is the bridge's alone (`progress_scale = 0`).
     NoProgress,
+    /// No scene text anywhere: the simulated robot runs no describer (`[detector]
+    /// captions = false`), the behaviour before captions.
+    NoCaptions,
 }
 
 impl Setting {
@@ -93,6 +96,7 @@ impl Setting {
             Setting::NoFirstMove => "no-first-move".into(),
             Setting::NoWorld => "no-world".into(),
             Setting::NoProgress => "no-progress".into(),
+            Setting::NoCaptions => "no-captions".into(),
         }
     }
 
@@ -104,10 +108,14 @@ impl Setting {
     pub fn apply(&self, base: &RunConfig) -> RunConfig {
         let mut cfg = base.clone();
         self.apply_core(&mut cfg.core);
+        if *self == Setting::NoCaptions {
+            cfg.detector.captions = false;
+        }
         cfg
     }
 
-    /// Sets this setting's knob of the edge core (and nothing else).
+    /// Sets this setting's knob of the edge core (and nothing else; `no-captions` is the
+    /// simulated robot's, [`Self::apply`]).
     pub fn apply_core(&self, core: &mut CoreConfig) {
         match *self {
             Setting::Tau(t) => core.tau = t,
@@ -165,6 +173,7 @@ impl Setting {
             }
             Setting::NoWorld => core.options.no_world = true,
             Setting::NoProgress => core.bridge.progress_scale = 0.0,
+            Setting::NoCaptions => {}
         }
     }
 }
@@ -208,10 +217,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "first-move" | "no-first-move" => Setting::NoFirstMove,
             "world" | "no-world" => Setting::NoWorld,
             "progress" | "no-progress" => Setting::NoProgress,
+            "captions" | "no-captions" => Setting::NoCaptions,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
-                 clutter, free, first-move, world or progress"
+                 clutter, free, first-move, world, progress or captions"
             ),
         };
         if out.contains(&setting) {
@@ -265,6 +275,10 @@ pub struct SettingFacts {
     pub world: bool,
     /// The trigger's confidence has the progress term (`progress_scale > 0`).
     pub progress: bool,
+    /// The simulated robot describes what it sees (scene texts).
+    pub captions: bool,
+    /// The simulated robot's detector: reverie, detr or both.
+    pub detector: String,
     pub robots: usize,
     /// The planner by name (see [`planner_name`]).
     pub planner: String,
@@ -273,10 +287,15 @@ pub struct SettingFacts {
 impl SettingFacts {
     /// The knobs of the run settings `cfg`.
     pub fn of(cfg: &RunConfig) -> SettingFacts {
-        SettingFacts::from_core(&cfg.core, cfg.robots, planner_name(cfg))
+        SettingFacts {
+            captions: cfg.detector.captions,
+            detector: cfg.detector.source.name().to_owned(),
+            ..SettingFacts::from_core(&cfg.core, cfg.robots, planner_name(cfg))
+        }
     }
 
-    /// The knobs of an edge core run by `robots` robots with the named planner.
+    /// The knobs of an edge core run by `robots` robots with the named planner, by the
+    /// default detector without captions.
     pub fn from_core(core: &CoreConfig, robots: usize, planner: String) -> SettingFacts {
         let nav = &core.navigator;
         SettingFacts {
@@ -293,6 +312,8 @@ impl SettingFacts {
             first_move: nav.first_move_model,
             world: !core.options.no_world,
             progress: core.bridge.progress_scale > 0.0,
+            captions: false,
+            detector: "reverie".into(),
             robots,
             planner,
         }
@@ -449,12 +470,14 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 44] = [
+    const SETTING_FIELDS: [&str; 46] = [
         "agent",
         "bound",
         "build",
+        "captions",
         "cloud",
         "clutter",
+        "detector",
         "edge_decide_us_p50",
         "edge_decide_us_p99",
         "edge_input_wait_us_p50",
@@ -702,5 +725,51 @@ mod tests {
             parse_ablate("no-progress").unwrap(),
             vec![Setting::NoProgress]
         );
+    }
+}
+
+#[cfg(test)]
+mod captions_tests {
+    use super::*;
+    use crate::config::{DetectorConfig, DetectorSource};
+
+    fn run_config(captions: bool) -> RunConfig {
+        RunConfig {
+            robots: 1,
+            core: CoreConfig::default(),
+            client: Default::default(),
+            drive: Default::default(),
+            detector: DetectorConfig {
+                captions,
+                source: DetectorSource::Both,
+                ..DetectorConfig::default()
+            },
+            seed: 0,
+            oracle_moves: 0,
+            first_moves: None,
+            connect: Vec::new(),
+            planner: None,
+            fallback: None,
+            recorder: None,
+        }
+    }
+
+    #[test]
+    fn no_captions_turns_the_describer_off_and_says_so() {
+        assert_eq!(parse_ablate("captions").unwrap(), [Setting::NoCaptions]);
+        assert_eq!(parse_ablate("no-captions").unwrap(), [Setting::NoCaptions]);
+        let base = run_config(true);
+        let off = Setting::NoCaptions.apply(&base);
+        assert!(!off.detector.captions);
+        // Nothing else moves: the detector and the edge core are the base's.
+        assert_eq!(off.detector.source, DetectorSource::Both);
+        assert_eq!(off.core, base.core);
+        let (on, off) = (SettingFacts::of(&base), SettingFacts::of(&off));
+        assert!(on.captions && !off.captions);
+        assert_eq!(
+            (on.detector.as_str(), off.detector.as_str()),
+            ("both", "both")
+        );
+        assert_eq!(Setting::NoCaptions.name(), "no-captions");
     }
 }

@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 62] = [
+const SUMMARY_KEYS: [&str; 64] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -73,6 +73,8 @@ const SUMMARY_KEYS: [&str; 62] = [
     "build",
     "world",
     "progress",
+    "captions",
+    "detector",
 ];
 
 fn out_dir(name: &str) -> PathBuf {
