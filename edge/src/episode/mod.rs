@@ -94,6 +94,36 @@ pub struct EpisodeCore {
     keep_trace: bool,
 }
 
+/// What one observation shows once its bad entries are dropped: the perceived graph
+/// `G^p_t` with the places its scene texts name, and the valid candidates with their
+/// scene words among their view labels.
+struct Perceived {
+    graph: PerceivedGraph,
+    candidates: Vec<sfco_shared::msg::Candidate>,
+    rejected_detections: u32,
+    rejected_candidates: u32,
+}
+
+fn perceive(det: &Detections, cands: Vec<sfco_shared::msg::Candidate>) -> Perceived {
+    let (mut graph, rejected_dets) = PerceivedGraph::from_detections(det);
+    let (mut valid, rejected) = candidates::sanitize(cands);
+    if !rejected.is_empty() {
+        tracing::debug!(step = det.step, ?rejected, "invalid candidates dropped");
+    }
+    crate::scene::read_scenes(
+        sfco_planner::places::Places::builtin(),
+        det,
+        &mut graph.objects,
+        &mut valid,
+    );
+    Perceived {
+        graph,
+        candidates: valid,
+        rejected_detections: rejected_dets.len() as u32,
+        rejected_candidates: rejected.len() as u32,
+    }
+}
+
 impl EpisodeCore {
     /// Starts an episode. The initial plan request goes out with the first observation
     /// ([`Self::on_observation`]), so the planner sees what the robot sees from where it
@@ -192,8 +222,8 @@ impl EpisodeCore {
     /// the memory as it will be once the observation is taken in. The observation
     /// itself waits for the plan.
     fn ask_initial(&mut self, det: &Detections, cands: &Candidates) -> PlanRequest {
-        let (graph, _) = PerceivedGraph::from_detections(det);
-        let (valid, _) = candidates::sanitize(cands.candidates.clone());
+        let seen = perceive(det, cands.candidates.clone());
+        let (graph, valid) = (seen.graph, seen.candidates);
         let world = self.nav.world_seeing(&cands.at, &graph, &valid);
         self.initial_asked = true;
         self.request_with(det.step, Trigger::Initial, &graph, world)
@@ -268,20 +298,11 @@ impl EpisodeCore {
 
     /// Bridge, trigger rule, then act (or hold for the plan just requested).
     fn process(&mut self, det: &Detections, mut cands: Candidates, fx: &mut Effects) {
-        let (mut graph, rejected) = PerceivedGraph::from_detections(det);
-        self.report.rejected_detections += rejected.len() as u32;
-        let (valid, rejected) = candidates::sanitize(std::mem::take(&mut cands.candidates));
-        if !rejected.is_empty() {
-            tracing::debug!(step = det.step, ?rejected, "invalid candidates dropped");
-        }
-        self.report.rejected_candidates += rejected.len() as u32;
-        cands.candidates = valid;
-        crate::scene::read_scenes(
-            sfco_planner::places::Places::builtin(),
-            det,
-            &mut graph.objects,
-            &mut cands.candidates,
-        );
+        let seen = perceive(det, std::mem::take(&mut cands.candidates));
+        self.report.rejected_detections += seen.rejected_detections;
+        self.report.rejected_candidates += seen.rejected_candidates;
+        let graph = seen.graph;
+        cands.candidates = seen.candidates;
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
 
