@@ -1,18 +1,23 @@
 //! Command line of `sfco-cloud`.
 
 use crate::config::{CloudConfig, PlannerKind};
+use crate::metrics::{LlmMetrics, Metrics};
 use crate::service;
-use anyhow::anyhow;
+use anyhow::{anyhow, Context};
 use clap::Parser;
 use sfco_net::NetArgs;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// The slow planner of SFCo-Nav as a Zenoh service: answers plan requests from any number
 /// of robots with the offline rules planner (default) or an OpenAI-compatible LLM.
-/// Prints one JSON line of totals when stopped (SIGINT/SIGTERM).
+/// Prints one JSON line of totals when stopped (SIGINT/SIGTERM). `sfco-cloud status`
+/// lists the live replicas and robots of a fleet instead.
 #[derive(Debug, Parser)]
-#[command(name = "sfco-cloud", version)]
+#[command(name = "sfco-cloud", version, args_conflicts_with_subcommands = true)]
 pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
     /// TOML config file (see config/cloud.toml).
     #[arg(long, value_name = "FILE", env = "SFCO_CLOUD_CONFIG")]
     pub config: Option<PathBuf>,
@@ -40,6 +45,10 @@ pub struct Cli {
     /// Requests planned at once.
     #[arg(long)]
     pub max_concurrency: Option<usize>,
+    /// Serve GET /metrics (Prometheus text 0.0.4) on this address, e.g. 127.0.0.1:9464
+    /// [default: off].
+    #[arg(long, value_name = "ADDR", env = "SFCO_METRICS")]
+    pub metrics: Option<std::net::SocketAddr>,
     /// A statistics file for the rules planner instead of the embedded one (make it with
     /// `sfco-sim stats --out FILE`).
     #[arg(long, value_name = "FILE", env = "SFCO_STATS")]
@@ -56,6 +65,69 @@ pub struct Cli {
     pub recording_id: Option<String>,
     #[command(flatten)]
     pub net: NetArgs,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// List the live planner replicas (served, errors, p50, p99) and robots (episode,
+    /// step, last C_t, last action, fallbacks, degraded) of a fleet, from their
+    /// liveliness tokens and stats queryables; one that does not answer within the
+    /// timeout is listed as unresponsive.
+    Status(StatusArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    /// Print JSON (one object per look) instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Look again every SECS seconds, until interrupted.
+    #[arg(long, value_name = "SECS")]
+    pub watch: Option<f64>,
+    /// How long each replica and robot gets to answer, milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 1000)]
+    pub timeout: u64,
+    #[command(flatten)]
+    pub net: NetArgs,
+}
+
+/// Looks at the fleet once, or every `--watch` seconds until SIGINT/SIGTERM.
+pub async fn status(args: StatusArgs) -> anyhow::Result<()> {
+    let timeout = std::time::Duration::from_millis(args.timeout.max(1));
+    let every = match args.watch {
+        Some(s) if !(s.is_finite() && s > 0.0) => {
+            anyhow::bail!("--watch {s}: must be a positive number of seconds")
+        }
+        Some(s) => Some(std::time::Duration::from_secs_f64(s)),
+        None => None,
+    };
+    let session = tokio::time::timeout(timeout * 10, sfco_net::open(&args.net))
+        .await
+        .context("opening the zenoh session timed out")?
+        .map_err(|e| anyhow!(e))?;
+    let shutdown = sfco_net::shutdown_signal();
+    tokio::pin!(shutdown);
+    loop {
+        let fleet = crate::status::gather(&session, timeout).await?;
+        if args.json {
+            println!("{}", serde_json::to_string(&fleet)?);
+        } else {
+            if every.is_some() {
+                print!("\x1b[2J\x1b[H");
+            }
+            print!("{}", crate::status::render_table(&fleet));
+        }
+        let Some(every) = every else { break };
+        tokio::select! {
+            () = &mut shutdown => break,
+            () = tokio::time::sleep(every) => {}
+        }
+    }
+    tokio::time::timeout(timeout * 10, session.close())
+        .await
+        .context("closing the zenoh session timed out")?
+        .map_err(|e| anyhow!(e))?;
+    Ok(())
 }
 
 /// The Rerun stream `--rerun`/`--rrd` ask for (app id `sfco_nav`); None when both are off.
@@ -124,25 +196,60 @@ impl Cli {
         if let Some(s) = &self.stats {
             cfg.stats = Some(s.clone());
         }
+        if let Some(a) = self.metrics {
+            cfg.service.metrics = Some(a);
+        }
         cfg.validate().map_err(|e| anyhow!(e))?;
         Ok(cfg)
     }
 }
 
-/// Serves until SIGINT/SIGTERM and prints the totals as one JSON line.
+/// Serves until SIGINT/SIGTERM and prints the totals as one JSON line (or runs the
+/// subcommand).
 pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(Command::Status(args)) = cli.command {
+        return status(args).await;
+    }
     let cfg = cli.config()?;
-    let planner = cfg.planner()?;
+    let llm = LlmMetrics::default();
+    let planner = cfg.planner_metered(None, Some(llm.clone()))?;
+    let metrics = Arc::new(Metrics::with_llm(
+        &cfg.service.replica,
+        &planner.name(),
+        llm,
+    ));
+    // Bind first, so a taken address stops the replica before it serves.
+    let http = match cfg.service.metrics {
+        Some(addr) => {
+            let listener = crate::metrics::bind(addr)
+                .await
+                .with_context(|| format!("--metrics {addr}: cannot listen"))?;
+            tracing::info!(%addr, "metrics on http://{addr}/metrics");
+            Some(tokio::spawn(crate::metrics::serve_http(
+                listener,
+                metrics.clone(),
+                std::future::pending(),
+            )))
+        }
+        None => None,
+    };
     let session = sfco_net::open(&cli.net).await.map_err(|e| anyhow!(e))?;
     let rec = recording(&cli)?;
-    let stats = service::serve_recorded(
+    let route = rec
+        .clone()
+        .map(|r| -> service::RecordingFor { Arc::new(move |_: &str| Some(r.clone())) });
+    let stats = service::serve_metered(
         session.clone(),
         cfg.service.clone(),
         planner,
-        rec.clone(),
+        route,
+        metrics,
         sfco_net::shutdown_signal(),
     )
     .await?;
+    if let Some(http) = http {
+        http.abort();
+    }
     if let Some(rec) = rec {
         if let Err(e) = rec.flush_blocking() {
             tracing::warn!(%e, "rerun flush failed");

@@ -4,6 +4,7 @@
 //! `SFCO_*` environment variables < command-line flags.
 
 use crate::backend::Backend;
+use crate::metrics::LlmMetrics;
 use crate::openai::{OpenAiConfig, OpenAiConfigError, OpenAiPlanner};
 use crate::record::{Recording, ReplayPlanner};
 use crate::service::{ServiceConfig, ServiceConfigError};
@@ -139,6 +140,16 @@ impl CloudConfig {
         &self,
         stats: Option<Arc<ObjectStats>>,
     ) -> anyhow::Result<Arc<dyn Backend>> {
+        self.planner_metered(stats, None)
+    }
+
+    /// [`CloudConfig::planner_with`], the openai planner counting its calls, retries,
+    /// repairs and call latency into `llm`.
+    pub fn planner_metered(
+        &self,
+        stats: Option<Arc<ObjectStats>>,
+        llm: Option<LlmMetrics>,
+    ) -> anyhow::Result<Arc<dyn Backend>> {
         if let Some(path) = &self.replay {
             return Ok(Arc::new(ReplayPlanner::load(path)?));
         }
@@ -155,7 +166,13 @@ impl CloudConfig {
                 };
                 Box::new(crate::rules_backend(stats, self.rules.clone())?)
             }
-            PlannerKind::Openai => Box::new(OpenAiPlanner::new(self.openai.clone())?),
+            PlannerKind::Openai => {
+                let planner = OpenAiPlanner::new(self.openai.clone())?;
+                Box::new(match llm {
+                    Some(m) => planner.with_metrics(m),
+                    None => planner,
+                })
+            }
         };
         Ok(match &self.record {
             Some(path) => Arc::new(Recording::new(inner, path)?),

@@ -8,14 +8,19 @@
 //! - [`openai::OpenAiPlanner`]: any OpenAI-compatible chat-completions endpoint;
 //! - [`record::Recording`] / [`record::ReplayPlanner`]: record exchanges to a JSON-lines
 //!   file and answer from it later, exactly;
-//! - [`service`]: the Zenoh queryable; [`config`], [`cli`]: the `sfco-cloud` binary.
+//! - [`service`]: the Zenoh queryable; [`metrics`]: its counters, as Prometheus text on
+//!   `GET /metrics` and as JSON on `sfco/planner/{replica}/stats`; [`config`], [`cli`]:
+//!   the `sfco-cloud` binary; [`status`]: `sfco-cloud status`, the fleet's replicas and
+//!   robots.
 
 pub mod backend;
 pub mod cli;
 pub mod config;
+pub mod metrics;
 pub mod openai;
 pub mod record;
 pub mod service;
+pub mod status;
 pub mod tokens;
 
 pub use backend::{Backend, Exchange, Local, PlanError, PlanFuture, ProviderUsage};

@@ -7,79 +7,25 @@
 //! never stops the service. A request over the [`RequestLimits`] (instruction, history,
 //! perceived list) is answered with a non-retryable failure before any tokenising, and
 //! counted. Shutdown stops taking queries, lets in-flight ones finish (bounded by
-//! `drain_ms`), drops the token and returns the totals. Latency statistics live in a
-//! fixed-size histogram, so a replica's memory does not grow with the requests it serves.
+//! `drain_ms`), drops the token and returns the totals. The counts are
+//! [`crate::metrics::Metrics`] (atomics, and a fixed-size latency histogram, so a
+//! replica's memory does not grow with the requests it serves); the replica also answers
+//! `sfco/planner/{replica}/stats` with them as JSON.
 
 use crate::backend::Backend;
+use crate::metrics::{Metrics, Outcome};
 use anyhow::anyhow;
 use serde::{Deserialize, Serialize};
 use sfco_shared::msg::{PlanFailure, PlanReply, PlanRequest};
 use sfco_shared::{keys, wire};
 use std::future::Future;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::Semaphore;
 use tracing::Instrument;
 use zenoh::Session;
 
-/// What one replica did over its lifetime; printed as one JSON line at shutdown.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ServeStats {
-    pub replica: String,
-    pub planner: String,
-    /// Requests answered with a plan.
-    pub served: u64,
-    /// Requests answered with a planner error, plus undecodable ones.
-    pub errors: u64,
-    /// Of the errors: payloads that were not a valid PlanRequest.
-    pub bad_requests: u64,
-    /// Of the errors: requests over the limits, refused unplanned.
-    pub over_limits: u64,
-    pub prompt_tokens: u64,
-    pub completion_tokens: u64,
-    pub latency_ms_p50: f64,
-    pub latency_ms_p99: f64,
-}
-
-struct Tally {
-    stats: ServeStats,
-    latency: Latency,
-}
-
-/// Latency samples in a fixed-size histogram: 1 us to 1 h, 3 significant digits.
-pub struct Latency(Option<hdrhistogram::Histogram<u64>>);
-
-impl Default for Latency {
-    fn default() -> Self {
-        // Constant bounds that hdrhistogram accepts; None would only record nothing.
-        Latency(hdrhistogram::Histogram::new_with_bounds(1, 3_600_000_000, 3).ok())
-    }
-}
-
-impl Latency {
-    pub fn record_ms(&mut self, ms: f64) {
-        let us = (ms * 1e3).round().clamp(1.0, 3.6e9) as u64;
-        if let Some(h) = &mut self.0 {
-            h.saturating_record(us);
-        }
-    }
-
-    /// The `p`-th percentile in milliseconds; 0 when empty.
-    pub fn percentile_ms(&self, p: f64) -> f64 {
-        match &self.0 {
-            Some(h) if !h.is_empty() => h.value_at_quantile(p / 100.0) as f64 / 1e3,
-            _ => 0.0,
-        }
-    }
-
-    pub fn len(&self) -> u64 {
-        self.0.as_ref().map_or(0, |h| h.len())
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
+pub use crate::metrics::{Latency, ServeStats};
 
 /// What a replica accepts in one request; checked before planning.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -225,6 +171,8 @@ pub struct ServiceConfig {
     pub max_concurrency: usize,
     /// Time in-flight requests get to finish at shutdown, milliseconds.
     pub drain_ms: u64,
+    /// Serve `GET /metrics` (Prometheus text) on this address; None: off.
+    pub metrics: Option<std::net::SocketAddr>,
     /// What one request may hold.
     pub limits: RequestLimits,
 }
@@ -235,6 +183,7 @@ impl Default for ServiceConfig {
             replica: "cloud1".into(),
             max_concurrency: 64,
             drain_ms: 5_000,
+            metrics: None,
             limits: RequestLimits::default(),
         }
     }
@@ -347,10 +296,28 @@ pub async fn serve_routed(
     rec: Option<RecordingFor>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
+    let metrics = Arc::new(Metrics::new(&cfg.replica, &planner.name()));
+    serve_metered(session, cfg, planner, rec, metrics, shutdown).await
+}
+
+/// [`serve_routed`], counting into `metrics` (which `sfco-cloud --metrics` also serves
+/// over HTTP); the same numbers answer queries on `sfco/planner/{replica}/stats`.
+pub async fn serve_metered(
+    session: Session,
+    cfg: ServiceConfig,
+    planner: Arc<dyn Backend>,
+    rec: Option<RecordingFor>,
+    metrics: Arc<Metrics>,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<ServeStats> {
     cfg.validate().map_err(|e| anyhow!(e))?;
     let z = |e: zenoh::Error| anyhow!(e);
     let key = keys::planner(&cfg.replica)?;
     let queryable = session.declare_queryable(&key).await.map_err(z)?;
+    let stats_queryable = session
+        .declare_queryable(keys::planner_stats(&cfg.replica)?)
+        .await
+        .map_err(z)?;
     let token = session
         .liveliness()
         .declare_token(keys::planner_alive(&cfg.replica)?)
@@ -362,15 +329,8 @@ pub async fn serve_routed(
         planner = planner.name(),
         "planner serving"
     );
+    let stats_task = tokio::spawn(answer_stats(stats_queryable, metrics.clone()));
 
-    let tally = Arc::new(Mutex::new(Tally {
-        stats: ServeStats {
-            replica: cfg.replica.clone(),
-            planner: planner.name(),
-            ..ServeStats::default()
-        },
-        latency: Latency::default(),
-    }));
     let permits = Arc::new(Semaphore::new(cfg.max_concurrency));
     tokio::pin!(shutdown);
     loop {
@@ -389,88 +349,19 @@ pub async fn serve_routed(
             },
         };
         let planner = planner.clone();
-        let tally = tally.clone();
+        let metrics = metrics.clone();
         let replica = cfg.replica.clone();
         let rec = rec.clone();
         let limits = cfg.limits.clone();
         tokio::spawn(async move {
             let _permit = permit;
-            let bytes = query
-                .payload()
-                .map(|p| p.to_bytes().into_owned())
-                .unwrap_or_default();
-            let req: PlanRequest = match wire::decode(&bytes) {
-                Ok(r) => r,
-                Err(e) => {
-                    tracing::warn!(%e, "bad plan request");
-                    lock(&tally).stats.errors += 1;
-                    lock(&tally).stats.bad_requests += 1;
-                    if let Err(e) = query.reply_err(e.to_string()).await {
-                        tracing::warn!(%e, "error reply failed");
-                    }
-                    return;
-                }
-            };
-            // One span per request: everything logged while it is handled names it.
-            let span = tracing::info_span!(
-                "plan",
-                request = req.request_id,
-                robot = %req.robot,
-                episode = %req.episode,
-                step = req.step,
-            );
-            async move {
-                if let Err(e) = limits.check(&req) {
-                    tracing::warn!(%e, "request over the limits");
-                    {
-                        let mut t = lock(&tally);
-                        t.stats.errors += 1;
-                        t.stats.over_limits += 1;
-                    }
-                    let reply = PlanReply {
-                        request_id: req.request_id,
-                        replica,
-                        result: Err(PlanFailure {
-                            message: e.to_string(),
-                            retryable: false,
-                        }),
-                    };
-                    send_reply(&query, &reply).await;
-                    return;
-                }
-                let start = Instant::now();
-                let result = planner.plan(&req).await;
-                let ms = start.elapsed().as_secs_f64() * 1e3;
-                if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
-                    log_served(&rec, &replica, &req, ms, &result);
-                }
-                {
-                    let mut t = lock(&tally);
-                    t.latency.record_ms(ms);
-                    match &result {
-                        Ok(plan) => {
-                            t.stats.served += 1;
-                            t.stats.prompt_tokens += u64::from(plan.usage.prompt_tokens);
-                            t.stats.completion_tokens += u64::from(plan.usage.completion_tokens);
-                        }
-                        Err(e) => {
-                            t.stats.errors += 1;
-                            tracing::warn!(%e, "planner failed");
-                        }
-                    }
-                }
-                let reply = PlanReply {
-                    request_id: req.request_id,
-                    replica,
-                    result: result.map_err(|e| PlanFailure {
-                        message: e.to_string(),
-                        retryable: e.retryable(),
-                    }),
-                };
-                send_reply(&query, &reply).await;
+            let arrived = Instant::now();
+            let _in_flight = metrics.start();
+            let outcome = handle(&query, planner, &limits, &replica, rec).await;
+            metrics.finish(outcome.0, arrived.elapsed());
+            if let Some((prompt, completion)) = outcome.1 {
+                metrics.tokens(prompt, completion);
             }
-            .instrument(span)
-            .await;
         });
     }
     // Drain: take every permit back, or give up after drain_ms.
@@ -485,11 +376,103 @@ pub async fn serve_routed(
     }
     token.undeclare().await.map_err(z)?;
     queryable.undeclare().await.map_err(z)?;
-    let t = lock(&tally);
-    let mut stats = t.stats.clone();
-    stats.latency_ms_p50 = t.latency.percentile_ms(50.0);
-    stats.latency_ms_p99 = t.latency.percentile_ms(99.0);
-    Ok(stats)
+    stats_task.abort();
+    Ok(metrics.snapshot())
+}
+
+/// Answers every query on the stats key with the JSON snapshot of `metrics`.
+async fn answer_stats(
+    queryable: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    metrics: Arc<Metrics>,
+) {
+    while let Ok(query) = queryable.recv_async().await {
+        let sent = match serde_json::to_vec(&metrics.snapshot()) {
+            Ok(json) => query.reply(query.key_expr().clone(), json).await,
+            Err(e) => query.reply_err(e.to_string()).await,
+        };
+        if let Err(e) = sent {
+            tracing::warn!(%e, "stats reply failed");
+        }
+    }
+}
+
+/// Handles one plan query: decodes, checks the limits, plans, replies. Returns how it
+/// ended and, for a plan, its prompt and completion tokens.
+async fn handle(
+    query: &zenoh::query::Query,
+    planner: Arc<dyn Backend>,
+    limits: &RequestLimits,
+    replica: &str,
+    rec: Option<RecordingFor>,
+) -> (Outcome, Option<(u64, u64)>) {
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    let req: PlanRequest = match wire::decode(&bytes) {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!(%e, "bad plan request");
+            if let Err(e) = query.reply_err(e.to_string()).await {
+                tracing::warn!(%e, "error reply failed");
+            }
+            return (Outcome::Refused, None);
+        }
+    };
+    // One span per request: everything logged while it is handled names it.
+    let span = tracing::info_span!(
+        "plan",
+        request = req.request_id,
+        robot = %req.robot,
+        episode = %req.episode,
+        step = req.step,
+    );
+    async move {
+        if let Err(e) = limits.check(&req) {
+            tracing::warn!(%e, "request over the limits");
+            let reply = PlanReply {
+                request_id: req.request_id,
+                replica: replica.to_owned(),
+                result: Err(PlanFailure {
+                    message: e.to_string(),
+                    retryable: false,
+                }),
+            };
+            send_reply(query, &reply).await;
+            return (Outcome::OverLimits, None);
+        }
+        let start = Instant::now();
+        let result = planner.plan(&req).await;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
+            log_served(&rec, replica, &req, ms, &result);
+        }
+        let outcome = match &result {
+            Ok(plan) => (
+                Outcome::Ok,
+                Some((
+                    u64::from(plan.usage.prompt_tokens),
+                    u64::from(plan.usage.completion_tokens),
+                )),
+            ),
+            Err(e) => {
+                tracing::warn!(%e, "planner failed");
+                (Outcome::Error, None)
+            }
+        };
+        let reply = PlanReply {
+            request_id: req.request_id,
+            replica: replica.to_owned(),
+            result: result.map_err(|e| PlanFailure {
+                message: e.to_string(),
+                retryable: e.retryable(),
+            }),
+        };
+        send_reply(query, &reply).await;
+        outcome
+    }
+    .instrument(span)
+    .await
 }
 
 /// Answers `query` with `reply` (an error reply when it does not encode); a reply that
@@ -504,10 +487,6 @@ async fn send_reply(query: &zenoh::query::Query, reply: &PlanReply) {
     }
 }
 
-fn lock(t: &Mutex<Tally>) -> std::sync::MutexGuard<'_, Tally> {
-    t.lock().unwrap_or_else(|p| p.into_inner())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -520,30 +499,6 @@ mod tests {
         assert_eq!(percentile(&v, 100.0), 100.0);
         assert_eq!(percentile(&[], 50.0), 0.0);
         assert_eq!(percentile(&[3.0], 99.0), 3.0);
-    }
-
-    #[test]
-    fn latency_histogram_is_fixed_size_and_close_to_exact() {
-        let mut h = Latency::default();
-        assert_eq!(h.percentile_ms(50.0), 0.0);
-        for i in 1..=1000 {
-            h.record_ms(f64::from(i) * 0.01);
-        }
-        assert_eq!(h.len(), 1000);
-        assert!(
-            (h.percentile_ms(50.0) - 5.0).abs() < 0.01,
-            "{}",
-            h.percentile_ms(50.0)
-        );
-        assert!(
-            (h.percentile_ms(99.0) - 9.9).abs() < 0.02,
-            "{}",
-            h.percentile_ms(99.0)
-        );
-        // Out-of-range samples saturate instead of failing.
-        h.record_ms(f64::NAN);
-        h.record_ms(1e12);
-        assert_eq!(h.len(), 1002);
     }
 
     #[test]

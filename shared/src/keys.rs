@@ -10,6 +10,8 @@
 //! | `sfco/robot/{robot}/telemetry` | edge | [`crate::msg::Telemetry`] |
 //! | `sfco/robot/{robot}/report` | edge | [`crate::msg::EpisodeReport`] |
 //! | `sfco/planner/{replica}/plan` | cloud (queryable) | [`crate::msg::PlanRequest`] -> [`crate::msg::PlanReply`] |
+//! | `sfco/planner/{replica}/stats` | cloud (queryable) | JSON counters and latency percentiles |
+//! | `sfco/robot/{robot}/stats` | edge (queryable) | JSON counters, step and plan-RTT percentiles |
 //! | `sfco/alive/planner/{replica}` | cloud (liveliness token) | - |
 //! | `sfco/alive/edge/{robot}` | edge (liveliness token) | - |
 
@@ -71,6 +73,17 @@ pub fn planner(replica: &str) -> Result<String, KeyError> {
     Ok(format!("{ROOT}/planner/{replica}/plan"))
 }
 
+/// The stats queryable of one planner replica (JSON counters and latency percentiles).
+pub fn planner_stats(replica: &str) -> Result<String, KeyError> {
+    validate_id(replica)?;
+    Ok(format!("{ROOT}/planner/{replica}/stats"))
+}
+
+/// The stats queryable of one edge (JSON counters, step and plan-RTT percentiles).
+pub fn robot_stats(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "stats")
+}
+
 /// Liveliness token of one planner replica.
 pub fn planner_alive(replica: &str) -> Result<String, KeyError> {
     validate_id(replica)?;
@@ -94,6 +107,17 @@ pub fn edge_alive(robot: &str) -> Result<String, KeyError> {
     Ok(format!("{ROOT}/alive/edge/{robot}"))
 }
 
+/// Matches the liveliness tokens of every edge.
+pub fn edge_alive_any() -> String {
+    format!("{ROOT}/alive/edge/*")
+}
+
+/// The robot id of an edge liveliness key, if `key` is one.
+pub fn robot_of_alive(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix("/alive/edge/")?;
+    validate_id(rest).ok().map(|_| rest)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,6 +126,9 @@ mod tests {
     fn keys_are_built_from_valid_ids_only() {
         assert_eq!(action("r1").unwrap(), "sfco/robot/r1/action");
         assert_eq!(planner("a").unwrap(), "sfco/planner/a/plan");
+        assert_eq!(planner_stats("a").unwrap(), "sfco/planner/a/stats");
+        assert_eq!(robot_stats("r1").unwrap(), "sfco/robot/r1/stats");
+        assert!(planner_stats("a/b").is_err());
         assert!(matches!(detections(""), Err(KeyError::Length(_))));
         assert!(matches!(detections("a/b"), Err(KeyError::Chars(_))));
         assert!(matches!(planner("**"), Err(KeyError::Chars(_))));
@@ -113,6 +140,8 @@ mod tests {
         let key = planner_alive("cloud-2").unwrap();
         assert_eq!(replica_of_alive(&key), Some("cloud-2"));
         assert_eq!(replica_of_alive("sfco/alive/edge/r1"), None);
+        assert_eq!(robot_of_alive(&edge_alive("r-1").unwrap()), Some("r-1"));
+        assert_eq!(robot_of_alive("sfco/alive/planner/c1"), None);
         assert_eq!(replica_of_alive("sfco/alive/planner/a/b"), None);
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Everything the edge, the cloud and the simulator must agree on lives here and nowhere
 //! else: the messages of every link ([`msg`]), the only codec ([`wire`]), every Zenoh key
-//! expression ([`keys`]), the robot protocol's older layouts ([`versions`]), label normalisation ([`labels`]), the perceived graph
+//! expression ([`keys`]), what a robot reports on its stats queryable ([`stats`]), the robot protocol's older layouts ([`versions`]), label normalisation ([`labels`]), the perceived graph
 //! ([`graph`]), the cleaning of candidates ([`candidates`]), the slow-fast bridge ([`bridge`])
 //! and what the edge decided, as the recorder draws it ([`trace`]).
 //!
@@ -15,6 +15,7 @@ pub mod graph;
 pub mod keys;
 pub mod labels;
 pub mod msg;
+pub mod stats;
 pub mod trace;
 pub mod versions;
 pub mod wire;

@@ -24,6 +24,7 @@ pub mod config;
 pub use config::{OpenAiConfig, OpenAiConfigError};
 
 use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
+use crate::metrics::LlmMetrics;
 use crate::tokens::O200k;
 use serde_json::{json, Value};
 use sfco_planner::prompt::{build_messages, repair_messages, ChatMessage};
@@ -71,6 +72,7 @@ pub struct OpenAiPlanner {
     url: String,
     client: reqwest::Client,
     api_key: Option<ApiKey>,
+    metrics: Option<LlmMetrics>,
 }
 
 impl OpenAiPlanner {
@@ -101,7 +103,14 @@ impl OpenAiPlanner {
             cfg,
             client,
             api_key: api_key.filter(|k| !k.is_empty()).map(ApiKey),
+            metrics: None,
         })
+    }
+
+    /// Counts every call, retry, repair and call latency into `metrics`.
+    pub fn with_metrics(mut self, metrics: LlmMetrics) -> Self {
+        self.metrics = Some(metrics);
+        self
     }
 
     pub fn config(&self) -> &OpenAiConfig {
@@ -253,7 +262,12 @@ impl OpenAiPlanner {
         let mut retry = 0u32;
         loop {
             tally.calls += 1;
-            match self.attempt(&body).await {
+            let t0 = Instant::now();
+            let attempt = self.attempt(&body).await;
+            if let Some(m) = &self.metrics {
+                m.call(t0.elapsed());
+            }
+            match attempt {
                 Ok(c) => {
                     tally.prompt_tokens = tally.prompt_tokens.saturating_add(prompt_tokens);
                     tally.completion_tokens = tally
@@ -293,6 +307,9 @@ impl OpenAiPlanner {
                     );
                     tokio::time::sleep(delay).await;
                     retry += 1;
+                    if let Some(m) = &self.metrics {
+                        m.retry();
+                    }
                 }
             }
         }
@@ -307,6 +324,9 @@ impl OpenAiPlanner {
             Ok(body) => (body, first),
             Err(e1) => {
                 tracing::warn!(error = %e1, "invalid plan reply; asking once for a repair");
+                if let Some(m) = &self.metrics {
+                    m.repair();
+                }
                 let repair = repair_messages(&messages, &first, &e1);
                 let second = self.complete(&repair, &mut tally).await?;
                 match parse_reply_for(&second, req) {
