@@ -1,11 +1,14 @@
 //! Access control and mutual TLS of the fleet router, with the shipped files of
-//! `config/zenoh/`: a router opened in-process from `router-mtls.json5`, clients from
-//! `edge-mtls.json5` and `cloud-mtls.json5`, only the listen/connect endpoints and the
-//! certificate paths overridden. The certificates are made here with rcgen: a fleet CA
+//! `config/zenoh/`: the real `zenohd` (see `common/zenohd.rs`) started with
+//! `router-mtls.json5`, clients from `edge-mtls.json5` and `cloud-mtls.json5`, only the
+//! listen/connect endpoints and the certificate paths overridden. The certificates are made here with rcgen: a fleet CA
 //! signing `router`, `robot1`, `robot2`, `cloud1`, `operator` and `guest` (an unlisted
 //! CN), and a second CA signing `mallory`.
 //!
 //! Loopback only, free ports, multicast scouting off, every await under a timeout.
+
+#[path = "common/zenohd.rs"]
+mod zenohd;
 
 use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
@@ -123,31 +126,22 @@ fn json(s: &str) -> String {
     serde_json::to_string(s).unwrap()
 }
 
-/// The shipped router config on `127.0.0.1:port` with this test's certificates.
-fn router_config(pki: &Pki, port: u16) -> Config {
-    let mut cfg = Config::from_file(shipped("router-mtls.json5")).expect("router-mtls.json5");
-    set(
-        &mut cfg,
-        "listen/endpoints",
-        &format!(r#"["tls/127.0.0.1:{port}"]"#),
-    );
+/// The real router on `127.0.0.1:port`, from the shipped `router-mtls.json5` with this
+/// test's certificates.
+fn start_router(pki: &Pki, port: u16) -> zenohd::Zenohd {
     let tls = "transport/link/tls";
-    set(
-        &mut cfg,
-        &format!("{tls}/root_ca_certificate"),
-        &json(&pki.path("ca.pem")),
-    );
-    set(
-        &mut cfg,
-        &format!("{tls}/listen_certificate"),
-        &json(&pki.path("router.pem")),
-    );
-    set(
-        &mut cfg,
-        &format!("{tls}/listen_private_key"),
-        &json(&pki.path("router-key.pem")),
-    );
-    cfg
+    let overrides = [
+        ("root_ca_certificate", "ca.pem"),
+        ("listen_certificate", "router.pem"),
+        ("listen_private_key", "router-key.pem"),
+    ]
+    .map(|(key, file)| format!("{tls}/{key}:{}", json(&pki.path(file))));
+    zenohd::Zenohd::start(
+        Some(&shipped("router-mtls.json5")),
+        &format!("tls/127.0.0.1:{port}"),
+        port,
+        &overrides,
+    )
 }
 
 /// A shipped client config (`edge-mtls.json5` or `cloud-mtls.json5`) connecting to
@@ -188,7 +182,7 @@ async fn open(what: &str, cfg: Config) -> Session {
 struct Fleet {
     pki: Pki,
     port: u16,
-    router: Session,
+    _router: zenohd::Zenohd,
     cloud: Session,
     operator: Session,
     /// Queries that reached the planner's queryable.
@@ -201,7 +195,7 @@ impl Fleet {
     async fn start() -> Self {
         let pki = Pki::new();
         let port = net::free_port().unwrap();
-        let router = open("router", router_config(&pki, port)).await;
+        let router = start_router(&pki, port);
         let cloud = open(
             "cloud1",
             client_config("cloud-mtls.json5", &pki, port, "cloud1"),
@@ -244,7 +238,7 @@ impl Fleet {
         Fleet {
             pki,
             port,
-            router,
+            _router: router,
             cloud,
             operator,
             served,
@@ -269,7 +263,6 @@ impl Fleet {
             .await
             .unwrap();
         timed("close cloud", self.cloud.close()).await.unwrap();
-        timed("close router", self.router.close()).await.unwrap();
     }
 }
 
@@ -605,6 +598,60 @@ async fn an_edge_cannot_pose_as_a_planner_replica() {
     fleet.close(vec![robot1, robot2]).await;
 }
 
+/// Answers every query on `key` from `session` with `text`.
+async fn serve_text(
+    session: &Session,
+    key: &str,
+    text: &'static str,
+) -> tokio::task::JoinHandle<()> {
+    let q = timed("declare queryable", session.declare_queryable(key))
+        .await
+        .unwrap();
+    tokio::spawn(async move {
+        while let Ok(query) = q.recv_async().await {
+            let _ = query.reply(query.key_expr().clone(), text).await;
+        }
+    })
+}
+
+/// `sfco-cloud status` as the operator: it reads the stats of a replica and of a robot;
+/// another robot reads neither.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_operator_reads_the_stats_queryables_and_a_robot_does_not() {
+    let fleet = Fleet::start().await;
+    let robot1 = fleet.edge("robot1").await;
+    let robot2 = fleet.edge("robot2").await;
+    let planner_stats = keys::planner_stats("cloud1").unwrap();
+    let robot_stats = keys::robot_stats("robot1").unwrap();
+    let a = serve_text(&fleet.cloud, &planner_stats, "cloud1 stats").await;
+    let b = serve_text(&robot1, &robot_stats, "robot1 stats").await;
+    // The operator gets both (retried while the declarations propagate).
+    for (key, want) in [
+        (&planner_stats, "cloud1 stats"),
+        (&robot_stats, "robot1 stats"),
+    ] {
+        let deadline = tokio::time::Instant::now() + STEP;
+        loop {
+            let got = ask(&fleet.operator, key, Duration::from_secs(1)).await;
+            if got == vec![want.to_owned()] {
+                break;
+            }
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "the operator never got {key}: {got:?}"
+            );
+        }
+    }
+    // robot2 gets neither.
+    for key in [&planner_stats, &robot_stats] {
+        let got = ask(&robot2, key, Duration::from_secs(1)).await;
+        assert!(got.is_empty(), "robot2 read {key}: {got:?}");
+    }
+    a.abort();
+    b.abort();
+    fleet.close(vec![robot1, robot2]).await;
+}
+
 #[test]
 fn the_plain_and_the_mtls_router_share_their_rules_and_policies() {
     let plain = Config::from_file(shipped("router.json5")).expect("router.json5");
@@ -629,90 +676,106 @@ fn the_plain_and_the_mtls_router_share_their_rules_and_policies() {
     );
 }
 
-/// The plain router (`router.json5`) over TCP: a client that does not log in is
-/// connected but may do nothing. (Logging in as a listed user needs zenoh's
-/// `auth_usrpwd` feature, which the workspace does not enable; zenohd has it.)
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn the_plain_router_lets_an_anonymous_client_do_nothing() {
-    let dir = TempDir::new("plain");
-    let users = dir.0.join("users.txt");
-    std::fs::write(&users, "robot1:secret1\ncloud1:secret2\n").unwrap();
+/// The plain router (`router.json5` over TCP) on a free port, its access control
+/// `enabled` or not; with `users`, its usrpwd dictionary, else no login configured.
+fn plain_router(acl: bool, users: Option<&Path>) -> (zenohd::Zenohd, u16) {
     let port = net::free_port().unwrap();
-    let mut cfg = Config::from_file(shipped("router.json5")).expect("router.json5");
+    let auth = match users {
+        Some(f) => format!(
+            "transport/auth/usrpwd/dictionary_file:{}",
+            json(&f.display().to_string())
+        ),
+        None => "transport/auth/usrpwd:{}".to_owned(),
+    };
+    let router = zenohd::Zenohd::start(
+        Some(&shipped("router.json5")),
+        &format!("tcp/127.0.0.1:{port}"),
+        port,
+        &[auth, format!("access_control/enabled:{acl}")],
+    );
+    (router, port)
+}
+
+fn anonymous_client(port: u16) -> Config {
+    let mut cfg = Config::default();
+    set(&mut cfg, "mode", r#""client""#);
     set(
         &mut cfg,
-        "listen/endpoints",
+        "connect/endpoints",
         &format!(r#"["tcp/127.0.0.1:{port}"]"#),
     );
-    set(
-        &mut cfg,
-        "transport/auth/usrpwd/dictionary_file",
-        &json(&users.display().to_string()),
-    );
-    let router = open("plain router", cfg).await;
-    let client = |cfg: &mut Config| {
-        set(cfg, "mode", r#""client""#);
-        set(
-            cfg,
-            "connect/endpoints",
-            &format!(r#"["tcp/127.0.0.1:{port}"]"#),
-        );
-        set(cfg, "scouting/multicast/enabled", "false");
-    };
-    let mut cfg = Config::default();
-    client(&mut cfg);
-    let cloud = open("anonymous cloud", cfg).await;
-    let mut cfg = Config::default();
-    client(&mut cfg);
-    let edge = open("anonymous edge", cfg).await;
-    // Both are connected to the router...
-    let router_zid = router.zid();
-    for s in [&cloud, &edge] {
-        let routers: Vec<_> = timed("routers", s.info().routers_zid()).await.collect();
-        assert_eq!(routers, vec![router_zid]);
-    }
+    set(&mut cfg, "scouting/multicast/enabled", "false");
+    cfg
+}
 
-    // ...but the edge's action never reaches a subscriber on the router itself,
-    let actions = subscribe(&router, &keys::action("robot1").unwrap()).await;
-    put_denied(&edge, &keys::action("robot1").unwrap(), "anonymous action").await;
-    assert!(
-        drain(&actions).await.is_empty(),
-        "an anonymous action arrived"
-    );
-    // a planner served by an anonymous client is not reachable,
+/// What two anonymous clients of the plain router without a login dictionary get
+/// through, its access control `enabled` or not: (robot1's action arrived at the other
+/// client, the other client's planner replied).
+async fn anonymous_exchange(acl: bool) -> (bool, bool) {
+    let (_router, port) = plain_router(acl, None);
+    let client = || anonymous_client(port);
+    let cloud = open("anonymous cloud", client()).await;
+    let edge = open("anonymous edge", client()).await;
+    // Both are connected to the same router.
+    let a: Vec<_> = timed("routers", cloud.info().routers_zid()).await.collect();
+    let b: Vec<_> = timed("routers", edge.info().routers_zid()).await.collect();
+    assert_eq!(a.len(), 1, "the cloud is connected to one router");
+    assert_eq!(a, b, "both are connected to the same router");
+
+    let action = keys::action("robot1").unwrap();
+    let actions = subscribe(&cloud, &action).await;
     let queryable = timed(
         "anonymous queryable",
         cloud.declare_queryable(keys::planner("cloud1").unwrap()),
     )
     .await
     .unwrap();
-    let replies = ask(
+    let answer = tokio::spawn(async move {
+        while let Ok(q) = queryable.recv_async().await {
+            let _ = q.reply(q.key_expr().clone(), "a plan").await;
+        }
+    });
+    // Let the declarations reach the edge (when they are allowed to).
+    tokio::time::sleep(QUIET).await;
+    put_denied(&edge, &action, "anonymous action").await;
+    let delivered = !drain(&actions).await.is_empty();
+    let replied = !ask(
         &edge,
         &keys::planner("cloud1").unwrap(),
         Duration::from_secs(1),
     )
-    .await;
-    assert!(replies.is_empty(), "anonymous planner replied: {replies:?}");
-    assert!(queryable.try_recv().unwrap().is_none());
-    // and one served by the router itself cannot be queried anonymously either.
-    let local = timed(
-        "router queryable",
-        router.declare_queryable(keys::planner("router").unwrap()),
-    )
     .await
-    .unwrap();
-    let replies = ask(
-        &edge,
-        &keys::planner("router").unwrap(),
-        Duration::from_secs(1),
-    )
-    .await;
-    assert!(replies.is_empty(), "router planner replied: {replies:?}");
-    assert!(local.try_recv().unwrap().is_none());
-
-    drop(local);
-    drop(queryable);
-    for s in [edge, cloud, router] {
+    .is_empty();
+    answer.abort();
+    for s in [edge, cloud] {
         timed("close", s.close()).await.unwrap();
     }
+    (delivered, replied)
+}
+
+/// The plain router (`router.json5`) over TCP: zenohd refuses a client that does not
+/// log in; without the login dictionary such a client connects but may do nothing, while
+/// the same two clients with the access control off do get through (so it is the rules
+/// that stop them). (Logging in as a listed user needs zenoh's `auth_usrpwd` feature,
+/// which the workspace does not enable; zenohd has it.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_plain_router_refuses_or_stops_an_anonymous_client() {
+    let dir = TempDir::new("plain");
+    let users = dir.0.join("users.txt");
+    std::fs::write(&users, "robot1:secret1\ncloud1:secret2\n").unwrap();
+    let (router, port) = plain_router(true, Some(&users));
+    let opened = timed("anonymous open", zenoh::open(anonymous_client(port))).await;
+    assert!(opened.is_err(), "zenohd lets a client in without a login");
+    drop(router);
+
+    assert_eq!(
+        anonymous_exchange(false).await,
+        (true, true),
+        "without access control the action arrives and the planner replies"
+    );
+    assert_eq!(
+        anonymous_exchange(true).await,
+        (false, false),
+        "with the shipped rules an anonymous action arrives nowhere and an anonymous planner is unreachable"
+    );
 }
