@@ -58,6 +58,9 @@ ALL_TYPES = TOP_TYPES + [
     "vision_msgs/msg/ObjectHypothesisWithPose",
     "vision_msgs/msg/BoundingBox3D",
     "vision_msgs/msg/Detection3D",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    "diagnostic_msgs/msg/DiagnosticStatus",
+    "diagnostic_msgs/msg/KeyValue",
 ]
 
 

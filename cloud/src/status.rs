@@ -104,6 +104,32 @@ async fn ask<T: serde::de::DeserializeOwned>(
     None
 }
 
+/// Asks every one of `ids` for its stats (on `key(id)`) at once, each within `timeout`.
+async fn ask_all<T: serde::de::DeserializeOwned + Send + 'static>(
+    session: &Session,
+    ids: Vec<String>,
+    key: fn(&str) -> Result<String, keys::KeyError>,
+    timeout: Duration,
+) -> Vec<(String, Option<T>)> {
+    let mut tasks = tokio::task::JoinSet::new();
+    for id in ids {
+        let s = session.clone();
+        tasks.spawn(async move {
+            let stats = match key(&id) {
+                Ok(k) => ask::<T>(&s, &k, timeout).await,
+                Err(_) => None,
+            };
+            (id, stats)
+        });
+    }
+    let mut out = Vec::new();
+    // Each task is bounded by `timeout` twice over (the get, then its replies).
+    while let Ok(Some(Ok(r))) = tokio::time::timeout(timeout * 3, tasks.join_next()).await {
+        out.push(r);
+    }
+    out
+}
+
 /// Asks every live replica and robot for its stats at once, each within `timeout`.
 pub async fn gather(session: &Session, timeout: Duration) -> Result<FleetStatus, StatusError> {
     let replica_ids = alive(
@@ -120,52 +146,23 @@ pub async fn gather(session: &Session, timeout: Duration) -> Result<FleetStatus,
         timeout,
     )
     .await?;
-    let mut replicas = tokio::task::JoinSet::new();
-    for id in replica_ids {
-        let s = session.clone();
-        replicas.spawn(async move {
-            let stats = match keys::planner_stats(&id) {
-                Ok(key) => ask::<ServeStats>(&s, &key, timeout).await,
-                Err(_) => None,
-            };
-            Replica {
-                state: if stats.is_some() {
-                    State::Ok
-                } else {
-                    State::Unresponsive
-                },
-                id,
-                stats,
-            }
-        });
-    }
-    let mut robots = tokio::task::JoinSet::new();
-    for id in robot_ids {
-        let s = session.clone();
-        robots.spawn(async move {
-            let stats = match keys::robot_stats(&id) {
-                Ok(key) => ask::<RobotStats>(&s, &key, timeout).await,
-                Err(_) => None,
-            };
-            Robot {
-                state: if stats.is_some() {
-                    State::Ok
-                } else {
-                    State::Unresponsive
-                },
-                id,
-                stats,
-            }
-        });
-    }
+    let state = |ok: bool| if ok { State::Ok } else { State::Unresponsive };
     let mut out = FleetStatus::default();
-    // Each task is bounded by `timeout` twice over (the get, then its replies).
-    let bound = timeout * 3;
-    while let Ok(Some(Ok(r))) = tokio::time::timeout(bound, replicas.join_next()).await {
-        out.replicas.push(r);
+    for (id, stats) in
+        ask_all::<ServeStats>(session, replica_ids, keys::planner_stats, timeout).await
+    {
+        out.replicas.push(Replica {
+            state: state(stats.is_some()),
+            id,
+            stats,
+        });
     }
-    while let Ok(Some(Ok(r))) = tokio::time::timeout(bound, robots.join_next()).await {
-        out.robots.push(r);
+    for (id, stats) in ask_all::<RobotStats>(session, robot_ids, keys::robot_stats, timeout).await {
+        out.robots.push(Robot {
+            state: state(stats.is_some()),
+            id,
+            stats,
+        });
     }
     out.replicas.sort_by(|a, b| a.id.cmp(&b.id));
     out.robots.sort_by(|a, b| a.id.cmp(&b.id));

@@ -95,6 +95,10 @@ impl<'a> Reader<'a> {
         Ok(out)
     }
 
+    pub fn u8(&mut self, what: &'static str) -> Result<u8, CdrError> {
+        self.take::<1>(what).map(|[b]| b)
+    }
+
     pub fn u32(&mut self, what: &'static str) -> Result<u32, CdrError> {
         self.take::<4>(what).map(u32::from_le_bytes)
     }
@@ -174,6 +178,10 @@ impl Writer {
         let pos = self.buf.len() - 4;
         let pad = (n - pos % n) % n;
         self.buf.extend(std::iter::repeat_n(0u8, pad));
+    }
+
+    pub fn u8(&mut self, v: u8) {
+        self.buf.push(v);
     }
 
     pub fn u32(&mut self, v: u32) {

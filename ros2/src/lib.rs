@@ -15,11 +15,13 @@
 //! - [`keys`]: rmw_zenoh's topic keys, liveliness tokens and attachment;
 //! - [`convert`]: ROS messages <-> `sfco_shared::msg` messages (pure: frames, step
 //!   pairing, waypoint ids);
+//! - [`diagnostics`]: the edge's `/diagnostics` status (pure: level, message, pairs);
 //! - [`node`]: the Zenoh side of a node (liveliness tokens, publishers, subscriptions,
 //!   received samples).
 
 pub mod cdr;
 pub mod convert;
+pub mod diagnostics;
 pub mod keys;
 pub mod msgs;
 pub mod node;

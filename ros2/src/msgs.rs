@@ -6,6 +6,7 @@
 //! | `geometry_msgs/msg/PoseArray` | navigable waypoints in |
 //! | `std_msgs/msg/String` | task in, status out |
 //! | `geometry_msgs/msg/PoseStamped` | goals out (`goal_pose`) |
+//! | `diagnostic_msgs/msg/DiagnosticArray` | health out (`/diagnostics`) |
 //!
 //! [`type_hash`] computes the RIHS01 hash of REP-2011 from the descriptions in
 //! [`TYPES`]: SHA-256 over the JSON of the type and of every type it references, in the
@@ -31,6 +32,7 @@ pub enum Ty {
     Seq(&'static Ty),
 }
 
+const BYTE: Ty = Ty::Base(16);
 const INT32: Ty = Ty::Base(6);
 const UINT32: Ty = Ty::Base(7);
 const FLOAT64: Ty = Ty::Base(11);
@@ -53,6 +55,33 @@ pub const TYPES: &[TypeDesc] = &[
         ],
     ),
     ("std_msgs/msg/String", &[("data", STRING)]),
+    (
+        "diagnostic_msgs/msg/KeyValue",
+        &[("key", STRING), ("value", STRING)],
+    ),
+    (
+        "diagnostic_msgs/msg/DiagnosticStatus",
+        &[
+            ("level", BYTE),
+            ("name", STRING),
+            ("message", STRING),
+            ("hardware_id", STRING),
+            (
+                "values",
+                Ty::Seq(&Ty::Nested("diagnostic_msgs/msg/KeyValue")),
+            ),
+        ],
+    ),
+    (
+        "diagnostic_msgs/msg/DiagnosticArray",
+        &[
+            ("header", Ty::Nested("std_msgs/msg/Header")),
+            (
+                "status",
+                Ty::Seq(&Ty::Nested("diagnostic_msgs/msg/DiagnosticStatus")),
+            ),
+        ],
+    ),
     (
         "geometry_msgs/msg/Point",
         &[("x", FLOAT64), ("y", FLOAT64), ("z", FLOAT64)],
@@ -444,6 +473,78 @@ impl RosMessage for StringMsg {
     }
 }
 
+/// `diagnostic_msgs/msg/DiagnosticStatus` levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum Level {
+    Ok = 0,
+    Warn = 1,
+    Error = 2,
+    Stale = 3,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus` (its `values` as key-value pairs).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DiagnosticStatus {
+    /// 0 OK, 1 WARN, 2 ERROR, 3 STALE ([`Level`]).
+    pub level: u8,
+    pub name: String,
+    pub message: String,
+    pub hardware_id: String,
+    pub values: Vec<(String, String)>,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct DiagnosticArray {
+    pub header: Header,
+    pub status: Vec<DiagnosticStatus>,
+}
+
+impl RosMessage for DiagnosticArray {
+    const TYPE: &'static str = "diagnostic_msgs/msg/DiagnosticArray";
+    fn write(&self, w: &mut Writer) {
+        self.header.write(w);
+        w.seq_len(self.status.len());
+        for s in &self.status {
+            w.u8(s.level);
+            for text in [&s.name, &s.message, &s.hardware_id] {
+                w.string(text);
+            }
+            w.seq_len(s.values.len());
+            for (k, v) in &s.values {
+                w.string(k);
+                w.string(v);
+            }
+        }
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read(r)?;
+        // A status is at least a level and three empty strings (1 + 3 + 3 * 5 bytes).
+        let n = r.seq_len("status", 19)?;
+        let mut status = Vec::with_capacity(n);
+        for _ in 0..n {
+            let level = r.u8("level")?;
+            let name = r.string("name")?;
+            let message = r.string("message")?;
+            let hardware_id = r.string("hardware_id")?;
+            let m = r.seq_len("values", 10)?;
+            let mut values = Vec::with_capacity(m);
+            for _ in 0..m {
+                values.push((r.string("key")?, r.string("value")?));
+            }
+            status.push(DiagnosticStatus {
+                level,
+                name,
+                message,
+                hardware_id,
+                values,
+            });
+        }
+        Ok(DiagnosticArray { header, status })
+    }
+}
+
 /// `vision_msgs/msg/ObjectHypothesisWithPose`, flattened.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Hypothesis {
@@ -554,6 +655,11 @@ mod tests {
             "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
         );
         assert_eq!(type_hash("no_such/msg/Type"), None);
+        // What rosbags (ROS 2 Jazzy store) computes for /diagnostics' type.
+        assert_eq!(
+            type_hash(DiagnosticArray::TYPE).unwrap(),
+            "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
+        );
     }
 
     #[test]
@@ -610,6 +716,20 @@ mod tests {
             data: "go to the kitchen".into(),
         };
         assert_eq!(StringMsg::from_cdr(&s.to_cdr()).unwrap(), s);
+        let diag = DiagnosticArray {
+            header: det.header.clone(),
+            status: vec![DiagnosticStatus {
+                level: Level::Warn as u8,
+                name: "sfco_edge: robot1".into(),
+                message: "degraded".into(),
+                hardware_id: "robot1".into(),
+                values: vec![
+                    ("step".into(), "4".into()),
+                    ("fallbacks".into(), "1".into()),
+                ],
+            }],
+        };
+        assert_eq!(DiagnosticArray::from_cdr(&diag.to_cdr()).unwrap(), diag);
         assert_eq!(Time::from_ns(3_000_000_007).to_ns(), Some(3_000_000_007));
         assert_eq!(
             Time {
