@@ -148,6 +148,16 @@ fn status_lists_two_replicas_and_three_robots_and_drops_a_killed_robot() {
     }
     let ids: Vec<String> = rows(&s, "robots").into_iter().map(|r| r.0).collect();
     assert_eq!(ids, ["robot1", "robot2", "robot3"]);
+    // Each edge answers its stats queryable: idle, planning in the cloud.
+    let s = status_until(port, "three robots answering", |s| {
+        rows(s, "robots").iter().all(|(_, state)| state == "ok")
+    });
+    for r in s["robots"].as_array().unwrap() {
+        assert_eq!(r["stats"]["robot"], r["id"], "{r}");
+        assert_eq!(r["stats"]["degraded"], false, "{r}");
+        assert_eq!(r["stats"]["episodes"], 0, "{r}");
+        assert_eq!(r["stats"]["episode"], "", "{r}");
+    }
 
     // robot3 is killed: within the timeout it is gone or unresponsive, and the command
     // does not hang on it.

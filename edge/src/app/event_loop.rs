@@ -5,14 +5,15 @@
 //! does for the episode (its observations, plan replies and requests, effects and
 //! report) runs inside it.
 
-use super::pairing::{micros, Pairing, Recent, MAX_UNPAIRED};
+use super::pairing::{micros, micros_of, Pairing, Recent, MAX_UNPAIRED};
 use super::{EdgeStats, RunParts};
 use crate::client::{Outcome, PlanClient};
 use crate::episode::{CoreConfig, Effects, EpisodeCore};
 use crate::ros2::{EdgeNode, Input};
 use anyhow::{anyhow, Context};
 use sfco_record::Recorder;
-use sfco_shared::msg::{Candidates, Detections, Message, Task};
+use sfco_shared::msg::{ActionKind, Candidates, Detections, Message, Task};
+use sfco_shared::stats::RobotStats;
 use sfco_shared::{keys, wire};
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -25,6 +26,7 @@ use zenoh::bytes::Encoding;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
 /// One input of the loop.
@@ -43,6 +45,8 @@ enum Event {
     Ros2(Input),
     /// The outcome of a plan request.
     Plan(Outcome),
+    /// A question on the robot's stats queryable (`sfco-cloud status`).
+    Stats(Query),
 }
 
 /// How the edge writes its outputs (action, telemetry, report).
@@ -110,6 +114,8 @@ struct Ports {
     action: Publisher<'static>,
     telemetry: Publisher<'static>,
     report: Publisher<'static>,
+    /// `sfco/robot/{robot}/stats`: the robot's [`RobotStats`] as JSON.
+    stats: Queryable<FifoChannelHandler<Query>>,
     _alive: LivelinessToken,
 }
 
@@ -127,6 +133,10 @@ impl Ports {
             action: publisher(keys::action(robot)).await?,
             telemetry: publisher(keys::telemetry(robot)).await?,
             report: publisher(keys::report(robot)).await?,
+            stats: session
+                .declare_queryable(key(keys::robot_stats(robot))?)
+                .await
+                .map_err(z)?,
             _alive: (session.liveliness())
                 .declare_token(key(keys::edge_alive(robot))?)
                 .await
@@ -165,6 +175,10 @@ pub(super) struct EdgeLoop {
     out: Outputs,
     step_recent: Recent,
     decide_recent: Recent,
+    /// Plan round trips of the answered requests, microseconds.
+    plan_rtt_recent: Recent,
+    /// The last action published, for the stats queryable.
+    last_action: Option<String>,
     /// Recording only: the step each outstanding request was made at.
     request_steps: BTreeMap<u64, u32>,
 }
@@ -205,6 +219,8 @@ impl EdgeLoop {
             },
             step_recent: Recent::default(),
             decide_recent: Recent::default(),
+            plan_rtt_recent: Recent::default(),
+            last_action: None,
             request_steps: BTreeMap::new(),
         })
     }
@@ -234,6 +250,7 @@ impl EdgeLoop {
                     handled.instrument(span).await?;
                 }
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
+                Event::Stats(query) => self.on_stats(&query).await,
             }
         }
         self.cancel().await?;
@@ -262,6 +279,7 @@ impl EdgeLoop {
                 s.map_or(Event::Closed, |s| Event::Candidates(s, Instant::now()))
             }
             Some(outcome) = self.plan_rx.recv() => Event::Plan(outcome),
+            q = ports.stats.recv_async() => q.map_or(Event::Closed, Event::Stats),
         }
     }
 
@@ -395,8 +413,51 @@ impl EdgeLoop {
             .await
     }
 
+    /// What the robot is doing and its counters so far, for its stats queryable.
+    fn robot_stats(&self) -> RobotStats {
+        let core = self.core.as_ref();
+        let ms = |us: u32| f64::from(us) / 1e3;
+        let live = core.map(|c| c.live_stats()).unwrap_or_default();
+        // A finished episode's counts are in the totals already.
+        let running = match core.is_some_and(|c| !c.is_done()) {
+            true => live,
+            false => Default::default(),
+        };
+        RobotStats {
+            robot: self.robot.clone(),
+            episode: core.map(|c| c.task().episode.clone()).unwrap_or_default(),
+            step: live.steps,
+            last_confidence: live.confidence.map(f64::from),
+            last_action: self.last_action.clone(),
+            degraded: self.client.live_replicas().is_empty(),
+            fallbacks: u64::from(self.stats.fallbacks + running.fallbacks),
+            episodes: u64::from(self.stats.episodes),
+            steps: u64::from(self.stats.steps + running.steps),
+            bad_messages: u64::from(self.stats.bad_messages),
+            stale_replies: u64::from(self.stats.stale_replies + running.stale_replies),
+            step_ms_p50: ms(self.step_recent.percentile(50.0)),
+            step_ms_p99: ms(self.step_recent.percentile(99.0)),
+            plan_rtt_ms_p50: ms(self.plan_rtt_recent.percentile(50.0)),
+            plan_rtt_ms_p99: ms(self.plan_rtt_recent.percentile(99.0)),
+        }
+    }
+
+    /// Answers a stats query; a reply that cannot go out is logged, never fatal.
+    async fn on_stats(&self, query: &Query) {
+        let sent = match serde_json::to_vec(&self.robot_stats()) {
+            Ok(json) => query.reply(query.key_expr().clone(), json).await,
+            Err(e) => query.reply_err(e.to_string()).await,
+        };
+        if let Err(e) = sent {
+            tracing::warn!(%e, "stats reply failed");
+        }
+    }
+
     /// The outcome of a plan request.
     async fn on_plan(&mut self, outcome: Outcome) -> anyhow::Result<()> {
+        if outcome.result.is_ok() {
+            self.plan_rtt_recent.push(micros_of(outcome.rtt));
+        }
         let Some(c) = self.core.as_mut() else {
             return Ok(());
         };
@@ -448,6 +509,10 @@ impl EdgeLoop {
         }
         if let Some(action) = &fx.action {
             put(&self.ports.action, encode_out(action, self.out)?).await?;
+            self.last_action = Some(match &action.kind {
+                ActionKind::MoveTo { candidate, .. } => format!("move_to {candidate}"),
+                ActionKind::Stop => "stop".to_owned(),
+            });
             if let (Some((first, last)), Some(c)) = (since, self.core.as_mut()) {
                 let step_us = micros(last, Instant::now());
                 c.record_step_latency(step_us, micros(first, last));

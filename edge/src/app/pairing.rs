@@ -84,6 +84,11 @@ impl Pairing {
     }
 }
 
+/// A duration in whole microseconds, saturating at `u32::MAX`.
+pub(super) fn micros_of(d: std::time::Duration) -> u32 {
+    u32::try_from(d.as_micros()).unwrap_or(u32::MAX)
+}
+
 /// Microseconds from `from` to `to`, saturating at `u32::MAX`.
 pub(super) fn micros(from: Instant, to: Instant) -> u32 {
     u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)

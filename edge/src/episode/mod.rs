@@ -94,6 +94,19 @@ pub struct EpisodeCore {
     keep_trace: bool,
 }
 
+/// An episode's progress while it runs ([`EpisodeCore::live_stats`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LiveStats {
+    /// Steps acted on.
+    pub steps: u32,
+    /// `C_t` of the latest step with a trace mark.
+    pub confidence: Option<f32>,
+    /// Plans the local planner made.
+    pub fallbacks: u32,
+    /// Plan replies dropped as stale.
+    pub stale_replies: u32,
+}
+
 /// What one observation shows once its bad entries are dropped: the perceived graph
 /// `G^p_t` with the places its scene texts name, and the valid candidates with their
 /// scene words among their view labels.
@@ -211,6 +224,16 @@ impl EpisodeCore {
 
     pub fn config(&self) -> &CoreConfig {
         &self.cfg
+    }
+
+    /// The episode so far, for the edge's stats queryable.
+    pub fn live_stats(&self) -> LiveStats {
+        LiveStats {
+            steps: self.nav.steps(),
+            confidence: self.report.trace.last().map(|m| m.confidence),
+            fallbacks: self.report.fallbacks,
+            stale_replies: self.report.stale_replies,
+        }
     }
 
     /// Id the next plan request will carry.
