@@ -6,7 +6,10 @@
 //! keep working beside it.
 
 use sfco_ros2::convert::{Adapter, Rejection};
-use sfco_ros2::msgs::{Detection3DArray, PoseArray, PoseStamped, StringMsg};
+use sfco_ros2::msgs::{
+    Detection3DArray, DiagnosticArray, DiagnosticStatus, Header, PoseArray, PoseStamped, StringMsg,
+    Time,
+};
 use sfco_ros2::node::{NodeError, RmwNode, RmwPublisher};
 use sfco_ros2::{Ros2Config, Ros2Stats};
 use sfco_shared::msg::{Action, Candidates, Detections, EpisodeReport, Task, Telemetry};
@@ -33,6 +36,8 @@ pub struct EdgeNode {
     waypoints: Subscriber<FifoChannelHandler<Sample>>,
     goal: RmwPublisher,
     status: RmwPublisher,
+    /// `/diagnostics` (`diagnostic_msgs/DiagnosticArray`), absolute as ROS 2 has it.
+    diagnostics: RmwPublisher,
     _node: RmwNode,
 }
 
@@ -60,6 +65,7 @@ impl EdgeNode {
         let waypoints = node.subscriber::<PoseArray>(&topics.waypoints).await?;
         let goal = node.publisher::<PoseStamped>(&topics.goal).await?;
         let status = node.publisher::<StringMsg>(&topics.status).await?;
+        let diagnostics = node.publisher::<DiagnosticArray>(DIAGNOSTICS).await?;
         tracing::info!(
             node = cfg.node_name,
             namespace = cfg.namespace,
@@ -74,6 +80,7 @@ impl EdgeNode {
             waypoints,
             goal,
             status,
+            diagnostics,
             _node: node,
         })
     }
@@ -143,7 +150,26 @@ impl EdgeNode {
         let msg = self.adapter.status_report(r);
         self.status.put(&msg).await
     }
+
+    /// Publishes the robot's status on `/diagnostics`, stamped `stamp_ns`.
+    pub async fn on_diagnostics(
+        &mut self,
+        status: DiagnosticStatus,
+        stamp_ns: u64,
+    ) -> Result<(), NodeError> {
+        let msg = DiagnosticArray {
+            header: Header {
+                stamp: Time::from_ns(stamp_ns),
+                frame_id: String::new(),
+            },
+            status: vec![status],
+        };
+        self.diagnostics.put(&msg).await
+    }
 }
+
+/// The diagnostics topic every ROS 2 aggregator and `rqt_robot_monitor` read.
+pub const DIAGNOSTICS: &str = "/diagnostics";
 
 /// The next input of an optional node; never resolves without one.
 pub async fn recv(node: Option<&mut EdgeNode>) -> Option<Input> {

@@ -47,6 +47,22 @@ enum Event {
     Plan(Outcome),
     /// A question on the robot's stats queryable (`sfco-cloud status`).
     Stats(Query),
+    /// Time for the once-a-second `/diagnostics` status (`--ros2` only).
+    Diagnostics,
+}
+
+/// `/diagnostics` says ERROR after this long without detections while an episode runs,
+/// seconds.
+const NO_DETECTIONS_S: f64 = 5.0;
+
+/// The next tick of an optional interval; never resolves without one.
+async fn tick(interval: Option<&mut tokio::time::Interval>) {
+    match interval {
+        Some(i) => {
+            i.tick().await;
+        }
+        None => std::future::pending().await,
+    }
 }
 
 /// How the edge writes its outputs (action, telemetry, report).
@@ -179,6 +195,13 @@ pub(super) struct EdgeLoop {
     plan_rtt_recent: Recent,
     /// The last action published, for the stats queryable.
     last_action: Option<String>,
+    /// The `/diagnostics` clock (`--ros2` only).
+    diagnostics: Option<tokio::time::Interval>,
+    /// When detections last arrived, and when the current episode started.
+    last_detections: Option<Instant>,
+    episode_started: Option<Instant>,
+    /// [`Self::rejected_inputs`] at the last `/diagnostics` status.
+    rejected_reported: u64,
     /// Recording only: the step each outstanding request was made at.
     request_steps: BTreeMap<u64, u32>,
 }
@@ -199,6 +222,11 @@ impl EdgeLoop {
         let ports = Ports::declare(&session, &robot).await?;
         tracing::info!(robot, tau = cfg.tau, "edge ready");
         let (plan_tx, plan_rx) = mpsc::unbounded_channel::<Outcome>();
+        let ros2_clock = ros2.as_ref().map(|_| {
+            let mut i = tokio::time::interval(std::time::Duration::from_secs(1));
+            i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+            i
+        });
         Ok(EdgeLoop {
             robot,
             cfg,
@@ -221,6 +249,10 @@ impl EdgeLoop {
             decide_recent: Recent::default(),
             plan_rtt_recent: Recent::default(),
             last_action: None,
+            diagnostics: ros2_clock,
+            last_detections: None,
+            episode_started: None,
+            rejected_reported: 0,
             request_steps: BTreeMap::new(),
         })
     }
@@ -234,6 +266,12 @@ impl EdgeLoop {
         tokio::pin!(shutdown);
         loop {
             let event = self.next_event(shutdown.as_mut()).await;
+            if matches!(
+                event,
+                Event::Detections(..) | Event::Ros2(Input::Detections(_))
+            ) {
+                self.last_detections = Some(Instant::now());
+            }
             // Each event is handled in the span of the episode current when it arrives
             // (a task's own episode gets a span of its own as it starts).
             let span = self.span.clone();
@@ -251,6 +289,7 @@ impl EdgeLoop {
                 }
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
                 Event::Stats(query) => self.on_stats(&query).await,
+                Event::Diagnostics => self.on_diagnostics().await,
             }
         }
         self.cancel().await?;
@@ -280,6 +319,7 @@ impl EdgeLoop {
             }
             Some(outcome) = self.plan_rx.recv() => Event::Plan(outcome),
             q = ports.stats.recv_async() => q.map_or(Event::Closed, Event::Stats),
+            () = tick(self.diagnostics.as_mut()) => Event::Diagnostics,
         }
     }
 
@@ -306,6 +346,7 @@ impl EdgeLoop {
     /// the one before: its last report goes out before the new episode starts.
     async fn start(&mut self, task: Task) -> anyhow::Result<()> {
         self.cancel().await?;
+        self.episode_started = Some(Instant::now());
         self.span = tracing::info_span!(
             parent: &self.root,
             "episode",
@@ -450,6 +491,43 @@ impl EdgeLoop {
         };
         if let Err(e) = sent {
             tracing::warn!(%e, "stats reply failed");
+        }
+    }
+
+    /// Inputs refused so far, whole or in part, for `/diagnostics`' "rejected in the last
+    /// period".
+    fn rejected_inputs(&self) -> u64 {
+        let ros2 = self.ros2.as_ref().map(|n| n.stats());
+        let partial = ros2.map_or(0, |r| r.rejected_detections + r.rejected_waypoints);
+        u64::from(self.stats.bad_messages)
+            + u64::from(self.stats.rejected_detections + self.stats.rejected_candidates)
+            + u64::from(partial)
+    }
+
+    /// Publishes the robot's status on `/diagnostics`; a failure is logged, never fatal.
+    async fn on_diagnostics(&mut self) {
+        let stats = self.robot_stats();
+        let rejected = self.rejected_inputs();
+        let running = self.core.as_ref().is_some_and(|c| !c.is_done());
+        let since = [self.last_detections, self.episode_started]
+            .into_iter()
+            .flatten()
+            .max();
+        let period = sfco_ros2::diagnostics::Period {
+            rejected: rejected.saturating_sub(self.rejected_reported),
+            since_detections_s: since.filter(|_| running).map(|t| t.elapsed().as_secs_f64()),
+            no_detections_s: NO_DETECTIONS_S,
+        };
+        self.rejected_reported = rejected;
+        let status =
+            sfco_ros2::diagnostics::status(&format!("sfco_edge: {}", self.robot), &stats, period);
+        let stamp_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        if let Some(n) = self.ros2.as_mut() {
+            if let Err(e) = n.on_diagnostics(status, stamp_ns).await {
+                tracing::warn!(%e, "diagnostics not published");
+            }
         }
     }
 
