@@ -2,11 +2,12 @@
 //! (Python `rosbags`, through `scripts/ros2_oracle.py decode`): OK while a planner
 //! replica is alive, WARN "degraded" soon after the last one is gone.
 
-use sfco_edge::episode::CoreConfig;
-use sfco_edge::ros2::{EdgeNode, DIAGNOSTICS};
+#[path = "common/ros2_edge.rs"]
+mod ros2_edge;
+
+use sfco_edge::ros2::DIAGNOSTICS;
 use sfco_net as net;
 use sfco_ros2::msgs::{DiagnosticArray, RosMessage};
-use sfco_ros2::Ros2Config;
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::Arc;
@@ -84,10 +85,7 @@ async fn diagnostics_say_ok_with_a_cloud_and_degraded_once_it_is_gone() {
             .unwrap(),
     );
     assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
-    let cfg = Ros2Config {
-        enabled: true,
-        ..Ros2Config::default()
-    };
+    let cfg = ros2_edge::config();
     let key = sfco_ros2::keys::topic(
         cfg.domain_id,
         DIAGNOSTICS,
@@ -96,17 +94,7 @@ async fn diagnostics_say_ok_with_a_cloud_and_degraded_once_it_is_gone() {
     )
     .unwrap();
     let sub = edge_s.declare_subscriber(key).await.unwrap();
-    let node = EdgeNode::declare(&edge_s, "diag1", &cfg).await.unwrap();
-    let parts = sfco_edge::app::RunParts {
-        robot: "diag1".into(),
-        cfg: CoreConfig::default(),
-        json_outputs: false,
-        session: edge_s.clone(),
-        client: client.clone(),
-        recorder: None,
-        ros2: Some(node),
-    };
-    let edge = tokio::spawn(sfco_edge::app::run_with(parts, stopped(stop_rx.clone())));
+    let edge = ros2_edge::spawn(&edge_s, "diag1", client.clone(), stopped(stop_rx.clone())).await;
 
     // A replica alive: OK, with the stats' key-value pairs.
     let ok = next_status(&sub, "planning in the cloud", Duration::from_secs(5))

@@ -3,8 +3,9 @@
 //! ROS is installed; `.ci/run` installs the two Python packages, and these tests fail
 //! (they do not skip) when they are missing.
 
-use sfco_edge::episode::CoreConfig;
-use sfco_edge::ros2::EdgeNode;
+#[path = "common/ros2_edge.rs"]
+mod ros2_edge;
+
 use sfco_net as net;
 use sfco_ros2::convert::Adapter;
 use sfco_ros2::msgs::{
@@ -310,21 +311,7 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
         .unwrap(),
     );
     assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
-    let cfg = Ros2Config {
-        enabled: true,
-        ..Ros2Config::default()
-    };
-    let node = EdgeNode::declare(&edge_s, "ros1", &cfg).await.unwrap();
-    let parts = sfco_edge::app::RunParts {
-        robot: "ros1".into(),
-        cfg: CoreConfig::default(),
-        json_outputs: false,
-        session: edge_s.clone(),
-        client: client.clone(),
-        recorder: None,
-        ros2: Some(node),
-    };
-    let edge = tokio::spawn(sfco_edge::app::run_with(parts, stopped(stop_rx.clone())));
+    let edge = ros2_edge::spawn(&edge_s, "ros1", client.clone(), stopped(stop_rx.clone())).await;
 
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let robot = tokio::task::spawn_blocking(move || {
