@@ -10,7 +10,7 @@ use sfco_ros2::msgs::{
     Detection3DArray, DiagnosticArray, DiagnosticStatus, Header, PoseArray, PoseStamped, StringMsg,
     Time,
 };
-use sfco_ros2::node::{NodeError, RmwNode, RmwPublisher};
+use sfco_ros2::node::{now_ns, NodeError, RmwNode, RmwPublisher};
 use sfco_ros2::{Ros2Config, Ros2Stats};
 use sfco_shared::msg::{Action, Candidates, Detections, EpisodeReport, Task, Telemetry};
 use zenoh::handlers::FifoChannelHandler;
@@ -151,15 +151,11 @@ impl EdgeNode {
         self.status.put(&msg).await
     }
 
-    /// Publishes the robot's status on `/diagnostics`, stamped `stamp_ns`.
-    pub async fn on_diagnostics(
-        &mut self,
-        status: DiagnosticStatus,
-        stamp_ns: u64,
-    ) -> Result<(), NodeError> {
+    /// Publishes the robot's status on `/diagnostics`, stamped now.
+    pub async fn on_diagnostics(&mut self, status: DiagnosticStatus) -> Result<(), NodeError> {
         let msg = DiagnosticArray {
             header: Header {
-                stamp: Time::from_ns(stamp_ns),
+                stamp: Time::from_ns(u64::try_from(now_ns()).unwrap_or(0)),
                 frame_id: String::new(),
             },
             status: vec![status],

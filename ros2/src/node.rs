@@ -31,7 +31,8 @@ fn z(e: zenoh::Error) -> NodeError {
     NodeError::Zenoh(e.to_string())
 }
 
-fn now_ns() -> i64 {
+/// The wall clock, nanoseconds since the epoch: what rmw_zenoh stamps attachments with.
+pub fn now_ns() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map(|d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))

@@ -103,14 +103,14 @@ impl std::str::FromStr for DetectorSource {
     type Err = SimError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "reverie" => Ok(DetectorSource::Reverie),
-            "detr" => Ok(DetectorSource::Detr),
-            "both" => Ok(DetectorSource::Both),
-            other => Err(SimError::Config(format!(
-                "unknown detector {other:?} (reverie, detr or both)"
-            ))),
-        }
+        [
+            DetectorSource::Reverie,
+            DetectorSource::Detr,
+            DetectorSource::Both,
+        ]
+        .into_iter()
+        .find(|d| d.name() == s)
+        .ok_or_else(|| SimError::Config(format!("unknown detector {s:?} (reverie, detr or both)")))
     }
 }
 

@@ -91,7 +91,7 @@ pub(super) fn micros_of(d: std::time::Duration) -> u32 {
 
 /// Microseconds from `from` to `to`, saturating at `u32::MAX`.
 pub(super) fn micros(from: Instant, to: Instant) -> u32 {
-    u32::try_from(to.saturating_duration_since(from).as_micros()).unwrap_or(u32::MAX)
+    micros_of(to.saturating_duration_since(from))
 }
 
 #[cfg(test)]
