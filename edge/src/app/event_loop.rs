@@ -309,6 +309,9 @@ impl EdgeLoop {
         tokio::select! {
             biased;
             () = shutdown => Event::Shutdown,
+            // Rare and cheap: ahead of the inputs, so a busy robot still answers them.
+            q = ports.stats.recv_async() => q.map_or(Event::Closed, Event::Stats),
+            () = tick(self.diagnostics.as_mut()) => Event::Diagnostics,
             s = ports.task.recv_async() => s.map_or(Event::Closed, Event::Task),
             Some(input) = crate::ros2::recv(self.ros2.as_mut()) => Event::Ros2(input),
             s = ports.detections.recv_async() => {
@@ -318,8 +321,6 @@ impl EdgeLoop {
                 s.map_or(Event::Closed, |s| Event::Candidates(s, Instant::now()))
             }
             Some(outcome) = self.plan_rx.recv() => Event::Plan(outcome),
-            q = ports.stats.recv_async() => q.map_or(Event::Closed, Event::Stats),
-            () = tick(self.diagnostics.as_mut()) => Event::Diagnostics,
         }
     }
 
@@ -521,11 +522,8 @@ impl EdgeLoop {
         self.rejected_reported = rejected;
         let status =
             sfco_ros2::diagnostics::status(&format!("sfco_edge: {}", self.robot), &stats, period);
-        let stamp_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
         if let Some(n) = self.ros2.as_mut() {
-            if let Err(e) = n.on_diagnostics(status, stamp_ns).await {
+            if let Err(e) = n.on_diagnostics(status).await {
                 tracing::warn!(%e, "diagnostics not published");
             }
         }
