@@ -43,6 +43,8 @@ pub struct RequestLimits {
     pub max_world_waypoints: usize,
     /// Labels and neighbours of one world waypoint, each.
     pub max_world_labels: usize,
+    /// Bytes of one world waypoint's caption (`scene`).
+    pub max_scene_bytes: usize,
 }
 
 impl Default for RequestLimits {
@@ -54,6 +56,7 @@ impl Default for RequestLimits {
             max_label_chars: 64,
             max_world_waypoints: sfco_shared::msg::MAX_WORLD_WAYPOINTS,
             max_world_labels: sfco_shared::msg::MAX_WORLD_LABELS,
+            max_scene_bytes: sfco_shared::msg::MAX_SCENE_BYTES,
         }
     }
 }
@@ -77,6 +80,8 @@ pub enum OverLimit {
     },
     #[error("a world waypoint has a position that is not a finite number")]
     WorldPosition,
+    #[error("a world waypoint's caption has {bytes} bytes, more than the {max} accepted")]
+    Scene { bytes: usize, max: usize },
 }
 
 impl RequestLimits {
@@ -132,6 +137,14 @@ impl RequestLimits {
             }
             if !w.position_m.iter().all(|v| v.is_finite()) {
                 return Err(OverLimit::WorldPosition);
+            }
+            if let Some(bytes) =
+                (w.scene.as_ref().map(String::len)).filter(|&b| b > self.max_scene_bytes)
+            {
+                return Err(OverLimit::Scene {
+                    bytes,
+                    max: self.max_scene_bytes,
+                });
             }
         }
         let labels = req
@@ -549,13 +562,16 @@ mod tests {
             .contains("65 characters"));
 
         // The world: as many waypoints, labels and neighbours as the edge sends at most.
-        use sfco_shared::msg::{Waypoint, WorldView, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS};
+        use sfco_shared::msg::{
+            Waypoint, WorldView, MAX_SCENE_BYTES, MAX_WORLD_LABELS, MAX_WORLD_WAYPOINTS,
+        };
         let wp = |i: usize| Waypoint {
             id: format!("w{i}"),
             position_m: [i as f32, 0.0, 0.0],
             step: Some(i as u32),
             labels: vec!["sofa".into(); MAX_WORLD_LABELS],
             edges: vec!["w0".into(); 8],
+            scene: None,
         };
         let mut r = req("w", 0, 0);
         r.world = Some(WorldView {
@@ -592,6 +608,21 @@ mod tests {
         w.visited[0].position_m[1] = f32::NAN;
         over.world = Some(w);
         assert_eq!(l.check(&over), Err(OverLimit::WorldPosition));
+        // A caption at the limit passes; one byte over is refused, naming its size.
+        let mut over = r.clone();
+        let mut w = world(&mut over);
+        w.frontier[2].scene = Some("k".repeat(MAX_SCENE_BYTES));
+        over.world = Some(w.clone());
+        assert_eq!(l.check(&over), Ok(()));
+        w.frontier[2].scene = Some("k".repeat(MAX_SCENE_BYTES + 1));
+        over.world = Some(w);
+        assert_eq!(
+            l.check(&over),
+            Err(OverLimit::Scene {
+                bytes: MAX_SCENE_BYTES + 1,
+                max: MAX_SCENE_BYTES
+            })
+        );
         let mut over = r.clone();
         let mut w = world(&mut over);
         w.at = Some("z".repeat(65));

@@ -52,6 +52,8 @@ struct Node {
     visited: bool,
     /// Neighbours and edge lengths, metres.
     edges: Vec<(usize, f32)>,
+    /// The caption of the view towards it, the last time it was a candidate.
+    scene: Option<String>,
 }
 
 /// The memory.
@@ -115,6 +117,7 @@ impl TopoMap {
             position_m,
             visited: false,
             edges: Vec::new(),
+            scene: None,
         });
         self.ids.insert(id.to_owned(), self.nodes.len() - 1);
         Some(self.nodes.len() - 1)
@@ -143,6 +146,11 @@ impl TopoMap {
             };
             if j == here {
                 continue;
+            }
+            if let Some(text) = c.scene.as_deref() {
+                if self.nodes[j].scene.as_deref() != Some(text) {
+                    self.nodes[j].scene = Some(text.to_owned());
+                }
             }
             let d = c.dist_m.max(0.0);
             if !self.nodes[here].edges.iter().any(|(k, _)| *k == j) {
@@ -264,7 +272,8 @@ impl TopoMap {
     /// The map as a plan request carries it: the latest `max_waypoints` visits in order
     /// (the step of each is its observation's index), the frontiers nearest first by
     /// known path, and per waypoint the labels of remembered objects within `radius_m`
-    /// (nearest first, at most `max_labels`) and its known neighbours.
+    /// (nearest first, at most `max_labels`), its known neighbours and the caption of
+    /// the view towards it.
     pub fn world(
         &self,
         max_waypoints: usize,
@@ -299,6 +308,7 @@ impl TopoMap {
                 edges: (n.edges.iter().take(max_edges))
                     .map(|&(j, _)| self.nodes[j].id.clone())
                     .collect(),
+                scene: n.scene.clone(),
             }
         };
         let skip = self.visits.len().saturating_sub(max_waypoints);
@@ -432,6 +442,29 @@ mod tests {
         assert!(planar(local, [-3.0, 0.0, 0.0]) < 1e-5, "{local:?}");
         m.observe("a", &graph(vec![obj("sofa", local[0], local[1])]), &[]);
         assert_eq!(m.objects().len(), 1, "{:?}", m.objects());
+    }
+
+    #[test]
+    fn a_waypoint_keeps_the_latest_caption_of_the_view_towards_it() {
+        let mut m = TopoMap::new();
+        let mut b = cand("b", 2.0, 0.0);
+        b.scene = Some("a hallway with a door".into());
+        m.observe("a", &graph(vec![]), &[b.clone(), cand("c", 0.0, 2.0)]);
+        let scene = |m: &TopoMap, id: &str| {
+            let w = m.world(8, 8, 8, 1.0);
+            (w.visited.iter().chain(&w.frontier))
+                .find(|w| w.id == id)
+                .and_then(|w| w.scene.clone())
+        };
+        assert_eq!(scene(&m, "b").as_deref(), Some("a hallway with a door"));
+        // Uncaptioned: nothing, not an empty text.
+        assert_eq!(scene(&m, "c"), None);
+        // Seen again without a caption, it keeps the last one; with one, it takes it.
+        m.observe("a", &graph(vec![]), &[cand("b", 2.0, 0.0)]);
+        assert_eq!(scene(&m, "b").as_deref(), Some("a hallway with a door"));
+        b.scene = Some("a kitchen with a stove".into());
+        m.observe("a", &graph(vec![]), &[b]);
+        assert_eq!(scene(&m, "b").as_deref(), Some("a kitchen with a stove"));
     }
 
     #[test]

@@ -22,9 +22,16 @@ pub const MAX_PERCEIVED: usize = 24;
 pub const MAX_HISTORY: usize = 32;
 /// Characters of the instruction kept in the prompt.
 pub const MAX_INSTRUCTION_CHARS: usize = 4000;
-/// Characters of the map section at most (about 800 o200k tokens): the visits kept are
-/// the latest, the frontier waypoints the nearest.
-pub const MAX_MAP_CHARS: usize = 3200;
+/// Characters of the map section at most (about 1,100 o200k tokens), captions included:
+/// the visits kept are the latest, the frontier waypoints the nearest.
+pub const MAX_MAP_CHARS: usize = 4400;
+/// Characters of the map's captions at most, of [`MAX_MAP_CHARS`]: as NavGPT and MapGPT
+/// give their LLM the captions of the views, within a stated budget. The ways on from
+/// where the robot stands come first, then the frontier (nearest first), then the
+/// visits (latest first); a caption that does not fit is left out whole.
+pub const MAX_MAP_SCENE_CHARS: usize = 1200;
+/// Characters of one caption in the map at most.
+pub const MAX_SCENE_CHARS: usize = 160;
 
 /// One chat message (`role` is `system`, `user` or `assistant`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -210,19 +217,27 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
                         Stood on, oldest first:\n";
     const MIDDLE: &str = "Not visited yet, nearest first:\n";
     const NONE: &str = "none\n";
+    const CAPTIONED: &str =
+        "\"looks like\": what the robot's captioner said of the view towards a \
+                             waypoint (a model: often right about rooms, sometimes wrong).\n";
     let names: std::collections::HashMap<&str, usize> = waypoint_names(world)
         .into_iter()
         .enumerate()
         .map(|(k, id)| (id, k + 1))
         .collect();
     let name = |id: &str| -> usize { names.get(id).copied().unwrap_or(0) };
+    let captions = map_captions(world);
     let labels = |w: &sfco_shared::msg::Waypoint| -> String {
         let l: Vec<String> = w.labels.iter().map(|l| normalize(l)).collect();
-        if l.is_empty() {
+        let mut out = if l.is_empty() {
             "nothing remembered".into()
         } else {
             l.join(", ")
+        };
+        if let Some(text) = captions.get(w.id.as_str()) {
+            let _ = write!(out, "; looks like \"{text}\"");
         }
+        out
     };
     // One waypoint per line: most lines repeat from one request to the next.
     let visits: Vec<String> = world
@@ -291,7 +306,8 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
     let (mut first, mut last) = (0, frontier.len());
     loop {
         let (v, f) = (&visits[first..], &frontier[..last]);
-        let len = HEAD.len() + MIDDLE.len() + tail.len() + list_len(v) + list_len(f);
+        let len =
+            HEAD.len() + CAPTIONED.len() + MIDDLE.len() + tail.len() + list_len(v) + list_len(f);
         if len <= MAX_MAP_CHARS || (v.is_empty() && f.is_empty()) {
             break;
         }
@@ -309,10 +325,42 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
         }
     };
     let mut out = String::from(HEAD);
+    if !captions.is_empty() {
+        out.insert_str(HEAD.find('\n').map_or(0, |i| i + 1), CAPTIONED);
+    }
     out.push_str(&list(&visits[first..]));
     out.push_str(MIDDLE);
     out.push_str(&list(&frontier[..last]));
     out.push_str(&tail);
+    out
+}
+
+/// The caption shown for each waypoint of the map, cleaned, within
+/// [`MAX_MAP_SCENE_CHARS`] in the order of [`MAX_MAP_SCENE_CHARS`]'s doc.
+fn map_captions(world: &sfco_shared::msg::WorldView) -> std::collections::HashMap<&str, String> {
+    let here = (world.at.as_deref()).and_then(|at| world.visited.iter().rev().find(|w| w.id == at));
+    let ways_on: Vec<&str> =
+        here.map_or_else(Vec::new, |w| w.edges.iter().map(String::as_str).collect());
+    let all = || world.frontier.iter().chain(world.visited.iter().rev());
+    let order = (ways_on.iter())
+        .filter_map(|id| all().find(|w| w.id == *id))
+        .chain(all());
+    let mut out = std::collections::HashMap::new();
+    let mut used = 0;
+    for w in order {
+        let Some(text) = w.scene.as_deref() else {
+            continue;
+        };
+        if out.contains_key(w.id.as_str()) {
+            continue;
+        }
+        let text = clean_text(&text.replace('"', "'"), MAX_SCENE_CHARS);
+        if text.is_empty() || used + text.len() > MAX_MAP_SCENE_CHARS {
+            continue;
+        }
+        used += text.len();
+        out.insert(w.id.as_str(), text);
+    }
     out
 }
 
@@ -406,6 +454,7 @@ mod tests {
             step,
             labels: labels.iter().map(|l| (*l).to_owned()).collect(),
             edges: vec![],
+            scene: None,
         };
         let long = "0123456789abcdef0123456789abcdef";
         let mut b = wp("b", Some(1), &[]);
@@ -460,6 +509,61 @@ mod tests {
         assert!(text.contains("(step 63,"), "the latest visit is kept");
         assert!(!text.contains("(step 0,"), "the oldest visit went first");
         assert!(text.contains("The robot is at #"), "{text}");
+    }
+
+    #[test]
+    fn the_map_shows_captions_ways_on_first_within_their_budget() {
+        use sfco_shared::msg::{Waypoint, WorldView};
+        const KITCHEN: &str = "a kitchen with a stove and a window over the sink, view";
+        let wp = |id: &str, step: Option<u32>, scene: &str| Waypoint {
+            id: id.into(),
+            step,
+            scene: Some(scene.into()),
+            ..Waypoint::default()
+        };
+        let mut here = wp("here", Some(3), "a bedroom with a bed");
+        // The way on from here is a far frontier waypoint.
+        here.edges = vec!["f25".into()];
+        let world = WorldView {
+            visited: (0..3)
+                .map(|i| wp(&format!("v{i}"), Some(i), "a hallway with a \"door\""))
+                .chain([here])
+                .collect(),
+            frontier: (0..30)
+                .map(|i| wp(&format!("f{i}"), None, &format!("{KITCHEN} {i:02}")))
+                .collect(),
+            at: Some("here".into()),
+            reached: vec![],
+        };
+        let text = map_section(&world);
+        assert!(text.len() <= MAX_MAP_CHARS, "{} chars", text.len());
+        let shown: Vec<&str> = (text.lines())
+            .filter_map(|l| {
+                l.split_once("looks like \"")
+                    .map(|(_, c)| c.trim_end_matches('"'))
+            })
+            .collect();
+        let chars: usize = shown.iter().map(|c| c.len()).sum();
+        assert!(
+            chars <= MAX_MAP_SCENE_CHARS && chars > MAX_MAP_SCENE_CHARS - 40,
+            "{chars}"
+        );
+        // The way on is captioned although it is far; so are the nearest frontier
+        // waypoints, but not all thirty.
+        assert!(shown.contains(&format!("{KITCHEN} 25").as_str()), "{text}");
+        assert!(shown.contains(&format!("{KITCHEN} 00").as_str()), "{text}");
+        assert!(!shown.contains(&format!("{KITCHEN} 22").as_str()), "{text}");
+        // Quotes in a caption cannot close the prompt's own.
+        let mut small = world.clone();
+        small.frontier.clear();
+        let text = map_section(&small);
+        assert!(
+            text.contains("looks like \"a hallway with a 'door'\""),
+            "{text}"
+        );
+        // No caption, no mention.
+        small.visited.iter_mut().for_each(|w| w.scene = None);
+        assert!(!map_section(&small).contains("looks like"));
     }
 
     #[test]

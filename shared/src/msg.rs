@@ -21,7 +21,7 @@ use thiserror::Error;
 
 /// Version of the edge-cloud protocol ([`PlanRequest`], [`PlanReply`] and the plan types
 /// inside them); bumped on any change to them. Only this exact version is read.
-pub const CLOUD_PROTOCOL_VERSION: u16 = 6;
+pub const CLOUD_PROTOCOL_VERSION: u16 = 7;
 
 /// Version of the robot protocol (the messages a robot and its operator exchange with the
 /// edge); bumped when one of them gains a field. What each version changed is listed in
@@ -518,6 +518,11 @@ pub struct Waypoint {
     pub labels: Vec<String>,
     /// Known neighbours (waypoint ids).
     pub edges: Vec<String>,
+    /// What the robot's captioner said of the view towards it, the last time it was a
+    /// candidate (None: no captioner, or never seen as one), at most
+    /// [`MAX_SCENE_BYTES`]. Edge-cloud protocol 7.
+    #[serde(default)]
+    pub scene: Option<String>,
 }
 
 /// A subgoal reached, and where.

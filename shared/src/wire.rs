@@ -283,6 +283,39 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_request_with_its_world_round_trips_captioned_or_not() {
+        use crate::msg::{PlanOptions, PlanRequest, Trigger, Waypoint, WorldView};
+        let wp = |id: &str, scene: Option<&str>| Waypoint {
+            id: id.into(),
+            position_m: [1.0, -2.0, 0.0],
+            step: scene.is_none().then_some(3),
+            labels: vec!["sofa".into()],
+            edges: vec!["a".into()],
+            scene: scene.map(str::to_owned),
+        };
+        let req = PlanRequest {
+            robot: "r1".into(),
+            episode: "e".into(),
+            request_id: 4,
+            step: 3,
+            trigger: Trigger::Initial,
+            instruction: "Walk into the kitchen.".into(),
+            history: vec![],
+            perceived: vec![],
+            options: PlanOptions::default(),
+            world: Some(WorldView {
+                visited: vec![wp("a", None)],
+                frontier: vec![wp("b", Some("a kitchen with a stove")), wp("c", None)],
+                at: Some("a".into()),
+                reached: vec![],
+            }),
+        };
+        // bincode is not self-describing: every field is written, a None included.
+        assert_eq!(decode::<PlanRequest>(&encode(&req).unwrap()).unwrap(), req);
+        assert_eq!(decode_json::<PlanRequest>(&encode_json(&req).unwrap()).unwrap(), req);
+    }
+
+    #[test]
     fn rejects_trailing_truncated_version_and_oversize() {
         let mut bytes = encode(&task()).unwrap();
         bytes.push(0);
