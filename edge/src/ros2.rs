@@ -34,6 +34,7 @@ pub struct EdgeNode {
     task: Subscriber<FifoChannelHandler<Sample>>,
     detections: Subscriber<FifoChannelHandler<Sample>>,
     waypoints: Subscriber<FifoChannelHandler<Sample>>,
+    scene: Subscriber<FifoChannelHandler<Sample>>,
     goal: RmwPublisher,
     status: RmwPublisher,
     /// `/diagnostics` (`diagnostic_msgs/DiagnosticArray`), absolute as ROS 2 has it.
@@ -63,6 +64,7 @@ impl EdgeNode {
             .subscriber::<Detection3DArray>(&topics.detections)
             .await?;
         let waypoints = node.subscriber::<PoseArray>(&topics.waypoints).await?;
+        let scene = node.subscriber::<StringMsg>(&topics.scene).await?;
         let goal = node.publisher::<PoseStamped>(&topics.goal).await?;
         let status = node.publisher::<StringMsg>(&topics.status).await?;
         let diagnostics = node.publisher::<DiagnosticArray>(DIAGNOSTICS).await?;
@@ -78,6 +80,7 @@ impl EdgeNode {
             task,
             detections,
             waypoints,
+            scene,
             goal,
             status,
             diagnostics,
@@ -99,13 +102,28 @@ impl EdgeNode {
         }
     }
 
-    /// The next input; `None` once the session is closed. Cancel-safe.
+    /// The next input; `None` once the session is closed. Cancel-safe: a scene text is
+    /// taken in as it arrives (it is kept for its step's detections and waypoints, and
+    /// is no input of its own).
     pub async fn recv(&mut self) -> Option<Input> {
-        let sample = tokio::select! {
-            biased;
-            s = self.task.recv_async() => (0, s.ok()?),
-            s = self.detections.recv_async() => (1, s.ok()?),
-            s = self.waypoints.recv_async() => (2, s.ok()?),
+        let sample = loop {
+            let sample = tokio::select! {
+                biased;
+                s = self.task.recv_async() => (0, s.ok()?),
+                s = self.scene.recv_async() => (3, s.ok()?),
+                s = self.detections.recv_async() => (1, s.ok()?),
+                s = self.waypoints.recv_async() => (2, s.ok()?),
+            };
+            if sample.0 != 3 {
+                break sample;
+            }
+            if let Some(m) = self.adapter.stats.take::<StringMsg>(&sample.1, "scene") {
+                if Self::rejected(self.adapter.scene(&m), "scene").is_none() {
+                    return Some(Input::Dropped);
+                }
+            } else {
+                return Some(Input::Dropped);
+            }
         };
         let input = match sample {
             (0, s) => self

@@ -23,15 +23,38 @@
 //!   the stamp of the observation it answers.
 //! - **Task.** `std_msgs/String` holding the instruction as plain text, or a JSON object
 //!   `{"instruction": ..., "episode": ..., "kind": "r2r" | "reverie"}`.
+//! - **Scene text.** A robot with a captioner publishes, on `sfco/scene`, a
+//!   `std_msgs/String` holding a [`SceneText`] JSON object: the step's stamp, the caption
+//!   of the view ahead, and one caption per pose of that step's `PoseArray`, in its
+//!   order (`null` or `""` for none). Publish it before the step's detections and
+//!   waypoints: they take the captions of their stamp when they arrive, and a scene text
+//!   of a step already played is dropped and counted. A caption over
+//!   [`MAX_SCENE_BYTES`] refuses the whole message (counted); so does one that is not
+//!   the object.
 
 use crate::msgs::{Detection3DArray, Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
 use crate::{Ros2Config, Ros2Stats};
+use sfco_shared::msg::MAX_SCENE_BYTES;
 use sfco_shared::msg::{
     Action, ActionKind, Candidate, Candidates, Detection, Detections, EpisodeReport, Task,
     TaskKind, Telemetry,
 };
 use std::collections::BTreeMap;
 use thiserror::Error;
+
+/// What the robot's captioner says of one step's views (the JSON of `sfco/scene`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneText {
+    /// The step's stamp: that of its `Detection3DArray` and `PoseArray`.
+    pub stamp: Time,
+    /// The caption of the view ahead.
+    #[serde(default)]
+    pub ahead: Option<String>,
+    /// The caption of the view towards each pose of the step's `PoseArray`, in order.
+    #[serde(default)]
+    pub waypoints: Vec<Option<String>>,
+}
 
 /// Steps remembered for pairing and re-sends.
 const MAX_STEPS_KEPT: usize = 16;
@@ -51,6 +74,8 @@ pub enum Rejection {
     Task(String),
     #[error("no task yet")]
     NoTask,
+    #[error("scene: {0}")]
+    Scene(String),
 }
 
 #[derive(Debug, Clone)]
@@ -71,6 +96,8 @@ struct Episode {
     stamps: BTreeMap<u32, u64>,
     /// Step -> the candidates built for it and the poses they came from.
     offered: BTreeMap<u32, (Candidates, Vec<Pose>)>,
+    /// Stamp (ns) -> the scene text of a step not played yet.
+    scenes: BTreeMap<u64, SceneText>,
     waypoints: Vec<Waypoint>,
     /// Robot pose in the odometry frame.
     position_m: [f64; 3],
@@ -258,10 +285,61 @@ impl Adapter {
         })
     }
 
+    /// A scene text (`sfco/scene`): kept for the detections and waypoints of its stamp.
+    pub fn scene(&mut self, msg: &StringMsg) -> Result<(), Rejection> {
+        let refuse = |stats: &mut Ros2Stats, why: String| {
+            stats.rejected_scenes += 1;
+            Rejection::Scene(why)
+        };
+        let text: SceneText = serde_json::from_str(msg.data.trim())
+            .map_err(|e| refuse(&mut self.stats, format!("not a scene text object: {e}")))?;
+        let longest = (text.ahead.iter().chain(text.waypoints.iter().flatten()))
+            .map(String::len)
+            .max()
+            .unwrap_or(0);
+        if longest > MAX_SCENE_BYTES {
+            return Err(refuse(
+                &mut self.stats,
+                format!("a caption has {longest} bytes, over the limit of {MAX_SCENE_BYTES}"),
+            ));
+        }
+        let Some(ns) = text.stamp.to_ns() else {
+            return Err(refuse(
+                &mut self.stats,
+                format!("stamp {:?} is not a valid time", text.stamp),
+            ));
+        };
+        let ep = self.episode()?;
+        if ep.steps.contains_key(&ns)
+            || ep
+                .steps
+                .last_key_value()
+                .is_some_and(|(&last, _)| ns < last)
+        {
+            return Err(refuse(
+                &mut self.stats,
+                format!("stamp {:?} is of a step already played", text.stamp),
+            ));
+        }
+        ep.scenes.insert(ns, text);
+        while ep.scenes.len() > MAX_STEPS_KEPT {
+            ep.scenes.pop_first();
+        }
+        Ok(())
+    }
+
+    /// The scene text kept for `stamp_ns`, if any.
+    fn scene_of(&self, stamp_ns: u64) -> Option<&SceneText> {
+        self.episode.as_ref()?.scenes.get(&stamp_ns)
+    }
+
     /// A `Detection3DArray`: the step's detections.
     pub fn detections(&mut self, msg: &Detection3DArray) -> Result<Detections, Rejection> {
         self.check_frame(&msg.header)?;
         let (step, stamp_ns) = self.step_of(msg.header.stamp)?;
+        let scene = (self.scene_of(stamp_ns))
+            .and_then(|t| t.ahead.clone())
+            .filter(|t| !t.is_empty());
         let mut objects = Vec::with_capacity(msg.detections.len());
         for d in &msg.detections {
             if !d.header.frame_id.is_empty() && d.header.frame_id != self.base_frame {
@@ -296,7 +374,7 @@ impl Adapter {
             objects,
             detect_s: 0.0,
             vision_tokens: 0,
-            scene: None,
+            scene,
         })
     }
 
@@ -306,6 +384,7 @@ impl Adapter {
         let (step, stamp_ns) = self.step_of(msg.header.stamp)?;
         let match_m = self.match_m;
         let robot = self.robot.clone();
+        let scenes = (self.scene_of(stamp_ns)).map_or_else(Vec::new, |t| t.waypoints.clone());
         let ep = self.episode()?;
         if let Some((c, _)) = ep.offered.get(&step) {
             // A re-sent observation: the ids it got the first time.
@@ -315,7 +394,7 @@ impl Adapter {
         let mut cands = Vec::new();
         let mut poses = Vec::new();
         let mut rejected = 0;
-        for pose in &msg.poses {
+        for (k, pose) in msg.poses.iter().enumerate() {
             let p = pose.position;
             if !p.iter().chain(&pose.orientation).all(|v| v.is_finite()) {
                 rejected += 1;
@@ -332,7 +411,7 @@ impl Adapter {
                 elevation_rad,
                 view_labels: Vec::new(),
                 free_m: 0.0,
-                scene: None,
+                scene: scenes.get(k).cloned().flatten().filter(|t| !t.is_empty()),
             });
             poses.push(*pose);
         }
@@ -475,6 +554,75 @@ mod tests {
         assert!((o.bearing_rad - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
         assert_eq!(o.track_id.as_deref(), Some("t7"));
         assert_eq!(a.stats.rejected_detections, 1, "the one without hypotheses");
+    }
+
+    #[test]
+    fn scene_texts_caption_their_steps_views_and_bad_ones_are_counted() {
+        let mut a = adapter();
+        let scene = |sec: i32, ahead: Option<&str>, ways: &[Option<&str>]| StringMsg {
+            data: serde_json::to_string(&SceneText {
+                stamp: Time { sec, nanosec: 0 },
+                ahead: ahead.map(str::to_owned),
+                waypoints: ways.iter().map(|w| w.map(str::to_owned)).collect(),
+            })
+            .unwrap(),
+        };
+        a.scene(&scene(
+            5,
+            Some("a hallway with a door"),
+            &[None, Some("a kitchen"), Some("")],
+        ))
+        .unwrap();
+        let dets = a
+            .detections(&Detection3DArray {
+                header: header(5),
+                detections: vec![],
+            })
+            .unwrap();
+        assert_eq!(dets.scene.as_deref(), Some("a hallway with a door"));
+        // The captions follow the poses' order, the NaN pose dropped in between.
+        let nan = Pose::from_yaw([f64::NAN, 0.0, 0.0], 0.0);
+        let arr = PoseArray {
+            header: header(5),
+            poses: vec![
+                Pose::from_yaw([2.0, 0.0, 0.0], 0.0),
+                nan,
+                Pose::from_yaw([0.0, 3.0, 0.0], 0.0),
+            ],
+        };
+        let c = a.waypoints(&arr).unwrap();
+        let scenes: Vec<Option<&str>> = c.candidates.iter().map(|c| c.scene.as_deref()).collect();
+        assert_eq!(
+            scenes,
+            [None, None],
+            "pose 1 (captioned) was the NaN one; pose 2 is empty"
+        );
+        let arr = PoseArray {
+            header: header(6),
+            poses: vec![Pose::from_yaw([2.0, 0.0, 0.0], 0.0)],
+        };
+        // No scene text for step 1: no captions, as from a robot without a captioner.
+        let c = a.waypoints(&arr).unwrap();
+        assert_eq!(c.candidates[0].scene, None);
+        assert_eq!(a.stats.rejected_scenes, 0);
+        // Refused and counted: a step already played, a 1 MB caption, not the object.
+        let late = a.scene(&scene(5, Some("a kitchen"), &[])).unwrap_err();
+        assert!(late.to_string().contains("already played"), "{late}");
+        let huge = "a kitchen ".repeat(100_000);
+        let long = a.scene(&scene(9, None, &[Some(&huge)])).unwrap_err();
+        assert!(long.to_string().contains("1000000 bytes"), "{long}");
+        let bad = a
+            .scene(&StringMsg {
+                data: "a kitchen".into(),
+            })
+            .unwrap_err();
+        assert!(bad.to_string().contains("not a scene text object"), "{bad}");
+        assert_eq!(a.stats.rejected_scenes, 3);
+        // Scene texts are kept for a bounded number of steps ahead.
+        for sec in 10..10 + 2 * MAX_STEPS_KEPT as i32 {
+            a.scene(&scene(sec, Some("a bedroom"), &[])).unwrap();
+        }
+        assert_eq!(a.episode.as_ref().unwrap().scenes.len(), MAX_STEPS_KEPT);
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! | `sfco/waypoints` | `geometry_msgs/msg/PoseArray` | waypoint generator -> edge |
 //! | `goal_pose` | `geometry_msgs/msg/PoseStamped` | edge -> Nav2 |
 //! | `sfco/status` | `std_msgs/msg/String` (JSON) | edge -> anyone |
+//! | `sfco/scene` | `std_msgs/msg/String` (JSON, [`convert::SceneText`]) | captioner -> edge |
 //!
 //! Relative names resolve under `[ros2] namespace`. Modules:
 //! - [`cdr`]: the CDR codec; [`msgs`]: the messages and their RIHS01 type hashes;
@@ -89,6 +90,9 @@ pub struct Ros2Config {
     pub waypoints_topic: String,
     pub goal_topic: String,
     pub status_topic: String,
+    /// `std_msgs/msg/String`: what the robot's captioner says of the step's views (see
+    /// [`convert::SceneText`]). A robot without a captioner never publishes it.
+    pub scene_topic: String,
     /// A waypoint this close (metres, in the edge's odometry frame) to one seen before
     /// gets that waypoint's id.
     pub waypoint_match_m: f64,
@@ -108,6 +112,7 @@ impl Default for Ros2Config {
             waypoints_topic: "sfco/waypoints".into(),
             goal_topic: "goal_pose".into(),
             status_topic: "sfco/status".into(),
+            scene_topic: "sfco/scene".into(),
             waypoint_match_m: 0.25,
         }
     }
@@ -121,6 +126,7 @@ pub struct Topics {
     pub waypoints: String,
     pub goal: String,
     pub status: String,
+    pub scene: String,
 }
 
 impl Ros2Config {
@@ -156,6 +162,7 @@ impl Ros2Config {
             waypoints: fq(&self.waypoints_topic)?,
             goal: fq(&self.goal_topic)?,
             status: fq(&self.status_topic)?,
+            scene: fq(&self.scene_topic)?,
         })
     }
 }
@@ -164,7 +171,7 @@ impl Ros2Config {
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Ros2Stats {
-    /// Messages received on the three input topics.
+    /// Messages received on the input topics.
     pub received: u32,
     /// Messages that did not decode (CDR, JSON task): dropped.
     pub bad_messages: u32,
@@ -176,6 +183,9 @@ pub struct Ros2Stats {
     pub rejected_detections: u32,
     /// Waypoints dropped (NaN or infinite position).
     pub rejected_waypoints: u32,
+    /// Scene texts refused (not the scene JSON, or a caption over `MAX_SCENE_BYTES`),
+    /// and scene messages of no step played (dropped).
+    pub rejected_scenes: u32,
     /// Inputs that came without an rmw_zenoh attachment (accepted).
     pub no_attachment: u32,
     /// Inputs whose attachment is not rmw_zenoh's 33-byte layout, e.g. the labelled one

@@ -312,7 +312,10 @@ mod tests {
         };
         // bincode is not self-describing: every field is written, a None included.
         assert_eq!(decode::<PlanRequest>(&encode(&req).unwrap()).unwrap(), req);
-        assert_eq!(decode_json::<PlanRequest>(&encode_json(&req).unwrap()).unwrap(), req);
+        assert_eq!(
+            decode_json::<PlanRequest>(&encode_json(&req).unwrap()).unwrap(),
+            req
+        );
     }
 
     #[test]

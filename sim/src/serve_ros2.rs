@@ -10,6 +10,10 @@
 //!
 //! A waypoint's orientation is the heading the robot has on arrival: the direction of
 //! travel, as the simulator turns the agent.
+//!
+//! With the describer on (`--captions true`), the captions of the step's views go out
+//! first, as a `std_msgs/msg/String` on `sfco/scene` ([`sfco_ros2::convert::SceneText`]:
+//! the stamp, the view ahead, one caption per waypoint in the `PoseArray`'s order).
 
 use crate::drive::{Answer, RobotPort};
 use crate::episodes::Episode;
@@ -72,12 +76,13 @@ impl Ros2Args {
     }
 }
 
-/// A simulated ROS 2 robot: its node, three publishers and two subscriptions.
+/// A simulated ROS 2 robot: its node, four publishers and two subscriptions.
 pub struct Ros2Robot {
     cfg: Ros2Config,
     task: RmwPublisher,
     detections: RmwPublisher,
     waypoints: RmwPublisher,
+    scene: RmwPublisher,
     goals: Subscriber<FifoChannelHandler<Sample>>,
     status: Subscriber<FifoChannelHandler<Sample>>,
     last_stamp_ns: u64,
@@ -122,6 +127,26 @@ pub fn to_detection_array(d: &Detections, frame: &str, stamp_ns: u64) -> Detecti
             })
             .collect(),
     }
+}
+
+/// The captions of one step's views as the `sfco/scene` message; None when the robot
+/// captioned nothing.
+pub fn to_scene_text(
+    d: &Detections,
+    c: &Candidates,
+    stamp_ns: u64,
+) -> anyhow::Result<Option<StringMsg>> {
+    if d.scene.is_none() && c.candidates.iter().all(|c| c.scene.is_none()) {
+        return Ok(None);
+    }
+    let text = sfco_ros2::convert::SceneText {
+        stamp: Time::from_ns(stamp_ns),
+        ahead: d.scene.clone(),
+        waypoints: c.candidates.iter().map(|c| c.scene.clone()).collect(),
+    };
+    Ok(Some(StringMsg {
+        data: serde_json::to_string(&text)?,
+    }))
 }
 
 /// The candidates as a `PoseArray`, each facing the way the robot would move.
@@ -177,6 +202,7 @@ impl Ros2Robot {
                 .publisher::<Detection3DArray>(&topics.detections)
                 .await?,
             waypoints: node.publisher::<PoseArray>(&topics.waypoints).await?,
+            scene: node.publisher::<StringMsg>(&topics.scene).await?,
             goals: node.subscriber::<PoseStamped>(&topics.goal).await?,
             status: node.subscriber::<StringMsg>(&topics.status).await?,
             cfg: cfg.clone(),
@@ -212,6 +238,8 @@ impl Ros2Robot {
 
 /// One step's observation as ROS 2 messages, with the candidates a goal must name.
 pub struct Ros2Observation {
+    /// The captions of the step's views, when the robot has any.
+    scene: Option<StringMsg>,
     detections: Detection3DArray,
     waypoints: PoseArray,
     stamp: Time,
@@ -245,6 +273,7 @@ impl RobotPort for Ros2Robot {
         let stamp_ns = self.next_stamp();
         let frame = &self.cfg.base_frame;
         Ok(Ros2Observation {
+            scene: to_scene_text(det, cands, stamp_ns)?,
             detections: to_detection_array(det, frame, stamp_ns),
             waypoints: to_pose_array(cands, frame, stamp_ns),
             stamp: Time::from_ns(stamp_ns),
@@ -253,6 +282,10 @@ impl RobotPort for Ros2Robot {
     }
 
     async fn send(&mut self, sent: &Self::Sent) -> anyhow::Result<()> {
+        // Before its step's observation, which takes the captions of its stamp.
+        if let Some(scene) = &sent.scene {
+            self.scene.put(scene).await?;
+        }
         self.detections.put(&sent.detections).await?;
         self.waypoints.put(&sent.waypoints).await?;
         Ok(())

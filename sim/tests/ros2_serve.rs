@@ -1,6 +1,8 @@
 //! The same episode through the native keys and through ROS 2 (rmw_zenoh) gets the same
 //! trajectory and score: `sfco-cloud`, one `sfco-edge --ros2` and `sfco-sim serve`
-//! (once plain, once `--ros2`) as separate processes on loopback, multicast off.
+//! (once plain, once `--ros2`) as separate processes on loopback, multicast off. With
+//! the describer on, the captions reach the edge over `sfco/scene` as they do over the
+//! native keys.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -61,9 +63,26 @@ fn an_episode_through_ros2_matches_the_native_keys() {
             .unwrap(),
     );
     let episode = "5593_0";
-    let play = |ros2: bool| {
-        let out = base.join(if ros2 { "ros2" } else { "native" });
+    // The shipped settings with the describer on.
+    let sim_shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/sim.toml");
+    let sim_shipped = std::fs::read_to_string(sim_shipped).unwrap();
+    let captioned = sim_shipped.replace("captions = false", "captions = true");
+    assert_ne!(
+        captioned, sim_shipped,
+        "config/sim.toml sets captions = false"
+    );
+    let sim_config = base.join("sim.toml");
+    std::fs::write(&sim_config, captioned).unwrap();
+    let play_with = |ros2: bool, captions: bool| {
+        let out = base.join(format!(
+            "{}{}",
+            if ros2 { "ros2" } else { "native" },
+            if captions { "-captions" } else { "" }
+        ));
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_sfco-sim"));
+        if captions {
+            cmd.arg("--config").arg(&sim_config);
+        }
         cmd.args(["serve", "--robot", &robot, "--split", "r2r_val_seen"])
             .args(["--episode", episode, "--connect", &hub])
             .args(["--no-multicast", "--listen", "tcp/127.0.0.1:0", "--out"])
@@ -81,6 +100,7 @@ fn an_episode_through_ros2_matches_the_native_keys() {
         );
         out
     };
+    let play = |ros2: bool| play_with(ros2, false);
     let native = play(false);
     let ros2 = play(true);
 
@@ -129,6 +149,28 @@ fn an_episode_through_ros2_matches_the_native_keys() {
         rb["note"],
         serde_json::Value::Null,
         "the report came back over ROS 2"
+    );
+
+    // Captioned: the edge puts the captions on its map, and the plan requests carry
+    // them, which the rules planner counts in L-Tok: the same over ROS 2 as natively,
+    // and more than without.
+    let (native_c, ros2_c) = (play_with(false, true), play_with(true, true));
+    let summary = |dir: &Path| read_json(&dir.join("summary.json"));
+    let (c, d) = (summary(&native_c), summary(&ros2_c));
+    assert_eq!(
+        results(&native_c),
+        results(&ros2_c),
+        "the same official results"
+    );
+    for metric in ["SR", "planner_calls", "L_Tok"] {
+        assert_eq!(c[metric], d[metric], "captioned {metric}");
+    }
+    let l_tok = |v: &serde_json::Value| v["L_Tok"].as_f64().unwrap();
+    assert!(
+        l_tok(&d) > l_tok(&b),
+        "captions over ROS 2 reach the plan requests: L-Tok {} with, {} without",
+        l_tok(&d),
+        l_tok(&b)
     );
     std::fs::remove_dir_all(&base).ok();
 }
