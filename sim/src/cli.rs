@@ -202,7 +202,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "TAUS")]
     pub sweep: Option<String>,
     /// [sfco] Ablations at the base tau: chain, object-skill, chain+object-skill,
-    /// bound-psi, memory, object-goal, pacing, clutter, free, world, progress (comma-separated); writes DIR/<no-chain|...>/ and the report
+    /// bound-psi, memory, object-goal, pacing, clutter, free, first-move, world, progress, captions, detr (comma-separated); writes DIR/<no-chain|...>/ and the report
     #[arg(long, value_name = "LIST")]
     pub ablate: Option<String>,
     #[command(flatten)]

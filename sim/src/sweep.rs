@@ -75,6 +75,9 @@ pub enum Setting {
     /// No scene text anywhere: the simulated robot runs no describer (`[detector]
     /// captions = false`), the behaviour before captions.
     NoCaptions,
+    /// No DETR boxes: the simulated robot's detector is the REVERIE boxes alone
+    /// (`[detector] source = "reverie"`), to weigh `both` against.
+    NoDetr,
 }
 
 impl Setting {
@@ -97,6 +100,7 @@ impl Setting {
             Setting::NoWorld => "no-world".into(),
             Setting::NoProgress => "no-progress".into(),
             Setting::NoCaptions => "no-captions".into(),
+            Setting::NoDetr => "no-detr".into(),
         }
     }
 
@@ -108,14 +112,16 @@ impl Setting {
     pub fn apply(&self, base: &RunConfig) -> RunConfig {
         let mut cfg = base.clone();
         self.apply_core(&mut cfg.core);
-        if *self == Setting::NoCaptions {
-            cfg.detector.captions = false;
+        match self {
+            Setting::NoCaptions => cfg.detector.captions = false,
+            Setting::NoDetr => cfg.detector.source = crate::config::DetectorSource::Reverie,
+            _ => {}
         }
         cfg
     }
 
-    /// Sets this setting's knob of the edge core (and nothing else; `no-captions` is the
-    /// simulated robot's, [`Self::apply`]).
+    /// Sets this setting's knob of the edge core (and nothing else; `no-captions` and
+    /// `no-detr` are the simulated robot's, [`Self::apply`]).
     pub fn apply_core(&self, core: &mut CoreConfig) {
         match *self {
             Setting::Tau(t) => core.tau = t,
@@ -173,7 +179,7 @@ impl Setting {
             }
             Setting::NoWorld => core.options.no_world = true,
             Setting::NoProgress => core.bridge.progress_scale = 0.0,
-            Setting::NoCaptions => {}
+            Setting::NoCaptions | Setting::NoDetr => {}
         }
     }
 }
@@ -218,10 +224,11 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "world" | "no-world" => Setting::NoWorld,
             "progress" | "no-progress" => Setting::NoProgress,
             "captions" | "no-captions" => Setting::NoCaptions,
+            "detr" | "no-detr" => Setting::NoDetr,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
-                 clutter, free, first-move, world, progress or captions"
+                 clutter, free, first-move, world, progress, captions or detr"
             ),
         };
         if out.contains(&setting) {
@@ -771,5 +778,21 @@ mod captions_tests {
             ("both", "both")
         );
         assert_eq!(Setting::NoCaptions.name(), "no-captions");
+    }
+
+    #[test]
+    fn no_detr_leaves_the_reverie_boxes_alone_and_says_so() {
+        assert_eq!(
+            parse_ablate("detr,captions").unwrap(),
+            [Setting::NoDetr, Setting::NoCaptions]
+        );
+        let base = run_config(true);
+        let off = Setting::NoDetr.apply(&base);
+        assert_eq!(off.detector.source, DetectorSource::Reverie);
+        assert!(off.detector.captions, "the describer stays on");
+        assert_eq!(off.core, base.core);
+        assert_eq!(SettingFacts::of(&off).detector, "reverie");
+        assert_eq!(Setting::NoDetr.name(), "no-detr");
+        assert!(parse_ablate("detr,no-detr").is_err(), "given twice");
     }
 }
