@@ -91,6 +91,8 @@ fn with_world(reqs: &[PlanRequest]) -> Vec<PlanRequest> {
                     .map(|j| SEEN[(i + j + episode) % SEEN.len()].to_owned())
                     .collect(),
                 edges: vec![],
+
+                scene: None,
             };
             let mut r = reqs[k % reqs.len()].clone();
             r.step = step as u32;
@@ -121,6 +123,7 @@ fn at_caps(reqs: &[PlanRequest], labels: &[&str]) -> Vec<PlanRequest> {
                 edges: (0..MAX_WORLD_EDGES)
                     .map(|j| format!("{:032x}", (k * 1000 + (i + j) % 128) as u128 * 0x9e37_79b9))
                     .collect(),
+                scene: None,
             };
             let mut r = reqs[k].clone();
             r.step = MAX_WORLD_WAYPOINTS as u32;

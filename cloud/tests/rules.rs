@@ -585,6 +585,7 @@ fn cached_counting_equals_a_full_recount_on_1000_val_seen_requests() {
                 .map(|j| LABELS[(k + i + j) % 10].into())
                 .collect(),
             edges: vec![],
+            scene: None,
         };
         let visits = 1 + k % 11;
         r.world = Some(WorldView {
