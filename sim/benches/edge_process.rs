@@ -6,7 +6,11 @@
 //!    processes, the simulator publishing each step's detections and candidates to the
 //!    edge over Zenoh loopback (multicast scouting off), one episode after another.
 //!
-//! Both runs report the edge step as the edge measured it (the step's last input in ->
+//! 3. In-process again with the describer on (`--captions true`): every observation
+//!    carries the captions of the view ahead and of each candidate's view, which the edge
+//!    reads into its perceived graph, its map and its plan requests.
+//!
+//! The runs report the edge step as the edge measured it (the step's last input in ->
 //! the action published), the decision alone within it (bridge, trigger rule,
 //! navigator) and the wait for the inputs; both report the simulator's view too (its last
 //! input published -> the action received, both Zenoh hops). Prints a table, then one
@@ -63,23 +67,29 @@ fn main() {
         .map(|n| vec!["--limit".into(), n.to_string()])
         .unwrap_or_default();
 
-    // 1. In-process.
-    let inproc = dir.join("in-process");
-    eprintln!("in-process: sfco-sim eval --split {split} --agent sfco --robots 1");
-    run(
-        Command::new(sim())
-            .args([
-                "eval", "--split", &split, "--agent", "sfco", "--robots", "1",
-            ])
-            .arg("--no-progress")
-            .args(&limit_args)
-            .arg("--out")
-            .arg(&inproc)
-            .env("RUST_LOG", "warn"),
-        "sfco-sim eval",
-        Duration::from_secs(1800),
-    );
-    let a = read_json(&inproc.join("summary.json"));
+    // 1. In-process, and 3. the same captioned.
+    let in_process = |captions: bool| {
+        let out = dir.join(format!("in-process-captions-{captions}"));
+        eprintln!(
+            "in-process: sfco-sim eval --split {split} --agent sfco --robots 1 --captions {captions}"
+        );
+        run(
+            Command::new(sim())
+                .args([
+                    "eval", "--split", &split, "--agent", "sfco", "--robots", "1",
+                ])
+                .args(["--captions", &captions.to_string(), "--no-progress"])
+                .args(&limit_args)
+                .arg("--out")
+                .arg(&out)
+                .env("RUST_LOG", "warn"),
+            "sfco-sim eval",
+            Duration::from_secs(1800),
+        );
+        read_json(&out.join("summary.json"))
+    };
+    let a = in_process(false);
+    let c = in_process(true);
 
     // 2. Three processes.
     let stats = make_stats(&dir);
@@ -142,7 +152,7 @@ fn main() {
     for key in ["decide_us_p50", "decide_us_p99"] {
         b[format!("edge_{key}")] = edge_stats[key].clone();
     }
-    for s in [&a, &b] {
+    for s in [&a, &b, &c] {
         assert_eq!(s["timed_out"], 0, "an edge stopped answering: {s}");
     }
 
@@ -155,6 +165,7 @@ fn main() {
     for (name, key, s) in [
         ("in-process", "in_process", &a),
         ("own process", "own_process", &b),
+        ("in-process, captions", "in_process_captions", &c),
     ] {
         let mut row = format!("| {name} | {} |", s["episodes"]);
         let mut picked = serde_json::json!({ "episodes": s["episodes"], "SR": s["SR"] });
@@ -168,6 +179,11 @@ fn main() {
         println!("{row}");
         json[key] = picked;
     }
+    // What the captions cost the edge, in this one run.
+    let p99 = |s: &serde_json::Value| s["edge_step_us_p99"].as_f64().unwrap_or(f64::NAN);
+    let ratio = p99(&c) / p99(&a);
+    println!("edge step p99 with captions / without: {ratio:.2}");
+    json["captions_step_p99_ratio"] = serde_json::json!(ratio);
     println!("{json}");
     std::fs::remove_dir_all(&dir).ok();
 }
