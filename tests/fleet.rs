@@ -4,36 +4,16 @@
 //! scouting off, every wait bounded. The binaries are the workspace's own (built by
 //! `cargo test --workspace`, next to this test's executable).
 
+#[path = "common/procs.rs"]
+mod procs;
 #[path = "common/zenohd.rs"]
 mod zenohd;
 
+use procs::{bin, Guard};
+
 use serde_json::Value;
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// A workspace binary, next to the test executable's `deps/` folder.
-fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the workspace first (cargo build --workspace)",
-        path.display()
-    );
-    path
-}
-
-/// Kills the process when dropped, whatever happens.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn client_args(port: u16) -> Vec<String> {
     [

@@ -85,12 +85,19 @@ async fn alive(
 
 /// The first reply on `key` parsed as `T`, or None when nothing valid comes within
 /// `timeout`.
+///
+/// Replies are taken as they come (no consolidation): zenoh's default holds them until
+/// every route has answered, and a peer edge whose router has just gone keeps routing
+/// queries to it for a while, so its own answer would wait out the timeout.
 async fn ask<T: serde::de::DeserializeOwned>(
     session: &Session,
     key: &str,
     timeout: Duration,
 ) -> Option<T> {
-    let get = session.get(key).timeout(timeout);
+    let get = session
+        .get(key)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(timeout);
     let replies = tokio::time::timeout(timeout, get).await.ok()?.ok()?;
     let deadline = tokio::time::Instant::now() + timeout;
     while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {

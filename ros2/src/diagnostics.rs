@@ -74,6 +74,7 @@ pub fn key_values(stats: &RobotStats) -> Vec<(String, String)> {
         ),
         ("last_action", opt(stats.last_action.clone())),
         ("degraded", stats.degraded.to_string()),
+        ("planner_calls", stats.planner_calls.to_string()),
         ("fallbacks", stats.fallbacks.to_string()),
         ("episodes", stats.episodes.to_string()),
         ("steps", stats.steps.to_string()),

@@ -19,6 +19,9 @@ pub struct RobotStats {
     pub last_action: Option<String>,
     /// True while no planner replica is alive and the edge plans locally.
     pub degraded: bool,
+    /// Plans received, from the cloud or the local planner: `planner_calls - fallbacks`
+    /// came from the cloud.
+    pub planner_calls: u64,
     /// Plans made by the local planner because the cloud did not answer.
     pub fallbacks: u64,
     /// Episodes finished, steps taken, messages rejected, replies that came too late.

@@ -472,6 +472,7 @@ impl EdgeLoop {
             last_confidence: live.confidence.map(f64::from),
             last_action: self.last_action.clone(),
             degraded: self.client.live_replicas().is_empty(),
+            planner_calls: u64::from(self.stats.planner_calls + running.planner_calls),
             fallbacks: u64::from(self.stats.fallbacks + running.fallbacks),
             episodes: u64::from(self.stats.episodes),
             steps: u64::from(self.stats.steps + running.steps),

@@ -101,6 +101,8 @@ pub struct LiveStats {
     pub steps: u32,
     /// `C_t` of the latest step with a trace mark.
     pub confidence: Option<f32>,
+    /// Plans received, from the cloud or the local planner.
+    pub planner_calls: u32,
     /// Plans the local planner made.
     pub fallbacks: u32,
     /// Plan replies dropped as stale.
@@ -231,6 +233,7 @@ impl EpisodeCore {
         LiveStats {
             steps: self.nav.steps(),
             confidence: self.report.trace.last().map(|m| m.confidence),
+            planner_calls: self.report.planner_calls,
             fallbacks: self.report.fallbacks,
             stale_replies: self.report.stale_replies,
         }
