@@ -82,7 +82,22 @@ pub fn zenoh_config(args: &NetArgs) -> Result<zenoh::Config, NetError> {
     if args.no_multicast {
         set(&mut cfg, "scouting/multicast/enabled", "false".into())?;
     }
+    if !is_set(&cfg, "connect/retry") {
+        set(&mut cfg, "connect/retry", RECONNECT.into())?;
+    }
     Ok(cfg)
+}
+
+/// How a session retries a link it lost, unless the config file says: after 250 ms, then
+/// every 500 ms, then every second. Zenoh's own default waits 1 s, then doubles up to
+/// 4 s, so an edge or a replica finds a router that was down for a few seconds up to 4 s
+/// after it is back; with this, within a second.
+pub const RECONNECT: &str =
+    "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2.0 }";
+
+/// Whether `key` has a value in `cfg` (zenoh's defaults leave it null).
+fn is_set(cfg: &zenoh::Config, key: &str) -> bool {
+    cfg.get_json(key).is_ok_and(|v| v != "null")
 }
 
 fn load(path: &Path) -> Result<zenoh::Config, NetError> {
@@ -184,5 +199,33 @@ pub async fn wait_for_token(
             return Ok(false);
         }
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn links_are_retried_within_a_second_unless_the_file_says_otherwise() {
+        let cfg = zenoh_config(&NetArgs::default()).unwrap();
+        let retry: serde_json::Value =
+            serde_json::from_str(&cfg.get_json("connect/retry").unwrap()).unwrap();
+        assert_eq!(retry["period_init_ms"], 250, "{retry}");
+        assert_eq!(retry["period_max_ms"], 1000, "{retry}");
+
+        let dir = std::env::temp_dir().join(format!("sfco-net-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("retry.json5");
+        std::fs::write(&file, "{ connect: { retry: { period_max_ms: 8000 } } }").unwrap();
+        let cfg = zenoh_config(&NetArgs {
+            zenoh_config: Some(file),
+            ..NetArgs::default()
+        })
+        .unwrap();
+        let retry: serde_json::Value =
+            serde_json::from_str(&cfg.get_json("connect/retry").unwrap()).unwrap();
+        assert_eq!(retry["period_max_ms"], 8000, "{retry}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
