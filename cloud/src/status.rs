@@ -111,30 +111,53 @@ async fn ask<T: serde::de::DeserializeOwned>(
     None
 }
 
-/// Asks every one of `ids` for its stats (on `key(id)`) at once, each within `timeout`.
-async fn ask_all<T: serde::de::DeserializeOwned + Send + 'static>(
+/// Asks every one of `ids` at once (`ask(id)`, itself bounded by twice `timeout`), and
+/// waits for the answers at most three times `timeout` in all. Every id comes back, in
+/// the order given: None when its answer did not come in time (or its task failed).
+async fn ask_all<T, F, Fut>(ids: Vec<String>, timeout: Duration, ask: F) -> Vec<(String, Option<T>)>
+where
+    T: Send + 'static,
+    F: Fn(String) -> Fut,
+    Fut: std::future::Future<Output = Option<T>> + Send + 'static,
+{
+    let mut tasks = tokio::task::JoinSet::new();
+    for id in &ids {
+        let asked = ask(id.clone());
+        let id = id.clone();
+        tasks.spawn(async move { (id, asked.await) });
+    }
+    let mut answers = std::collections::HashMap::new();
+    let deadline = tokio::time::Instant::now() + timeout * 3;
+    while let Ok(Some(joined)) = tokio::time::timeout_at(deadline, tasks.join_next()).await {
+        if let Ok((id, stats)) = joined {
+            answers.insert(id, stats);
+        }
+    }
+    // Dropping the set aborts the tasks still running.
+    ids.into_iter()
+        .map(|id| {
+            let stats = answers.remove(&id).flatten();
+            (id, stats)
+        })
+        .collect()
+}
+
+/// The stats of `id` on `key(id)`, within `timeout`.
+fn stats_of<T: serde::de::DeserializeOwned + Send + 'static>(
     session: &Session,
-    ids: Vec<String>,
     key: fn(&str) -> Result<String, keys::KeyError>,
     timeout: Duration,
-) -> Vec<(String, Option<T>)> {
-    let mut tasks = tokio::task::JoinSet::new();
-    for id in ids {
-        let s = session.clone();
-        tasks.spawn(async move {
-            let stats = match key(&id) {
-                Ok(k) => ask::<T>(&s, &k, timeout).await,
+) -> impl Fn(String) -> std::pin::Pin<Box<dyn std::future::Future<Output = Option<T>> + Send>> {
+    let session = session.clone();
+    move |id| {
+        let session = session.clone();
+        Box::pin(async move {
+            match key(&id) {
+                Ok(k) => ask::<T>(&session, &k, timeout).await,
                 Err(_) => None,
-            };
-            (id, stats)
-        });
+            }
+        })
     }
-    let mut out = Vec::new();
-    // Each task is bounded by `timeout` twice over (the get, then its replies).
-    while let Ok(Some(Ok(r))) = tokio::time::timeout(timeout * 3, tasks.join_next()).await {
-        out.push(r);
-    }
-    out
 }
 
 /// Asks every live replica and robot for its stats at once, each within `timeout`.
@@ -155,16 +178,16 @@ pub async fn gather(session: &Session, timeout: Duration) -> Result<FleetStatus,
     .await?;
     let state = |ok: bool| if ok { State::Ok } else { State::Unresponsive };
     let mut out = FleetStatus::default();
-    for (id, stats) in
-        ask_all::<ServeStats>(session, replica_ids, keys::planner_stats, timeout).await
-    {
+    let replica_stats = stats_of::<ServeStats>(session, keys::planner_stats, timeout);
+    for (id, stats) in ask_all(replica_ids, timeout, replica_stats).await {
         out.replicas.push(Replica {
             state: state(stats.is_some()),
             id,
             stats,
         });
     }
-    for (id, stats) in ask_all::<RobotStats>(session, robot_ids, keys::robot_stats, timeout).await {
+    let robot_stats = stats_of::<RobotStats>(session, keys::robot_stats, timeout);
+    for (id, stats) in ask_all(robot_ids, timeout, robot_stats).await {
         out.robots.push(Robot {
             state: state(stats.is_some()),
             id,
@@ -274,6 +297,37 @@ pub fn render_table(status: &FleetStatus) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[tokio::test]
+    async fn a_member_whose_answer_never_comes_is_listed_without_stats() {
+        let timeout = Duration::from_millis(50);
+        let t0 = std::time::Instant::now();
+        let got = ask_all(
+            vec!["hangs".to_owned(), "answers".to_owned(), "fails".to_owned()],
+            timeout,
+            |id: String| async move {
+                match id.as_str() {
+                    "answers" => Some(7),
+                    "fails" => None,
+                    // Past every bound: the task is still running when the wait ends.
+                    _ => {
+                        tokio::time::sleep(Duration::from_secs(3600)).await;
+                        Some(0)
+                    }
+                }
+            },
+        )
+        .await;
+        assert_eq!(
+            got,
+            [
+                ("hangs".to_owned(), None),
+                ("answers".to_owned(), Some(7)),
+                ("fails".to_owned(), None)
+            ]
+        );
+        assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+    }
 
     #[test]
     fn the_table_lists_every_member_and_marks_the_silent_ones() {
