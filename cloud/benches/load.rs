@@ -14,6 +14,12 @@
 //! of the router; `direct`, robots are clients of the cloud's peer session (the old
 //! bench); `peer`, robots are peers (gossip meshes them with each other).
 //! `SFCO_LOAD_COUNT=uncached` recounts the whole prompt on every call (the old path).
+//! `SFCO_LOAD_METRICS` (default `off,on`) runs each topology once per setting, one after
+//! the other: `on` is `sfco-cloud --metrics`, the replica also serving `GET /metrics`,
+//! which the bench scrapes every 100 ms during the measured window; `off` serves none.
+//! The replica records its metrics either way (the `stats` queryable reads them). With
+//! `SFCO_LOAD_ROUNDS=N` (default 1) the settings alternate N times, and a last line per
+//! topology gives each setting's p99 over all its rounds.
 //! Each robot sends `SFCO_LOAD_WARMUP` (2) uncounted requests first.
 //! Each robot plans episodes of two requests (the default threshold's rate), each
 //! episode with an R2R train instruction of its own (`../shared/data`, or `$SFCO_DATA`),
@@ -21,6 +27,7 @@
 //! within an episode, as in a fleet.
 
 use anyhow::{anyhow, Result};
+use sfco_cloud::metrics::Metrics;
 use sfco_cloud::service::{self, percentile, ServiceConfig};
 use sfco_net as net;
 use sfco_planner::RulesConfig;
@@ -212,13 +219,76 @@ fn router_config(port: u16) -> Result<zenoh::Config> {
 
 async fn run() -> Result<()> {
     let modes = std::env::var("SFCO_LOAD_MODE").unwrap_or_else(|_| "router,direct".into());
+    let settings = std::env::var("SFCO_LOAD_METRICS").unwrap_or_else(|_| "off,on".into());
+    let settings: Vec<bool> = settings
+        .split(',')
+        .map(|s| match s.trim() {
+            "on" => Ok(true),
+            "off" => Ok(false),
+            other => Err(anyhow!("SFCO_LOAD_METRICS: {other:?} is not on or off")),
+        })
+        .collect::<Result<_>>()?;
+    let rounds = env_or("SFCO_LOAD_ROUNDS", 1);
     for mode in modes.split(',') {
-        run_mode(Mode::parse(mode)?).await?;
+        let mode = Mode::parse(mode)?;
+        let mut pooled: Vec<(bool, Vec<f64>)> = settings.iter().map(|&m| (m, vec![])).collect();
+        for _ in 0..rounds {
+            for (metrics, rtt) in pooled.iter_mut() {
+                rtt.extend(run_mode(mode, *metrics).await?);
+            }
+        }
+        if rounds > 1 || settings.len() > 1 {
+            let line: Vec<String> = pooled
+                .iter()
+                .map(|(m, rtt)| {
+                    format!(
+                        "metrics {}: p50 {:.3} ms, p99 {:.3} ms over {} replies",
+                        if *m { "on" } else { "off" },
+                        percentile(rtt, 50.0),
+                        percentile(rtt, 99.0),
+                        rtt.len()
+                    )
+                })
+                .collect();
+            println!(
+                "{} over {rounds} round(s): {}\n",
+                mode.name(),
+                line.join("; ")
+            );
+        }
     }
     Ok(())
 }
 
-async fn run_mode(mode: Mode) -> Result<()> {
+/// Scrapes `GET /metrics` on `addr` every 100 ms until `stop`; the number of scrapes.
+async fn scrape(addr: std::net::SocketAddr, mut stop: tokio::sync::watch::Receiver<bool>) -> u64 {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut scrapes = 0;
+    while !*stop.borrow() {
+        let got = async {
+            let mut s = tokio::net::TcpStream::connect(addr).await?;
+            s.write_all(b"GET /metrics HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n")
+                .await?;
+            let mut body = Vec::new();
+            s.read_to_end(&mut body).await?;
+            std::io::Result::Ok(body.starts_with(b"HTTP/1.1 200"))
+        }
+        .await;
+        match got {
+            Ok(true) => scrapes += 1,
+            other => eprintln!("scrape /metrics: {other:?}"),
+        }
+        tokio::select! {
+            () = tokio::time::sleep(Duration::from_millis(100)) => {}
+            _ = stop.changed() => {}
+        }
+    }
+    scrapes
+}
+
+/// One run of `mode`, with the `/metrics` endpoint served and scraped or not: the round
+/// trips of the replies.
+async fn run_mode(mode: Mode, with_metrics: bool) -> Result<Vec<f64>> {
     let robots = env_or("SFCO_LOAD_ROBOTS", 32) as usize;
     let requests = env_or("SFCO_LOAD_REQUESTS", 50);
     let gap = Duration::from_millis(env_or("SFCO_LOAD_GAP_MS", 0));
@@ -262,13 +332,33 @@ async fn run_mode(mode: Mode) -> Result<()> {
     };
     let cloud = zenoh::open(cloud_cfg).await.map_err(|e| anyhow!(e))?;
     let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-    let svc = tokio::spawn(service::serve(
+    let metrics = Arc::new(Metrics::new("load", &planner.name()));
+    // `--metrics 127.0.0.1:0`: the endpoint, and a scraper that starts with the robots.
+    let http = match with_metrics {
+        true => {
+            let listener = sfco_cloud::metrics::bind("127.0.0.1:0".parse()?).await?;
+            let addr = listener.local_addr()?;
+            let mut stop = stop_tx.subscribe();
+            let server = tokio::spawn(sfco_cloud::metrics::serve_http(
+                listener,
+                metrics.clone(),
+                async move {
+                    let _ = stop.wait_for(|s| *s).await;
+                },
+            ));
+            Some((addr, server))
+        }
+        false => None,
+    };
+    let svc = tokio::spawn(service::serve_metered(
         cloud.clone(),
         ServiceConfig {
             replica: "load".into(),
             ..ServiceConfig::default()
         },
         planner,
+        None,
+        metrics,
         async move {
             let _ = stop_rx.wait_for(|s| *s).await;
         },
@@ -292,6 +382,9 @@ async fn run_mode(mode: Mode) -> Result<()> {
         })
         .collect();
     barrier.wait().await;
+    let scraper = http
+        .as_ref()
+        .map(|(addr, _)| tokio::spawn(scrape(*addr, stop_tx.subscribe())));
     let t0 = Instant::now();
     let cpu0 = cpu_time_s();
     let mut rtt = Vec::new();
@@ -304,6 +397,13 @@ async fn run_mode(mode: Mode) -> Result<()> {
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_time_s() - cpu0;
     let _ = stop_tx.send(true);
+    let scrapes = match scraper {
+        Some(s) => Some(s.await?),
+        None => None,
+    };
+    if let Some((_, server)) = http {
+        server.await?;
+    }
     let stats = svc.await.map_err(|e| anyhow!(e))??;
     cloud.close().await.map_err(|e| anyhow!(e))?;
     if let Some(router) = router {
@@ -312,7 +412,7 @@ async fn run_mode(mode: Mode) -> Result<()> {
 
     let total = robots as u64 * requests;
     println!(
-        "load: {robots} robots ({}) x {requests} requests after {warmup} warm-up (gap {} ms, timeout {} ms, {} counting, {} build)",
+        "load: {robots} robots ({}) x {requests} requests after {warmup} warm-up (gap {} ms, timeout {} ms, {} counting, {} build, {})",
         mode.name(),
         gap.as_millis(),
         timeout.as_millis(),
@@ -321,6 +421,10 @@ async fn run_mode(mode: Mode) -> Result<()> {
             "debug"
         } else {
             "release"
+        },
+        match scrapes {
+            Some(n) => format!("--metrics, /metrics scraped {n} times"),
+            None => "no --metrics".into(),
         }
     );
     println!(
@@ -348,7 +452,7 @@ async fn run_mode(mode: Mode) -> Result<()> {
         cpu / (rtt.len().max(1) as f64) * 1e6,
         stats.latency_ms_p50 * 1e3,
     );
-    Ok(())
+    Ok(rtt)
 }
 
 /// User plus system CPU time of this process so far, seconds.

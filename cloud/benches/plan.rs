@@ -7,7 +7,12 @@
 //! on the frontier, whose map the prompt renders and counts). The parts: the planner's
 //! body alone, and the counting alone (prompt + reply). At the world's caps (64 waypoints
 //! stood on and 64 on the frontier, 12 labels and 8 neighbours each): the body, which
-//! aligns the instruction's landmarks with the 64 visits, and the whole call.
+//! aligns the instruction's landmarks with the 64 visits, and the whole call. The cost
+//! of the replica's metrics, in the same run: the cached call alone
+//! (`plan_now_o200k_cached`) and through what the service records per request
+//! (`plan_now_o200k_cached_metered`: the in-flight gauge, the outcome counter, the
+//! latency histogram and the token counters of [`sfco_cloud::metrics::Metrics`]), while
+//! another thread encodes `/metrics` every 100 ms as a busy Prometheus would.
 //!
 //! ```text
 //! cargo bench --workspace --bench plan
@@ -17,13 +22,16 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use sfco_benchdata::{load_r2r, resolve_data_dir};
+use sfco_cloud::metrics::{Metrics, Outcome};
 use sfco_cloud::tokens::{O200k, O200kUncached};
 use sfco_cloud::Local;
 use sfco_planner::prompt::build_messages;
 use sfco_planner::reply::render_reply;
 use sfco_planner::{Planner, RulesConfig, RulesPlanner, TokenCounter};
 use sfco_shared::msg::{PlanOptions, PlanRequest, SeenObject, Trigger};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 const SEEN: [&str; 8] = [
     "door", "table", "chair", "sofa", "lamp", "picture", "stairs", "bed",
@@ -163,11 +171,37 @@ fn bench(c: &mut Criterion) {
     let plans: Vec<_> = reqs.iter().map(|r| cached.plan_now(r).unwrap()).collect();
 
     let mut g = c.benchmark_group("plan");
-    for (name, local) in [("o200k_cached", &cached), ("o200k_uncached", &uncached)] {
-        stream(&mut g, &format!("plan_now_{name}"), &reqs, |r| {
-            local.plan_now(r).unwrap()
-        });
-    }
+    stream(&mut g, "plan_now_o200k_cached", &reqs, |r| {
+        cached.plan_now(r).unwrap()
+    });
+    // The same call, recorded as the service records a request, with /metrics scraped.
+    let metrics = Arc::new(Metrics::new("bench", "rules"));
+    let scraping = Arc::new(AtomicBool::new(true));
+    let scraper = {
+        let (metrics, scraping) = (metrics.clone(), scraping.clone());
+        std::thread::spawn(move || {
+            while scraping.load(Ordering::Relaxed) {
+                black_box(metrics.encode().unwrap());
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })
+    };
+    stream(&mut g, "plan_now_o200k_cached_metered", &reqs, |r| {
+        let arrived = Instant::now();
+        let _in_flight = metrics.start();
+        let plan = cached.plan_now(r).unwrap();
+        metrics.finish(Outcome::Ok, arrived.elapsed());
+        metrics.tokens(
+            u64::from(plan.usage.prompt_tokens),
+            u64::from(plan.usage.completion_tokens),
+        );
+        plan
+    });
+    scraping.store(false, Ordering::Relaxed);
+    scraper.join().unwrap();
+    stream(&mut g, "plan_now_o200k_uncached", &reqs, |r| {
+        uncached.plan_now(r).unwrap()
+    });
     // With the world of the episode so far: its map is counted too. Requests in order,
     // so that an episode's plans follow each other.
     let world_reqs = with_world(&reqs);
