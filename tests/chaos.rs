@@ -5,7 +5,8 @@
 //!
 //! Each edge is a peer that connects to the router and listens on a loopback port of its
 //! own, where its simulator (and this test's watcher) connect as clients: killing the
-//! router cuts edge <-> cloud only, as on a robot whose sensors sit next to its edge.
+//! router cuts edge <-> cloud only, as on a robot whose sensors sit next to its edge (a
+//! client cannot take clients in zenoh 1.10: "north-north client-client configuration").
 //! robot1 speaks the native keys; robot2 is a ROS 2 robot (`--ros2` on both sides) whose
 //! `/diagnostics` the test reads too.
 //!
@@ -75,10 +76,15 @@ fn replica(id: &str, router: u16, logs: &Path) -> Guard {
     )
 }
 
-/// An edge: a peer of the router that listens on `own` for its robot.
+/// An edge: a peer of the router that listens on its own port for its robot. Gossip is
+/// off, as between robots on machines of their own: the two edges do not link up.
 fn edge(robot: &Robot, router: u16, logs: &Path) -> Guard {
+    let config = logs.join("edge.json5");
+    std::fs::write(&config, "{ scouting: { gossip: { enabled: false } } }").unwrap();
     let mut cmd = Command::new(bin("sfco-edge"));
     cmd.args(["--robot", robot.id, "--no-multicast"])
+        .arg("--zenoh-config")
+        .arg(&config)
         .args(["--listen", &endpoint(robot.port)])
         .args(["--connect", &endpoint(router)])
         .args(robot.ros2_args())

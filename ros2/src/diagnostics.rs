@@ -138,6 +138,29 @@ mod tests {
     }
 
     #[test]
+    fn no_detections_is_an_error_from_the_threshold_on_and_only_while_an_episode_runs() {
+        let stats = RobotStats::default();
+        let at = |since: Option<f64>| status("n", &stats, period(0, since));
+        let below = at(Some(4.99));
+        assert_eq!(
+            (below.level, below.message.as_str()),
+            (Level::Ok as u8, "planning in the cloud")
+        );
+        let error = at(Some(5.0));
+        assert_eq!(error.level, Level::Error as u8);
+        assert_eq!(error.message, "no detections for 5 s");
+        assert_eq!(at(Some(3600.0)).message, "no detections for 3600 s");
+        // No episode running (or none expected yet): never an error, however long.
+        assert_eq!(at(None).level, Level::Ok as u8);
+        // The threshold is the caller's.
+        let longer = Period {
+            no_detections_s: 30.0,
+            ..period(0, Some(29.0))
+        };
+        assert_eq!(status("n", &stats, longer).level, Level::Ok as u8);
+    }
+
+    #[test]
     fn the_pairs_are_the_stats_queryables_fields() {
         let pairs = key_values(&RobotStats::default());
         let keys: Vec<&str> = pairs.iter().map(|(k, _)| k.as_str()).collect();
