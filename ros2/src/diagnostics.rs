@@ -74,6 +74,7 @@ pub fn key_values(stats: &RobotStats) -> Vec<(String, String)> {
         ),
         ("last_action", opt(stats.last_action.clone())),
         ("degraded", stats.degraded.to_string()),
+        ("planner_calls", stats.planner_calls.to_string()),
         ("fallbacks", stats.fallbacks.to_string()),
         ("episodes", stats.episodes.to_string()),
         ("steps", stats.steps.to_string()),
@@ -134,6 +135,29 @@ mod tests {
             "no detections for 7 s; degraded: no planner replica alive, using the local \
              planner; 2 inputs rejected in the last period"
         );
+    }
+
+    #[test]
+    fn no_detections_is_an_error_from_the_threshold_on_and_only_while_an_episode_runs() {
+        let stats = RobotStats::default();
+        let at = |since: Option<f64>| status("n", &stats, period(0, since));
+        let below = at(Some(4.99));
+        assert_eq!(
+            (below.level, below.message.as_str()),
+            (Level::Ok as u8, "planning in the cloud")
+        );
+        let error = at(Some(5.0));
+        assert_eq!(error.level, Level::Error as u8);
+        assert_eq!(error.message, "no detections for 5 s");
+        assert_eq!(at(Some(3600.0)).message, "no detections for 3600 s");
+        // No episode running (or none expected yet): never an error, however long.
+        assert_eq!(at(None).level, Level::Ok as u8);
+        // The threshold is the caller's.
+        let longer = Period {
+            no_detections_s: 30.0,
+            ..period(0, Some(29.0))
+        };
+        assert_eq!(status("n", &stats, longer).level, Level::Ok as u8);
     }
 
     #[test]
