@@ -28,26 +28,22 @@ fn client_args(port: u16) -> Vec<String> {
 }
 
 fn replica(id: &str, port: u16) -> Guard {
-    Guard(
+    Guard::spawn(
         Command::new(bin("sfco-cloud"))
             .args(["--replica", id])
             .args(client_args(port))
             .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
+            .stdout(Stdio::null()),
     )
 }
 
 fn robot(id: &str, port: u16) -> Guard {
-    Guard(
+    Guard::spawn(
         Command::new(bin("sfco-edge"))
             .args(["--robot", id])
             .args(client_args(port))
             .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
+            .stdout(Stdio::null()),
     )
 }
 
