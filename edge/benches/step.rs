@@ -2,7 +2,9 @@
 //! perceived graph, the bridge, the trigger rule and the navigator), alone and with the
 //! wire codec on both sides (detections + candidates in, action out), at step 10 of an
 //! episode with a 5-subgoal plan, 20 detected objects and 6 candidates; `core_act` once
-//! more without the navigator's topological memory, for the ratio in one run.
+//! more without the navigator's topological memory, for the ratio in one run; `act` and
+//! `trigger_and_act` once more with captions (`_captions`: the view ahead and each
+//! candidate's view described, as the simulator's describer sends them).
 //!
 //! A counting global allocator gives the allocations of one step first (printed as
 //! `allocations per step`), measured on the same warmed core as the timings.
@@ -117,6 +119,27 @@ fn plan() -> Plan {
 
 /// Step `step`'s observation: 20 objects (a rotating subset of the labels, so the bridge
 /// sees change) and 6 candidates around the agent, none of them the chain's first target.
+/// Captions as BLIP writes them (`../shared/data/captions/`): about 50 characters a view.
+const SCENES: [&str; 6] = [
+    "a hallway with a door and a carpeted floor",
+    "a kitchen with a stove and a refrigerator",
+    "a living room with a couch and a television",
+    "a bedroom with a bed and a blue chair",
+    "a staircase leading up to a second floor",
+    "a bathroom with a sink and a mirror",
+];
+
+/// [`observation`] as a robot with a captioner sends it: a caption of the view ahead and
+/// of each candidate's view.
+fn captioned(step: u32) -> (Detections, Candidates) {
+    let (mut det, mut cands) = observation(step);
+    det.scene = Some(SCENES[step as usize % SCENES.len()].into());
+    for (k, c) in cands.candidates.iter_mut().enumerate() {
+        c.scene = Some(SCENES[(k + step as usize) % SCENES.len()].into());
+    }
+    (det, cands)
+}
+
 fn observation(step: u32) -> (Detections, Candidates) {
     let objects = (0..20)
         .map(|i| {
@@ -171,6 +194,11 @@ fn observation(step: u32) -> (Detections, Candidates) {
 
 /// A core that has its plan and has acted on `WARM_STEPS` observations.
 fn warm(cfg: &CoreConfig) -> EpisodeCore {
+    warm_on(cfg, observation)
+}
+
+/// [`warm`] on the observations `observe` makes.
+fn warm_on(cfg: &CoreConfig, observe: fn(u32) -> (Detections, Candidates)) -> EpisodeCore {
     let mut cfg = cfg.clone();
     cfg.navigator.max_moves_per_subgoal = 1_000;
     cfg.navigator.max_steps = 1_000;
@@ -183,7 +211,7 @@ fn warm(cfg: &CoreConfig) -> EpisodeCore {
             let fx = core.on_plan(id, &plan(), PlanSource::Cloud, 0.001);
             pending = fx.request.map(|r| r.request_id);
         }
-        let (det, cands) = observation(step);
+        let (det, cands) = observe(step);
         let fx = core.on_observation(&det, cands);
         pending = fx.request.map(|r| r.request_id);
     }
@@ -255,6 +283,18 @@ fn bench(c: &mut Criterion) {
             b.iter_batched(
                 || (warm(cfg), cands.clone()),
                 |(mut core, cands)| black_box(core.on_observation(black_box(&det), cands)),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    // The same steps with captions (the view ahead and each candidate's), warmed on
+    // captioned observations: what the describer costs the edge.
+    let (cap_det, cap_cands) = captioned(WARM_STEPS);
+    for (name, cfg) in [("act", &act), ("trigger_and_act", &trigger)] {
+        g.bench_function(format!("core_{name}_captions"), |b| {
+            b.iter_batched(
+                || (warm_on(cfg, captioned), cap_cands.clone()),
+                |(mut core, cands)| black_box(core.on_observation(black_box(&cap_det), cands)),
                 BatchSize::SmallInput,
             )
         });

@@ -15,7 +15,7 @@
 //!
 //! Without captions nothing changes.
 
-use sfco_planner::places::{word_labels, Places};
+use sfco_planner::places::{Places, Scene};
 use sfco_shared::graph::PerceivedObject;
 use sfco_shared::msg::{Candidate, Detections};
 
@@ -49,8 +49,8 @@ pub fn read_scenes(
         let Some(text) = c.scene.as_deref() else {
             continue;
         };
-        let rooms = places.in_text(text);
-        for label in rooms.iter().cloned().chain(word_labels(text)) {
+        let Scene { rooms, labels } = places.read(text);
+        for label in rooms.iter().cloned().chain(labels) {
             if !c.view_labels.contains(&label) {
                 c.view_labels.push(label);
             }

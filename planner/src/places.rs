@@ -8,7 +8,8 @@
 
 use crate::lexicon::Lexicon;
 use sfco_shared::labels;
-use std::collections::BTreeMap;
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashSet};
 use std::sync::OnceLock;
 
 /// Longest room phrase, words.
@@ -18,6 +19,9 @@ const MAX_WORDS: usize = 3;
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Places {
     rooms: BTreeMap<String, String>,
+    /// The first word of every phrase of singular words that names a room, itself or
+    /// through a synonym: a caption's phrase starting with another word is not looked up.
+    starts: HashSet<String>,
 }
 
 impl Places {
@@ -30,7 +34,14 @@ impl Places {
                 .entry(labels::normalize(word))
                 .or_insert_with(|| room.clone());
         }
-        Places { rooms }
+        let first = |phrase: &str| phrase.split(' ').next().unwrap_or_default().to_owned();
+        let mut starts: HashSet<String> = rooms.keys().map(|k| first(k)).collect();
+        for (phrase, canon) in labels::synonyms() {
+            if rooms.contains_key(*canon) {
+                starts.insert(first(phrase));
+            }
+        }
+        Places { rooms, starts }
     }
 
     /// The places of the shipped lexicon ([`Lexicon::builtin`]), built once.
@@ -49,17 +60,38 @@ impl Places {
     /// "room"; "dining room" is not also "room").
     pub fn in_text(&self, text: &str) -> Vec<String> {
         let words = words(text);
+        self.rooms_in(&singulars(&words))
+    }
+
+    /// A caption read once: its rooms ([`Places::in_text`]) and its [`word_labels`].
+    pub fn read(&self, text: &str) -> Scene {
+        let words = words(text);
+        let singular = singulars(&words);
+        Scene {
+            rooms: self.rooms_in(&singular),
+            labels: labels_of(&words, &singular),
+        }
+    }
+
+    /// The rooms of a caption's words, given as their singulars.
+    fn rooms_in(&self, singular: &[Cow<'_, str>]) -> Vec<String> {
         let mut out: Vec<String> = Vec::new();
+        let mut phrase = String::new();
         let mut i = 0;
-        while i < words.len() {
-            let hit = (1..=MAX_WORDS.min(words.len() - i)).rev().find_map(|n| {
-                let phrase = labels::normalize(&words[i..i + n].join(" "));
-                self.room(&phrase).map(|r| (n, r.to_owned()))
+        while i < singular.len() {
+            if !self.starts.contains(singular[i].as_ref()) {
+                i += 1;
+                continue;
+            }
+            let hit = (1..=MAX_WORDS.min(singular.len() - i)).rev().find_map(|n| {
+                join_into(&mut phrase, &singular[i..i + n]);
+                let canon = labels::synonym(&phrase).unwrap_or(&phrase);
+                self.room(canon).map(|r| (n, r))
             });
             match hit {
                 Some((n, room)) => {
-                    if !out.contains(&room) {
-                        out.push(room);
+                    if !out.iter().any(|r| r == room) {
+                        out.push(room.to_owned());
                     }
                     i += n;
                 }
@@ -86,23 +118,59 @@ pub fn scene_labels(places: &Places, text: &str) -> Vec<String> {
 /// gives `sofa` and "night stand" gives `nightstand`), each once. Words of one or two
 /// letters and the caption's function words are left out.
 pub fn word_labels(text: &str) -> Vec<String> {
-    let words: Vec<String> = words(text)
-        .into_iter()
-        .filter(|w| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
+    let words = words(text);
+    labels_of(&words, &singulars(&words))
+}
+
+/// What [`Places::read`] makes of a caption.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Scene {
+    /// The rooms it names, in order of first mention, each once.
+    pub rooms: Vec<String>,
+    /// Its [`word_labels`].
+    pub labels: Vec<String>,
+}
+
+/// The [`word_labels`] of a caption's `words`, whose singulars are `singular`.
+fn labels_of(words: &[String], singular: &[Cow<'_, str>]) -> Vec<String> {
+    let kept: Vec<&str> = (words.iter().zip(singular))
+        .filter(|(w, _)| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
+        .map(|(_, s)| s.as_ref())
         .collect();
     let mut out: Vec<String> = Vec::new();
-    let mut push = |label: String| {
-        if !label.is_empty() && !out.contains(&label) {
-            out.push(label);
+    let mut push = |phrase: &str| {
+        let label = labels::synonym(phrase).unwrap_or(phrase);
+        if !label.is_empty() && !out.iter().any(|l| l == label) {
+            out.push(label.to_owned());
         }
     };
-    for pair in words.windows(2) {
-        push(labels::normalize(&pair.join(" ")));
+    let mut phrase = String::new();
+    for pair in kept.windows(2) {
+        join_into(&mut phrase, pair);
+        push(&phrase);
     }
-    for w in &words {
-        push(labels::normalize(w));
+    for w in &kept {
+        push(w);
     }
     out
+}
+
+/// Each word's singular, once: [`labels::normalize`] of a phrase of [`words`] is the
+/// [`labels::synonym`] of their singulars joined by spaces, so a caption's phrases are
+/// looked up without normalising each of them again.
+fn singulars(words: &[String]) -> Vec<Cow<'_, str>> {
+    words.iter().map(|w| labels::singular(w)).collect()
+}
+
+/// `words` joined by single spaces, into `out` (cleared first).
+fn join_into<S: AsRef<str>>(out: &mut String, words: &[S]) {
+    out.clear();
+    for (k, w) in words.iter().enumerate() {
+        if k > 0 {
+            out.push(' ');
+        }
+        out.push_str(w.as_ref());
+    }
 }
 
 /// The words a captioner joins its nouns with; never a landmark.
@@ -114,7 +182,13 @@ const FUNCTION_WORDS: &[&str] = &[
 /// Lower-case words of letters (and inner apostrophes dropped).
 fn words(text: &str) -> Vec<String> {
     text.split(|c: char| !c.is_alphabetic() && c != '\'')
-        .map(|w| w.replace('\'', "").to_lowercase())
+        .map(|w| {
+            let mut word = String::with_capacity(w.len());
+            for c in w.chars().filter(|c| *c != '\'') {
+                word.extend(c.to_lowercase());
+            }
+            word
+        })
         .filter(|w| !w.is_empty())
         .collect()
 }
@@ -155,6 +229,121 @@ mod tests {
         }
         for not in ["with", "and", "a", "room"] {
             assert!(!l.iter().any(|x| x == not), "{not} not in {l:?}");
+        }
+    }
+
+    /// `in_text` and `word_labels` as they were written first: every phrase normalised
+    /// on its own. The ones above must give the same labels.
+    fn in_text_by_normalize(p: &Places, text: &str) -> Vec<String> {
+        let words = words(text);
+        let mut out: Vec<String> = Vec::new();
+        let mut i = 0;
+        while i < words.len() {
+            let hit = (1..=MAX_WORDS.min(words.len() - i)).rev().find_map(|n| {
+                let phrase = labels::normalize(&words[i..i + n].join(" "));
+                p.room(&phrase).map(|r| (n, r.to_owned()))
+            });
+            match hit {
+                Some((n, room)) => {
+                    if !out.contains(&room) {
+                        out.push(room);
+                    }
+                    i += n;
+                }
+                None => i += 1,
+            }
+        }
+        out
+    }
+
+    fn word_labels_by_normalize(text: &str) -> Vec<String> {
+        let words: Vec<String> = words(text)
+            .into_iter()
+            .filter(|w| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
+            .collect();
+        let mut out: Vec<String> = Vec::new();
+        let phrases = (words.windows(2).map(|p| p.join(" "))).chain(words.iter().cloned());
+        for label in phrases.map(|p| labels::normalize(&p)) {
+            if !label.is_empty() && !out.contains(&label) {
+                out.push(label);
+            }
+        }
+        out
+    }
+
+    /// Words of captions: rooms and their synonyms (some of two or three words),
+    /// plurals, irregular plurals, synonyms of objects, function words.
+    const VOCABULARY: &[&str] = &[
+        "a",
+        "the",
+        "with",
+        "and",
+        "room",
+        "living",
+        "dining",
+        "powder",
+        "rest",
+        "restroom",
+        "restrooms",
+        "washroom",
+        "bathroom",
+        "bathrooms",
+        "bedroom",
+        "kitchen",
+        "kitchens",
+        "hallway",
+        "hall",
+        "hallways",
+        "stairs",
+        "staircase",
+        "night",
+        "stand",
+        "stands",
+        "couch",
+        "couches",
+        "sofa",
+        "shelves",
+        "knives",
+        "people",
+        "women",
+        "glasses",
+        "boxes",
+        "chairs",
+        "table",
+        "tables",
+        "laundry",
+        "family",
+        "closet",
+        "walk",
+        "in",
+        "blue",
+        "Kitchen",
+        "LIVING",
+        "ROOM",
+        "men's",
+        "it's",
+        "bus",
+        "glass",
+        "tv",
+    ];
+
+    proptest::proptest! {
+        #[test]
+        fn phrases_of_singulars_read_as_normalised_phrases(
+            picks in proptest::collection::vec(0..VOCABULARY.len(), 0..12),
+            seps in proptest::collection::vec(0usize..4, 12),
+        ) {
+            let mut text = String::new();
+            for (k, i) in picks.iter().enumerate() {
+                text.push_str(VOCABULARY[*i]);
+                text.push_str([" ", ", ", " - ", "  "][seps[k]]);
+            }
+            let p = Places::builtin();
+            proptest::prop_assert_eq!(p.in_text(&text), in_text_by_normalize(p, &text), "{}", text);
+            proptest::prop_assert_eq!(word_labels(&text), word_labels_by_normalize(&text), "{}", text);
+            let scene = p.read(&text);
+            proptest::prop_assert_eq!(scene.rooms, p.in_text(&text));
+            proptest::prop_assert_eq!(scene.labels, word_labels(&text));
         }
     }
 }

@@ -6,8 +6,8 @@
 //! canonical label (`couch` -> `sofa`, `fridge` -> `refrigerator`, `staircase` ->
 //! `stairs`, `television` -> `tv`, ...).
 
-/// Phrase-level synonyms, applied after singularisation. Sorted by key (checked in a test)
-/// so lookup is a binary search.
+/// Phrase-level synonyms, applied after singularisation. Sorted by key (checked in a test),
+/// each key once.
 const SYNONYMS: &[(&str, &str)] = &[
     ("arm chair", "armchair"),
     ("art", "picture"),
@@ -141,13 +141,28 @@ pub fn normalize(raw: &str) -> String {
             }
             phrase.push_str(&singular(word));
         }
-        if let Ok(i) = SYNONYMS.binary_search_by(|(k, _)| (*k).cmp(phrase.as_str())) {
+        if let Some(canon) = synonym(&phrase) {
             // Reuses the phrase's buffer when the canonical form fits.
             phrase.clear();
-            phrase.push_str(SYNONYMS[i].1);
+            phrase.push_str(canon);
         }
         phrase
     })
+}
+
+/// The canonical form a phrase of lower-case singular words stands for, when it is a
+/// synonym (`normalize` is this after cleaning and [`singular`]).
+pub fn synonym(phrase: &str) -> Option<&'static str> {
+    // Hashed once: every caption word and phrase is looked up here on the edge's step.
+    static TABLE: std::sync::OnceLock<std::collections::HashMap<&str, &str>> =
+        std::sync::OnceLock::new();
+    let table = TABLE.get_or_init(|| SYNONYMS.iter().copied().collect());
+    table.get(phrase).copied()
+}
+
+/// The synonym table: (phrase of singular words, canonical form).
+pub fn synonyms() -> &'static [(&'static str, &'static str)] {
+    SYNONYMS
 }
 
 #[cfg(test)]
