@@ -4,9 +4,10 @@
 //! of the view towards each candidate (`Candidate::scene`). The edge reads them with the
 //! lexicon's room table ([`sfco_planner::places`]):
 //!
-//! - each candidate's view labels gain the caption's labels (its rooms and its words,
-//!   normalised), so a candidate whose view "is a kitchen with a stove" scores for the
-//!   kitchen and the stove;
+//! - each candidate's view labels gain the rooms its caption names; where the navigator
+//!   scores a candidate by its view it also reads the caption's words, normalised
+//!   (`navigator::explore`), so a candidate whose view "is a kitchen with a stove" scores
+//!   for the kitchen and the stove;
 //! - the perceived graph gains one node per room named: at the candidate's position for a
 //!   candidate's view, and where the robot stands for the view ahead. So "into the
 //!   kitchen" is reached when the view ahead says kitchen, the navigator heads for a
@@ -15,7 +16,7 @@
 //!
 //! Without captions nothing changes.
 
-use sfco_planner::places::{Places, Scene};
+use sfco_planner::places::Places;
 use sfco_shared::graph::PerceivedObject;
 use sfco_shared::msg::{Candidate, Detections};
 
@@ -49,10 +50,10 @@ pub fn read_scenes(
         let Some(text) = c.scene.as_deref() else {
             continue;
         };
-        let Scene { rooms, labels } = places.read(text);
-        for label in rooms.iter().cloned().chain(labels) {
-            if !c.view_labels.contains(&label) {
-                c.view_labels.push(label);
+        let rooms = places.in_text(text);
+        for room in &rooms {
+            if !c.view_labels.contains(room) {
+                c.view_labels.push(room.clone());
             }
         }
         for room in rooms {
@@ -113,9 +114,8 @@ mod tests {
             .iter()
             .all(|o| o.last_seen == 3 && o.score == PLACE_SCORE));
         assert_eq!(objects[1].position_m, cands[0].position_m);
-        for want in ["kitchen", "stove", "refrigerator"] {
-            assert!(cands[0].view_labels.iter().any(|l| l == want), "{want}");
-        }
+        // The caption's other words are the navigator's to read (`navigator::explore`).
+        assert_eq!(cands[0].view_labels, ["kitchen"]);
         assert!(cands[1].view_labels.is_empty());
     }
 

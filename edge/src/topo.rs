@@ -282,11 +282,11 @@ impl TopoMap {
         radius_m: f32,
     ) -> sfco_shared::msg::WorldView {
         use sfco_shared::msg::{Waypoint, WorldView};
+        let grid = Grid::of(&self.objects, radius_m);
         let waypoint = |i: usize, step: Option<u32>| {
             let n = &self.nodes[i];
-            let mut near: Vec<(f32, &str)> = self
-                .objects
-                .iter()
+            let mut near: Vec<(f32, &str)> = (grid.around(n.position_m))
+                .map(|k| &self.objects[k])
                 .map(|o| (planar(o.position_m, n.position_m), o.label.as_str()))
                 .filter(|(d, _)| *d <= radius_m)
                 .collect();
@@ -377,6 +377,63 @@ impl TopoMap {
     }
 }
 
+/// The map's objects bucketed in square cells about as wide as the radius looked within, so
+/// that the objects near a point are found in the 3 x 3 cells around it rather than by
+/// a scan of every object (the world view looks around up to 128 waypoints).
+enum Grid {
+    Cells {
+        cell_m: f32,
+        cells: HashMap<(i64, i64), Vec<usize>>,
+    },
+    /// A radius that is not a positive finite number: every object.
+    All(usize),
+}
+
+impl Grid {
+    fn of(objects: &[MapObject], radius_m: f32) -> Grid {
+        if !(radius_m.is_finite() && radius_m > 0.0) {
+            return Grid::All(objects.len());
+        }
+        // A little wider than the radius: two points within it are never two cells
+        // apart, however their coordinates round.
+        let cell_m = radius_m * 1.01;
+        let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        for (k, o) in objects.iter().enumerate() {
+            cells
+                .entry(Self::cell(o.position_m, cell_m))
+                .or_default()
+                .push(k);
+        }
+        Grid::Cells { cell_m, cells }
+    }
+
+    fn cell(p: [f32; 3], cell_m: f32) -> (i64, i64) {
+        // `as` saturates: a far point lands in an edge cell, and the distance check
+        // that follows decides.
+        (
+            (p[0] / cell_m).floor() as i64,
+            (p[1] / cell_m).floor() as i64,
+        )
+    }
+
+    /// The indices of every object within one cell of `p`'s, which holds every object
+    /// within the radius of `p`, and more.
+    fn around(&self, p: [f32; 3]) -> Box<dyn Iterator<Item = usize> + '_> {
+        match self {
+            Grid::All(n) => Box::new(0..*n),
+            Grid::Cells { cell_m, cells } => {
+                let (cx, cy) = Self::cell(p, *cell_m);
+                Box::new((-1..=1).flat_map(move |dx| {
+                    (-1..=1).flat_map(move |dy| {
+                        let key = (cx.saturating_add(dx), cy.saturating_add(dy));
+                        cells.get(&key).into_iter().flatten().copied()
+                    })
+                }))
+            }
+        }
+    }
+}
+
 pub fn planar(a: [f32; 3], b: [f32; 3]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
@@ -384,6 +441,7 @@ pub fn planar(a: [f32; 3], b: [f32; 3]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::{prop_oneof, Just};
     use sfco_shared::graph::PerceivedObject;
 
     fn cand(id: &str, x: f32, y: f32) -> Candidate {
@@ -408,6 +466,27 @@ mod tests {
             bearing_rad: y.atan2(x),
             elevation_rad: 0.0,
             last_seen: 0,
+        }
+    }
+
+    proptest::proptest! {
+        /// The grid finds exactly the objects a scan of all of them finds within the
+        /// radius, wherever the point and whatever the radius.
+        #[test]
+        fn the_grid_finds_what_a_scan_finds(
+            points in proptest::collection::vec((-60.0f32..60.0, -60.0f32..60.0), 0..200),
+            at in (-60.0f32..60.0, -60.0f32..60.0),
+            radius_m in prop_oneof![Just(1.0f32), 0.01f32..8.0, Just(0.0), Just(f32::NAN)],
+        ) {
+            let objects: Vec<MapObject> = (points.iter())
+                .map(|&(x, y)| MapObject { label: "o".into(), position_m: [x, y, 0.0] })
+                .collect();
+            let p = [at.0, at.1, 0.0];
+            let within = |k: &usize| planar(objects[*k].position_m, p) <= radius_m;
+            let mut found: Vec<usize> = Grid::of(&objects, radius_m).around(p).filter(within).collect();
+            found.sort_unstable();
+            let scan: Vec<usize> = (0..objects.len()).filter(within).collect();
+            proptest::prop_assert_eq!(found, scan);
         }
     }
 

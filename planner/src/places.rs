@@ -63,16 +63,6 @@ impl Places {
         self.rooms_in(&singulars(&words))
     }
 
-    /// A caption read once: its rooms ([`Places::in_text`]) and its [`word_labels`].
-    pub fn read(&self, text: &str) -> Scene {
-        let words = words(text);
-        let singular = singulars(&words);
-        Scene {
-            rooms: self.rooms_in(&singular),
-            labels: labels_of(&words, &singular),
-        }
-    }
-
     /// The rooms of a caption's words, given as their singulars.
     fn rooms_in(&self, singular: &[Cow<'_, str>]) -> Vec<String> {
         let mut out: Vec<String> = Vec::new();
@@ -120,15 +110,6 @@ pub fn scene_labels(places: &Places, text: &str) -> Vec<String> {
 pub fn word_labels(text: &str) -> Vec<String> {
     let words = words(text);
     labels_of(&words, &singulars(&words))
-}
-
-/// What [`Places::read`] makes of a caption.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Scene {
-    /// The rooms it names, in order of first mention, each once.
-    pub rooms: Vec<String>,
-    /// Its [`word_labels`].
-    pub labels: Vec<String>,
 }
 
 /// The [`word_labels`] of a caption's `words`, whose singulars are `singular`.
@@ -341,9 +322,6 @@ mod tests {
             let p = Places::builtin();
             proptest::prop_assert_eq!(p.in_text(&text), in_text_by_normalize(p, &text), "{}", text);
             proptest::prop_assert_eq!(word_labels(&text), word_labels_by_normalize(&text), "{}", text);
-            let scene = p.read(&text);
-            proptest::prop_assert_eq!(scene.rooms, p.in_text(&text));
-            proptest::prop_assert_eq!(scene.labels, word_labels(&text));
         }
     }
 }

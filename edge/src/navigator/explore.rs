@@ -246,8 +246,9 @@ impl Navigator {
     }
 
     /// The best current candidate. A candidate's view is the perceived objects in it
-    /// (see `in_view`) and its own view labels; its clutter, the perceived
-    /// objects within `near_candidate_m` of it.
+    /// (see `in_view`), its own view labels (with the rooms its caption names) and the
+    /// words of its caption; its clutter, the perceived objects within
+    /// `near_candidate_m` of it.
     fn explore_candidates(
         &mut self,
         scorer: &ExploreScorer,
@@ -257,12 +258,15 @@ impl Navigator {
         let near = self.cfg.near_candidate_m;
         let scored: Vec<(f32, usize)> = (cands.iter().enumerate())
             .map(|(i, c)| {
+                // The caption's words are read here only, where they are scored.
+                let words = caption_words(c);
                 let way = WayOn {
                     bearing_rad: c.bearing_rad,
                     labels: (g.objects.iter())
                         .filter(|o| self.in_view(o, c))
                         .map(|o| o.label.as_str())
                         .chain(c.view_labels.iter().map(String::as_str))
+                        .chain(words.iter().map(String::as_str))
                         .collect(),
                     clutter: if scorer.counts_clutter() {
                         (g.objects.iter())
@@ -293,6 +297,17 @@ impl Navigator {
         wrap_angle(o.bearing_rad - c.bearing_rad).abs() <= self.cfg.view_half_angle_rad
             || planar(o.position_m, c.position_m) <= self.cfg.near_candidate_m
     }
+}
+
+/// The [`word_labels`](sfco_planner::places::word_labels) of a candidate's caption that
+/// are not among its view labels already, in order.
+fn caption_words(c: &Candidate) -> Vec<String> {
+    let Some(text) = c.scene.as_deref() else {
+        return Vec::new();
+    };
+    let mut words = sfco_planner::places::word_labels(text);
+    words.retain(|w| !c.view_labels.contains(w));
+    words
 }
 
 /// The candidate index of the highest finite score; ties to the smaller candidate id.
@@ -339,6 +354,30 @@ mod tests {
     use crate::navigator::fixtures::*;
     use crate::navigator::{Decision, NavigatorConfig};
     use sfco_shared::msg::Skill;
+
+    #[test]
+    fn a_candidate_is_scored_on_the_words_of_its_caption() {
+        let mut nav = navigator(NavigatorConfig {
+            memory: false,
+            ..policy_cfg()
+        });
+        nav.set_plan(&plan(&[
+            ("refrigerator", Skill::Approach, &[]),
+            ("refrigerator", Skill::Stop, &[]),
+        ]));
+        // Two ways on alike but for the caption of the second (the fridge is nowhere
+        // perceived): the caption's words lead.
+        let mut cands = [cand("plain", 0.4, 2.0, 0.0), cand("said", -0.4, 2.0, 0.0)];
+        cands[1].scene = Some("a kitchen with a stove and a fridge".into());
+        let s = nav.decide("a", &graph(vec![]), &cands);
+        assert_eq!(s.decision, Decision::Move { index: 1 });
+        let words = caption_words(&cands[1]);
+        assert!(words.iter().any(|w| w == "refrigerator"), "{words:?}");
+        assert!(caption_words(&cands[0]).is_empty());
+        // A word already among the view labels is not read twice.
+        cands[1].view_labels = vec!["stove".into()];
+        assert!(!caption_words(&cands[1]).iter().any(|w| w == "stove"));
+    }
 
     #[test]
     fn the_first_move_pays_no_path_cost_later_moves_do() {
