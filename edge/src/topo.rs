@@ -377,26 +377,23 @@ impl TopoMap {
     }
 }
 
-/// The map's objects bucketed in square cells about as wide as the radius looked within, so
-/// that the objects near a point are found in the 3 x 3 cells around it rather than by
-/// a scan of every object (the world view looks around up to 128 waypoints).
-enum Grid {
-    Cells {
-        cell_m: f32,
-        cells: HashMap<(i64, i64), Vec<usize>>,
-    },
-    /// A radius that is not a positive finite number: every object.
-    All(usize),
+/// The map's objects bucketed in square cells about as wide as the radius looked within,
+/// so that the objects near a point are found in the 3 x 3 cells around it rather than
+/// by a scan of every object (the world view looks around up to 128 waypoints).
+struct Grid {
+    cell_m: f32,
+    cells: HashMap<(i64, i64), Vec<usize>>,
 }
 
 impl Grid {
     fn of(objects: &[MapObject], radius_m: f32) -> Grid {
-        if !(radius_m.is_finite() && radius_m > 0.0) {
-            return Grid::All(objects.len());
-        }
         // A little wider than the radius: two points within it are never two cells
-        // apart, however their coordinates round.
-        let cell_m = radius_m * 1.01;
+        // apart, however their coordinates round. A radius that is not a positive
+        // finite number puts every object in one cell (the distance check decides).
+        let cell_m = match radius_m.is_finite() && radius_m > 0.0 {
+            true => radius_m * 1.01,
+            false => f32::INFINITY,
+        };
         let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
         for (k, o) in objects.iter().enumerate() {
             cells
@@ -404,12 +401,12 @@ impl Grid {
                 .or_default()
                 .push(k);
         }
-        Grid::Cells { cell_m, cells }
+        Grid { cell_m, cells }
     }
 
     fn cell(p: [f32; 3], cell_m: f32) -> (i64, i64) {
-        // `as` saturates: a far point lands in an edge cell, and the distance check
-        // that follows decides.
+        // `as` saturates (and takes NaN to 0): a far point lands in an edge cell, and
+        // the distance check that follows decides.
         (
             (p[0] / cell_m).floor() as i64,
             (p[1] / cell_m).floor() as i64,
@@ -418,19 +415,15 @@ impl Grid {
 
     /// The indices of every object within one cell of `p`'s, which holds every object
     /// within the radius of `p`, and more.
-    fn around(&self, p: [f32; 3]) -> Box<dyn Iterator<Item = usize> + '_> {
-        match self {
-            Grid::All(n) => Box::new(0..*n),
-            Grid::Cells { cell_m, cells } => {
-                let (cx, cy) = Self::cell(p, *cell_m);
-                Box::new((-1..=1).flat_map(move |dx| {
-                    (-1..=1).flat_map(move |dy| {
-                        let key = (cx.saturating_add(dx), cy.saturating_add(dy));
-                        cells.get(&key).into_iter().flatten().copied()
-                    })
-                }))
-            }
-        }
+    fn around(&self, p: [f32; 3]) -> impl Iterator<Item = usize> + '_ {
+        let (cx, cy) = Self::cell(p, self.cell_m);
+        (-1..=1_i64)
+            .flat_map(move |dx| (-1..=1_i64).map(move |dy| (dx, dy)))
+            .filter_map(move |(dx, dy)| {
+                (self.cells).get(&(cx.saturating_add(dx), cy.saturating_add(dy)))
+            })
+            .flatten()
+            .copied()
     }
 }
 

@@ -113,9 +113,9 @@ pub fn word_labels(text: &str) -> Vec<String> {
 }
 
 /// The [`word_labels`] of a caption's `words`, whose singulars are `singular`.
-fn labels_of(words: &[String], singular: &[Cow<'_, str>]) -> Vec<String> {
+fn labels_of(words: &[Cow<'_, str>], singular: &[Cow<'_, str>]) -> Vec<String> {
     let kept: Vec<&str> = (words.iter().zip(singular))
-        .filter(|(w, _)| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
+        .filter(|(w, _)| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_ref()))
         .map(|(_, s)| s.as_ref())
         .collect();
     let mut out: Vec<String> = Vec::new();
@@ -139,7 +139,7 @@ fn labels_of(words: &[String], singular: &[Cow<'_, str>]) -> Vec<String> {
 /// Each word's singular, once: [`labels::normalize`] of a phrase of [`words`] is the
 /// [`labels::synonym`] of their singulars joined by spaces, so a caption's phrases are
 /// looked up without normalising each of them again.
-fn singulars(words: &[String]) -> Vec<Cow<'_, str>> {
+fn singulars<'a>(words: &'a [Cow<'_, str>]) -> Vec<Cow<'a, str>> {
     words.iter().map(|w| labels::singular(w)).collect()
 }
 
@@ -160,17 +160,23 @@ const FUNCTION_WORDS: &[&str] = &[
     "with", "filled", "sitting", "standing", "close", "view", "room",
 ];
 
-/// Lower-case words of letters (and inner apostrophes dropped).
-fn words(text: &str) -> Vec<String> {
+/// Lower-case words of letters (and inner apostrophes dropped); a word that is already
+/// so (most of a captioner's) is borrowed, not copied.
+fn words(text: &str) -> Vec<Cow<'_, str>> {
     text.split(|c: char| !c.is_alphabetic() && c != '\'')
-        .map(|w| {
-            let mut word = String::with_capacity(w.len());
-            for c in w.chars().filter(|c| *c != '\'') {
-                word.extend(c.to_lowercase());
-            }
-            word
-        })
         .filter(|w| !w.is_empty())
+        .filter_map(|w| {
+            let word = if w.chars().all(char::is_lowercase) {
+                Cow::Borrowed(w)
+            } else {
+                let mut word = String::with_capacity(w.len());
+                for c in w.chars().filter(|c| *c != '\'') {
+                    word.extend(c.to_lowercase());
+                }
+                Cow::Owned(word)
+            };
+            (!word.is_empty()).then_some(word)
+        })
         .collect()
 }
 
@@ -213,10 +219,17 @@ mod tests {
         }
     }
 
-    /// `in_text` and `word_labels` as they were written first: every phrase normalised
-    /// on its own. The ones above must give the same labels.
+    /// `in_text` and `word_labels` as they were written first: every word copied, every
+    /// phrase normalised on its own. The ones above must give the same labels.
+    fn words_copied(text: &str) -> Vec<String> {
+        text.split(|c: char| !c.is_alphabetic() && c != '\'')
+            .map(|w| w.replace('\'', "").to_lowercase())
+            .filter(|w| !w.is_empty())
+            .collect()
+    }
+
     fn in_text_by_normalize(p: &Places, text: &str) -> Vec<String> {
-        let words = words(text);
+        let words = words_copied(text);
         let mut out: Vec<String> = Vec::new();
         let mut i = 0;
         while i < words.len() {
@@ -238,7 +251,7 @@ mod tests {
     }
 
     fn word_labels_by_normalize(text: &str) -> Vec<String> {
-        let words: Vec<String> = words(text)
+        let words: Vec<String> = words_copied(text)
             .into_iter()
             .filter(|w| w.len() > 2 && !FUNCTION_WORDS.contains(&w.as_str()))
             .collect();
