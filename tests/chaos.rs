@@ -246,18 +246,7 @@ async fn until<T>(what: &str, limit: Duration, mut f: impl FnMut() -> Option<T>)
 
 /// `sfco-cloud status --json` as a client of `port`, once.
 fn status(port: u16) -> Value {
-    let out = Command::new(bin("sfco-cloud"))
-        .args(["status", "--mode", "client", "--no-multicast"])
-        .args(["--connect", &endpoint(port), "--json", "--timeout", "1000"])
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "sfco-cloud status failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    procs::status(port, 1000).0
 }
 
 /// The robot row `id` of a status, when listed and answering.

@@ -9,23 +9,11 @@ mod procs;
 #[path = "common/zenohd.rs"]
 mod zenohd;
 
-use procs::{bin, Guard};
+use procs::{bin, client_args, status, Guard};
 
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn client_args(port: u16) -> Vec<String> {
-    [
-        "--mode",
-        "client",
-        "--no-multicast",
-        "--connect",
-        &format!("tcp/127.0.0.1:{port}"),
-    ]
-    .map(String::from)
-    .to_vec()
-}
 
 fn replica(id: &str, port: u16) -> Guard {
     Guard::spawn(
@@ -45,31 +33,6 @@ fn robot(id: &str, port: u16) -> Guard {
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null()),
     )
-}
-
-/// `sfco-cloud status --json --timeout MS` once: its JSON and how long it took.
-fn status(port: u16, timeout_ms: u64) -> (Value, Duration) {
-    let t0 = Instant::now();
-    let out = Command::new(bin("sfco-cloud"))
-        .arg("status")
-        .args(client_args(port))
-        .args(["--json", "--timeout", &timeout_ms.to_string()])
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    let took = t0.elapsed();
-    assert!(
-        out.status.success(),
-        "sfco-cloud status failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let json = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "status --json is not JSON ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    });
-    (json, took)
 }
 
 /// The (id, state) rows of one list of a status.

@@ -5,6 +5,45 @@ use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
+/// The zenoh arguments of a client of the router on 127.0.0.1:`port` (multicast off).
+pub fn client_args(port: u16) -> Vec<String> {
+    [
+        "--mode",
+        "client",
+        "--no-multicast",
+        "--connect",
+        &format!("tcp/127.0.0.1:{port}"),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// `sfco-cloud status --json --timeout MS` once, as a client of the router on `port`:
+/// its JSON and how long it took.
+pub fn status(port: u16, timeout_ms: u64) -> (serde_json::Value, Duration) {
+    let t0 = Instant::now();
+    let out = Command::new(bin("sfco-cloud"))
+        .arg("status")
+        .args(client_args(port))
+        .args(["--json", "--timeout", &timeout_ms.to_string()])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let took = t0.elapsed();
+    assert!(
+        out.status.success(),
+        "sfco-cloud status failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "status --json is not JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    });
+    (json, took)
+}
+
 /// A workspace binary, next to the test executable's `deps/` folder.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap();
