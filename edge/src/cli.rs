@@ -68,6 +68,10 @@ pub struct RunArgs {
     /// --out FILE`)
     #[arg(long, value_name = "FILE")]
     pub pacing: Option<PathBuf>,
+    /// A trigger model file instead of the embedded one (make it with `sfco-sim
+    /// fit-trigger --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub trigger: Option<PathBuf>,
     /// Plan request timeout per attempt, milliseconds.
     #[arg(long)]
     pub plan_timeout_ms: Option<u64>,
@@ -156,6 +160,9 @@ impl RunArgs {
         }
         if let Some(p) = &self.pacing {
             cfg.pacing = Some(p.clone());
+        }
+        if let Some(p) = &self.trigger {
+            cfg.trigger = Some(p.clone());
         }
         if let Some(t) = self.plan_timeout_ms {
             cfg.client.timeout_ms = t;

@@ -59,6 +59,9 @@ pub struct EdgeConfig {
     /// A pacing prior file (made by `sfco-sim fit-pacing`) instead of the one the build
     /// embeds (`config/pacing.json`).
     pub pacing: Option<PathBuf>,
+    /// A trigger model file (made by `sfco-sim fit-trigger`) instead of the one the build
+    /// embeds (`config/trigger.json`).
+    pub trigger: Option<PathBuf>,
     /// Publish actions, telemetry and reports as JSON (`application/json`) instead of
     /// bincode, for robots without the Rust types.
     pub json_outputs: bool,
@@ -80,6 +83,7 @@ impl Default for EdgeConfig {
             stats: None,
             first_move: None,
             pacing: None,
+            trigger: None,
             json_outputs: false,
             core: CoreConfig::default(),
             client: ClientConfig::default(),
@@ -94,7 +98,11 @@ impl EdgeConfig {
     /// Reads the learned files named by `first_move` and `pacing` into `core.learned`
     /// (the embedded ones where none is named).
     pub fn load_learned(&mut self) -> Result<(), LearnedFilesError> {
-        self.core.learned = Learned::load(self.first_move.as_deref(), self.pacing.as_deref())?;
+        self.core.learned = Learned::load(
+            self.first_move.as_deref(),
+            self.pacing.as_deref(),
+            self.trigger.as_deref(),
+        )?;
         Ok(())
     }
 

@@ -30,6 +30,7 @@ pub mod pacing;
 pub mod ros2;
 pub mod scene;
 pub mod topo;
+pub mod trigger;
 
 use sfco_planner::{ObjectStats, Planner, RulesConfig, RulesPlanner};
 use std::path::Path;

@@ -50,6 +50,9 @@ pub enum Command {
     /// Fit the navigator's first-move model on R2R training starts and write it (the
     /// build embeds config/first-move.json)
     FitFirstMove(crate::fit_first_move::FitFirstMoveArgs),
+    /// Fit the edge's learned trigger on R2R training episodes and write it (the build
+    /// embeds config/trigger.json)
+    FitTrigger(crate::fit_trigger::FitTriggerArgs),
     /// Fit the route's move budget by plan (the pacing prior) on R2R training episodes
     /// by outcome and write it (the build embeds config/pacing.json)
     FitPacing(crate::fit_pacing::FitPacingArgs),
@@ -228,6 +231,11 @@ pub async fn run(cli: Cli) -> Result<()> {
         })
         .await
         .context("fit-first-move task")?,
+        Command::FitTrigger(args) => tokio::task::spawn_blocking(move || {
+            crate::fit_trigger::fit_trigger_command(&cfg, &args)
+        })
+        .await
+        .context("fit-trigger task")?,
         Command::FitPacing(args) => {
             tokio::task::spawn_blocking(move || crate::fit_pacing::fit_pacing_command(&cfg, &args))
                 .await

@@ -23,7 +23,9 @@
 //!   episodes, and their `report.md` (the paper's tables) and `tradeoff.svg`.
 //! - [`fit_first_move`], [`fit_pacing`]: `sfco-sim fit-first-move` and `fit-pacing`,
 //!   the edge's learned first move and route budget, fitted on R2R training episodes by
-//!   outcome through the whole stack; [`fit`]: what they share.
+//!   outcome through the whole stack; [`fit_trigger`]: `sfco-sim fit-trigger`, the edge's
+//!   learned trigger, fitted on the steps of R2R training episodes labelled by whether
+//!   the robot was off the route; [`fit`]: what they share.
 //! - [`progress`]: the progress bars of the eval commands.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
@@ -43,6 +45,7 @@ pub mod eval;
 pub mod fit;
 pub mod fit_first_move;
 pub mod fit_pacing;
+pub mod fit_trigger;
 pub mod geom;
 pub mod par;
 pub mod progress;

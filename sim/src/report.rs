@@ -255,7 +255,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             info.base_tau
         );
         md.push_str(
-            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | Learned first move | World | Progress term | Captions | Detector | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
+            "| Setting | Chain Decision | Object-Skill Pair | Bound | Memory | Object-goal preset | Pacing | First-move clutter | Free space | Learned first move | World | Trigger | Captions | Detector | SR | SPL | U-Tok | T-Time[s] | Calls/ep | paper SR | paper U-Tok |\n\
              |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut rows: Vec<&SettingResult> = ablations.clone();
@@ -282,7 +282,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                     && free
                     && f.first_move
                     && world
-                    && f.progress
+                    && f.trigger == "learned"
                     && !f.captions
                     && f.detector == "reverie";
                 p.0 == c && p.1 == o && !psi && ours
@@ -309,7 +309,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(free),
                 mark(f.first_move),
                 mark(world),
-                mark(f.progress),
+                f.trigger,
                 mark(f.captions),
                 f.detector,
                 s.sr,
@@ -328,13 +328,14 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         "AUROC of `1 - C_t` as a predictor of \"the robot is off the route now\" (more \
          than 3 m from every viewpoint of the reference path; the simulator knows the \
          path, the edge never does), over every step after step 0. 0.5 is chance. `C_t` \
-         is the trigger's: the bridge's confidence, capped by the progress term when it \
-         is on (`no-progress`: the bridge alone). Each \
+         is the trigger's: `1 - P(off the route)` of the learned model (`learned`), the \
+         bridge's confidence capped by the progress term (`progress`, \
+         `no-learned-trigger`), or the bridge's alone (`bridge`, `no-progress`). Each \
          `episodes.jsonl` record carries per step the viewpoint, `C_t`, whether a request \
          went out and the distance from the route, so the figure can be recomputed.\n\n",
     );
     md.push_str(
-        "| Setting | Bound | Progress term | AUROC | off-route steps [%] | steps | Calls/ep |\n\
+        "| Setting | Bound | Trigger | AUROC | off-route steps [%] | steps | Calls/ep |\n\
          |---|---|---|---|---|---|---|\n",
     );
     for r in results {
@@ -351,7 +352,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             } else {
                 "paper"
             },
-            mark(r.facts.progress),
+            r.facts.trigger,
             r.summary.off_route_steps,
             r.summary.trace_steps,
             r.summary.planner_calls

@@ -19,8 +19,10 @@
 //! first subgoal's policy's, without the learned model, `first_move_model = false`),
 //! and `world` (`no-world`: plan requests carry no map of the
 //! robot's episode, the planner's input before issue 18), and one of the trigger:
-//! `progress` (`no-progress`: the bridge's confidence alone, without the progress term,
-//! `[core.bridge] progress_scale = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
+//! `learned-trigger` (`no-learned-trigger`: the bridge's confidence capped by the
+//! progress term, `[core.bridge] trigger = "progress"`, the trigger before the learned
+//! one) and `progress` (`no-progress`: the bridge's confidence alone, `trigger =
+//! "progress"` with `progress_scale = 0`). Ablations keep the base threshold (`--tau`, else the edge config's),
 //! and their reference, the full system at that threshold (`tau-<base>`), is added when
 //! the sweep does not hold it already.
 //!
@@ -37,7 +39,7 @@ use crate::sfco::{self, Driven, RunConfig, RunFigures};
 use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
-use sfco_edge::episode::CoreConfig;
+use sfco_edge::episode::{CoreConfig, TriggerKind};
 use sfco_shared::bridge::BoundKind;
 use std::path::Path;
 use std::sync::Arc;
@@ -70,7 +72,11 @@ pub enum Setting {
     NoFirstMove,
     /// Plan requests carry no world (the robot's map and progress).
     NoWorld,
-    /// The trigger's confidence is the bridge's alone (`progress_scale = 0`).
+    /// The trigger's confidence is the bridge's capped by the progress term
+    /// (`[core.bridge] trigger = "progress"`), not the learned model's.
+    NoLearnedTrigger,
+    /// The trigger's confidence is the bridge's alone (`trigger = "progress"`,
+    /// `progress_scale = 0`).
     NoProgress,
     /// No scene text anywhere: the simulated robot runs no describer (`[detector]
     /// captions = false`), the behaviour before captions.
@@ -98,6 +104,7 @@ impl Setting {
             Setting::NoFree => "no-free".into(),
             Setting::NoFirstMove => "no-first-move".into(),
             Setting::NoWorld => "no-world".into(),
+            Setting::NoLearnedTrigger => "no-learned-trigger".into(),
             Setting::NoProgress => "no-progress".into(),
             Setting::NoCaptions => "no-captions".into(),
             Setting::NoDetr => "no-detr".into(),
@@ -178,7 +185,11 @@ impl Setting {
                 core.object_goal.first_move_model = false;
             }
             Setting::NoWorld => core.options.no_world = true,
-            Setting::NoProgress => core.bridge.progress_scale = 0.0,
+            Setting::NoLearnedTrigger => core.bridge.trigger = TriggerKind::Progress,
+            Setting::NoProgress => {
+                core.bridge.trigger = TriggerKind::Progress;
+                core.bridge.progress_scale = 0.0;
+            }
             Setting::NoCaptions | Setting::NoDetr => {}
         }
     }
@@ -222,13 +233,14 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "free" | "no-free" => Setting::NoFree,
             "first-move" | "no-first-move" => Setting::NoFirstMove,
             "world" | "no-world" => Setting::NoWorld,
+            "learned-trigger" | "no-learned-trigger" => Setting::NoLearnedTrigger,
             "progress" | "no-progress" => Setting::NoProgress,
             "captions" | "no-captions" => Setting::NoCaptions,
             "detr" | "no-detr" => Setting::NoDetr,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
-                 clutter, free, first-move, world, progress, captions or detr"
+                 clutter, free, first-move, world, learned-trigger, progress, captions or detr"
             ),
         };
         if out.contains(&setting) {
@@ -280,8 +292,9 @@ pub struct SettingFacts {
     pub first_move: bool,
     /// Plan requests carry the robot's world.
     pub world: bool,
-    /// The trigger's confidence has the progress term (`progress_scale > 0`).
-    pub progress: bool,
+    /// What the trigger's confidence is: `learned` (the learned model's), `progress` (the
+    /// bridge's capped by the progress term) or `bridge` (the bridge's alone).
+    pub trigger: String,
     /// The simulated robot describes what it sees (scene texts).
     pub captions: bool,
     /// The simulated robot's detector: reverie, detr or both.
@@ -318,12 +331,21 @@ impl SettingFacts {
             free: nav.free_weight > 0.0,
             first_move: nav.first_move_model,
             world: !core.options.no_world,
-            progress: core.bridge.progress_scale > 0.0,
+            trigger: trigger_name(core).into(),
             captions: false,
             detector: "reverie".into(),
             robots,
             planner,
         }
+    }
+}
+
+/// The trigger of an edge core by name ([`SettingFacts::trigger`]).
+pub fn trigger_name(core: &CoreConfig) -> &'static str {
+    match core.bridge.trigger {
+        TriggerKind::Learned => "learned",
+        TriggerKind::Progress if core.bridge.progress_scale > 0.0 => "progress",
+        TriggerKind::Progress => "bridge",
     }
 }
 
@@ -505,7 +527,6 @@ mod tests {
         "pacing_prior",
         "planner",
         "planner_calls_per_episode",
-        "progress",
         "rejected_candidates",
         "rejected_detections_per_episode",
         "robots",
@@ -519,6 +540,7 @@ mod tests {
         "task",
         "tau",
         "timed_out",
+        "trigger",
         "trigger_rtt_ms_p50",
         "trigger_rtt_ms_p99",
         "trigger_rtt_samples",
@@ -724,9 +746,18 @@ mod tests {
         let w = apply(Setting::NoWorld);
         assert!(!base.options.no_world && w.options.no_world);
         assert_eq!(parse_ablate("world").unwrap(), vec![Setting::NoWorld]);
+        let lt = apply(Setting::NoLearnedTrigger);
+        assert_eq!(base.bridge.trigger, TriggerKind::Learned);
+        assert_eq!(lt.bridge.trigger, TriggerKind::Progress);
+        assert_eq!(lt.bridge.progress_scale, base.bridge.progress_scale);
+        assert_eq!(
+            parse_ablate("learned-trigger").unwrap(),
+            vec![Setting::NoLearnedTrigger]
+        );
         let pr = apply(Setting::NoProgress);
         assert!(base.bridge.progress_scale > 0.0);
         assert_eq!(pr.bridge.progress_scale, 0.0);
+        assert_eq!(pr.bridge.trigger, TriggerKind::Progress);
         assert_eq!(pr.tau, base.tau);
         assert_eq!(
             parse_ablate("no-progress").unwrap(),

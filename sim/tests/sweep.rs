@@ -72,7 +72,7 @@ const SUMMARY_KEYS: [&str; 64] = [
     "wall_s",
     "build",
     "world",
-    "progress",
+    "trigger",
     "captions",
     "detector",
 ];

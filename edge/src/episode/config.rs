@@ -102,6 +102,21 @@ pub struct BridgeConfig {
     ///
     /// [`Plan::route_m`]: sfco_shared::msg::Plan::route_m
     pub progress_scale: f32,
+    /// How the trigger's `C_t` is made.
+    pub trigger: TriggerKind,
+}
+
+/// How the trigger's `C_t` is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TriggerKind {
+    /// `1 - P(off the route)` of the learned trigger model ([`crate::trigger`]), whose
+    /// features include the bridge's confidence, the progress term's ratio and what the
+    /// captions showed of the instruction's places.
+    #[default]
+    Learned,
+    /// The bridge's confidence capped by the progress term ([`BridgeConfig::progress_scale`]).
+    Progress,
 }
 
 impl Default for BridgeConfig {
@@ -112,6 +127,7 @@ impl Default for BridgeConfig {
             min_evidence_steps: 2,
             imagined: ImaginedSource::Subgoal,
             progress_scale: 1.0,
+            trigger: TriggerKind::Learned,
         }
     }
 }

@@ -20,7 +20,7 @@ mod config;
 mod tests;
 
 pub use config::{
-    BridgeConfig, CoreConfig, CoreConfigError, ImaginedSource, PendingPolicy, Restart,
+    BridgeConfig, CoreConfig, CoreConfigError, ImaginedSource, PendingPolicy, Restart, TriggerKind,
 };
 pub use sfco_shared::trace::{DecisionTrace, PlanSource};
 
@@ -82,6 +82,10 @@ pub struct EpisodeCore {
     initial_asked: bool,
     /// The robot sent scene text in this episode: places are landmarks it can find.
     describes_places: bool,
+    /// What the learned trigger's features are made of.
+    evidence: crate::trigger::Evidence,
+    /// The step and trigger features of the latest step processed.
+    trigger_features: Option<(u32, [f32; crate::trigger::N_FEATURES])>,
     /// A processed step waiting for the plan it triggered.
     held: Option<Held>,
     last_step: Option<u32>,
@@ -149,6 +153,10 @@ impl EpisodeCore {
             episode: task.episode.clone(),
             ..EpisodeReport::default()
         };
+        let evidence = crate::trigger::Evidence::new(
+            sfco_planner::places::Places::builtin(),
+            &task.instruction,
+        );
         EpisodeCore {
             bridge: Bridge::new(cfg.bound),
             since_plan: 0,
@@ -172,6 +180,8 @@ impl EpisodeCore {
             queued: None,
             initial_asked: false,
             describes_places: false,
+            evidence,
+            trigger_features: None,
             held: None,
             last_step: None,
             done: false,
@@ -328,6 +338,12 @@ impl EpisodeCore {
         self.report.rejected_detections += seen.rejected_detections;
         self.report.rejected_candidates += seen.rejected_candidates;
         let graph = seen.graph;
+        self.evidence.observe(
+            sfco_planner::places::Places::builtin(),
+            &cands.at,
+            det.scene.as_deref(),
+            &seen.candidates,
+        );
         cands.candidates = seen.candidates;
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
@@ -360,8 +376,10 @@ impl EpisodeCore {
                 .map(|o| o.label.as_str()),
             imagined,
         );
+        let (confidence, features) = self.trigger_confidence(&report);
+        self.trigger_features = Some((det.step, features));
         let report = BridgeReport {
-            confidence: self.trigger_confidence(&report),
+            confidence,
             ..report
         };
         self.since_plan = self.since_plan.saturating_add(1);
@@ -398,21 +416,41 @@ impl EpisodeCore {
         }
     }
 
-    /// The trigger's `C_t`: the bridge's confidence, capped by the progress term
-    /// (see [`BridgeConfig::progress_scale`]).
-    fn trigger_confidence(&self, report: &BridgeReport) -> f64 {
-        let scale = f64::from(self.cfg.bridge.progress_scale);
-        let Some(x) = self.nav.progress().filter(|_| scale > 0.0) else {
-            return report.confidence;
-        };
-        let on_route = (-(f64::from(x) / scale).powi(2)).exp();
+    /// The trigger's `C_t`, and the learned trigger's features (made either way, for
+    /// [`Self::trigger_features`]): `1 - P(off the route)` of the learned model
+    /// ([`TriggerKind::Learned`]), or the bridge's confidence capped by the progress
+    /// term (see [`BridgeConfig::progress_scale`]).
+    fn trigger_confidence(
+        &self,
+        report: &BridgeReport,
+    ) -> (f64, [f32; crate::trigger::N_FEATURES]) {
         // A vacuous bound abstains.
         let bridge = if report.alignment() <= 0.0 {
             1.0
         } else {
             report.confidence
         };
-        bridge.min(on_route)
+        let f = self.evidence.features(crate::trigger::StepFacts {
+            travelled_m: self.nav.travelled_m(),
+            steps: self.nav.steps(),
+            bridge: bridge as f32,
+            chain_done: self.nav.chain_done(),
+        });
+        if self.cfg.bridge.trigger == TriggerKind::Learned {
+            return (1.0 - self.cfg.learned.trigger.p_off(&f), f);
+        }
+        let scale = f64::from(self.cfg.bridge.progress_scale);
+        let Some(x) = self.nav.progress().filter(|_| scale > 0.0) else {
+            return (report.confidence, f);
+        };
+        let on_route = (-(f64::from(x) / scale).powi(2)).exp();
+        (bridge.min(on_route), f)
+    }
+
+    /// The step and the learned trigger's features of the latest step processed (for
+    /// `sfco-sim fit-trigger`; with either trigger).
+    pub fn trigger_features(&self) -> Option<(u32, [f32; crate::trigger::N_FEATURES])> {
+        self.trigger_features
     }
 
     /// A plan reply (or the fallback's plan) for request `request_id`; `rtt_s` is the

@@ -157,6 +157,7 @@ fn a_low_confidence_request_needs_evidence_since_the_last_plan() {
             ..CoreConfig::default()
         };
         cfg.bridge.min_evidence_steps = min;
+        cfg.bridge.trigger = TriggerKind::Progress;
         let mut core = EpisodeCore::start(cfg, task(), 0);
         let (d, c) = obs(0, &["chair"]);
         let fx = core.on_observation(&d, c);
@@ -192,6 +193,7 @@ fn plans_exactly_when_confidence_is_at_most_tau() {
             ..CoreConfig::default()
         };
         cfg.bridge.min_evidence_steps = 0;
+        cfg.bridge.trigger = TriggerKind::Progress;
         let mut core = EpisodeCore::start(cfg, task(), 0);
         let (d, c) = obs(0, &["chair"]);
         let fx = core.on_observation(&d, c);
@@ -212,6 +214,54 @@ fn plans_exactly_when_confidence_is_at_most_tau() {
             answer(&mut core, &fx);
         }
     }
+}
+
+#[test]
+fn the_learned_trigger_asks_when_the_model_says_the_robot_is_likely_lost() {
+    // A model that only weighs the metres travelled: P(off) = sigmoid(ln(1 + d) - 2).
+    let mut model = (*cfg_default_trigger()).clone();
+    model.mean.iter_mut().for_each(|m| *m = 0.0);
+    model.scale.iter_mut().for_each(|s| *s = 1.0);
+    model.weights.iter_mut().for_each(|w| *w = 0.0);
+    model.weights[0] = 1.0;
+    model.bias = -2.0;
+    let mut cfg = CoreConfig {
+        tau: 0.75,
+        ..CoreConfig::default()
+    };
+    assert_eq!(cfg.bridge.trigger, TriggerKind::Learned, "the default");
+    cfg.bridge.min_evidence_steps = 0;
+    cfg.learned.trigger = std::sync::Arc::new(model.clone());
+    let mut core = EpisodeCore::start(cfg, task(), 0);
+    let (d, c) = obs(0, &["sofa"]);
+    let mut fx = core.on_observation(&d, c);
+    let mut asked = Vec::new();
+    for step in 0..4 {
+        if step > 0 {
+            let (d, c) = obs(step, &["sofa", "table"]);
+            fx = core.on_observation(&d, c);
+        }
+        while let Some(req) = fx.request.take() {
+            if req.trigger != Trigger::Initial {
+                asked.push(step);
+            }
+            fx = core.on_plan(req.request_id, &plan(), PlanSource::Cloud, 0.001);
+        }
+        let (at, f) = core.trigger_features().unwrap();
+        assert_eq!(at, step);
+        let travelled = core.nav.travelled_m();
+        let before = core.report.trace.last().unwrap();
+        // The features are those of the step, before its move.
+        assert!(f[0] <= travelled.ln_1p() + 1e-6, "{f:?}");
+        let want = 1.0 - model.p_off(&f) as f32;
+        assert!((before.confidence - want).abs() < 1e-6, "step {step}");
+    }
+    let marks: Vec<f32> = core.report.trace.iter().map(|m| m.confidence).collect();
+    // Surer the robot is lost with every metre; asks once C_t <= 0.75.
+    assert!(marks.windows(2).all(|w| w[1] <= w[0]), "{marks:?}");
+    let want: Vec<u32> = (0..4u32).filter(|s| marks[*s as usize] <= 0.75).collect();
+    assert!(!want.is_empty() && want.len() < 4, "{marks:?}");
+    assert_eq!(asked, want, "{marks:?}");
 }
 
 #[test]
@@ -257,6 +307,7 @@ fn a_robot_past_its_routes_length_asks_again_whatever_the_bridge_says() {
         };
         cfg.bridge.min_evidence_steps = 0;
         cfg.bridge.progress_scale = scale;
+        cfg.bridge.trigger = TriggerKind::Progress;
         let mut core = EpisodeCore::start(cfg, task(), 0).with_route_estimate(own);
         let (d, c) = obs(0, &["sofa"]);
         let mut fx = core.on_observation(&d, c);
@@ -440,4 +491,9 @@ fn a_robot_that_sends_scene_text_is_planned_for_with_places() {
         },
         CoreConfig::default().options
     );
+}
+
+/// The trigger model the default config carries (the embedded one).
+fn cfg_default_trigger() -> std::sync::Arc<crate::trigger::TriggerModel> {
+    CoreConfig::default().learned.trigger
 }

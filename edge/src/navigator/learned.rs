@@ -3,6 +3,7 @@
 use crate::first_move::{FirstMoveError, FirstMoveModel};
 use crate::learned::{LearnedFile, LoadError};
 use crate::pacing::{PacingError, PacingPrior};
+use crate::trigger::{TriggerModel, TriggerModelError};
 use std::path::Path;
 use std::sync::Arc;
 use thiserror::Error;
@@ -14,6 +15,8 @@ pub enum LearnedFilesError {
     FirstMove(#[from] LoadError<FirstMoveError>),
     #[error(transparent)]
     Pacing(#[from] LoadError<PacingError>),
+    #[error(transparent)]
+    Trigger(#[from] LoadError<TriggerModelError>),
 }
 
 /// The learned files a navigator decides with: the first-move model (used with
@@ -24,6 +27,8 @@ pub enum LearnedFilesError {
 pub struct Learned {
     pub first_move: Arc<FirstMoveModel>,
     pub pacing: Arc<PacingPrior>,
+    /// The trigger model (used with `[core.bridge] trigger = "learned"`).
+    pub trigger: Arc<TriggerModel>,
 }
 
 impl Learned {
@@ -32,6 +37,7 @@ impl Learned {
         Learned {
             first_move: Arc::new(FirstMoveModel::embedded()),
             pacing: Arc::new(PacingPrior::embedded()),
+            trigger: Arc::new(TriggerModel::embedded()),
         }
     }
 
@@ -41,10 +47,12 @@ impl Learned {
     pub fn load(
         first_move: Option<&Path>,
         pacing: Option<&Path>,
+        trigger: Option<&Path>,
     ) -> Result<Self, LearnedFilesError> {
         Ok(Learned {
             first_move: Arc::new(file_or_embedded(first_move)?),
             pacing: Arc::new(file_or_embedded(pacing)?),
+            trigger: Arc::new(file_or_embedded(trigger)?),
         })
     }
 }
@@ -61,6 +69,7 @@ impl std::fmt::Debug for Learned {
         f.debug_struct("Learned")
             .field("first_move", &self.first_move.fitted_on)
             .field("pacing", &self.pacing.fitted_on)
+            .field("trigger", &self.trigger.fitted_on)
             .finish()
     }
 }
@@ -81,19 +90,22 @@ mod tests {
 
     #[test]
     fn a_file_given_replaces_the_embedded_one_and_a_bad_one_is_refused() {
-        assert_eq!(Learned::load(None, None).unwrap(), Learned::embedded());
+        assert_eq!(
+            Learned::load(None, None, None).unwrap(),
+            Learned::embedded()
+        );
         let dir = std::env::temp_dir().join(format!("sfco-learned-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mut prior = PacingPrior::embedded();
         prior.pooled_moves += 1;
         let path = dir.join("pacing.json");
         std::fs::write(&path, serde_json::to_string(&prior).unwrap()).unwrap();
-        let learned = Learned::load(None, Some(&path)).unwrap();
+        let learned = Learned::load(None, Some(&path), None).unwrap();
         assert_eq!(*learned.pacing, prior);
         assert_eq!(learned.first_move, Learned::embedded().first_move);
         prior.groups[0].moves = 0;
         std::fs::write(&path, serde_json::to_string(&prior).unwrap()).unwrap();
-        let e = Learned::load(None, Some(&path)).unwrap_err();
+        let e = Learned::load(None, Some(&path), None).unwrap_err();
         let LearnedFilesError::Pacing(LoadError::Bad { path: named, error }) = &e else {
             panic!("not a bad pacing file: {e:?}");
         };
@@ -105,11 +117,11 @@ mod tests {
         );
         let e = e.to_string();
         assert!(e.contains("pacing.json") && e.contains("0 moves"), "{e}");
-        let e = Learned::load(Some(&path), None).unwrap_err();
+        let e = Learned::load(Some(&path), None, None).unwrap_err();
         assert!(matches!(e, LearnedFilesError::FirstMove(_)), "{e}");
         assert!(e.to_string().contains("fit-first-move"), "{e}");
         let missing = dir.join("missing.json");
-        let e = Learned::load(Some(&missing), None).unwrap_err();
+        let e = Learned::load(Some(&missing), None, None).unwrap_err();
         let read = matches!(&e, LearnedFilesError::FirstMove(LoadError::Read { .. }));
         assert!(read, "{e}");
         let _ = std::fs::remove_dir_all(&dir);

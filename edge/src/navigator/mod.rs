@@ -226,6 +226,20 @@ impl Navigator {
         self.steps
     }
 
+    /// Metres moved so far.
+    pub fn travelled_m(&self) -> f32 {
+        self.travelled_m
+    }
+
+    /// Share of the chain's subgoals done (0 without a plan).
+    pub fn chain_done(&self) -> f32 {
+        if self.chain.is_empty() {
+            0.0
+        } else {
+            self.idx.min(self.chain.len()) as f32 / self.chain.len() as f32
+        }
+    }
+
     /// Subgoals left in the chain, the active one included.
     pub fn chain_left(&self) -> usize {
         self.chain.len().saturating_sub(self.idx)
