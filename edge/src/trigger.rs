@@ -63,7 +63,7 @@ pub struct Evidence {
     places: Vec<(String, bool)>,
     /// The instruction's word labels, and whether each has been named by a caption.
     words: Vec<(String, bool)>,
-    visited: Vec<String>,
+    visited: std::collections::HashSet<String>,
     /// The last two places the robot was at, the latest last.
     last: [Option<String>; 2],
     revisits: u32,
@@ -104,10 +104,10 @@ impl Evidence {
     /// the candidates (with their captions).
     pub fn observe(&mut self, places: &Places, at: &str, ahead: Option<&str>, cands: &[Candidate]) {
         if !at.is_empty() {
-            if self.visited.iter().any(|v| v == at) {
+            if self.visited.contains(at) {
                 self.revisits += 1;
             } else {
-                self.visited.push(at.to_owned());
+                self.visited.insert(at.to_owned());
             }
             if self.last[0].as_deref() == Some(at) {
                 self.backtracks += 1;

@@ -5,7 +5,7 @@
 //!   (tuning uses the first 3,000 train episodes; val-seen is for reporting), so a floor
 //!   here holds the navigator to what it does on paths it was not fitted to.
 //! - REVERIE: there is no REVERIE training split in the data, so the floor guards the
-//!   whole val-seen split, set well under what it measures.
+//!   whole val-seen split, 3 points under what it measures.
 //!
 //! The runs are deterministic, so a drop below a floor is a change in behaviour, not
 //! noise. The floors check the level, not which mechanism reaches it.
@@ -74,7 +74,8 @@ async fn reverie_sr_holds_on_val_seen() {
     );
 }
 
-/// A few points under what these episodes measure (README, "Testing").
-const SR_FLOOR_R2R_TRAIN: f64 = 25.0;
-const SPL_FLOOR_R2R_TRAIN: f64 = 21.0;
-const SR_FLOOR_REVERIE: f64 = 25.0;
+/// 3 points under what these episodes measure with the default config (README,
+/// "Testing"): r2r_train[5000:6000] SR 31.30 / SPL 28.47, REVERIE val-seen SR 29.44.
+const SR_FLOOR_R2R_TRAIN: f64 = 28.3;
+const SPL_FLOOR_R2R_TRAIN: f64 = 25.4;
+const SR_FLOOR_REVERIE: f64 = 26.4;

@@ -49,6 +49,10 @@ pub struct SfcoArgs {
     /// fit-pacing --out FILE`)
     #[arg(long, value_name = "FILE")]
     pub pacing: Option<std::path::PathBuf>,
+    /// [sfco] A trigger model file instead of the one the build embeds (from `sfco-sim
+    /// fit-trigger --out FILE`)
+    #[arg(long, value_name = "FILE")]
+    pub trigger: Option<std::path::PathBuf>,
     /// [sfco] Analysis: lead the robot along the first N moves of the reference path
     /// (its only candidate is the path's next viewpoint); it still decides when to stop
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -97,10 +101,14 @@ impl SfcoArgs {
         if let Some(p) = &self.pacing {
             edge.pacing = Some(p.clone());
         }
+        if let Some(p) = &self.trigger {
+            edge.trigger = Some(p.clone());
+        }
         edge.load_learned().map_err(|e| anyhow!(e))?;
         for (what, file) in [
             ("first-move model", &edge.first_move),
             ("pacing prior", &edge.pacing),
+            ("trigger model", &edge.trigger),
         ] {
             if let Some(f) = file {
                 eprintln!("{what} from {} instead of the embedded one", f.display());
