@@ -23,14 +23,26 @@ use sfco_shared::msg::{Candidate, Detections};
 /// Score of a room node: a captioner's word, weaker evidence than a detector's box.
 pub const PLACE_SCORE: f32 = 0.5;
 
+/// The rooms the scene texts of one step named.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SceneRooms {
+    /// Some scene text came (the robot captions its views).
+    pub described: bool,
+    /// Named by the caption of the view ahead.
+    pub ahead: Vec<String>,
+    /// Named by any caption of the step (ahead or a candidate's), each once.
+    pub around: Vec<String>,
+}
+
 /// Adds the rooms and labels of the scene texts to `objects` (the perceived graph's
-/// nodes of this step) and to each candidate's view labels.
+/// nodes of this step) and to each candidate's view labels, and returns the rooms named.
 pub fn read_scenes(
     places: &Places,
     det: &Detections,
     objects: &mut Vec<PerceivedObject>,
     cands: &mut [Candidate],
-) {
+) -> SceneRooms {
+    let mut seen = SceneRooms::default();
     let node =
         |label: String, position_m: [f32; 3], dist_m: f32, bearing_rad: f32| PerceivedObject {
             label,
@@ -42,24 +54,32 @@ pub fn read_scenes(
             last_seen: det.step,
         };
     if let Some(text) = det.scene.as_deref() {
+        seen.described = true;
         for room in places.in_text(text) {
+            seen.ahead.push(room.clone());
             objects.push(node(room, [0.0; 3], 0.0, 0.0));
         }
+        seen.around.clone_from(&seen.ahead);
     }
     for c in cands.iter_mut() {
         let Some(text) = c.scene.as_deref() else {
             continue;
         };
+        seen.described = true;
         let rooms = places.in_text(text);
         for room in &rooms {
             if !c.view_labels.contains(room) {
                 c.view_labels.push(room.clone());
+            }
+            if !seen.around.contains(room) {
+                seen.around.push(room.clone());
             }
         }
         for room in rooms {
             objects.push(node(room, c.position_m, c.dist_m, c.bearing_rad));
         }
     }
+    seen
 }
 
 #[cfg(test)]
@@ -99,12 +119,15 @@ mod tests {
             cand("a", 0.0, Some("a kitchen with a stove and a refrigerator")),
             cand("b", 1.5, None),
         ];
-        read_scenes(
+        let rooms = read_scenes(
             places,
             &det(Some("a long hallway with a door")),
             &mut objects,
             &mut cands,
         );
+        assert!(rooms.described);
+        assert_eq!(rooms.ahead, ["hallway"]);
+        assert_eq!(rooms.around, ["hallway", "kitchen"]);
         let labels: Vec<(&str, f32)> = objects
             .iter()
             .map(|o| (o.label.as_str(), o.dist_m))
@@ -125,7 +148,8 @@ mod tests {
         let mut objects = Vec::new();
         let mut cands = vec![cand("a", 0.0, None)];
         let before = cands.clone();
-        read_scenes(places, &det(None), &mut objects, &mut cands);
+        let rooms = read_scenes(places, &det(None), &mut objects, &mut cands);
+        assert_eq!(rooms, SceneRooms::default());
         assert!(objects.is_empty());
         assert_eq!(cands, before);
     }

@@ -4,7 +4,7 @@
 //! (`docs/benchmark.md`), and its progress cap knows only the metres travelled. What else
 //! the edge knows is evidence too: how often the robot comes back to where it was, how
 //! far through the chain it is, and, when the robot captions its views, whether the
-//! places and words of the instruction have shown up in them. [`TriggerModel`] is a
+//! places (rooms) the instruction names have shown up in them. [`TriggerModel`] is a
 //! logistic regression over [`FEATURES`] of each step, and `C_t = 1 - P(off the route)`.
 //!
 //! [`Evidence`] gathers the features online, from what the edge receives (never from
@@ -12,11 +12,15 @@
 //! R2R training episodes, labelling each step by whether the robot is more than 3 m from
 //! every viewpoint of the reference path, and writes the file the build embeds
 //! (`config/trigger.json`); `[core.bridge] trigger = "learned"` uses it.
+//!
+//! The captions' words are not among the features: counting the instruction's words
+//! named by the view ahead added 0.003 to the held-out AUROC and doubled the edge's
+//! step time with captions (one word tokenising of a caption per step).
 
 use crate::learned::LearnedFile;
+use crate::scene::SceneRooms;
 use serde::{Deserialize, Serialize};
-use sfco_planner::places::{word_labels, Places};
-use sfco_shared::msg::Candidate;
+use sfco_planner::places::Places;
 use thiserror::Error;
 
 /// The `format` field of a trigger model file.
@@ -29,7 +33,7 @@ pub const MODEL_COMMAND: &str = "sfco-sim fit-trigger --out config/trigger.json"
 const EMBEDDED: &str = include_str!("../../config/trigger.json");
 
 /// Number of features per step.
-pub const N_FEATURES: usize = 12;
+pub const N_FEATURES: usize = 11;
 
 /// The features' names, in order (a model file lists them, and a file with others is
 /// refused).
@@ -50,7 +54,6 @@ pub const FEATURES: [&str; N_FEATURES] = [
     "place_around",
     "place_seen",
     "steps_since_place",
-    "words_seen_share",
 ];
 
 /// Steps since a place of the instruction was last seen count up to this.
@@ -61,8 +64,6 @@ const MAX_SINCE_PLACE: u32 = 10;
 pub struct Evidence {
     /// The places (rooms) the instruction names, and whether each has been seen.
     places: Vec<(String, bool)>,
-    /// The instruction's word labels, and whether each has been named by a caption.
-    words: Vec<(String, bool)>,
     visited: std::collections::HashSet<String>,
     /// The last two places the robot was at, the latest last.
     last: [Option<String>; 2],
@@ -93,16 +94,13 @@ impl Evidence {
             places: (places.in_text(instruction).into_iter())
                 .map(|p| (p, false))
                 .collect(),
-            words: (word_labels(instruction).into_iter())
-                .map(|w| (w, false))
-                .collect(),
             ..Evidence::default()
         }
     }
 
-    /// One step's observation: where the robot is, the caption of the view ahead and
-    /// the candidates (with their captions).
-    pub fn observe(&mut self, places: &Places, at: &str, ahead: Option<&str>, cands: &[Candidate]) {
+    /// One step's observation: where the robot is and the rooms its scene texts named
+    /// ([`crate::scene::read_scenes`]).
+    pub fn observe(&mut self, at: &str, rooms: &SceneRooms) {
         if !at.is_empty() {
             if self.visited.contains(at) {
                 self.revisits += 1;
@@ -116,27 +114,13 @@ impl Evidence {
                 self.last = [self.last[1].take(), Some(at.to_owned())];
             }
         }
-        let texts = ahead
-            .into_iter()
-            .chain(cands.iter().filter_map(|c| c.scene.as_deref()));
+        self.described |= rooms.described;
         let (mut ahead_hit, mut around_hit) = (false, false);
-        for (i, text) in texts.enumerate() {
-            self.described = true;
-            if !self.places.is_empty() {
-                let rooms = places.in_text(text);
-                for (p, seen) in &mut self.places {
-                    if rooms.contains(p) {
-                        *seen = true;
-                        around_hit = true;
-                        ahead_hit |= i == 0 && ahead.is_some();
-                    }
-                }
-            }
-            if self.words.iter().any(|(_, seen)| !seen) {
-                let named = word_labels(text);
-                for (w, seen) in &mut self.words {
-                    *seen |= named.contains(w);
-                }
+        for (p, seen) in &mut self.places {
+            if rooms.around.contains(p) {
+                *seen = true;
+                around_hit = true;
+                ahead_hit |= rooms.ahead.contains(p);
             }
         }
         self.place_ahead = ahead_hit;
@@ -153,11 +137,6 @@ impl Evidence {
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
         let steps = facts.steps.max(1) as f32;
         let has_places = self.described && !self.places.is_empty();
-        let words_seen = if self.described && !self.words.is_empty() {
-            self.words.iter().filter(|(_, s)| *s).count() as f32 / self.words.len() as f32
-        } else {
-            0.0
-        };
         [
             facts.travelled_m.max(0.0).ln_1p(),
             self.revisits as f32 / steps,
@@ -176,7 +155,6 @@ impl Evidence {
             } else {
                 0.0
             },
-            words_seen,
         ]
     }
 }
@@ -417,58 +395,57 @@ pub fn auroc(scored: &[(f64, bool)]) -> Option<f64> {
 mod tests {
     use super::*;
 
-    fn cand(id: &str, scene: Option<&str>) -> Candidate {
-        Candidate {
-            scene: scene.map(str::to_owned),
-            ..crate::fixtures::cand(id, 0.0, 2.0, 0.0)
-        }
+    /// What `read_scenes` makes of a step's captions.
+    fn rooms(places: &Places, ahead: Option<&str>, cands: &[&str]) -> SceneRooms {
+        let det = sfco_shared::msg::Detections {
+            scene: ahead.map(str::to_owned),
+            ..sfco_shared::msg::Detections::default()
+        };
+        let mut cands: Vec<sfco_shared::msg::Candidate> = (cands.iter().enumerate())
+            .map(|(i, text)| sfco_shared::msg::Candidate {
+                scene: Some((*text).to_owned()),
+                ..crate::fixtures::cand(&i.to_string(), 0.0, 2.0, 0.0)
+            })
+            .collect();
+        crate::scene::read_scenes(places, &det, &mut Vec::new(), &mut cands)
     }
 
     #[test]
     fn evidence_counts_revisits_backtracks_and_the_places_seen() {
         let places = Places::builtin();
         let mut e = Evidence::new(places, "Walk down the hallway into the kitchen and stop.");
-        e.observe(
-            places,
-            "a",
-            Some("a white wall"),
-            &[cand("b", Some("a bedroom"))],
-        );
+        let r = rooms(places, Some("a white wall"), &["a bedroom"]);
+        e.observe("a", &r);
         let f = e.features(StepFacts::default());
         // Captions came, the instruction names places, none seen yet.
         assert_eq!((f[5], f[6], f[7], f[8], f[9]), (1.0, 1.0, 0.0, 0.0, 0.0));
         assert_eq!(f[10], MAX_SINCE_PLACE as f32);
-        e.observe(
-            places,
-            "b",
-            None,
-            &[cand("c", Some("a kitchen with a stove"))],
-        );
+        let r = rooms(places, None, &["a kitchen with a stove"]);
+        e.observe("b", &r);
         let f = e.features(StepFacts::default());
         assert_eq!((f[7], f[8], f[9], f[10]), (0.0, 1.0, 1.0, 0.0));
-        e.observe(places, "a", Some("a long hallway"), &[]);
+        let r = rooms(places, Some("a long hallway"), &[]);
+        e.observe("a", &r);
         let f = e.features(StepFacts {
             steps: 2,
             ..StepFacts::default()
         });
         // Back at a: a revisit and a backtrack; the hallway is seen ahead.
         assert_eq!((f[1], f[2], f[7]), (0.5, 1.0, 1.0));
-        // Words of the instruction named so far: hallway, kitchen (of its labels).
-        assert!(f[11] > 0.0 && f[11] < 1.0, "{}", f[11]);
     }
 
     #[test]
     fn without_captions_the_place_features_are_zero() {
         let places = Places::builtin();
         let mut e = Evidence::new(places, "Go into the kitchen.");
-        e.observe(places, "a", None, &[cand("b", None)]);
+        e.observe("a", &SceneRooms::default());
         let f = e.features(StepFacts {
             travelled_m: 3.0,
             steps: 1,
             bridge: 1.0,
             chain_done: 0.5,
         });
-        assert_eq!(&f[5..], &[0.0; 7]);
+        assert_eq!(&f[5..], &[0.0; 6]);
         assert_eq!((f[0], f[1], f[3], f[4]), (4.0_f32.ln(), 0.0, 1.0, 0.5));
     }
 

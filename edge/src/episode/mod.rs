@@ -121,6 +121,8 @@ struct Perceived {
     candidates: Vec<sfco_shared::msg::Candidate>,
     rejected_detections: u32,
     rejected_candidates: u32,
+    /// The rooms the step's scene texts named.
+    rooms: crate::scene::SceneRooms,
 }
 
 fn perceive(det: &Detections, cands: Vec<sfco_shared::msg::Candidate>) -> Perceived {
@@ -129,7 +131,7 @@ fn perceive(det: &Detections, cands: Vec<sfco_shared::msg::Candidate>) -> Percei
     if !rejected.is_empty() {
         tracing::debug!(step = det.step, ?rejected, "invalid candidates dropped");
     }
-    crate::scene::read_scenes(
+    let rooms = crate::scene::read_scenes(
         sfco_planner::places::Places::builtin(),
         det,
         &mut graph.objects,
@@ -137,6 +139,7 @@ fn perceive(det: &Detections, cands: Vec<sfco_shared::msg::Candidate>) -> Percei
     );
     Perceived {
         graph,
+        rooms,
         candidates: valid,
         rejected_detections: rejected_dets.len() as u32,
         rejected_candidates: rejected.len() as u32,
@@ -338,12 +341,7 @@ impl EpisodeCore {
         self.report.rejected_detections += seen.rejected_detections;
         self.report.rejected_candidates += seen.rejected_candidates;
         let graph = seen.graph;
-        self.evidence.observe(
-            sfco_planner::places::Places::builtin(),
-            &cands.at,
-            det.scene.as_deref(),
-            &seen.candidates,
-        );
+        self.evidence.observe(&cands.at, &seen.rooms);
         cands.candidates = seen.candidates;
         self.report.v_time_s += det.detect_s.max(0.0);
         self.report.v_tok += u64::from(det.vision_tokens);
