@@ -241,16 +241,16 @@ fn check_episode(rrd: &Rrd, id: &str, planner_calls: u32) -> bool {
     conf_steps.sort_unstable();
     assert_eq!(conf.temporal(), steps as usize);
     assert_eq!(conf_steps, (0..steps).collect::<Vec<_>>());
-    // The trigger's C_t is the bridge's, or lower (the progress term), except where the
-    // bridge's bound is vacuous and it abstains.
+    // The trigger's C_t (the learned trigger's 1 - P(off the route), by default) is a
+    // probability, logged beside the bridge's own alignment at every step.
     let alignment: std::collections::HashMap<i64, f64> =
         e("bridge/alignment").scalars.iter().copied().collect();
     assert_eq!(alignment.len(), conf.temporal());
     for &(t, c) in &conf.scalars {
-        let a = alignment[&t];
+        assert!(alignment.contains_key(&t), "step {t}: no alignment");
         assert!(
-            c <= a + 1e-9 || a == 0.0,
-            "step {t}: C_t {c} above the bridge's {a}"
+            (0.0..=1.0).contains(&c),
+            "step {t}: C_t {c} is not a probability"
         );
     }
     // One reasoning per planner call, the first on step 0.
@@ -263,6 +263,19 @@ fn check_episode(rrd: &Rrd, id: &str, planner_calls: u32) -> bool {
         e("bridge/trigger").temporal()
     );
     assert!(e("bridge/requests").temporal() >= planner_calls as usize);
+    // A low-confidence request goes out at C_t <= tau only (other requests mark 1).
+    let tau: std::collections::HashMap<i64, f64> =
+        e("bridge/threshold").scalars.iter().copied().collect();
+    let c_t: std::collections::HashMap<i64, f64> = conf.scalars.iter().copied().collect();
+    for &(t, mark) in &e("bridge/requests").scalars {
+        if mark < 1.0 {
+            let (c, limit) = (c_t[&t], tau[&t]);
+            assert!(
+                c <= limit + 1e-9,
+                "step {t}: a request at C_t {c} over tau {limit}"
+            );
+        }
+    }
     // Candidates and a decision table every acted step (cleared at the end).
     assert!(e("decision").temporal() >= steps as usize);
     assert!(e("world/agent/candidates").temporal() > steps as usize);
