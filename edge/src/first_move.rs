@@ -275,11 +275,7 @@ impl FirstMoveModel {
                 weights: self.weights.len(),
             });
         }
-        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if !(finite(&self.mean)
-            && finite(&self.weights)
-            && self.scale.iter().all(|s| s.is_finite() && *s > 0.0))
-        {
+        if !crate::learned::usable(&self.mean, &self.scale, &self.weights) {
             return Err(FirstMoveError::NotFinite);
         }
         Ok(())
@@ -310,26 +306,8 @@ impl FirstMoveModel {
         let used: Vec<&Sample> = samples.iter().filter(|s| s.has_choice()).collect();
         let n = N_FEATURES;
         // Standardise over every way on.
-        let rows: usize = used.iter().map(|s| s.ways.len()).sum();
-        let mut mean = vec![0.0_f64; n];
-        let mut var = vec![0.0_f64; n];
-        for s in &used {
-            for f in &s.ways {
-                for k in 0..n {
-                    mean[k] += f64::from(f[k]);
-                }
-            }
-        }
-        let rows_f = rows.max(1) as f64;
-        mean.iter_mut().for_each(|m| *m /= rows_f);
-        for s in &used {
-            for f in &s.ways {
-                for k in 0..n {
-                    var[k] += (f64::from(f[k]) - mean[k]).powi(2);
-                }
-            }
-        }
-        let scale: Vec<f64> = var.iter().map(|v| (v / rows_f).sqrt().max(1e-6)).collect();
+        let (mean, scale) =
+            crate::learned::standardisation(used.iter().flat_map(|s| s.ways.iter()));
         let x: Vec<Vec<Vec<f64>>> = used
             .iter()
             .map(|s| {
@@ -354,10 +332,9 @@ impl FirstMoveModel {
             })
             .collect();
         let mut w = vec![0.0_f64; n];
-        let (mut m1, mut m2) = (vec![0.0_f64; n], vec![0.0_f64; n]);
-        let (b1, b2) = (0.9_f64, 0.999_f64);
+        let mut adam = crate::learned::Adam::new(n, cfg.learning_rate);
         let count = used.len().max(1) as f64;
-        for it in 0..cfg.iterations {
+        for _ in 0..cfg.iterations {
             let mut grad = vec![0.0_f64; n];
             for (xs, ys) in x.iter().zip(&y) {
                 let scores: Vec<f64> = xs
@@ -374,15 +351,10 @@ impl FirstMoveModel {
                     }
                 }
             }
-            let t = f64::from(it + 1);
-            for k in 0..n {
-                let g = grad[k] / count + cfg.l2 * w[k];
-                m1[k] = b1 * m1[k] + (1.0 - b1) * g;
-                m2[k] = b2 * m2[k] + (1.0 - b2) * g * g;
-                let mh = m1[k] / (1.0 - b1.powf(t));
-                let vh = m2[k] / (1.0 - b2.powf(t));
-                w[k] -= cfg.learning_rate * mh / (vh.sqrt() + 1e-8);
+            for (g, wk) in grad.iter_mut().zip(&w) {
+                *g = *g / count + cfg.l2 * wk;
             }
+            adam.step(&mut w, &grad);
         }
         FirstMoveModel {
             format: MODEL_FORMAT.into(),

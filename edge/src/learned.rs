@@ -96,3 +96,80 @@ pub fn load<T: LearnedFile>(path: &Path) -> Result<T, LoadError<T::Invalid>> {
         error,
     })
 }
+
+/// Mean and standard deviation of each feature over `rows`, for standardising a linear
+/// model's inputs. A feature that never varies gets scale 1: it learns no weight, and a
+/// value off its mean later weighs nothing.
+pub fn standardisation<'a, const N: usize>(
+    rows: impl Iterator<Item = &'a [f32; N]> + Clone,
+) -> (Vec<f64>, Vec<f64>) {
+    let count = rows.clone().count().max(1) as f64;
+    let mut mean = vec![0.0_f64; N];
+    for row in rows.clone() {
+        for (m, f) in mean.iter_mut().zip(row) {
+            *m += f64::from(*f);
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= count);
+    let mut var = vec![0.0_f64; N];
+    for row in rows {
+        for ((v, m), f) in var.iter_mut().zip(&mean).zip(row) {
+            *v += (f64::from(*f) - m).powi(2);
+        }
+    }
+    let scale = (var.iter())
+        .map(|v| {
+            let sd = (v / count).sqrt();
+            if sd > 1e-6 {
+                sd
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    (mean, scale)
+}
+
+/// Adam, for the full-batch gradient steps of a fit.
+#[derive(Debug, Clone)]
+pub struct Adam {
+    learning_rate: f64,
+    m1: Vec<f64>,
+    m2: Vec<f64>,
+    t: u32,
+}
+
+impl Adam {
+    const B1: f64 = 0.9;
+    const B2: f64 = 0.999;
+
+    /// An optimiser of `n` weights.
+    pub fn new(n: usize, learning_rate: f64) -> Self {
+        Adam {
+            learning_rate,
+            m1: vec![0.0; n],
+            m2: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    /// One step of the weights `w` down the gradient `grad`.
+    pub fn step(&mut self, w: &mut [f64], grad: &[f64]) {
+        self.t += 1;
+        let t = f64::from(self.t);
+        for (k, g) in grad.iter().enumerate() {
+            self.m1[k] = Self::B1 * self.m1[k] + (1.0 - Self::B1) * g;
+            self.m2[k] = Self::B2 * self.m2[k] + (1.0 - Self::B2) * g * g;
+            let mh = self.m1[k] / (1.0 - Self::B1.powf(t));
+            let vh = self.m2[k] / (1.0 - Self::B2.powf(t));
+            w[k] -= self.learning_rate * mh / (vh.sqrt() + 1e-8);
+        }
+    }
+}
+
+/// Whether a linear model's numbers are usable: every mean and weight finite, every
+/// scale finite and positive.
+pub fn usable(mean: &[f32], scale: &[f32], weights: &[f32]) -> bool {
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    finite(mean) && finite(weights) && scale.iter().all(|s| s.is_finite() && *s > 0.0)
+}

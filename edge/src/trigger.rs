@@ -263,11 +263,8 @@ impl TriggerModel {
         {
             return Err(TriggerModelError::Lengths);
         }
-        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if !(finite(&self.mean)
-            && finite(&self.weights)
-            && self.bias.is_finite()
-            && self.scale.iter().all(|s| s.is_finite() && *s > 0.0))
+        if !(crate::learned::usable(&self.mean, &self.scale, &self.weights)
+            && self.bias.is_finite())
         {
             return Err(TriggerModelError::NotFinite);
         }
@@ -291,30 +288,7 @@ impl TriggerModel {
     pub fn fit(samples: &[Sample], cfg: FitConfig, fitted_on: impl Into<String>) -> Self {
         let n = N_FEATURES;
         let count = samples.len().max(1) as f64;
-        let mut mean = vec![0.0_f64; n];
-        for s in samples {
-            for (m, f) in mean.iter_mut().zip(s.features) {
-                *m += f64::from(f);
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= count);
-        let mut var = vec![0.0_f64; n];
-        for s in samples {
-            for ((v, m), f) in var.iter_mut().zip(&mean).zip(s.features) {
-                *v += (f64::from(f) - m).powi(2);
-            }
-        }
-        // A feature that never varies keeps scale 1 (and learns no weight).
-        let scale: Vec<f64> = (var.iter())
-            .map(|v| {
-                let sd = (v / count).sqrt();
-                if sd > 1e-6 {
-                    sd
-                } else {
-                    1.0
-                }
-            })
-            .collect();
+        let (mean, scale) = crate::learned::standardisation(samples.iter().map(|s| &s.features));
         let x: Vec<Vec<f64>> = (samples.iter())
             .map(|s| {
                 (0..n)
@@ -328,9 +302,8 @@ impl TriggerModel {
             .collect();
         // Weights, then the bias last.
         let mut w = vec![0.0_f64; n + 1];
-        let (mut m1, mut m2) = (vec![0.0_f64; n + 1], vec![0.0_f64; n + 1]);
-        let (b1, b2) = (0.9_f64, 0.999_f64);
-        for it in 0..cfg.iterations {
+        let mut adam = crate::learned::Adam::new(n + 1, cfg.learning_rate);
+        for _ in 0..cfg.iterations {
             let mut grad = vec![0.0_f64; n + 1];
             for (r, yi) in x.iter().zip(&y) {
                 let z = r.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>() + w[n];
@@ -340,16 +313,11 @@ impl TriggerModel {
                 }
                 grad[n] += d;
             }
-            let t = f64::from(it + 1);
             for k in 0..=n {
                 let penalty = if k < n { cfg.l2 * w[k] } else { 0.0 };
-                let g = grad[k] / count + penalty;
-                m1[k] = b1 * m1[k] + (1.0 - b1) * g;
-                m2[k] = b2 * m2[k] + (1.0 - b2) * g * g;
-                let mh = m1[k] / (1.0 - b1.powf(t));
-                let vh = m2[k] / (1.0 - b2.powf(t));
-                w[k] -= cfg.learning_rate * mh / (vh.sqrt() + 1e-8);
+                grad[k] = grad[k] / count + penalty;
             }
+            adam.step(&mut w, &grad);
         }
         TriggerModel {
             format: MODEL_FORMAT.into(),

@@ -127,13 +127,7 @@ pub fn first_plan(
 ) -> Result<FirstPlan> {
     let mut sim = EpisodeSim::from_world(world, ep, &cfg.detector, cfg.eval.seed)?;
     let (det, cands) = sim.observe("fit", 0);
-    let task = Task {
-        robot: "fit".into(),
-        episode: ep.instr_id.clone(),
-        instruction: ep.instruction.clone(),
-        kind: ep.kind,
-    };
-    let mut core = EpisodeCore::start(core_cfg.clone(), task, 0);
+    let mut core = start_core(core_cfg, ep);
     let req = (core.on_observation(&det, cands.clone()).request)
         .ok_or_else(|| anyhow!("{}: the edge sent no initial plan request", ep.instr_id))?;
     let plan = tokio::runtime::Handle::current()
@@ -148,6 +142,17 @@ pub fn first_plan(
         plan,
         action,
     })
+}
+
+/// The edge's episode core for `ep`, as a fit plays it in process (robot `fit`).
+pub fn start_core(core_cfg: &CoreConfig, ep: &Episode) -> EpisodeCore {
+    let task = Task {
+        robot: "fit".into(),
+        episode: ep.instr_id.clone(),
+        instruction: ep.instruction.clone(),
+        kind: ep.kind,
+    };
+    EpisodeCore::start(core_cfg.clone(), task, 0)
 }
 
 /// Runs `episodes` through the whole stack with `run_cfg` (a progress bar showing

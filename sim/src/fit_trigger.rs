@@ -14,14 +14,14 @@
 use crate::config::SimConfig;
 use crate::env::EpisodeSim;
 use crate::episodes::Episode;
-use crate::fit::{write_json, FitData, TrainEpisodes};
+use crate::fit::{start_core, write_json, FitData, TrainEpisodes};
 use crate::route::{off_route_m, reference_positions, OFF_ROUTE_M};
 use anyhow::{anyhow, Result};
 use clap::{Args, ValueEnum};
 use sfco_cloud::backend::Backend;
-use sfco_edge::episode::{CoreConfig, EpisodeCore, PlanSource, TriggerKind};
+use sfco_edge::episode::{CoreConfig, PlanSource, TriggerKind};
 use sfco_edge::trigger::{self, FitConfig, Sample, TriggerModel};
-use sfco_shared::msg::{ActionKind, Task};
+use sfco_shared::msg::ActionKind;
 use std::path::PathBuf;
 
 /// Which describer settings the fitting episodes run with.
@@ -73,13 +73,7 @@ fn play(
 ) -> Result<Vec<(Sample, f64)>> {
     let mut sim = sim;
     let reference = reference_positions(sim.scan(), ep);
-    let task = Task {
-        robot: "fit".into(),
-        episode: ep.instr_id.clone(),
-        instruction: ep.instruction.clone(),
-        kind: ep.kind,
-    };
-    let mut core = EpisodeCore::start(core_cfg.clone(), task, 0);
+    let mut core = start_core(core_cfg, ep);
     let mut out = Vec::new();
     let mut step = 0u32;
     while !sim.is_done() && step < max_steps {
