@@ -322,6 +322,41 @@ fn fit_first_move_writes_a_model_the_edge_loads() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `sfco-sim fit-trigger` plays the episodes not held out with the describer on and off
+/// and writes a model the edge loads, which ranks the held-out steps better than chance;
+/// with everything held out it refuses, and nothing is written.
+#[test]
+fn fit_trigger_writes_a_model_the_edge_loads() {
+    let dir = std::env::temp_dir().join(format!("sfco-fit-trigger-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out_file = dir.join("t.json");
+    let args = ["--limit", "240", "--hold-out", "0..80", "--json"];
+    let out = fit("fit-trigger", &args, &out_file);
+    assert!(out.status.success(), "{out:?}");
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let model = sfco_edge::trigger::TriggerModel::load(&out_file).unwrap();
+    assert_eq!(u64::from(model.samples), s["fit_steps"].as_u64().unwrap());
+    assert!(model.samples > 300, "{s}");
+    let rows = s["held_out"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{s}");
+    for r in rows {
+        assert!(r["steps"].as_u64().unwrap() > 100, "{s}");
+        let learned = r["auroc_learned"].as_f64().unwrap();
+        let progress = r["auroc_progress"].as_f64().unwrap();
+        assert!(learned > 0.6 && learned <= 1.0, "{s}");
+        assert!(progress > 0.5 && progress <= 1.0, "{s}");
+    }
+    // Travelled metres make "off the route" likelier.
+    assert!(model.weights[0] > 0.0, "{:?}", model.weights);
+    assert_fit_refused(
+        "fit-trigger",
+        &dir,
+        &["--limit", "20", "--hold-out", "0..20"],
+        "no episode left to fit on",
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// `sfco-sim fit-pacing` runs the episodes not held out once per budget through the
 /// whole stack and writes a prior the edge loads: a budget per group of plans, the
 /// pooled one where a group's own does not win clearly; bad arguments are refused
