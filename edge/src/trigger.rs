@@ -14,8 +14,8 @@
 //! (`config/trigger.json`); `[core.bridge] trigger = "learned"` uses it.
 //!
 //! The captions' words are not among the features: counting the instruction's words
-//! named by the view ahead added 0.003 to the held-out AUROC and doubled the edge's
-//! step time with captions (one word tokenising of a caption per step).
+//! named by the view ahead tokenises a caption every step, which cost the edge more
+//! than it told (`docs/benchmark.md`, "The learned trigger").
 
 use crate::learned::LearnedFile;
 use crate::scene::SceneRooms;

@@ -74,8 +74,8 @@ async fn reverie_sr_holds_on_val_seen() {
     );
 }
 
-/// 3 points under what these episodes measure with the default config (README,
-/// "Testing"): r2r_train[5000:6000] SR 31.30 / SPL 28.47, REVERIE val-seen SR 29.44.
+/// 3 points under what these episodes measure with the default config (the figures are
+/// in the README, "Testing").
 const SR_FLOOR_R2R_TRAIN: f64 = 28.3;
 const SPL_FLOOR_R2R_TRAIN: f64 = 25.4;
 const SR_FLOOR_REVERIE: f64 = 26.4;
