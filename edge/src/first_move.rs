@@ -260,25 +260,23 @@ impl FirstMoveModel {
         if self.version != MODEL_VERSION {
             return Err(FirstMoveError::Version(self.version));
         }
-        if self.features.len() != N_FEATURES
-            || self.features.iter().zip(FEATURES).any(|(a, b)| a != b)
-        {
-            return Err(FirstMoveError::Features(self.features.clone()));
-        }
-        if [&self.mean, &self.scale, &self.weights]
-            .iter()
-            .any(|v| v.len() != N_FEATURES)
-        {
-            return Err(FirstMoveError::Lengths {
+        use crate::learned::{check_linear, LinearFault};
+        check_linear(
+            &FEATURES,
+            &self.features,
+            &self.mean,
+            &self.scale,
+            &self.weights,
+        )
+        .map_err(|fault| match fault {
+            LinearFault::Features => FirstMoveError::Features(self.features.clone()),
+            LinearFault::Lengths => FirstMoveError::Lengths {
                 mean: self.mean.len(),
                 scale: self.scale.len(),
                 weights: self.weights.len(),
-            });
-        }
-        if !crate::learned::usable(&self.mean, &self.scale, &self.weights) {
-            return Err(FirstMoveError::NotFinite);
-        }
-        Ok(())
+            },
+            LinearFault::NotFinite => FirstMoveError::NotFinite,
+        })
     }
 
     /// The score of one way on (higher is better).

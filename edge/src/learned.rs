@@ -167,9 +167,39 @@ impl Adam {
     }
 }
 
-/// Whether a linear model's numbers are usable: every mean and weight finite, every
-/// scale finite and positive.
-pub fn usable(mean: &[f32], scale: &[f32], weights: &[f32]) -> bool {
+/// What is wrong with a standardised linear model read from a file ([`check_linear`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinearFault {
+    /// Its feature names are not the build's.
+    Features,
+    /// `mean`, `scale` or `weights` has not one value per feature.
+    Lengths,
+    /// A mean or weight is not finite, or a scale not finite and positive.
+    NotFinite,
+}
+
+/// Checks a standardised linear model's feature names against this build's `names`,
+/// and its numbers: one mean, scale and weight per feature, means and weights finite,
+/// scales finite and positive.
+pub fn check_linear(
+    names: &[&str],
+    features: &[String],
+    mean: &[f32],
+    scale: &[f32],
+    weights: &[f32],
+) -> Result<(), LinearFault> {
+    if features.len() != names.len() || features.iter().zip(names).any(|(a, b)| a != b) {
+        return Err(LinearFault::Features);
+    }
+    if [mean, scale, weights]
+        .iter()
+        .any(|v| v.len() != names.len())
+    {
+        return Err(LinearFault::Lengths);
+    }
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-    finite(mean) && finite(weights) && scale.iter().all(|s| s.is_finite() && *s > 0.0)
+    if !(finite(mean) && finite(weights) && scale.iter().all(|s| s.is_finite() && *s > 0.0)) {
+        return Err(LinearFault::NotFinite);
+    }
+    Ok(())
 }

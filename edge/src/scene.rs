@@ -26,8 +26,6 @@ pub const PLACE_SCORE: f32 = 0.5;
 /// The rooms the scene texts of one step named.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SceneRooms {
-    /// Some scene text came (the robot captions its views).
-    pub described: bool,
     /// Named by the caption of the view ahead.
     pub ahead: Vec<String>,
     /// Named by any caption of the step (ahead or a candidate's), each once.
@@ -54,7 +52,6 @@ pub fn read_scenes(
             last_seen: det.step,
         };
     if let Some(text) = det.scene.as_deref() {
-        seen.described = true;
         for room in places.in_text(text) {
             seen.ahead.push(room.clone());
             objects.push(node(room, [0.0; 3], 0.0, 0.0));
@@ -65,7 +62,6 @@ pub fn read_scenes(
         let Some(text) = c.scene.as_deref() else {
             continue;
         };
-        seen.described = true;
         let rooms = places.in_text(text);
         for room in &rooms {
             if !c.view_labels.contains(room) {
@@ -125,7 +121,6 @@ mod tests {
             &mut objects,
             &mut cands,
         );
-        assert!(rooms.described);
         assert_eq!(rooms.ahead, ["hallway"]);
         assert_eq!(rooms.around, ["hallway", "kitchen"]);
         let labels: Vec<(&str, f32)> = objects

@@ -69,7 +69,6 @@ pub struct Evidence {
     last: [Option<String>; 2],
     revisits: u32,
     backtracks: u32,
-    described: bool,
     place_ahead: bool,
     place_around: bool,
     since_place: Option<u32>,
@@ -85,6 +84,8 @@ pub struct StepFacts {
     pub bridge: f32,
     /// Share of the chain's subgoals done.
     pub chain_done: f32,
+    /// The robot has sent scene text in this episode (it captions its views).
+    pub describes: bool,
 }
 
 impl Evidence {
@@ -114,7 +115,6 @@ impl Evidence {
                 self.last = [self.last[1].take(), Some(at.to_owned())];
             }
         }
-        self.described |= rooms.described;
         let (mut ahead_hit, mut around_hit) = (false, false);
         for (p, seen) in &mut self.places {
             if rooms.around.contains(p) {
@@ -136,14 +136,14 @@ impl Evidence {
     pub fn features(&self, facts: StepFacts) -> [f32; N_FEATURES] {
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
         let steps = facts.steps.max(1) as f32;
-        let has_places = self.described && !self.places.is_empty();
+        let has_places = facts.describes && !self.places.is_empty();
         [
             facts.travelled_m.max(0.0).ln_1p(),
             self.revisits as f32 / steps,
             self.backtracks as f32,
             facts.bridge,
             facts.chain_done,
-            flag(self.described),
+            flag(facts.describes),
             flag(has_places),
             flag(has_places && self.place_ahead),
             flag(has_places && self.place_around),
@@ -252,20 +252,20 @@ impl TriggerModel {
         if self.version != MODEL_VERSION {
             return Err(TriggerModelError::Version(self.version));
         }
-        if self.features.len() != N_FEATURES
-            || self.features.iter().zip(FEATURES).any(|(a, b)| a != b)
-        {
-            return Err(TriggerModelError::Features(self.features.clone()));
-        }
-        if [&self.mean, &self.scale, &self.weights]
-            .iter()
-            .any(|v| v.len() != N_FEATURES)
-        {
-            return Err(TriggerModelError::Lengths);
-        }
-        if !(crate::learned::usable(&self.mean, &self.scale, &self.weights)
-            && self.bias.is_finite())
-        {
+        use crate::learned::{check_linear, LinearFault};
+        check_linear(
+            &FEATURES,
+            &self.features,
+            &self.mean,
+            &self.scale,
+            &self.weights,
+        )
+        .map_err(|fault| match fault {
+            LinearFault::Features => TriggerModelError::Features(self.features.clone()),
+            LinearFault::Lengths => TriggerModelError::Lengths,
+            LinearFault::NotFinite => TriggerModelError::NotFinite,
+        })?;
+        if !self.bias.is_finite() {
             return Err(TriggerModelError::NotFinite);
         }
         Ok(())
@@ -381,22 +381,27 @@ mod tests {
     #[test]
     fn evidence_counts_revisits_backtracks_and_the_places_seen() {
         let places = Places::builtin();
+        // A robot that sends captions.
+        let captioned = StepFacts {
+            describes: true,
+            ..StepFacts::default()
+        };
         let mut e = Evidence::new(places, "Walk down the hallway into the kitchen and stop.");
         let r = rooms(places, Some("a white wall"), &["a bedroom"]);
         e.observe("a", &r);
-        let f = e.features(StepFacts::default());
+        let f = e.features(captioned);
         // Captions came, the instruction names places, none seen yet.
         assert_eq!((f[5], f[6], f[7], f[8], f[9]), (1.0, 1.0, 0.0, 0.0, 0.0));
         assert_eq!(f[10], MAX_SINCE_PLACE as f32);
         let r = rooms(places, None, &["a kitchen with a stove"]);
         e.observe("b", &r);
-        let f = e.features(StepFacts::default());
+        let f = e.features(captioned);
         assert_eq!((f[7], f[8], f[9], f[10]), (0.0, 1.0, 1.0, 0.0));
         let r = rooms(places, Some("a long hallway"), &[]);
         e.observe("a", &r);
         let f = e.features(StepFacts {
             steps: 2,
-            ..StepFacts::default()
+            ..captioned
         });
         // Back at a: a revisit and a backtrack; the hallway is seen ahead.
         assert_eq!((f[1], f[2], f[7]), (0.5, 1.0, 1.0));
@@ -412,6 +417,7 @@ mod tests {
             steps: 1,
             bridge: 1.0,
             chain_done: 0.5,
+            describes: false,
         });
         assert_eq!(&f[5..], &[0.0; 6]);
         assert_eq!((f[0], f[1], f[3], f[4]), (4.0_f32.ln(), 0.0, 1.0, 0.5));

@@ -433,6 +433,7 @@ impl EpisodeCore {
             steps: self.nav.steps(),
             bridge: bridge as f32,
             chain_done: self.nav.chain_done(),
+            describes: self.describes_places,
         });
         if self.cfg.bridge.trigger == TriggerKind::Learned {
             return (1.0 - self.cfg.learned.trigger.p_off(&f), f);

@@ -1,6 +1,7 @@
 //! The episode state machine's tests.
 
 use super::*;
+use crate::learned::LearnedFile;
 use sfco_shared::msg::{Candidate, Detection, ImaginedGraph, Skill, Subgoal, TaskKind, Usage};
 
 fn task() -> Task {
@@ -219,7 +220,7 @@ fn plans_exactly_when_confidence_is_at_most_tau() {
 #[test]
 fn the_learned_trigger_asks_when_the_model_says_the_robot_is_likely_lost() {
     // A model that only weighs the metres travelled: P(off) = sigmoid(ln(1 + d) - 2).
-    let mut model = (*cfg_default_trigger()).clone();
+    let mut model = crate::trigger::TriggerModel::embedded();
     model.mean.iter_mut().for_each(|m| *m = 0.0);
     model.scale.iter_mut().for_each(|s| *s = 1.0);
     model.weights.iter_mut().for_each(|w| *w = 0.0);
@@ -233,20 +234,7 @@ fn the_learned_trigger_asks_when_the_model_says_the_robot_is_likely_lost() {
     cfg.bridge.min_evidence_steps = 0;
     cfg.learned.trigger = std::sync::Arc::new(model.clone());
     let mut core = EpisodeCore::start(cfg, task(), 0);
-    let (d, c) = obs(0, &["sofa"]);
-    let mut fx = core.on_observation(&d, c);
-    let mut asked = Vec::new();
-    for step in 0..4 {
-        if step > 0 {
-            let (d, c) = obs(step, &["sofa", "table"]);
-            fx = core.on_observation(&d, c);
-        }
-        while let Some(req) = fx.request.take() {
-            if req.trigger != Trigger::Initial {
-                asked.push(step);
-            }
-            fx = core.on_plan(req.request_id, &plan(), PlanSource::Cloud, 0.001);
-        }
+    let asked = walk(&mut core, &plan(), 4, |core, step| {
         let (at, f) = core.trigger_features().unwrap();
         assert_eq!(at, step);
         let travelled = core.nav.travelled_m();
@@ -255,7 +243,7 @@ fn the_learned_trigger_asks_when_the_model_says_the_robot_is_likely_lost() {
         assert!(f[0] <= travelled.ln_1p() + 1e-6, "{f:?}");
         let want = 1.0 - model.p_off(&f) as f32;
         assert!((before.confidence - want).abs() < 1e-6, "step {step}");
-    }
+    });
     let marks: Vec<f32> = core.report.trace.iter().map(|m| m.confidence).collect();
     // Surer the robot is lost with every metre; asks once C_t <= 0.75.
     assert!(marks.windows(2).all(|w| w[1] <= w[0]), "{marks:?}");
@@ -309,21 +297,7 @@ fn a_robot_past_its_routes_length_asks_again_whatever_the_bridge_says() {
         cfg.bridge.progress_scale = scale;
         cfg.bridge.trigger = TriggerKind::Progress;
         let mut core = EpisodeCore::start(cfg, task(), 0).with_route_estimate(own);
-        let (d, c) = obs(0, &["sofa"]);
-        let mut fx = core.on_observation(&d, c);
-        let mut asked = Vec::new();
-        for step in 0..4 {
-            if step > 0 {
-                let (d, c) = obs(step, &["sofa", "table"]);
-                fx = core.on_observation(&d, c);
-            }
-            while let Some(req) = fx.request.take() {
-                if req.trigger != Trigger::Initial {
-                    asked.push(step);
-                }
-                fx = core.on_plan(req.request_id, route, PlanSource::Cloud, 0.001);
-            }
-        }
+        let asked = walk(&mut core, route, 4, |_, _| {});
         let marks: Vec<(u32, f32)> = (core.report.trace.iter())
             .map(|m| (m.step, m.confidence))
             .collect();
@@ -493,7 +467,30 @@ fn a_robot_that_sends_scene_text_is_planned_for_with_places() {
     );
 }
 
-/// The trigger model the default config carries (the embedded one).
-fn cfg_default_trigger() -> std::sync::Arc<crate::trigger::TriggerModel> {
-    CoreConfig::default().learned.trigger
+/// Plays `steps` observations (the sofa at step 0, then the sofa and a table), answering
+/// every request with `plan` and calling `after` once each step is processed; returns the
+/// steps at which a request other than the initial one went out.
+fn walk(
+    core: &mut EpisodeCore,
+    plan: &Plan,
+    steps: u32,
+    mut after: impl FnMut(&EpisodeCore, u32),
+) -> Vec<u32> {
+    let mut asked = Vec::new();
+    for step in 0..steps {
+        let (d, c) = if step == 0 {
+            obs(0, &["sofa"])
+        } else {
+            obs(step, &["sofa", "table"])
+        };
+        let mut fx = core.on_observation(&d, c);
+        while let Some(req) = fx.request.take() {
+            if req.trigger != Trigger::Initial {
+                asked.push(step);
+            }
+            fx = core.on_plan(req.request_id, plan, PlanSource::Cloud, 0.001);
+        }
+        after(core, step);
+    }
+    asked
 }
