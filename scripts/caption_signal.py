@@ -32,8 +32,16 @@ With --episodes (the episodes.jsonl of `sfco-sim eval --split r2r_train --agent 
                episodes still on the path before it, move by move; and of the stop's
                C_t for success. This is the trigger's skill with the step held fixed.
 
+With --reverie-episodes (the episodes.jsonl of `sfco-sim eval --split reverie_val_seen
+--agent sfco --captions true`), one more, for its instructions that name a room:
+
+  reverie room: how often the captions of the ways on at the stop name that room, or
+               name only other rooms, for stops that succeed and that fail. A stop
+               refused where other rooms are named would give up that share of the
+               successes.
+
 Usage: scripts/caption_signal.py [--data ../shared/data] [--limit 1200] [--episodes FILE]
-       [--json]
+       [--reverie-episodes FILE] [--json]
 """
 import argparse
 import collections
@@ -294,12 +302,49 @@ def episode_measures(scans, by_id, order, episodes, assoc):
     }
 
 
+def reverie_measures(scans, data, episodes_file):
+    """At REVERIE stops, whether the captions around name the instruction's room."""
+    by_id = {}
+    for e in json.load(open(f"{data}/reverie/REVERIE_val_seen.json")):
+        for j, ins in enumerate(e["instructions"]):
+            by_id[f"{e['id']}_{j}"] = (e, ins)
+    c = collections.Counter()
+    for line in open(episodes_file):
+        if not line.strip():
+            continue
+        ep = json.loads(line)
+        if ep["instr_id"] not in by_id or not ep["record"]["trace"]:
+            continue
+        e, ins = by_id[ep["instr_id"]]
+        rooms = set(words(ins)) & set(ROOMS)
+        if not rooms:
+            continue
+        stop = ep["record"]["trace"][-1]["viewpoint"]
+        named = set()
+        for to in scans.ways(e["scan"], stop):
+            named |= set(words(scans.caption(e["scan"], stop, to))) & set(ROOMS)
+        key = "succ" if ep["success"] else "fail"
+        c[key] += 1
+        c[key + "_own"] += bool(named & rooms)
+        c[key + "_other"] += bool(named - rooms) and not named & rooms
+    pct = lambda a, b: 100 * c[a] / max(c[b], 1)
+    return {
+        "successes": c["succ"],
+        "failures": c["fail"],
+        "success_own_pct": pct("succ_own", "succ"),
+        "failure_own_pct": pct("fail_own", "fail"),
+        "success_other_only_pct": pct("succ_other", "succ"),
+        "failure_other_only_pct": pct("fail_other", "fail"),
+    }
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = os.environ.get("SFCO_DATA", os.path.join(os.path.dirname(__file__), "../../shared/data"))
     ap.add_argument("--data", default=default)
     ap.add_argument("--limit", type=int, default=1200, help="first N paths of r2r_train")
     ap.add_argument("--episodes", help="episodes.jsonl of an `sfco-sim eval --split r2r_train` run")
+    ap.add_argument("--reverie-episodes", help="episodes.jsonl of an `sfco-sim eval --split reverie_val_seen` run")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     train = json.load(open(f"{a.data}/r2r/R2R_train.json"))
@@ -315,6 +360,8 @@ def main():
         if any(not held_out(order[by_id[ep["instr_id"]][0]["path_id"]]) for ep in episodes):
             print("note: some episodes are on paths the association was counted on")
         out["episodes"] = episode_measures(scans, by_id, order, episodes, assoc)
+    if a.reverie_episodes:
+        out["reverie"] = reverie_measures(scans, a.data, a.reverie_episodes)
     if a.json:
         print(json.dumps(out))
         return
@@ -332,6 +379,9 @@ def main():
             x = t[f"move_{k}"]
             print(f"C_t after move {k}: AUROC {x['auroc']:.3f} for kept to the path ({x['episodes']} on the path before it, {x['kept_pct']:.1f} % kept)")
         print(f"C_t at the stop: AUROC {t['stop_success_auroc']:.3f} for success")
+    if "reverie" in out:
+        r = out["reverie"]
+        print(f"REVERIE stops whose instruction names a room: its room named around {r['success_own_pct']:.1f} % of {r['successes']} successes and {r['failure_own_pct']:.1f} % of {r['failures']} failures; only other rooms named around {r['success_other_only_pct']:.1f} % and {r['failure_other_only_pct']:.1f} %")
 
 
 if __name__ == "__main__":
