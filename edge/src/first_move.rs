@@ -310,11 +310,7 @@ impl FirstMoveModel {
             .iter()
             .map(|s| {
                 (s.ways.iter())
-                    .map(|f| {
-                        (0..n)
-                            .map(|k| (f64::from(f[k]) - mean[k]) / scale[k])
-                            .collect()
-                    })
+                    .map(|f| crate::learned::standardise(f, &mean, &scale))
                     .collect()
             })
             .collect();

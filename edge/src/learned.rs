@@ -1,8 +1,8 @@
-//! What the learned files of the edge share (the first-move model and the pacing
-//! prior): a small versioned JSON file that the build embeds,
-//! checked when read, which a robot may replace with a file of its own (`--first-move
-//! FILE`, `--pacing FILE`). The navigator's `Learned` carries the ones in use into
-//! it.
+//! What the learned files of the edge share (the first-move model, the pacing prior and
+//! the trigger): a small versioned JSON file that the build embeds, checked when read,
+//! which a robot may replace with a file of its own (`--first-move FILE`, `--pacing
+//! FILE`, `--trigger FILE`); and, for the two linear models, their checks and the pieces
+//! of their fits.
 
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
@@ -128,6 +128,13 @@ pub fn standardisation<'a, const N: usize>(
         })
         .collect();
     (mean, scale)
+}
+
+/// One row standardised by [`standardisation`]'s mean and scale.
+pub fn standardise<const N: usize>(row: &[f32; N], mean: &[f64], scale: &[f64]) -> Vec<f64> {
+    (0..N)
+        .map(|k| (f64::from(row[k]) - mean[k]) / scale[k])
+        .collect()
 }
 
 /// Adam, for the full-batch gradient steps of a fit.

@@ -290,11 +290,7 @@ impl TriggerModel {
         let count = samples.len().max(1) as f64;
         let (mean, scale) = crate::learned::standardisation(samples.iter().map(|s| &s.features));
         let x: Vec<Vec<f64>> = (samples.iter())
-            .map(|s| {
-                (0..n)
-                    .map(|k| (f64::from(s.features[k]) - mean[k]) / scale[k])
-                    .collect()
-            })
+            .map(|s| crate::learned::standardise(&s.features, &mean, &scale))
             .collect();
         let y: Vec<f64> = samples
             .iter()

@@ -93,7 +93,7 @@ pub struct StepRecord {
 /// `records` (AUROC, ties counted half), with the share of those steps that are off the
 /// route; `None` without steps of both kinds.
 pub fn trigger_auroc(records: &[EpisodeRecord]) -> (Option<f64>, f64, usize) {
-    let mut marks: Vec<(f64, bool)> = records
+    let marks: Vec<(f64, bool)> = records
         .iter()
         .flat_map(|r| r.trace.iter())
         .filter(|t| t.step > 0)
@@ -105,31 +105,13 @@ pub fn trigger_auroc(records: &[EpisodeRecord]) -> (Option<f64>, f64, usize) {
         })
         .collect();
     let n = marks.len();
-    let pos = marks.iter().filter(|(_, off)| *off).count();
-    let neg = n - pos;
+    let off = marks.iter().filter(|(_, off)| *off).count();
     let share = if n == 0 {
         0.0
     } else {
-        100.0 * pos as f64 / n as f64
+        100.0 * off as f64 / n as f64
     };
-    if pos == 0 || neg == 0 {
-        return (None, share, n);
-    }
-    // Mann-Whitney: the rank sum of the positives, with tied scores at their mean rank.
-    marks.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut rank_sum = 0.0;
-    let mut i = 0;
-    while i < n {
-        let mut j = i;
-        while j < n && marks[j].0 == marks[i].0 {
-            j += 1;
-        }
-        let mean_rank = (i + 1 + j) as f64 / 2.0;
-        rank_sum += mean_rank * marks[i..j].iter().filter(|(_, off)| *off).count() as f64;
-        i = j;
-    }
-    let (p, q) = (pos as f64, neg as f64);
-    (Some((rank_sum - p * (p + 1.0) / 2.0) / (p * q)), share, n)
+    (sfco_edge::trigger::auroc(&marks), share, n)
 }
 
 /// The metrics of one episode.
