@@ -22,7 +22,8 @@ With --episodes (the episodes.jsonl of `sfco-sim eval --split r2r_train --agent 
 
   navigator:   the navigator's own first move, and the best mix of it with the learned
                association (its weight picked on the second half of the run's paths,
-               reported on the first half);
+               reported on the first half); and, where the two pick different ways,
+               how often each is right;
   stop room:   for instructions whose last words name a room, how often the room is in
                a candidate's caption at the stop, for stops that succeed and that fail;
                and what SR a stop rule would gain that walks back to the last way on
@@ -33,7 +34,8 @@ With --episodes (the episodes.jsonl of `sfco-sim eval --split r2r_train --agent 
                C_t for success. This is the trigger's skill with the step held fixed.
 
 With --reverie-episodes (the episodes.jsonl of `sfco-sim eval --split reverie_val_seen
---agent sfco --captions true`), one more, for its instructions that name a room:
+--agent sfco --captions true`), one more, for its instructions that name a room (with
+--limit 0, only this one):
 
   reverie room: how often the captions of the ways on at the stop name that room, or
                name only other rooms, for stops that succeed and that fail. A stop
@@ -50,6 +52,7 @@ import json
 import math
 import os
 import re
+import sys
 
 FUNCTION = set(
     "a an the of to and in on with at into out from for by is are it its this that then go "
@@ -61,9 +64,9 @@ ROOMS = (
     "closet lobby patio balcony garage laundry library foyer entryway porch deck gym corridor "
     "lounge den nursery pantry"
 ).split()
-# Paths of r2r_train the association is not counted on: those of the episodes that
-# fit-first-move and fit-trigger hold out (episodes 0..3000 and 5000..9000).
-HELD_OUT_PATHS = [(0, 1000), (1666, 3000)]
+# Episodes of r2r_train (in file order, as sfco-sim numbers them) that fit-first-move and
+# fit-trigger hold out; the association is not counted on their paths.
+HELD_OUT_EPISODES = [(0, 3000), (5000, 9000)]
 
 
 def words(text):
@@ -172,11 +175,18 @@ class Association:
         return sum(self.weight.get((a, b), 0.0) for b in set(content(caption)) for a in iw)
 
 
-def held_out(i):
-    return any(lo <= i < hi for lo, hi in HELD_OUT_PATHS)
+def held_out_paths(train):
+    """Indices of the paths with an episode in HELD_OUT_EPISODES (a path has 3 or 4)."""
+    out, first = set(), 0
+    for i, e in enumerate(train):
+        last = first + len(e["instructions"])
+        if any(first < hi and lo < last for lo, hi in HELD_OUT_EPISODES):
+            out.add(i)
+        first = last
+    return out
 
 
-def path_measures(scans, paths, assoc):
+def path_measures(scans, paths, assoc, held_out):
     c = collections.Counter()
     for i_path, e in enumerate(paths):
         s, p = e["scan"], e["path"]
@@ -187,10 +197,10 @@ def path_measures(scans, paths, assoc):
             caps = {to: set(words(scans.caption(s, p[0], to))) for to in ways}
             score = lambda to: sum(1.0 / (1 + 0.2 * k) for k, w in enumerate(iw) if w in caps[to])
             best = max(ways, key=lambda to: (score(to), to))
-            learned = max(ways, key=lambda to: (assoc.score(ins, scans.caption(s, p[0], to)), to))
             c["starts"] += 1
             c["first_right"] += best == p[1]
-            if held_out(i_path):
+            if i_path in held_out:
+                learned = max(ways, key=lambda to: (assoc.score(ins, scans.caption(s, p[0], to)), to))
                 c["learned_starts"] += 1
                 c["learned_right"] += learned == p[1]
                 c["learned_chance"] += 1 / len(ways)
@@ -239,6 +249,16 @@ def episode_measures(scans, by_id, order, episodes, assoc):
     def right(rows_list, w):
         return sum(max(rows, key=lambda x: (x[1] + w * x[2], x[1]))[0] for rows in rows_list) / max(len(rows_list), 1)
 
+    # where the association's own pick and the navigator's differ, who is right
+    differ = collections.Counter()
+    for _, rows in starts:
+        own = max(range(len(rows)), key=lambda i: (rows[i][2], -i))  # the first of equals
+        nav = next((i for i, x in enumerate(rows) if x[1]), None)
+        if own != nav:
+            differ["starts"] += 1
+            differ["association"] += rows[own][0]
+            differ["navigator"] += nav is not None and rows[nav][0]
+
     weights = [0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
     best_w = max(weights, key=lambda w: (right(tune, w), -w))
 
@@ -258,13 +278,12 @@ def episode_measures(scans, by_id, order, episodes, assoc):
         ok = ep["success"]
         key = "succ" if ok else "fail"
         c[key] += 1
-        c[key + "_named"] += bool(named(traj[-1]))
+        at_stop = named(traj[-1])
+        c[key + "_named"] += bool(at_stop)
         new = traj[-1]
-        if not named(traj[-1]):
-            for v in reversed(traj[:-1]):
-                if named(v):
-                    new = named(v)[0]
-                    break
+        if not at_stop:
+            # the way on whose caption last named the room, walking back
+            new = next((w[0] for w in map(named, reversed(traj[:-1])) if w), new)
         c["gain"] += (not ok) and near(new)
         c["loss"] += ok and not near(new)
 
@@ -290,6 +309,12 @@ def episode_measures(scans, by_id, order, episodes, assoc):
         "mixed_first_move_right_pct": 100 * right(test, best_w),
         "mix_weight": best_w,
         "test_starts": len(test),
+        "differ": {
+            "starts": differ["starts"],
+            "of": len(starts),
+            "association_right_pct": 100 * differ["association"] / max(differ["starts"], 1),
+            "navigator_right_pct": 100 * differ["navigator"] / max(differ["starts"], 1),
+        },
         "stop_room": {
             "with_room": c["succ"] + c["fail"],
             "success_named_pct": 100 * c["succ_named"] / max(c["succ"], 1),
@@ -342,36 +367,41 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = os.environ.get("SFCO_DATA", os.path.join(os.path.dirname(__file__), "../../shared/data"))
     ap.add_argument("--data", default=default)
-    ap.add_argument("--limit", type=int, default=1200, help="first N paths of r2r_train")
+    ap.add_argument("--limit", type=int, default=1200, help="first N paths of r2r_train (0: no path measures)")
     ap.add_argument("--episodes", help="episodes.jsonl of an `sfco-sim eval --split r2r_train` run")
     ap.add_argument("--reverie-episodes", help="episodes.jsonl of an `sfco-sim eval --split reverie_val_seen` run")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     train = json.load(open(f"{a.data}/r2r/R2R_train.json"))
     scans = Scans(a.data)
-    assoc = Association(scans, [e for i, e in enumerate(train) if not held_out(i)])
+    held_out = held_out_paths(train)
     out = {"paths": min(a.limit, len(train))}
-    out.update(path_measures(scans, train[: a.limit], assoc))
+    if a.limit > 0 or a.episodes:
+        assoc = Association(scans, [e for i, e in enumerate(train) if i not in held_out])
+        out.update(path_measures(scans, train[: a.limit], assoc, held_out))
     if a.episodes:
         by_id = {f"{e['path_id']}_{j}": (e, ins) for e in train for j, ins in enumerate(e["instructions"])}
         order = {e["path_id"]: i for i, e in enumerate(train)}
         episodes = [json.loads(line) for line in open(a.episodes) if line.strip()]
         episodes = [ep for ep in episodes if ep["instr_id"] in by_id]
-        if any(not held_out(order[by_id[ep["instr_id"]][0]["path_id"]]) for ep in episodes):
-            print("note: some episodes are on paths the association was counted on")
+        if any(order[by_id[ep["instr_id"]][0]["path_id"]] not in held_out for ep in episodes):
+            print("note: some episodes are on paths the association was counted on", file=sys.stderr)
         out["episodes"] = episode_measures(scans, by_id, order, episodes, assoc)
     if a.reverie_episodes:
         out["reverie"] = reverie_measures(scans, a.data, a.reverie_episodes)
     if a.json:
         print(json.dumps(out))
         return
-    print(f"{out['paths']} paths of r2r_train")
-    print(f"first move by caption words: {out['first_move_right_pct']:.1f} % right over {out['starts']} starts (chance {out['first_move_chance_pct']:.1f} %)")
-    print(f"first move, learned words:   {out['first_move_learned_right_pct']:.1f} % right over the {out['learned_starts']} held-out starts (chance {out['first_move_learned_chance_pct']:.1f} %)")
-    print(f"room named in the caption:   {out['room_right_pct']:.1f} % right over {out['room_steps']} steps (chance {out['room_chance_pct']:.1f} %)")
+    if "starts" in out:
+        print(f"{out['paths']} paths of r2r_train")
+        print(f"first move by caption words: {out['first_move_right_pct']:.1f} % right over {out['starts']} starts (chance {out['first_move_chance_pct']:.1f} %)")
+        print(f"first move, learned words:   {out['first_move_learned_right_pct']:.1f} % right over the {out['learned_starts']} held-out starts (chance {out['first_move_learned_chance_pct']:.1f} %)")
+        print(f"room named in the caption:   {out['room_right_pct']:.1f} % right over {out['room_steps']} steps (chance {out['room_chance_pct']:.1f} %)")
     if "episodes" in out:
         m = out["episodes"]
         print(f"navigator's first move:      {m['navigator_first_move_right_pct']:.1f} % right over {m['test_starts']} starts; mixed with learned words (weight {m['mix_weight']}): {m['mixed_first_move_right_pct']:.1f} %")
+        d = m["differ"]
+        print(f"where they pick different ways ({d['starts']} of {d['of']} starts): the navigator right {d['navigator_right_pct']:.1f} %, the learned words {d['association_right_pct']:.1f} %")
         r = m["stop_room"]
         print(f"stop room ({r['with_room']} episodes): named at the stop in {r['success_named_pct']:.1f} % of successes, {r['failure_named_pct']:.1f} % of failures; walking back to it: +{r['walk_back_gain']} -{r['walk_back_loss']} ({r['walk_back_net_sr']:+.2f} SR)")
         t = m["trigger"]
