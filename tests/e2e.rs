@@ -73,6 +73,7 @@ fn config(robots: usize, planner: Arc<dyn Backend>) -> RunConfig {
         planner: Some(planner),
         fallback: None,
         recorder: None,
+        config_files: Vec::new(),
     }
 }
 

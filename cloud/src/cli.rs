@@ -235,9 +235,9 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let session = sfco_net::open(&cli.net).await.map_err(|e| anyhow!(e))?;
     let rec = recording(&cli)?;
-    let route = rec
-        .clone()
-        .map(|r| -> service::RecordingFor { Arc::new(move |_: &str| Some(r.clone())) });
+    let route = rec.clone().map(|r| -> service::RecordingFor {
+        Arc::new(move |episode: &str| Some((r.clone(), episode.to_owned())))
+    });
     let stats = service::serve_metered(
         session.clone(),
         cfg.service.clone(),

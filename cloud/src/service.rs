@@ -237,6 +237,7 @@ pub async fn serve(
 /// the `step` timeline at the request's step.
 fn log_served(
     rec: &rerun::RecordingStream,
+    episode: &str,
     replica: &str,
     req: &PlanRequest,
     ms: f64,
@@ -244,7 +245,7 @@ fn log_served(
 ) {
     let path = |leaf: &str| {
         rerun::EntityPath::new(vec![
-            rerun::EntityPathPart::new(req.episode.as_str()),
+            rerun::EntityPathPart::new(episode),
             "cloud".into(),
             leaf.into(),
         ])
@@ -286,8 +287,9 @@ fn log_served(
 }
 
 /// The recording a request of an episode goes to (None: that episode is not recorded):
-/// one stream for everything, or one per episode (`sfco-sim eval --rrd-dir`).
-pub type RecordingFor = Arc<dyn Fn(&str) -> Option<rerun::RecordingStream> + Send + Sync>;
+/// one stream for everything, or one per episode (`sfco-sim eval --rrd-dir`), and the
+/// name the episode is recorded under (its id, or the name the simulator gave it).
+pub type RecordingFor = Arc<dyn Fn(&str) -> Option<(rerun::RecordingStream, String)> + Send + Sync>;
 
 /// [`serve`], also logging each request to `rec` when it is `Some`.
 pub async fn serve_recorded(
@@ -297,7 +299,9 @@ pub async fn serve_recorded(
     rec: Option<rerun::RecordingStream>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
-    let route = rec.map(|r| -> RecordingFor { Arc::new(move |_: &str| Some(r.clone())) });
+    let route = rec.map(|r| -> RecordingFor {
+        Arc::new(move |episode: &str| Some((r.clone(), episode.to_owned())))
+    });
     serve_routed(session, cfg, planner, route, shutdown).await
 }
 
@@ -457,8 +461,8 @@ async fn handle(
         let start = Instant::now();
         let result = planner.plan(&req).await;
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        if let Some(rec) = rec.as_ref().and_then(|route| route(&req.episode)) {
-            log_served(&rec, replica, &req, ms, &result);
+        if let Some((rec, name)) = rec.as_ref().and_then(|route| route(&req.episode)) {
+            log_served(&rec, &name, replica, &req, ms, &result);
         }
         let outcome = match &result {
             Ok(plan) => (

@@ -18,16 +18,12 @@ impl Recorder {
         let Some(rec) = self.stream_for(&task.episode) else {
             return;
         };
+        let ep = self.name(&task.episode);
         let text = format!(
-            "**{}** ({:?}, robot `{}`)\n\n{}",
-            task.episode, task.kind, task.robot, task.instruction
+            "**{ep}** ({:?}, robot `{}`)\n\n{}",
+            task.kind, task.robot, task.instruction
         );
-        log_static(
-            &rec,
-            &task.episode,
-            "task",
-            &rerun::TextDocument::from_markdown(text),
-        );
+        log_static(&rec, &ep, "task", &rerun::TextDocument::from_markdown(text));
     }
 
     /// A plan request went out: a `bridge/trigger` event and a `bridge/requests` point
@@ -57,7 +53,8 @@ impl Recorder {
                 1.0,
             ),
         };
-        let ep = req.episode.as_str();
+        let ep = self.name(&req.episode);
+        let ep = ep.as_str();
         log(
             &rec,
             ep,
@@ -77,7 +74,8 @@ impl Recorder {
         imagined: Option<&Subgoal>,
         trace: Option<&DecisionTrace>,
     ) {
-        let ep = tel.episode.as_str();
+        let ep = self.name(&tel.episode);
+        let ep = ep.as_str();
         let Some(rec) = self.stream_for(ep) else {
             return;
         };
@@ -182,7 +180,8 @@ impl Recorder {
     /// The candidates of a step in the agent frame, labelled with the navigator's scores,
     /// the chosen one marked; the same as a table; and the plan table's active row.
     fn log_decision(&self, rec: &RecordingStream, tel: &Telemetry, trace: &DecisionTrace) {
-        let ep = tel.episode.as_str();
+        let ep = self.name(&tel.episode);
+        let ep = ep.as_str();
         let score_of = |id: &str| trace.scores.iter().find(|(c, _)| c == id).map(|(_, s)| *s);
         let chosen = |id: &str| trace.chosen.as_deref() == Some(id);
         let label = |id: &str| match (score_of(id), chosen(id)) {
@@ -290,6 +289,8 @@ impl Recorder {
         let Some(rec) = self.stream_for(episode) else {
             return;
         };
+        let episode = self.name(episode);
+        let episode = episode.as_str();
         at(&rec, step);
         let doc = PlanDoc {
             goal: plan.goal.clone(),

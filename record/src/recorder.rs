@@ -55,6 +55,8 @@ pub(crate) struct Inner {
     only: Option<BTreeSet<String>>,
     pub(crate) cfg: RecorderConfig,
     episodes: Mutex<BTreeMap<String, EpisodeState>>,
+    /// [`Recorder::name_episode`]: the name each opaque episode id is recorded under.
+    names: Mutex<BTreeMap<String, String>>,
 }
 
 /// Recorders made in this process ([`Recorder::made`]).
@@ -132,6 +134,7 @@ impl Recorder {
                 only,
                 cfg,
                 episodes: Mutex::new(BTreeMap::new()),
+                names: Mutex::new(BTreeMap::new()),
             }),
         }
     }
@@ -143,14 +146,35 @@ impl Recorder {
             .unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Whether `episode` is recorded (`--rrd-episodes`).
+    /// Records the episode that the agent knows as `id` under `name` (the dataset's
+    /// `instr_id`): its entity paths, its tab, its file (`--rrd-dir`) and `--rrd-episodes`
+    /// all use `name`. The simulator gives the agent an opaque id and names it here, so a
+    /// recording is still found by the dataset's id while the agent never sees that id.
+    pub fn name_episode(&self, id: &str, name: &str) {
+        if id != name {
+            (self.inner.names.lock().unwrap_or_else(|p| p.into_inner()))
+                .insert(id.to_owned(), name.to_owned());
+        }
+    }
+
+    /// The name the episode `id` is recorded under ([`Recorder::name_episode`]; else `id`).
+    pub fn name(&self, id: &str) -> String {
+        let names = self.inner.names.lock().unwrap_or_else(|p| p.into_inner());
+        names.get(id).cloned().unwrap_or_else(|| id.to_owned())
+    }
+
+    /// Whether `episode` is recorded (`--rrd-episodes`, by its name).
     pub fn records(&self, episode: &str) -> bool {
-        self.inner.only.as_ref().is_none_or(|o| o.contains(episode))
+        let only = self.inner.only.as_ref();
+        only.is_none_or(|o| o.contains(episode) || o.contains(&self.name(episode)))
     }
 
     /// The stream `episode`'s logs go to: None when it is not recorded, or when its own
-    /// file is already complete (late logs of a finished episode are dropped).
+    /// file is already complete (late logs of a finished episode are dropped). `episode`
+    /// may be the agent's id or its name; logs go under the name.
     pub fn stream_for(&self, episode: &str) -> Option<RecordingStream> {
+        let episode = self.name(episode);
+        let episode = episode.as_str();
         if !self.records(episode) {
             return None;
         }
@@ -192,8 +216,9 @@ impl Recorder {
         episode: &str,
         f: impl FnOnce(&mut EpisodeState) -> R,
     ) -> Option<R> {
+        let episode = self.name(episode);
         let mut eps = self.episodes();
-        eps.get_mut(episode).filter(|e| !e.finished).map(f)
+        eps.get_mut(&episode).filter(|e| !e.finished).map(f)
     }
 
     /// The episode has a 3D world view (the simulator logs one), framed on `points`
@@ -214,6 +239,8 @@ impl Recorder {
     /// The episode is over: its layout goes in, and (`--rrd-dir`) its file is completed.
     /// Logs of it that come later are dropped from its own file.
     pub fn finish_episode(&self, episode: &str) {
+        let episode = self.name(episode);
+        let episode = episode.as_str();
         if !self.records(episode) {
             return;
         }

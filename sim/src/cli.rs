@@ -9,6 +9,7 @@ use crate::config::{ReverieInstructions, SimConfig};
 use crate::episodes::{self, SplitSpec};
 use crate::eval::{self, EpisodeRecord, RunContext};
 use crate::progress::episode_bar;
+use crate::provenance::Provenance;
 use crate::report;
 use crate::sfco::RunFigures;
 use crate::sweep::{self, SweepInfo};
@@ -185,6 +186,11 @@ pub struct EvalArgs {
     /// false [default: from the config]
     #[arg(long)]
     pub captions: Option<bool>,
+    /// Which objects annotated at other viewpoints the robot reports: off (its own
+    /// viewpoint's boxes only), seen (only those its own views towards them name) or all
+    /// [default: from the config]
+    #[arg(long, value_name = "off|seen|all")]
+    pub line_of_sight: Option<crate::config::LineOfSight>,
     /// Detector range for line-of-sight objects, metres
     #[arg(long)]
     pub range_m: Option<f64>,
@@ -205,7 +211,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "TAUS")]
     pub sweep: Option<String>,
     /// [sfco] Ablations at the base tau: chain, object-skill, chain+object-skill,
-    /// bound-psi, memory, object-goal, pacing, clutter, free, first-move, world, progress, captions, detr (comma-separated); writes DIR/<no-chain|...>/ and the report
+    /// bound-psi, memory, object-goal, pacing, clutter, free, first-move, world, progress, captions, detr, line-of-sight (own viewpoint's boxes only), line-of-sight-seen, line-of-sight-all (comma-separated); writes DIR/<no-chain|...>/ and the report
     #[arg(long, value_name = "LIST")]
     pub ablate: Option<String>,
     #[command(flatten)]
@@ -251,6 +257,7 @@ pub fn apply_overrides(cfg: &mut SimConfig, args: &EvalArgs) -> Result<()> {
     d.source = args.detector.unwrap_or(d.source);
     d.captions = args.captions.unwrap_or(d.captions);
     d.range_m = args.range_m.unwrap_or(d.range_m);
+    d.line_of_sight = args.line_of_sight.unwrap_or(d.line_of_sight);
     d.dropout = args.dropout.unwrap_or(d.dropout);
     d.position_noise_m = args.noise_m.unwrap_or(d.position_noise_m);
     let e = &mut cfg.eval;
@@ -329,9 +336,11 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     let started = Instant::now();
     let bar = episode_bar(episodes.len(), cfg.eval.progress);
     bar.set_message(args.agent.name());
+    let mut provenance = Provenance::of(&cfg, None);
     let (records, figures) = if args.agent == AgentChoice::Sfco {
         let world = world.clone();
         let run_cfg = args.sfco.run_config(&cfg, world.data_dir())?;
+        provenance = Provenance::of(&cfg, Some(&run_cfg));
         let tick = bar.clone();
         let out = tokio::runtime::Handle::current().block_on(crate::sfco::run(
             world,
@@ -349,19 +358,18 @@ pub fn eval_command(mut cfg: SimConfig, args: &EvalArgs) -> Result<()> {
     let (scores, summary) = eval::score(&world, &episodes, &records)?;
     let wall_s = started.elapsed().as_secs_f64();
 
+    let title = match provenance.oracle.mark() {
+        Some(m) => format!("{} / {} [{m}]", spec.name(), args.agent.name()),
+        None => format!("{} / {}", spec.name(), args.agent.name()),
+    };
     let extra = eval::summary_fields(&EvalFields {
         context: run_context(&cfg, args, &spec, task),
         figures,
         wall_s,
+        provenance,
     })?;
     eval::write_outputs(&args.out, &records, &scores, &summary, &extra)?;
-    println!(
-        "{}",
-        eval::summary_table(
-            &format!("{} / {}", spec.name(), args.agent.name()),
-            &summary
-        )
-    );
+    println!("{}", eval::summary_table(&title, &summary));
     println!(
         "wrote {}/{{results.json, summary.json, episodes.jsonl}} in {wall_s:.2} s",
         args.out.display()
@@ -378,6 +386,7 @@ struct EvalFields {
     #[serde(flatten)]
     figures: Option<RunFigures>,
     wall_s: f64,
+    provenance: Provenance,
 }
 
 /// What an eval runs on, for every `summary.json`.
@@ -435,6 +444,7 @@ fn sweep_command(
         &base,
         &settings,
         &context,
+        cfg,
         cfg.eval.progress,
         &args.out,
     )?;

@@ -37,9 +37,8 @@ impl ReverieInstructions {
 pub struct DetectorConfig {
     /// Horizontal field of view centred on the agent's heading, degrees; 360 = panorama.
     pub fov_deg: f64,
-    /// Also report objects annotated at line-of-sight (`visible`) viewpoints whose
-    /// triangulated position is within `range_m`.
-    pub line_of_sight: bool,
+    /// Which objects annotated at other viewpoints the robot may see ([`LineOfSight`]).
+    pub line_of_sight: LineOfSight,
     /// Range of the line-of-sight objects, metres.
     pub range_m: f64,
     /// Probability that a detection is dropped, in `[0, 1)`.
@@ -65,6 +64,79 @@ pub struct DetectorConfig {
     pub caption_tokens: u32,
     /// Modelled captioner time per caption, seconds, added to V-Time.
     pub caption_s: f64,
+}
+
+/// Which REVERIE objects annotated at *other* viewpoints the simulated robot reports.
+/// REVERIE annotates each object at the viewpoints it was labelled from (within about
+/// 3 m); its standard protocol gives an agent the boxes of the viewpoint it stands on.
+///
+/// In TOML: `"off"`, `"seen"` or `"all"`; `false` and `true` (the boolean of before) read
+/// as `"off"` and `"all"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LineOfSight {
+    /// The boxes of the robot's own viewpoint only (REVERIE's protocol).
+    Off,
+    /// Also an object annotated at a line-of-sight (`visible`) viewpoint within
+    /// `range_m`, but only when one of the robot's own images supports it: a view from
+    /// where it stands that takes in the object's direction (the view nearest it and the
+    /// two beside it in that row, which a 60-degree image overlaps) names the object's
+    /// label in its caption, in a DETR box's class or in a box's caption. What a robot
+    /// with a camera and a detector could report; nothing behind a wall, unless a view
+    /// happens to name the same kind of object.
+    Seen,
+    /// Every object annotated at a line-of-sight viewpoint within `range_m`, with no
+    /// occlusion check (the default before; a detector of longer range that sees through
+    /// walls).
+    #[default]
+    All,
+}
+
+impl LineOfSight {
+    /// The setting's name: off, seen or all.
+    pub fn name(self) -> &'static str {
+        match self {
+            LineOfSight::Off => "off",
+            LineOfSight::Seen => "seen",
+            LineOfSight::All => "all",
+        }
+    }
+
+    /// Whether other viewpoints' objects are reported at all.
+    pub fn borrows(self) -> bool {
+        self != LineOfSight::Off
+    }
+}
+
+impl std::str::FromStr for LineOfSight {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "off" | "false" => Ok(LineOfSight::Off),
+            "seen" => Ok(LineOfSight::Seen),
+            "all" | "true" => Ok(LineOfSight::All),
+            _ => Err(SimError::Config(format!(
+                "unknown line_of_sight {s:?} (off, seen or all)"
+            ))),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for LineOfSight {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Bool(bool),
+            Name(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Bool(true) => Ok(LineOfSight::All),
+            Raw::Bool(false) => Ok(LineOfSight::Off),
+            Raw::Name(n) => n.parse().map_err(serde::de::Error::custom),
+        }
+    }
 }
 
 /// The detector a simulated robot runs.
@@ -118,7 +190,7 @@ impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
             fov_deg: 360.0,
-            line_of_sight: true,
+            line_of_sight: LineOfSight::default(),
             range_m: 5.0,
             dropout: 0.0,
             position_noise_m: 0.0,
@@ -287,6 +359,9 @@ pub struct SimConfig {
     pub world: WorldConfig,
     pub detector: DetectorConfig,
     pub eval: EvalConfig,
+    /// The file these settings were read from (None: the built-in defaults).
+    #[serde(skip)]
+    pub file: Option<PathBuf>,
 }
 
 impl SimConfig {
@@ -316,7 +391,14 @@ impl SimConfig {
                     path: path.clone(),
                     error: ConfigFileError::Read(e),
                 })?;
-                SimConfig::from_toml(&text).map_err(|error| SimError::ConfigFile { path, error })?
+                let cfg = SimConfig::from_toml(&text).map_err(|error| SimError::ConfigFile {
+                    path: path.clone(),
+                    error,
+                })?;
+                SimConfig {
+                    file: Some(path),
+                    ..cfg
+                }
             }
         };
         cfg.validate()?;

@@ -4,9 +4,11 @@
 //!   (view heading plus the centre's offset through the 60-degree pinhole) and a distance
 //!   estimate from the triangulated position (the fixed fallback range for objects seen
 //!   from one viewpoint).
-//! - With `line_of_sight`, objects annotated at line-of-sight (`visible`) viewpoints whose
-//!   triangulated position lies within `range_m` are added, bearing and distance from that
-//!   position.
+//! - With `line_of_sight = "all"`, objects annotated at line-of-sight (`visible`)
+//!   viewpoints whose triangulated position lies within `range_m` are added, bearing and
+//!   distance from that position; with `"seen"`, only those that one of the robot's own
+//!   views towards them names (caption, DETR class or box caption); with `"off"`, none
+//!   ([`LineOfSight`]).
 //! - With `source = "detr"` or `"both"`, DETR's boxes of `captions/<scan>.json` at the
 //!   agent's viewpoint (see [`detr`]): bearing from the box centre, range from the box's
 //!   bottom edge on the floor below the camera, score the detector's confidence.
@@ -14,10 +16,11 @@
 //!   the caller's random generator (nothing random is drawn when both are zero, so the
 //!   default is deterministic).
 
-use crate::config::DetectorConfig;
+use crate::config::{DetectorConfig, LineOfSight};
 use crate::geom::{self, direction, elevation_of, heading_of, wrap_rad};
 use crate::scan::{pixel_ray, Scan, IMAGE_H, IMAGE_W};
 use rand::Rng;
+use sfco_benchdata::captions;
 use sfco_shared::labels;
 use std::collections::BTreeSet;
 
@@ -105,7 +108,8 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
             score: 1.0,
         });
     }
-    if cfg.line_of_sight {
+    if cfg.line_of_sight.borrows() {
+        let mut views = ViewNames::new(scan, at, cfg);
         for &v in &scan.line_of_sight[at] {
             for s in &scan.sightings[v] {
                 if seen.contains(s.object_id.as_str()) {
@@ -119,12 +123,18 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
                 if dist_m > cfg.range_m {
                     continue;
                 }
+                let (heading_rad, elevation_rad) = (heading_of(delta_m), elevation_of(delta_m));
+                if cfg.line_of_sight == LineOfSight::Seen
+                    && !views.name(heading_rad, elevation_rad, &obj.label)
+                {
+                    continue;
+                }
                 seen.insert(s.object_id.as_str());
                 out.push(SimDetection {
                     object_id: s.object_id.clone(),
                     label: obj.label.clone(),
-                    heading_rad: heading_of(delta_m),
-                    elevation_rad: elevation_of(delta_m),
+                    heading_rad,
+                    elevation_rad,
                     dist_m,
                     delta_m,
                     direct: false,
@@ -134,6 +144,73 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
         }
     }
     out
+}
+
+/// What the robot's own views at one viewpoint name, read as needed
+/// ([`LineOfSight::Seen`]): per view, the normalised phrases (one to three words) of its
+/// caption, of its DETR boxes' classes (above `detr_min_confidence`) and of their
+/// captions.
+struct ViewNames<'a> {
+    scan: &'a Scan,
+    at: usize,
+    min_confidence: f32,
+    read: Vec<Option<BTreeSet<String>>>,
+}
+
+impl<'a> ViewNames<'a> {
+    fn new(scan: &'a Scan, at: usize, cfg: &DetectorConfig) -> Self {
+        ViewNames {
+            scan,
+            at,
+            min_confidence: cfg.detr_min_confidence,
+            read: vec![None; captions::VIEWS],
+        }
+    }
+
+    /// Whether a view that takes in the direction (`heading_rad`, `elevation_rad`) names
+    /// `label`: the nearest view and the two beside it in its row.
+    fn name(&mut self, heading_rad: f64, elevation_rad: f64, label: &str) -> bool {
+        let label = labels::normalize(label);
+        if label.is_empty() {
+            return false;
+        }
+        let nearest = captions::view_towards(heading_rad, elevation_rad);
+        let (row, col) = (nearest / 12, nearest % 12);
+        [col, (col + 1) % 12, (col + 11) % 12]
+            .into_iter()
+            .any(|c| self.names(row * 12 + c).contains(&label))
+    }
+
+    fn names(&mut self, view: usize) -> &BTreeSet<String> {
+        let (scan, at, min_confidence) = (self.scan, self.at, self.min_confidence);
+        self.read[view].get_or_insert_with(|| {
+            let mut out = BTreeSet::new();
+            if let Some(v) = scan.views_at(at).get(view) {
+                phrases_into(&v.caption, &mut out);
+                for b in v.boxes.iter().filter(|b| b.confidence >= min_confidence) {
+                    out.insert(labels::normalize(&b.class));
+                    phrases_into(&b.caption, &mut out);
+                }
+            }
+            out
+        })
+    }
+}
+
+/// The normalised phrases of one to three consecutive words of `text`.
+fn phrases_into(text: &str, out: &mut BTreeSet<String>) {
+    let words: Vec<&str> = text
+        .split(|c: char| !c.is_alphabetic())
+        .filter(|w| !w.is_empty())
+        .collect();
+    for n in 1..=3 {
+        for w in words.windows(n) {
+            let p = labels::normalize(&w.join(" "));
+            if !p.is_empty() {
+                out.insert(p);
+            }
+        }
+    }
 }
 
 /// Angle within which two DETR boxes of one class in overlapping views are one object.

@@ -26,6 +26,23 @@ pub fn episode_seed(seed: u64, instr_id: &str) -> u64 {
     h
 }
 
+/// The episode id the agent is given: a hash (SHA-256, 16 hex digits) of the dataset's
+/// `instr_id` and the run's seed, which names nothing (not the path, the scan or a REVERIE object). The simulator
+/// keeps `instr_id` for scoring, results and recordings; the edge and the cloud see only
+/// this.
+pub fn agent_episode_id(seed: u64, instr_id: &str) -> String {
+    use sha2::{Digest, Sha256};
+    // A cryptographic hash, so that neighbouring instr_ids give unrelated ids.
+    let mut h = Sha256::new();
+    h.update(b"sfco-agent-episode\0");
+    h.update(seed.to_le_bytes());
+    h.update(instr_id.as_bytes());
+    h.finalize()[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 /// What the describer said at one step.
 struct Described {
     /// The caption of the view ahead.
@@ -51,6 +68,12 @@ pub struct EpisodeSim {
     detector_calls: u32,
     /// The start of the reference path the agent is led along ([`Self::lead_along`]).
     lead: Vec<String>,
+    /// [`agent_episode_id`].
+    agent_episode: String,
+    /// The objects detected so far, in the order first seen: the track id `t<k>` of a
+    /// detection is its object's place here, so it is stable within the episode and says
+    /// nothing across episodes or about the dataset's object ids.
+    tracks: Vec<String>,
 }
 
 impl EpisodeSim {
@@ -62,7 +85,10 @@ impl EpisodeSim {
         seed: u64,
     ) -> Result<EpisodeSim, SimError> {
         let at = scan.require(&episode.start)?;
-        if detector.captions || detector.source.detr() {
+        if detector.captions
+            || detector.source.detr()
+            || detector.line_of_sight == crate::config::LineOfSight::Seen
+        {
             // Read once per scan, here, so a bad captions file is an error of the episode's
             // start rather than silence at a step.
             scan.views()?;
@@ -79,6 +105,8 @@ impl EpisodeSim {
             v_time_s: 0.0,
             detector_calls: 0,
             lead: Vec::new(),
+            agent_episode: agent_episode_id(seed, &episode.instr_id),
+            tracks: Vec::new(),
             scan,
         })
     }
@@ -129,6 +157,30 @@ impl EpisodeSim {
 
     pub fn scan(&self) -> &Arc<Scan> {
         &self.scan
+    }
+
+    /// The episode id the agent is given ([`agent_episode_id`]).
+    pub fn agent_episode(&self) -> &str {
+        &self.agent_episode
+    }
+
+    /// The track id of `object_id` in this episode, assigned on first sight.
+    fn track_of(&mut self, object_id: &str) -> String {
+        let k = match self.tracks.iter().position(|o| o == object_id) {
+            Some(k) => k,
+            None => {
+                self.tracks.push(object_id.to_owned());
+                self.tracks.len() - 1
+            }
+        };
+        format!("t{k}")
+    }
+
+    /// The scan object behind a track id of this episode (the simulator's side only:
+    /// recordings and tests).
+    pub fn object_of_track(&self, track_id: &str) -> Option<&str> {
+        let k: usize = track_id.strip_prefix('t')?.parse().ok()?;
+        self.tracks.get(k).map(String::as_str)
     }
 
     /// Current viewpoint index.
@@ -198,6 +250,7 @@ impl EpisodeSim {
             .into_iter()
             .map(|d| {
                 let local = agent_from_world(d.delta_m, self.heading_rad);
+                let track_id = self.track_of(&d.object_id);
                 Detection {
                     label: d.label,
                     score: d.score,
@@ -205,7 +258,7 @@ impl EpisodeSim {
                     dist_m: d.dist_m as f32,
                     bearing_rad: bearing_from_heading(d.heading_rad, self.heading_rad) as f32,
                     elevation_rad: d.elevation_rad as f32,
-                    track_id: Some(d.object_id),
+                    track_id: Some(track_id),
                 }
             })
             .collect();
@@ -337,5 +390,191 @@ impl EpisodeSim {
             position_m: [0.0; 3],
             bearing_rad: 0.0,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Perception comes from where the robot is: a robot that never stands on the goal's
+    //! or the path's viewpoints, nor sees them, never perceives what only they carry.
+
+    use super::*;
+    use crate::config::LineOfSight;
+    use crate::data::{BoxObject, ScanBoxes};
+    use crate::scan::tests::entry;
+    use sfco_benchdata::captions::ViewText;
+    use sfco_shared::msg::TaskKind;
+    use std::collections::BTreeMap;
+
+    const GOAL_LABEL: &str = "goalvase";
+    const PATH_LABEL: &str = "pathvase";
+    const GOAL_WORD: &str = "goalcaption";
+
+    /// s (start) with a side room w; the path s -> p1 -> p2 -> g runs north, 2 m a hop.
+    /// s sees w and p1 only; p1 sees p2. p2 and g carry labels and captions of their own.
+    fn scan(p1_names_path_object: bool) -> Arc<Scan> {
+        let n = 5;
+        let mut e = vec![
+            entry("s", [0.0, 0.0, 0.0], n, &[1, 2]),
+            entry("w", [-2.0, 0.0, 0.0], n, &[0]),
+            entry("p1", [0.0, 2.0, 0.0], n, &[0, 3]),
+            entry("p2", [0.0, 4.0, 0.0], n, &[2, 4]),
+            entry("g", [0.0, 6.0, 0.0], n, &[3]),
+        ];
+        e[0].visible = vec![false, true, true, false, false];
+        e[1].visible = vec![true, false, false, false, false];
+        e[2].visible = vec![true, false, false, true, false];
+        let object = |name: &str| BoxObject {
+            name: name.into(),
+            visible_pos: vec![12],
+            bbox2d: vec![[300.0, 200.0, 40.0, 80.0]],
+        };
+        let mut boxes = ScanBoxes::new();
+        for (vp, id, name) in [
+            ("s", "19", "table"),
+            ("p1", "20", "chair"),
+            ("p2", "21", PATH_LABEL),
+            ("g", "22", GOAL_LABEL),
+        ] {
+            boxes.insert(vp.into(), BTreeMap::from([(id.to_owned(), object(name))]));
+        }
+        let plain = |text: &str| ViewText {
+            caption: text.into(),
+            boxes: Vec::new(),
+        };
+        let views: Vec<Vec<ViewText>> = (0..n)
+            .map(|vp| {
+                (0..captions::VIEWS)
+                    .map(|view| match vp {
+                        3 | 4 => plain(&format!("a {GOAL_WORD} room with a {GOAL_LABEL}")),
+                        2 if view == 12 && p1_names_path_object => {
+                            plain(&format!("a {PATH_LABEL} by the door"))
+                        }
+                        _ => plain("a plain white wall"),
+                    })
+                    .collect()
+            })
+            .collect();
+        let scan = Scan::from_parts("t", &e, &boxes, &crate::config::WorldConfig::default())
+            .unwrap()
+            .with_views(views);
+        Arc::new(scan)
+    }
+
+    fn episode(start: &str) -> Episode {
+        Episode {
+            instr_id: "4242_0".into(),
+            scan: "t".into(),
+            start: start.into(),
+            heading_rad: 0.0,
+            reference_path: vec!["s".into(), "p1".into(), "p2".into(), "g".into()],
+            instruction: "walk north to the goalvase".into(),
+            kind: TaskKind::Reverie,
+            target_obj: Some("22".into()),
+            path_id: 4242,
+            distance_m: 6.0,
+        }
+    }
+
+    fn detector(line_of_sight: LineOfSight) -> DetectorConfig {
+        DetectorConfig {
+            line_of_sight,
+            captions: true,
+            ..DetectorConfig::default()
+        }
+    }
+
+    /// Every label and scene text of one observation.
+    fn perceived(det: &Detections, cands: &Candidates) -> Vec<String> {
+        let mut out: Vec<String> = det.objects.iter().map(|o| o.label.clone()).collect();
+        out.extend(det.scene.iter().cloned());
+        out.extend(cands.candidates.iter().filter_map(|c| c.scene.clone()));
+        out
+    }
+
+    #[test]
+    fn a_robot_that_never_stands_on_or_sees_the_goal_never_perceives_it() {
+        for los in [LineOfSight::Off, LineOfSight::Seen, LineOfSight::All] {
+            let mut sim = EpisodeSim::new(scan(true), &episode("s"), &detector(los), 1).unwrap();
+            let mut seen = Vec::new();
+            for (step, to) in ["w", "s"].into_iter().enumerate() {
+                let (det, cands) = sim.observe("r", step as u32);
+                seen.extend(perceived(&det, &cands));
+                sim.apply(&ActionKind::MoveTo {
+                    candidate: to.into(),
+                    position_m: [0.0; 3],
+                    bearing_rad: 0.0,
+                })
+                .unwrap();
+            }
+            let (det, cands) = sim.observe("r", 2);
+            seen.extend(perceived(&det, &cands));
+            assert!(
+                seen.iter().any(|s| s.contains("table")),
+                "{los:?}: {seen:?}"
+            );
+            for t in &seen {
+                assert!(
+                    !t.contains(GOAL_LABEL) && !t.contains(PATH_LABEL) && !t.contains(GOAL_WORD),
+                    "{los:?}: perceived {t:?} from s and w"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn another_viewpoints_object_is_seen_only_as_the_variant_says() {
+        let labels_at_p1 = |names: bool, los: LineOfSight| {
+            let mut sim = EpisodeSim::new(scan(names), &episode("p1"), &detector(los), 1).unwrap();
+            let (det, _) = sim.observe("r", 0);
+            det.objects
+                .iter()
+                .map(|o| o.label.clone())
+                .collect::<Vec<_>>()
+        };
+        // p2 is in sight of p1 and its object within range.
+        assert!(labels_at_p1(false, LineOfSight::All).contains(&PATH_LABEL.to_owned()));
+        // No view from p1 names it: the strict variant does not report it ...
+        assert!(!labels_at_p1(false, LineOfSight::Seen).contains(&PATH_LABEL.to_owned()));
+        // ... until the view towards it does.
+        assert!(labels_at_p1(true, LineOfSight::Seen).contains(&PATH_LABEL.to_owned()));
+        assert!(!labels_at_p1(true, LineOfSight::Off).contains(&PATH_LABEL.to_owned()));
+        // The robot's own viewpoint's box is there in every variant.
+        for los in [LineOfSight::Off, LineOfSight::Seen, LineOfSight::All] {
+            assert!(
+                labels_at_p1(false, los).contains(&"chair".to_owned()),
+                "{los:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn track_ids_and_the_episode_id_name_nothing_of_the_dataset() {
+        let ep = episode("p1");
+        let mut sim = EpisodeSim::new(scan(false), &ep, &detector(LineOfSight::All), 1).unwrap();
+        let (det, _) = sim.observe("r", 0);
+        let (again, _) = sim.observe("r", 1);
+        let ids: Vec<&str> = det
+            .objects
+            .iter()
+            .filter_map(|o| o.track_id.as_deref())
+            .collect();
+        assert_eq!(ids.len(), det.objects.len());
+        for (o, id) in det.objects.iter().zip(&ids) {
+            // Not the REVERIE object id, and the same track the next step.
+            assert!(id.starts_with('t') && !["19", "20", "21", "22"].contains(id));
+            let same = again.objects.iter().find(|a| a.label == o.label).unwrap();
+            assert_eq!(same.track_id.as_deref(), Some(*id));
+            assert!(sim.object_of_track(id).is_some());
+        }
+        let id = sim.agent_episode();
+        assert_eq!(id.len(), 16);
+        assert!(id.chars().all(|c| c.is_ascii_hexdigit()));
+        assert_eq!(id, agent_episode_id(1, &ep.instr_id));
+        assert_ne!(
+            id,
+            agent_episode_id(2, &ep.instr_id),
+            "the run's seed is in it"
+        );
     }
 }

@@ -42,6 +42,10 @@ pub const SUCCESS_RADIUS_M: f64 = 3.0;
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     pub instr_id: String,
+    /// The episode id the agent was given instead of `instr_id` (`--agent sfco` only; the
+    /// map from recordings and edge or cloud logs back to the dataset).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub agent_episode: String,
     /// `[viewpoint, heading_rad, elevation_rad]`, start first (official format).
     pub trajectory: Vec<(String, f64, f64)>,
     /// Planner calls (0 for baselines).

@@ -27,6 +27,8 @@
 //!   learned trigger, fitted on the steps of R2R training episodes labelled by whether
 //!   the robot was off the route; [`fit`]: what they share.
 //! - [`progress`]: the progress bars of the eval commands.
+//! - [`provenance`]: how a run was made (robot, detector, oracle modes, config files,
+//!   learned files), for every `summary.json` and `report.md`.
 //! - [`cli`]: the `sfco-sim` command line.
 //!
 //! The core is synchronous and pure apart from reading data files; angles follow the
@@ -49,6 +51,7 @@ pub mod fit_trigger;
 pub mod geom;
 pub mod par;
 pub mod progress;
+pub mod provenance;
 pub mod record_world;
 pub mod report;
 pub mod route;

@@ -429,7 +429,9 @@ pub fn log_world_step(
             .objects
             .iter()
             .filter_map(|d| {
-                let o = scan.objects.get(d.track_id.as_deref()?)?;
+                let o = scan
+                    .objects
+                    .get(sim.object_of_track(d.track_id.as_deref()?)?)?;
                 Some((o.position_m.map(|v| v as f32), o.label.clone()))
             })
             .collect();

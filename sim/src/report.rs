@@ -94,11 +94,86 @@ fn secs(x: f64) -> String {
 
 /// The method name of a setting in the paper's terms.
 fn method(r: &SettingResult) -> String {
-    match r.setting {
+    let name = match r.setting {
         Setting::Tau(t) if t >= 1.0 => format!("SF-Nav = SFCo-Nav-1.0 (`{}`)", r.setting.name()),
         Setting::Tau(t) => format!("SFCo-Nav-{t:?} (`{}`)", r.setting.name()),
         _ => format!("SFCo-Nav ablation `{}`", r.setting.name()),
+    };
+    name + &oracle_mark(r)
+}
+
+/// ` **[oracle: ...]**` after the name of a setting run in an oracle mode, else nothing:
+/// such a row is an analysis, not the agent's score.
+fn oracle_mark(r: &SettingResult) -> String {
+    match r.provenance.oracle.mark() {
+        Some(m) => format!(" **[{m}]**"),
+        None => String::new(),
     }
+}
+
+/// How the settings' runs were made, beyond what the tables name: the robot, the
+/// detector, the config files and the learned files (from the first setting; a setting
+/// that changed one of them says so in its own `summary.json`).
+fn made_with(results: &[SettingResult]) -> String {
+    let Some(p) = results.first().map(|r| &r.provenance) else {
+        return String::new();
+    };
+    let d = &p.detector;
+    let mut md = format!(
+        "Made with: robot `{}`; detector `{}` (line of sight {}, {} within {} m), field of \
+         view {} deg, dropout {}, position noise {} m, captions {}; at most {} moves, reach {} m.",
+        p.robot,
+        d.source.name(),
+        d.line_of_sight.name(),
+        if d.line_of_sight.borrows() {
+            "other viewpoints' objects"
+        } else {
+            "no other viewpoint's objects"
+        },
+        d.range_m,
+        d.fov_deg,
+        d.dropout,
+        d.position_noise_m,
+        if d.captions { "on" } else { "off" },
+        p.max_steps,
+        p.reach_m,
+    );
+    if let Some(s) = &p.sfco {
+        let file = |name: &str, m: &crate::provenance::ModelFile| {
+            format!(
+                "{name} v{} `{}`{}",
+                m.version,
+                m.sha256,
+                if m.embedded {
+                    ""
+                } else {
+                    " (not the embedded one)"
+                }
+            )
+        };
+        md.push_str(&format!(
+            " Learned files: {}, {}, {}; edge core `{}`.",
+            file("first move", &s.first_move),
+            file("pacing", &s.pacing),
+            file("trigger", &s.trigger),
+            s.core_sha256
+        ));
+    }
+    for f in &p.config_files {
+        md.push_str(&format!(
+            " {} config `{}` (sha256 `{}`).",
+            f.role,
+            f.path.display(),
+            &f.sha256[..f.sha256.len().min(16)]
+        ));
+    }
+    if let Some(m) = p.oracle.mark() {
+        md.push_str(&format!(
+            " **Analysis run, {m}: not the agent's own scores.**"
+        ));
+    }
+    md.push_str("\n\n");
+    md
 }
 
 fn find(results: &[SettingResult], s: Setting) -> Option<&SettingResult> {
@@ -143,6 +218,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         info.wall_s
     );
     let _ = writeln!(md, "Reproduce with:\n\n```\n{}\n```\n", info.command);
+    md.push_str(&made_with(results));
     let _ = writeln!(
         md,
         "Per setting: `<setting>/summary.json` (all figures), `results.json` (official \
@@ -233,7 +309,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| SFCo-Nav-{t:?} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {ratio} | {dsr} | {psr} | {ptok} | {pratio} |",
+                "| SFCo-Nav-{t:?}{} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {ratio} | {dsr} | {psr} | {ptok} | {pratio} |",
+                oracle_mark(r),
                 s.sr,
                 s.osr,
                 s.spl,
@@ -293,8 +370,9 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}`{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
+                oracle_mark(r),
                 mark(c),
                 mark(o),
                 if psi { "psi" } else { "paper" },
@@ -311,7 +389,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(world),
                 f.trigger,
                 mark(f.captions),
-                f.detector,
+                format!("{} (line of sight: {})", f.detector, f.line_of_sight),
                 s.sr,
                 s.spl,
                 tok(s.u_tok),
@@ -345,8 +423,9 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
         let _ = writeln!(
             md,
-            "| `{}` | {} | {} | {auroc} | {:.1} | {} | {:.2} |",
+            "| `{}`{} | {} | {} | {auroc} | {:.1} | {} | {:.2} |",
             r.setting.name(),
+            oracle_mark(r),
             if r.facts.bound == BoundKind::Psi {
                 "psi"
             } else {
@@ -386,8 +465,9 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
         };
         let _ = writeln!(
             md,
-            "| `{}` | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.3} |",
+            "| `{}`{} | {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.3} |",
             r.setting.name(),
+            oracle_mark(r),
             fig(run.edge_step_us_p50, p.edge_step_samples, 0),
             fig(run.edge_step_us_p99, p.edge_step_samples, 0),
             fig(run.edge_input_wait_us_p50, p.edge_step_samples, 0),
@@ -760,6 +840,10 @@ mod tests {
             },
             facts: crate::sweep::SettingFacts::from_core(&core, 4, "rules".into()),
             perf,
+            provenance: crate::provenance::Provenance::of(
+                &crate::config::SimConfig::default(),
+                None,
+            ),
         }
     }
 
@@ -772,6 +856,32 @@ mod tests {
             command: "sfco-sim eval --split r2r_val_seen --sweep 1.0,0.85".into(),
             build: "debug",
             ..SweepInfo::default()
+        }
+    }
+
+    #[test]
+    fn an_oracle_run_is_marked_in_every_table_and_the_header_says_how_it_was_made() {
+        let mut results = vec![
+            result(Setting::Tau(1.0), 40.0, 10_000.0, 80.0),
+            result(Setting::Tau(0.85), 38.0, 4_000.0, 90.0),
+            result(Setting::NoChain, 30.0, 6_000.0, 70.0),
+        ];
+        let md = markdown(&info(), &results);
+        assert!(!md.contains("oracle"), "{md}");
+        assert!(md.contains("Made with: robot `ideal`; detector `reverie` (line of sight all"));
+        for r in &mut results {
+            r.provenance.oracle.moves = 2;
+        }
+        let md = markdown(&info(), &results);
+        assert!(md.contains("**Analysis run, oracle: first 2 moves led"), "{md}");
+        // Every row of every table that names a setting carries the mark.
+        let rows: Vec<&str> = md
+            .lines()
+            .filter(|l| l.starts_with("| SF") || l.starts_with("| `"))
+            .collect();
+        assert!(rows.len() >= 3 + 2 + 2, "{md}");
+        for row in rows {
+            assert!(row.contains("[oracle: first 2 moves led]"), "unmarked: {row}");
         }
     }
 

@@ -136,6 +136,13 @@ impl Scan {
         Ok(self.views.get_or_init(|| list))
     }
 
+    /// A scan built from parts with these views (index = viewpoint index), instead of
+    /// none: hand-made scans of tests, whose robot captions or runs DETR.
+    pub fn with_views(self, views: Vec<Vec<ViewText>>) -> Scan {
+        let _ = self.views.set(views);
+        self
+    }
+
     /// The views at viewpoint `at`: empty until [`Scan::views`] has read them, or when
     /// it has no captions.
     pub fn views_at(&self, at: usize) -> &[ViewText] {

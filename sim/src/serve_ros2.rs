@@ -253,12 +253,12 @@ impl RobotPort for Ros2Robot {
         "ros2"
     }
 
-    async fn begin(&mut self, episode: &Episode) -> anyhow::Result<()> {
+    async fn begin(&mut self, episode: &Episode, id: &str) -> anyhow::Result<()> {
         while let Ok(Some(_)) = self.status.try_recv() {}
         while let Ok(Some(_)) = self.goals.try_recv() {}
         let task = serde_json::json!({
             "instruction": episode.instruction,
-            "episode": episode.instr_id,
+            "episode": id,
             "kind": episode.kind,
         });
         self.task

@@ -32,9 +32,11 @@
 //! caller (`sfco-sim eval`) hands the results to the report module, which writes
 //! `DIR/report.md` and `DIR/tradeoff.svg`.
 
+use crate::config::LineOfSight;
 use crate::episodes::Episode;
 use crate::eval::{self, RunContext, Summary};
 use crate::progress::episode_bar;
+use crate::provenance::Provenance;
 use crate::sfco::{self, Driven, RunConfig, RunFigures};
 use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
@@ -84,6 +86,10 @@ pub enum Setting {
     /// No DETR boxes: the simulated robot's detector is the REVERIE boxes alone
     /// (`[detector] source = "reverie"`), to weigh `both` against.
     NoDetr,
+    /// The simulated robot's detector reports other viewpoints' objects as this says
+    /// (`[detector] line_of_sight`): `no-line-of-sight` (its own viewpoint's boxes only),
+    /// `line-of-sight-seen`, `line-of-sight-all`.
+    LineOfSight(LineOfSight),
 }
 
 impl Setting {
@@ -108,6 +114,8 @@ impl Setting {
             Setting::NoProgress => "no-progress".into(),
             Setting::NoCaptions => "no-captions".into(),
             Setting::NoDetr => "no-detr".into(),
+            Setting::LineOfSight(LineOfSight::Off) => "no-line-of-sight".into(),
+            Setting::LineOfSight(l) => format!("line-of-sight-{}", l.name()),
         }
     }
 
@@ -122,6 +130,7 @@ impl Setting {
         match self {
             Setting::NoCaptions => cfg.detector.captions = false,
             Setting::NoDetr => cfg.detector.source = crate::config::DetectorSource::Reverie,
+            Setting::LineOfSight(l) => cfg.detector.line_of_sight = *l,
             _ => {}
         }
         cfg
@@ -190,7 +199,7 @@ impl Setting {
                 core.bridge.trigger = TriggerKind::Progress;
                 core.bridge.progress_scale = 0.0;
             }
-            Setting::NoCaptions | Setting::NoDetr => {}
+            Setting::NoCaptions | Setting::NoDetr | Setting::LineOfSight(_) => {}
         }
     }
 }
@@ -237,10 +246,14 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "progress" | "no-progress" => Setting::NoProgress,
             "captions" | "no-captions" => Setting::NoCaptions,
             "detr" | "no-detr" => Setting::NoDetr,
+            "line-of-sight" | "no-line-of-sight" => Setting::LineOfSight(LineOfSight::Off),
+            "line-of-sight-seen" => Setting::LineOfSight(LineOfSight::Seen),
+            "line-of-sight-all" => Setting::LineOfSight(LineOfSight::All),
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
-                 clutter, free, first-move, world, learned-trigger, progress, captions or detr"
+                 clutter, free, first-move, world, learned-trigger, progress, captions, detr, \
+                 line-of-sight, line-of-sight-seen or line-of-sight-all"
             ),
         };
         if out.contains(&setting) {
@@ -299,6 +312,8 @@ pub struct SettingFacts {
     pub captions: bool,
     /// The simulated robot's detector: reverie, detr or both.
     pub detector: String,
+    /// Which other viewpoints' objects it reports: off, seen or all.
+    pub line_of_sight: String,
     pub robots: usize,
     /// The planner by name (see [`planner_name`]).
     pub planner: String,
@@ -310,6 +325,7 @@ impl SettingFacts {
         SettingFacts {
             captions: cfg.detector.captions,
             detector: cfg.detector.source.name().to_owned(),
+            line_of_sight: cfg.detector.line_of_sight.name().to_owned(),
             ..SettingFacts::from_core(&cfg.core, cfg.robots, planner_name(cfg))
         }
     }
@@ -334,6 +350,7 @@ impl SettingFacts {
             trigger: trigger_name(core).into(),
             captions: false,
             detector: "reverie".into(),
+            line_of_sight: LineOfSight::default().name().into(),
             robots,
             planner,
         }
@@ -373,6 +390,8 @@ pub struct SettingResult {
     pub summary: Summary,
     pub facts: SettingFacts,
     pub perf: Performance,
+    /// How the setting's run was made.
+    pub provenance: Provenance,
 }
 
 /// The fields of a setting's `summary.json` besides its [`Summary`].
@@ -386,6 +405,7 @@ struct SettingFields<'a> {
     facts: &'a SettingFacts,
     #[serde(flatten)]
     perf: &'a Performance,
+    provenance: &'a Provenance,
 }
 
 fn setting_name<S: serde::Serializer>(setting: &Setting, s: S) -> Result<S::Ok, S::Error> {
@@ -436,6 +456,7 @@ pub fn run_settings(
     base: &RunConfig,
     settings: &[Setting],
     context: &RunContext,
+    sim: &crate::config::SimConfig,
     progress: bool,
     out: &Path,
 ) -> Result<Vec<SettingResult>> {
@@ -471,23 +492,27 @@ pub fn run_settings(
             build: build_profile(),
         };
         let facts = SettingFacts::of(&cfg);
+        let provenance = Provenance::of(sim, Some(&cfg));
         let extra = eval::summary_fields(&SettingFields {
             setting,
             context,
             facts: &facts,
             perf: &perf,
+            provenance: &provenance,
         })?;
         let dir = out.join(&name);
         eval::write_outputs(&dir, &records, &scores, &summary, &extra)?;
-        println!(
-            "{}",
-            eval::summary_table(&format!("{} / {name}", context.split), &summary)
-        );
+        let title = match provenance.oracle.mark() {
+            Some(m) => format!("{} / {name} [{m}]", context.split),
+            None => format!("{} / {name}", context.split),
+        };
+        println!("{}", eval::summary_table(&title, &summary));
         results.push(SettingResult {
             setting,
             summary,
             facts,
             perf,
+            provenance,
         });
     }
     Ok(results)
@@ -499,7 +524,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 46] = [
+    const SETTING_FIELDS: [&str; 48] = [
         "agent",
         "bound",
         "build",
@@ -519,6 +544,7 @@ mod tests {
         "free",
         "instructions",
         "invalid_actions",
+        "line_of_sight",
         "memory",
         "no_chain",
         "no_object_skill",
@@ -527,6 +553,7 @@ mod tests {
         "pacing_prior",
         "planner",
         "planner_calls_per_episode",
+        "provenance",
         "rejected_candidates",
         "rejected_detections_per_episode",
         "robots",
@@ -571,11 +598,13 @@ mod tests {
             seed: 1,
             instructions: "instructions",
         };
+        let provenance = Provenance::of(&crate::config::SimConfig::default(), None);
         let map = eval::summary_fields(&SettingFields {
             setting: Setting::BoundPsi,
             context: &context,
             facts: &facts,
             perf: &perf,
+            provenance: &provenance,
         })
         .unwrap();
         let keys: Vec<&str> = map.keys().map(String::as_str).collect();
@@ -595,11 +624,13 @@ mod tests {
             run: RunFigures::default(),
             ..perf
         };
+        let provenance = Provenance::of(&crate::config::SimConfig::default(), None);
         let map = eval::summary_fields(&SettingFields {
             setting: Setting::BoundPsi,
             context: &context,
             facts: &facts,
             perf: &perf,
+            provenance: &provenance,
         })
         .unwrap();
         assert!(!map.contains_key("cloud") && map.len() == SETTING_FIELDS.len() - 1);
@@ -789,6 +820,7 @@ mod captions_tests {
             planner: None,
             fallback: None,
             recorder: None,
+            config_files: Vec::new(),
         }
     }
 

@@ -100,6 +100,7 @@ async fn episodes_complete_through_a_cloud_outage_and_the_cloud_is_used_again() 
         planner: None,
         fallback: Some(fallback),
         recorder: None,
+        config_files: Vec::new(),
     };
     let done = Arc::new(AtomicUsize::new(0));
     let (f, s, d) = (first.clone(), second.clone(), done.clone());
@@ -209,6 +210,7 @@ async fn timed_run(
         planner: None,
         fallback: Some(sfco_edge::fallback_planner(Some(stats), &Default::default()).unwrap()),
         recorder: None,
+        config_files: Vec::new(),
     };
     let pid = cloud.id();
     let done = AtomicUsize::new(0);

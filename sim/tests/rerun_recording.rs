@@ -44,6 +44,7 @@ fn config(recorder: Option<Recorder>) -> RunConfig {
         planner: Some(Arc::new(rules)),
         fallback: None,
         recorder,
+        config_files: Vec::new(),
     }
 }
 

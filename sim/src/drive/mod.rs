@@ -45,6 +45,8 @@ impl Default for DriveConfig {
 /// What driving one episode produced.
 #[derive(Debug, Clone)]
 pub struct Driven {
+    /// The episode id the agent was given ([`EpisodeSim::agent_episode`]).
+    pub agent_episode: String,
     pub trajectory: Vec<(String, f64, f64)>,
     /// The edge's report (default when it never came).
     pub report: EpisodeReport,
@@ -84,8 +86,14 @@ pub trait RobotPort {
     /// The robot id the simulator's messages carry.
     fn robot(&self) -> &str;
 
-    /// Drops what an earlier episode left queued, then publishes `episode`'s task.
-    fn begin(&mut self, episode: &Episode) -> impl Future<Output = anyhow::Result<()>> + Send;
+    /// Drops what an earlier episode left queued, then publishes `episode`'s task under
+    /// the id the agent is given (`id`, [`EpisodeSim::agent_episode`]), never the
+    /// dataset's.
+    fn begin(
+        &mut self,
+        episode: &Episode,
+        id: &str,
+    ) -> impl Future<Output = anyhow::Result<()>> + Send;
 
     /// The step's observation, encoded for the wire.
     fn prepare(&mut self, det: &Detections, cands: &Candidates) -> anyhow::Result<Self::Sent>;
@@ -93,7 +101,8 @@ pub trait RobotPort {
     /// Publishes (or re-publishes) an observation.
     fn send(&mut self, sent: &Self::Sent) -> impl Future<Output = anyhow::Result<()>> + Send;
 
-    /// The answer to `step` of `episode`, or None when none came within `wait`.
+    /// The answer to `step` of `episode` (the agent's id), or None when none came within
+    /// `wait`.
     fn answer(
         &self,
         episode: &str,
@@ -102,7 +111,8 @@ pub trait RobotPort {
         wait: Duration,
     ) -> impl Future<Output = anyhow::Result<Option<Answer>>> + Send;
 
-    /// The edge's report of `episode`, or None when none came within `wait`.
+    /// The edge's report of `episode` (the agent's id), or None when none came within
+    /// `wait`.
     fn report(
         &self,
         episode: &str,
@@ -137,9 +147,15 @@ pub async fn drive_episode<P: RobotPort>(
 ) -> anyhow::Result<Driven> {
     let start = Instant::now();
     let robot = port.robot().to_owned();
+    let agent_id = sim.agent_episode().to_owned();
+    if let Some(r) = rec {
+        // The edge and the cloud log under the agent's id; the recording names it by the
+        // dataset's.
+        r.name_episode(&agent_id, &episode.instr_id);
+    }
     let rec = rec.filter(|r| r.records(&episode.instr_id));
     let mut route = rec.map(|r| record_world::log_world(r, &sim, episode));
-    port.begin(episode).await?;
+    port.begin(episode, &agent_id).await?;
 
     let mut invalid_actions = 0;
     let mut timed_out = false;
@@ -162,7 +178,7 @@ pub async fn drive_episode<P: RobotPort>(
             port.send(&sent).await?;
             let put = Instant::now();
             let wait = Duration::from_millis(cfg.resend_ms);
-            match port.answer(&episode.instr_id, step, &sent, wait).await? {
+            match port.answer(&agent_id, step, &sent, wait).await? {
                 Some(a) => {
                     if sends == 1 {
                         action_rtt_us.push(micros(put.elapsed()));
@@ -210,7 +226,7 @@ pub async fn drive_episode<P: RobotPort>(
         true => None,
         false => {
             let wait = Duration::from_millis(cfg.report_timeout_ms);
-            port.report(&episode.instr_id, wait).await?
+            port.report(&agent_id, wait).await?
         }
     };
     if let (Some(r), Some(route)) = (rec, route.as_ref()) {
@@ -219,6 +235,7 @@ pub async fn drive_episode<P: RobotPort>(
         record_world::finish(r, route, &sim, episode, step);
     }
     Ok(Driven {
+        agent_episode: agent_id,
         trajectory: sim.trajectory().to_vec(),
         report_received: report.is_some(),
         report: report.unwrap_or_default(),
@@ -243,6 +260,7 @@ impl Driven {
         };
         crate::eval::EpisodeRecord {
             instr_id: episode.instr_id.clone(),
+            agent_episode: self.agent_episode.clone(),
             trajectory: self.trajectory.clone(),
             planner_calls: self.report.planner_calls,
             fallbacks: self.report.fallbacks,

@@ -80,14 +80,14 @@ impl RobotPort for RobotLink {
         &self.robot
     }
 
-    async fn begin(&mut self, episode: &Episode) -> anyhow::Result<()> {
+    async fn begin(&mut self, episode: &Episode, id: &str) -> anyhow::Result<()> {
         // Reports and actions of an earlier episode that arrived late must not be taken
         // for this one.
         while let Ok(Some(_)) = self.reports.try_recv() {}
         while let Ok(Some(_)) = self.actions.try_recv() {}
         let task = Task {
             robot: self.robot.clone(),
-            episode: episode.instr_id.clone(),
+            episode: id.to_owned(),
             instruction: episode.instruction.clone(),
             kind: episode.kind,
         };

@@ -2,6 +2,7 @@
 
 use super::RunConfig;
 use crate::drive::DriveConfig;
+use crate::provenance::ConfigFile;
 use crate::stats::train_stats;
 use anyhow::anyhow;
 use sfco_record::Recorder;
@@ -123,12 +124,16 @@ impl SfcoArgs {
         }
         edge.validate().map_err(|e| anyhow!(e))?;
 
+        let mut config_files: Vec<ConfigFile> = (edge_file.iter())
+            .map(|p| ConfigFile::read("edge", p))
+            .collect();
         let mut planner = None;
         if self.connect.is_empty() {
             let cloud_file = self
                 .cloud_config
                 .clone()
                 .or_else(|| default_file("cloud.toml"));
+            config_files.extend(cloud_file.iter().map(|p| ConfigFile::read("cloud", p)));
             let mut cloud = match &cloud_file {
                 Some(p) => sfco_cloud::config::CloudConfig::load(p)?,
                 None => sfco_cloud::config::CloudConfig::default(),
@@ -170,6 +175,7 @@ impl SfcoArgs {
             planner,
             fallback,
             recorder: Recorder::open(&self.rerun_rec, &edge.recorder)?,
+            config_files,
         })
     }
 }

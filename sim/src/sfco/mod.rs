@@ -57,6 +57,8 @@ pub struct RunConfig {
     /// Rerun recording of the whole run (simulator, edges and embedded cloud log into it);
     /// None: off.
     pub recorder: Option<Recorder>,
+    /// The edge and cloud config files this was read from (for the run's provenance).
+    pub config_files: Vec<crate::provenance::ConfigFile>,
 }
 
 /// What a run produced, in episode order.
@@ -124,7 +126,7 @@ pub async fn run(
             ..ServiceConfig::default()
         };
         let route = cfg.recorder.clone().map(|r| -> service::RecordingFor {
-            Arc::new(move |episode: &str| r.stream_for(episode))
+            Arc::new(move |episode: &str| Some((r.stream_for(episode)?, r.name(episode))))
         });
         cloud_task = Some(tokio::spawn(service::serve_routed(
             session.clone(),
