@@ -83,12 +83,12 @@ pub enum LineOfSight {
     /// two beside it in that row, which a 60-degree image overlaps) names the object's
     /// label in its caption, in a DETR box's class or in a box's caption. What a robot
     /// with a camera and a detector could report; nothing behind a wall, unless a view
-    /// happens to name the same kind of object.
+    /// happens to name the same kind of object. The default.
+    #[default]
     Seen,
     /// Every object annotated at a line-of-sight viewpoint within `range_m`, with no
     /// occlusion check (the default before; a detector of longer range that sees through
     /// walls).
-    #[default]
     All,
 }
 

@@ -109,7 +109,6 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
         });
     }
     if cfg.line_of_sight.borrows() {
-        let mut views = ViewNames::new(scan, at, cfg);
         for &v in &scan.line_of_sight[at] {
             for s in &scan.sightings[v] {
                 if seen.contains(s.object_id.as_str()) {
@@ -125,7 +124,7 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
                 }
                 let (heading_rad, elevation_rad) = (heading_of(delta_m), elevation_of(delta_m));
                 if cfg.line_of_sight == LineOfSight::Seen
-                    && !views.name(heading_rad, elevation_rad, &obj.label)
+                    && !seen_from(scan, at, heading_rad, elevation_rad, &obj.label, cfg)
                 {
                     continue;
                 }
@@ -146,71 +145,27 @@ fn reverie(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
     out
 }
 
-/// What the robot's own views at one viewpoint name, read as needed
-/// ([`LineOfSight::Seen`]): per view, the normalised phrases (one to three words) of its
-/// caption, of its DETR boxes' classes (above `detr_min_confidence`) and of their
-/// captions.
-struct ViewNames<'a> {
-    scan: &'a Scan,
+/// Whether a view from `at` that takes in the direction (`heading_rad`, `elevation_rad`)
+/// names `label` ([`LineOfSight::Seen`]): the view nearest it and the two beside it in
+/// its row, which a 60-degree image overlaps.
+fn seen_from(
+    scan: &Scan,
     at: usize,
-    min_confidence: f32,
-    read: Vec<Option<BTreeSet<String>>>,
-}
-
-impl<'a> ViewNames<'a> {
-    fn new(scan: &'a Scan, at: usize, cfg: &DetectorConfig) -> Self {
-        ViewNames {
-            scan,
-            at,
-            min_confidence: cfg.detr_min_confidence,
-            read: vec![None; captions::VIEWS],
-        }
+    heading_rad: f64,
+    elevation_rad: f64,
+    label: &str,
+    cfg: &DetectorConfig,
+) -> bool {
+    let label = labels::normalize(label);
+    let views = scan.view_names(at);
+    if label.is_empty() || views.is_empty() {
+        return false;
     }
-
-    /// Whether a view that takes in the direction (`heading_rad`, `elevation_rad`) names
-    /// `label`: the nearest view and the two beside it in its row.
-    fn name(&mut self, heading_rad: f64, elevation_rad: f64, label: &str) -> bool {
-        let label = labels::normalize(label);
-        if label.is_empty() {
-            return false;
-        }
-        let nearest = captions::view_towards(heading_rad, elevation_rad);
-        let (row, col) = (nearest / 12, nearest % 12);
-        [col, (col + 1) % 12, (col + 11) % 12]
-            .into_iter()
-            .any(|c| self.names(row * 12 + c).contains(&label))
-    }
-
-    fn names(&mut self, view: usize) -> &BTreeSet<String> {
-        let (scan, at, min_confidence) = (self.scan, self.at, self.min_confidence);
-        self.read[view].get_or_insert_with(|| {
-            let mut out = BTreeSet::new();
-            if let Some(v) = scan.views_at(at).get(view) {
-                phrases_into(&v.caption, &mut out);
-                for b in v.boxes.iter().filter(|b| b.confidence >= min_confidence) {
-                    out.insert(labels::normalize(&b.class));
-                    phrases_into(&b.caption, &mut out);
-                }
-            }
-            out
-        })
-    }
-}
-
-/// The normalised phrases of one to three consecutive words of `text`.
-fn phrases_into(text: &str, out: &mut BTreeSet<String>) {
-    let words: Vec<&str> = text
-        .split(|c: char| !c.is_alphabetic())
-        .filter(|w| !w.is_empty())
-        .collect();
-    for n in 1..=3 {
-        for w in words.windows(n) {
-            let p = labels::normalize(&w.join(" "));
-            if !p.is_empty() {
-                out.insert(p);
-            }
-        }
-    }
+    let nearest = captions::view_towards(heading_rad, elevation_rad);
+    let (row, col) = (nearest / 12, nearest % 12);
+    [col, (col + 1) % 12, (col + 11) % 12].into_iter().any(|c| {
+        (views.get(row * 12 + c)).is_some_and(|v| v.names(&label, cfg.detr_min_confidence))
+    })
 }
 
 /// Angle within which two DETR boxes of one class in overlapping views are one object.

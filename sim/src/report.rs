@@ -868,7 +868,7 @@ mod tests {
         ];
         let md = markdown(&info(), &results);
         assert!(!md.contains("oracle"), "{md}");
-        assert!(md.contains("Made with: robot `ideal`; detector `reverie` (line of sight all"));
+        assert!(md.contains("Made with: robot `ideal`; detector `reverie` (line of sight seen"));
         for r in &mut results {
             r.provenance.oracle.moves = 2;
         }

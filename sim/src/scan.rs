@@ -100,8 +100,59 @@ pub struct Scan {
     /// ([`sfco_benchdata::captions`]), read on first use by [`Scan::views`]: only a run
     /// with the describer or DETR reads `captions/<scan>.json`.
     views: OnceLock<Vec<Vec<ViewText>>>,
+    /// What each view names ([`Scan::view_names`]), per viewpoint, made on first use.
+    view_names: Vec<OnceLock<Vec<ViewNames>>>,
     /// Where the captions are read from (`None`: a scan built from parts has none).
     data_dir: Option<PathBuf>,
+}
+
+/// What one view names ([`Scan::view_names`]).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ViewNames {
+    /// The phrases of the view's caption.
+    pub caption: std::collections::BTreeSet<String>,
+    /// Per DETR box: its confidence, and its class with the phrases of its caption.
+    pub boxes: Vec<(f32, std::collections::BTreeSet<String>)>,
+}
+
+impl ViewNames {
+    fn of(view: &ViewText) -> ViewNames {
+        ViewNames {
+            caption: phrases(&view.caption),
+            boxes: (view.boxes.iter())
+                .map(|b| {
+                    let mut names = phrases(&b.caption);
+                    names.insert(labels::normalize(&b.class));
+                    (b.confidence, names)
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether the view names `label` (normalised), counting boxes of at least
+    /// `min_confidence`.
+    pub fn names(&self, label: &str, min_confidence: f32) -> bool {
+        self.caption.contains(label)
+            || (self.boxes.iter()).any(|(c, n)| *c >= min_confidence && n.contains(label))
+    }
+}
+
+/// The normalised phrases of one to three consecutive words of `text`.
+fn phrases(text: &str) -> std::collections::BTreeSet<String> {
+    let words: Vec<&str> = text
+        .split(|c: char| !c.is_alphabetic())
+        .filter(|w| !w.is_empty())
+        .collect();
+    let mut out = std::collections::BTreeSet::new();
+    for n in 1..=3 {
+        for w in words.windows(n) {
+            let p = labels::normalize(&w.join(" "));
+            if !p.is_empty() {
+                out.insert(p);
+            }
+        }
+    }
+    out
 }
 
 impl Scan {
@@ -141,6 +192,19 @@ impl Scan {
     pub fn with_views(self, views: Vec<Vec<ViewText>>) -> Scan {
         let _ = self.views.set(views);
         self
+    }
+
+    /// What the 36 views at `at` name (empty until [`Scan::views`] has read them): the
+    /// normalised phrases of one to three words of each view's caption, and per DETR box
+    /// its class and the phrases of its caption, with its confidence.
+    pub fn view_names(&self, at: usize) -> &[ViewNames] {
+        let Some(cell) = self.view_names.get(at) else {
+            return &[];
+        };
+        if self.views.get().is_none() {
+            return &[];
+        }
+        cell.get_or_init(|| self.views_at(at).iter().map(ViewNames::of).collect())
     }
 
     /// The views at viewpoint `at`: empty until [`Scan::views`] has read them, or when
@@ -279,6 +343,7 @@ impl Scan {
             sightings,
             objects,
             views: OnceLock::new(),
+            view_names: (0..n).map(|_| OnceLock::new()).collect(),
             data_dir: None,
         })
     }

@@ -226,7 +226,7 @@ fn the_detector_reports_the_boxes_and_is_deterministic_by_default() {
     let target = da
         .objects
         .iter()
-        .find(|d| d.track_id.as_deref() == Some(obj.as_str()))
+        .find(|d| (d.track_id.as_deref()).and_then(|t| a.object_of_track(t)) == Some(obj.as_str()))
         .expect("the goal viewpoint sees the target");
     assert_eq!(target.label, scan.objects[&obj].label);
     assert_eq!(
@@ -240,7 +240,8 @@ fn the_detector_reports_the_boxes_and_is_deterministic_by_default() {
         .all(|s| da
             .objects
             .iter()
-            .any(|d| d.track_id.as_deref() == Some(&s.object_id))));
+            .any(|d| (d.track_id.as_deref()).and_then(|t| a.object_of_track(t))
+                == Some(s.object_id.as_str()))));
     for d in &da.objects {
         let (x, y) = (f64::from(d.position_m[0]), f64::from(d.position_m[1]));
         assert!((y.atan2(x) - f64::from(d.bearing_rad)).abs() < 1e-3);
