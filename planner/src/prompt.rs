@@ -33,6 +33,96 @@ pub const MAX_MAP_SCENE_CHARS: usize = 1200;
 /// Characters of one caption in the map at most.
 pub const MAX_SCENE_CHARS: usize = 160;
 
+/// How much of a request the prompt shows. [`PromptBudget::default`] is the full prompt
+/// ([`build_messages`]); a smaller budget, for a model with a small context window
+/// ([`fit_messages`]), cuts by the same rules: the map keeps its latest visits and
+/// nearest frontier waypoints ([`map_section`]), the captions the ways on first, the
+/// history its latest subgoals and the view its nearest objects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PromptBudget {
+    /// Characters of the map section ([`MAX_MAP_CHARS`]).
+    pub map_chars: usize,
+    /// Characters of the map's captions ([`MAX_MAP_SCENE_CHARS`]).
+    pub map_scene_chars: usize,
+    /// Reached subgoals listed ([`MAX_HISTORY`]).
+    pub history: usize,
+    /// Perceived objects listed ([`MAX_PERCEIVED`]).
+    pub perceived: usize,
+}
+
+impl Default for PromptBudget {
+    fn default() -> Self {
+        PromptBudget {
+            map_chars: MAX_MAP_CHARS,
+            map_scene_chars: MAX_MAP_SCENE_CHARS,
+            history: MAX_HISTORY,
+            perceived: MAX_PERCEIVED,
+        }
+    }
+}
+
+impl PromptBudget {
+    /// The next smaller budget on the way to the least prompt, None at the least: the
+    /// map shrinks first (by about `excess_chars`, at least an eighth), its captions in
+    /// proportion; then the history and the view are halved.
+    fn smaller(self, excess_chars: usize) -> Option<PromptBudget> {
+        let mut b = self;
+        if b.map_chars > 0 {
+            let cut = excess_chars.max(b.map_chars / 8).max(64);
+            b.map_chars = b.map_chars.saturating_sub(cut);
+            let scene = MAX_MAP_SCENE_CHARS * b.map_chars / MAX_MAP_CHARS;
+            b.map_scene_chars = b.map_scene_chars.min(scene);
+        } else if b.history > 0 || b.perceived > 0 {
+            b.history /= 2;
+            b.perceived /= 2;
+        } else {
+            return None;
+        }
+        Some(b)
+    }
+}
+
+/// A prompt fitted into a token budget ([`fit_messages`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fitted {
+    pub messages: Vec<ChatMessage>,
+    /// The budget the prompt was built with.
+    pub budget: PromptBudget,
+    /// Its tokens, by the counter it was fitted with.
+    pub tokens: u32,
+    /// True when the prompt is not the full one ([`build_messages`]).
+    pub cut: bool,
+}
+
+/// The prompt of `req` within `max_tokens` (by `counter`): the full prompt when it fits,
+/// else the first smaller [`PromptBudget`] whose prompt fits, else the least prompt
+/// (which may still be over: the instruction and the system message are never cut).
+pub fn fit_messages(
+    req: &PlanRequest,
+    max_tokens: u32,
+    counter: &dyn crate::TokenCounter,
+) -> Fitted {
+    let mut budget = PromptBudget::default();
+    let mut messages = build_messages(req);
+    let mut tokens = counter.count_messages(&messages);
+    while tokens > max_tokens {
+        // About four characters to a token.
+        let excess_chars = (tokens - max_tokens) as usize * 4;
+        let Some(next) = budget.smaller(excess_chars) else {
+            break;
+        };
+        budget = next;
+        messages = build_messages_within(req, &budget);
+        tokens = counter.count_messages(&messages);
+    }
+    Fitted {
+        cut: budget != PromptBudget::default(),
+        messages,
+        budget,
+        tokens,
+    }
+}
+
 /// One chat message (`role` is `system`, `user` or `assistant`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ChatMessage {
@@ -123,6 +213,11 @@ fn bearing_words(bearing_rad: f32) -> String {
 
 /// The user message for one request.
 pub fn user_prompt(req: &PlanRequest) -> String {
+    user_prompt_within(req, &PromptBudget::default())
+}
+
+/// [`user_prompt`] within `budget`.
+pub fn user_prompt_within(req: &PlanRequest, budget: &PromptBudget) -> String {
     let mut out = String::new();
     out.push_str("Instruction: ");
     out.push_str(&clean_text(&req.instruction, MAX_INSTRUCTION_CHARS));
@@ -134,9 +229,9 @@ pub fn user_prompt(req: &PlanRequest) -> String {
         .map(|h| normalize(h))
         .filter(|h| !h.is_empty())
         .collect();
-    let skip = history.len().saturating_sub(MAX_HISTORY);
+    let skip = history.len().saturating_sub(budget.history);
     out.push_str("Subgoals already reached (oldest first): ");
-    if history.is_empty() {
+    if history.len() == skip {
         out.push_str("none");
     } else {
         out.push_str(&history[skip..].join(", "));
@@ -166,12 +261,12 @@ pub fn user_prompt(req: &PlanRequest) -> String {
     }
     seen.sort_by(|a, b| a.1.total_cmp(&b.1).then_with(|| a.0.cmp(&b.0)));
     out.push_str("Objects the robot sees now: ");
-    if seen.is_empty() {
+    if seen.is_empty() || budget.perceived == 0 {
         out.push_str("none");
     } else {
         let items: Vec<String> = seen
             .iter()
-            .take(MAX_PERCEIVED)
+            .take(budget.perceived)
             .map(|(l, d, b)| {
                 if *d == f32::MAX {
                     format!("{l} ({})", bearing_words(*b))
@@ -185,7 +280,7 @@ pub fn user_prompt(req: &PlanRequest) -> String {
     out.push('\n');
 
     if let Some(world) = &req.world {
-        out.push_str(&map_section(world));
+        out.push_str(&map_section_within(world, budget));
     }
 
     out.push_str("Why you are asked: ");
@@ -211,6 +306,11 @@ pub fn user_prompt(req: &PlanRequest) -> String {
 /// ... in the order they appear (visits first, then the frontier), since their ids are
 /// long; positions are in the odometry frame (the episode's start), metres.
 pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
+    map_section_within(world, &PromptBudget::default())
+}
+
+/// [`map_section`] within `budget.map_chars`, captions within `budget.map_scene_chars`.
+pub fn map_section_within(world: &sfco_shared::msg::WorldView, budget: &PromptBudget) -> String {
     use std::fmt::Write as _;
     const HEAD: &str = "Map so far (waypoints as #n, x forward and y left of the start, metres; \
                         -> the waypoints it leads to).\n\
@@ -226,7 +326,7 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
         .map(|(k, id)| (id, k + 1))
         .collect();
     let name = |id: &str| -> usize { names.get(id).copied().unwrap_or(0) };
-    let captions = map_captions(world);
+    let captions = map_captions(world, budget.map_scene_chars);
     let labels = |w: &sfco_shared::msg::Waypoint| -> String {
         let l: Vec<String> = w.labels.iter().map(|l| normalize(l)).collect();
         let mut out = if l.is_empty() {
@@ -308,7 +408,7 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
         let (v, f) = (&visits[first..], &frontier[..last]);
         let len =
             HEAD.len() + CAPTIONED.len() + MIDDLE.len() + tail.len() + list_len(v) + list_len(f);
-        if len <= MAX_MAP_CHARS || (v.is_empty() && f.is_empty()) {
+        if len <= budget.map_chars || (v.is_empty() && f.is_empty()) {
             break;
         }
         if v.len() >= f.len() && !v.is_empty() {
@@ -337,7 +437,10 @@ pub fn map_section(world: &sfco_shared::msg::WorldView) -> String {
 
 /// The caption shown for each waypoint of the map, cleaned, within
 /// [`MAX_MAP_SCENE_CHARS`] in the order of [`MAX_MAP_SCENE_CHARS`]'s doc.
-fn map_captions(world: &sfco_shared::msg::WorldView) -> std::collections::HashMap<&str, String> {
+fn map_captions(
+    world: &sfco_shared::msg::WorldView,
+    max_chars: usize,
+) -> std::collections::HashMap<&str, String> {
     let here = (world.at.as_deref()).and_then(|at| world.visited.iter().rev().find(|w| w.id == at));
     let ways_on: Vec<&str> =
         here.map_or_else(Vec::new, |w| w.edges.iter().map(String::as_str).collect());
@@ -355,7 +458,7 @@ fn map_captions(world: &sfco_shared::msg::WorldView) -> std::collections::HashMa
             continue;
         }
         let text = clean_text(&text.replace('"', "'"), MAX_SCENE_CHARS);
-        if text.is_empty() || used + text.len() > MAX_MAP_SCENE_CHARS {
+        if text.is_empty() || used + text.len() > max_chars {
             continue;
         }
         used += text.len();
@@ -366,9 +469,14 @@ fn map_captions(world: &sfco_shared::msg::WorldView) -> std::collections::HashMa
 
 /// The chat messages of the planning call for a request.
 pub fn build_messages(req: &PlanRequest) -> Vec<ChatMessage> {
+    build_messages_within(req, &PromptBudget::default())
+}
+
+/// [`build_messages`] within `budget`.
+pub fn build_messages_within(req: &PlanRequest, budget: &PromptBudget) -> Vec<ChatMessage> {
     vec![
         ChatMessage::system(system_prompt()),
-        ChatMessage::user(user_prompt(req)),
+        ChatMessage::user(user_prompt_within(req, budget)),
     ]
 }
 
@@ -575,5 +683,38 @@ mod tests {
         assert_eq!(msgs[2].role, "assistant");
         assert_eq!(msgs[2].content, "{\"goal\": 1}");
         assert!(msgs[3].content.contains(&err.to_string()));
+    }
+
+    #[test]
+    fn a_prompt_is_fitted_into_a_token_budget_by_the_map_rules() {
+        use crate::testkit::big_world_request;
+        struct Chars;
+        impl crate::TokenCounter for Chars {
+            fn count_text(&self, text: &str) -> u32 {
+                (text.len() / 4) as u32
+            }
+        }
+        let r = big_world_request();
+        let full = build_messages(&r);
+        let full_tokens = crate::TokenCounter::count_messages(&Chars, &full);
+        // Room enough: the full prompt, uncut.
+        let f = fit_messages(&r, full_tokens, &Chars);
+        assert!(!f.cut);
+        assert_eq!(f.messages, full);
+        assert_eq!(f.tokens, full_tokens);
+        // 300 tokens less: the map is cut, the latest visit kept, the rest as it was.
+        let f = fit_messages(&r, full_tokens - 300, &Chars);
+        assert!(f.cut && f.tokens <= full_tokens - 300, "{f:?}");
+        assert!(f.budget.map_chars < MAX_MAP_CHARS);
+        let u = &f.messages[1].content;
+        assert!(u.contains("(step 63,"), "{u}");
+        assert!(u.starts_with("Instruction: "), "{u}");
+        assert_eq!(f.messages[0], full[0]);
+        // Nothing fits: the least prompt, still with its instruction.
+        let f = fit_messages(&r, 10, &Chars);
+        assert!(f.cut && f.tokens > 10);
+        assert_eq!(f.budget.map_chars, 0);
+        assert_eq!((f.budget.history, f.budget.perceived), (0, 0));
+        assert!(f.messages[1].content.contains("Instruction: "));
     }
 }

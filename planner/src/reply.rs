@@ -24,6 +24,9 @@ pub const MAX_IMAGINED: usize = 16;
 pub const MAX_REPLY_BYTES: usize = 64 * 1024;
 /// Longest route estimate a reply may give, metres.
 pub const MAX_ROUTE_M: f64 = 1000.0;
+/// The JSON Schema of a reply (`planner/plan.schema.json`), as sent to a model server
+/// that holds its output to a schema.
+pub const PLAN_SCHEMA: &str = include_str!("../plan.schema.json");
 /// Fields every reply must have.
 pub const REQUIRED_FIELDS: [&str; 3] = ["goal", "reasoning", "chain"];
 /// Fields every subgoal must have.
@@ -77,6 +80,55 @@ pub enum ReplyError {
     BadRoute { value: String },
     #[error("field `reasoning` is empty")]
     EmptyReasoning,
+    #[error(
+        "the reply was cut off at max_tokens = {max_tokens} (finish_reason \"length\"); \
+         answer with a shorter JSON object"
+    )]
+    Truncated { max_tokens: u32 },
+    #[error(
+        "field `{field}` names the object {object:?}, which is neither in the instruction \
+         nor on the robot's map or in its view (use an object named there)"
+    )]
+    UngroundedObject { field: String, object: String },
+}
+
+impl ReplyError {
+    /// Every [`ReplyError::kind`], for counters that show each kind from the start.
+    pub const KINDS: [&'static str; 10] = [
+        "not_json",
+        "truncated",
+        "missing_chain",
+        "missing_field",
+        "bad_field",
+        "empty_chain",
+        "unknown_skill",
+        "unknown_object",
+        "unknown_waypoint",
+        "too_long",
+    ];
+
+    /// What kind of mistake this is, one of [`ReplyError::KINDS`] (a fixed label for
+    /// counters; the message says the details).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ReplyError::NotJson { .. } | ReplyError::NotObject { .. } => "not_json",
+            ReplyError::Truncated { .. } => "truncated",
+            ReplyError::MissingField { field } if field == "chain" => "missing_chain",
+            ReplyError::MissingField { .. } => "missing_field",
+            ReplyError::WrongType { .. }
+            | ReplyError::EmptyLabel { .. }
+            | ReplyError::BadRoute { .. }
+            | ReplyError::EmptyReasoning => "bad_field",
+            ReplyError::EmptyChain => "empty_chain",
+            ReplyError::UnknownSkill { .. } => "unknown_skill",
+            ReplyError::UngroundedObject { .. } => "unknown_object",
+            ReplyError::UnknownWaypoint { .. } => "unknown_waypoint",
+            ReplyError::TooLarge { .. }
+            | ReplyError::TooLong { .. }
+            | ReplyError::ChainTooLong { .. }
+            | ReplyError::TooManyImagined { .. } => "too_long",
+        }
+    }
 }
 
 /// The planner-independent part of a [`Plan`].
@@ -125,6 +177,43 @@ pub fn strip_fence(raw: &str) -> &str {
         None => rest.trim_start_matches(|c: char| c.is_ascii_alphabetic()),
     };
     body.trim_end().strip_suffix("```").unwrap_or(body).trim()
+}
+
+/// The JSON object of a reply: the reply without its fence when that is JSON, else the
+/// first balanced `{...}` in it (a model that was not held to JSON wraps the object in
+/// prose), else the reply without its fence (which then fails to parse, saying why).
+pub fn json_text(raw: &str) -> &str {
+    let text = strip_fence(raw);
+    if text.starts_with('{') && serde_json::from_str::<serde::de::IgnoredAny>(text).is_ok() {
+        return text;
+    }
+    let Some(start) = text.find('{') else {
+        return text;
+    };
+    let (mut depth, mut in_string, mut escaped) = (0usize, false, false);
+    for (i, c) in text[start..].char_indices() {
+        if in_string {
+            match c {
+                _ if escaped => escaped = false,
+                '\\' => escaped = true,
+                '"' => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match c {
+            '"' => in_string = true,
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return &text[start..start + i + 1];
+                }
+            }
+            _ => {}
+        }
+    }
+    text
 }
 
 fn field<'v>(obj: &'v Map<String, Value>, path: &str, name: &str) -> Result<&'v Value, ReplyError> {
@@ -177,8 +266,6 @@ pub fn star_graph(object: &str, imagined: impl IntoIterator<Item = String>) -> I
     ImaginedGraph { nodes, edges }
 }
 
-/// Parses and validates a reply, then applies the options: `no_chain` keeps only the
-/// first subgoal, `no_object_skill` sets every skill to `approach`.
 /// [`parse_reply`] for a request: also turns every `return` subgoal's waypoint name
 /// (`#3`, as the request's map names them, or a waypoint id) into the waypoint's id.
 pub fn parse_reply_for(
@@ -225,6 +312,73 @@ pub fn resolve_waypoints(
     Ok(())
 }
 
+/// Checks that every subgoal object a model chose is named in the request: in the
+/// instruction, the subgoals reached, the objects seen, or the map (labels and captions).
+/// An object is named there when its label is, or when each of its words is (a
+/// "kitchen table" for "the table in the kitchen"). Waypoint returns and `stop_here`
+/// name no object; imagined labels are imagined and not checked.
+pub fn check_grounded(
+    body: &PlanBody,
+    req: &sfco_shared::msg::PlanRequest,
+) -> Result<(), ReplyError> {
+    let mut phrases = std::collections::HashSet::new();
+    let mut words = std::collections::HashSet::new();
+    let mut add_text = |text: &str| {
+        let tokens: Vec<String> = text
+            .split(|c: char| !c.is_alphabetic())
+            .filter(|w| !w.is_empty())
+            .map(str::to_lowercase)
+            .collect();
+        for n in 1..=3 {
+            for gram in tokens.windows(n) {
+                let label = normalize(&gram.join(" "));
+                if n == 1 {
+                    words.insert(sfco_shared::labels::singular(&gram[0]).into_owned());
+                    words.extend(label.split_whitespace().map(str::to_owned));
+                }
+                phrases.insert(label);
+            }
+        }
+    };
+    add_text(&req.instruction);
+    for label in req
+        .history
+        .iter()
+        .chain(req.perceived.iter().map(|o| &o.label))
+    {
+        add_text(label);
+    }
+    if let Some(world) = &req.world {
+        for w in world.visited.iter().chain(&world.frontier) {
+            for label in &w.labels {
+                add_text(label);
+            }
+            if let Some(scene) = &w.scene {
+                add_text(scene);
+            }
+        }
+        for r in &world.reached {
+            add_text(&r.object);
+        }
+    }
+    for (i, sg) in body.chain.iter().enumerate() {
+        if matches!(sg.skill, Skill::Return | Skill::StopHere) {
+            continue;
+        }
+        let named =
+            phrases.contains(&sg.object) || sg.object.split_whitespace().all(|w| words.contains(w));
+        if !named {
+            return Err(ReplyError::UngroundedObject {
+                field: format!("chain[{i}].object"),
+                object: sg.object.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Parses and validates a reply, then applies the options: `no_chain` keeps only the
+/// first subgoal, `no_object_skill` sets every skill to `approach`.
 pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyError> {
     if raw.len() > MAX_REPLY_BYTES {
         return Err(ReplyError::TooLarge {
@@ -232,7 +386,7 @@ pub fn parse_reply(raw: &str, options: PlanOptions) -> Result<PlanBody, ReplyErr
             max: MAX_REPLY_BYTES,
         });
     }
-    let text = strip_fence(raw);
+    let text = json_text(raw);
     let value: Value = serde_json::from_str(text).map_err(|e| ReplyError::NotJson {
         message: e.to_string(),
     })?;
@@ -646,5 +800,122 @@ mod tests {
             .unwrap()
             .into_plan(Usage::default(), "x");
         assert_eq!(p, again);
+    }
+
+    #[test]
+    fn json_is_found_in_prose_and_fences() {
+        let prose = format!("Here is the plan:\n{GOOD}\nHope it helps {{:}}");
+        assert_eq!(json_text(&prose), GOOD);
+        assert!(parse_reply(&prose, PlanOptions::default()).is_ok());
+        // Braces inside strings do not end the object.
+        let tricky = r#"ok {"goal": "a}b", "x": "\"}"} tail"#;
+        assert_eq!(json_text(tricky), r#"{"goal": "a}b", "x": "\"}"}"#);
+        assert_eq!(json_text(&format!("```json\n{GOOD}\n```")), GOOD);
+        // A cut-off object stays not JSON, and so does prose without an object.
+        let cut = &GOOD[..40];
+        assert_eq!(json_text(cut), cut);
+        assert_eq!(err(cut).kind(), "not_json");
+        assert_eq!(err("Sure! Walk to the couch.").kind(), "not_json");
+    }
+
+    #[test]
+    fn every_mistake_has_a_kind() {
+        let kind = |raw: &str| err(raw).kind();
+        assert_eq!(kind(r#"{"goal": "a", "reasoning": "r"}"#), "missing_chain");
+        assert_eq!(kind(r#"{"goal": "a", "chain": []}"#), "missing_field");
+        assert_eq!(
+            kind(r#"{"goal": "a", "reasoning": "r", "chain": []}"#),
+            "empty_chain"
+        );
+        assert_eq!(
+            kind(
+                r#"{"goal": "a", "reasoning": "r", "chain": [{"object": "a", "skill": "to_walk_through_the_room", "imagined": []}]}"#
+            ),
+            "unknown_skill"
+        );
+        let long = "g".repeat(66);
+        assert_eq!(
+            kind(&format!(
+                r#"{{"goal": "{long}", "reasoning": "r", "chain": []}}"#
+            )),
+            "too_long"
+        );
+        assert_eq!(
+            kind(r#"{"goal": 3, "reasoning": "r", "chain": []}"#),
+            "bad_field"
+        );
+        assert_eq!(kind("[1, 2]"), "not_json");
+        assert_eq!(ReplyError::Truncated { max_tokens: 9 }.kind(), "truncated");
+        let kinds = [
+            ReplyError::Truncated { max_tokens: 9 },
+            ReplyError::UngroundedObject {
+                field: "f".into(),
+                object: "o".into(),
+            },
+            ReplyError::UnknownWaypoint {
+                field: "f".into(),
+                name: "#9".into(),
+            },
+            ReplyError::EmptyChain,
+        ];
+        for e in kinds {
+            assert!(ReplyError::KINDS.contains(&e.kind()), "{e}");
+        }
+    }
+
+    #[test]
+    fn subgoal_objects_must_be_named_in_the_request() {
+        use sfco_shared::msg::{Trigger, Waypoint, WorldView};
+        let mut req = sfco_shared::msg::PlanRequest {
+            robot: "r".into(),
+            episode: "e".into(),
+            request_id: 1,
+            step: 0,
+            trigger: Trigger::Initial,
+            instruction: "Walk past the couches and stop at the table in the kitchen.".into(),
+            history: vec![],
+            perceived: vec![],
+            options: PlanOptions::default(),
+            world: None,
+        };
+        let body = |object: &str, skill: &str| {
+            parse_reply(
+                &format!(r#"{{"goal": "table", "reasoning": "r", "chain": [{{"object": "couch", "skill": "forward", "imagined": ["unicorn"]}}, {{"object": "{object}", "skill": "{skill}", "imagined": []}}]}}"#),
+                PlanOptions::default(),
+            )
+            .unwrap()
+        };
+        // A synonym (couches -> sofa), a phrase of the instruction's words, stop_here.
+        assert_eq!(check_grounded(&body("table", "stop"), &req), Ok(()));
+        assert_eq!(check_grounded(&body("kitchen table", "stop"), &req), Ok(()));
+        assert_eq!(check_grounded(&body("anything", "stop_here"), &req), Ok(()));
+        let e = check_grounded(&body("bathtub", "stop"), &req).unwrap_err();
+        assert_eq!(
+            e,
+            ReplyError::UngroundedObject {
+                field: "chain[1].object".into(),
+                object: "bathtub".into()
+            }
+        );
+        assert_eq!(e.kind(), "unknown_object");
+        // On the map (a label or a caption) or in view: named.
+        req.world = Some(WorldView {
+            visited: vec![Waypoint {
+                id: "w1".into(),
+                labels: vec!["lamp".into()],
+                scene: Some("a bathroom with a bathtub".into()),
+                ..Waypoint::default()
+            }],
+            ..WorldView::default()
+        });
+        assert_eq!(check_grounded(&body("bathtub", "stop"), &req), Ok(()));
+        assert_eq!(check_grounded(&body("lamp", "approach"), &req), Ok(()));
+        assert!(check_grounded(&body("piano", "approach"), &req).is_err());
+        req.perceived.push(sfco_shared::msg::SeenObject {
+            label: "piano".into(),
+            dist_m: 1.0,
+            bearing_rad: 0.0,
+        });
+        assert_eq!(check_grounded(&body("piano", "approach"), &req), Ok(()));
     }
 }

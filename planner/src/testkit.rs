@@ -98,3 +98,28 @@ pub(crate) fn prompt_request() -> PlanRequest {
         world: None,
     }
 }
+
+/// [`prompt_request`] with a world at its caps: 64 captioned visits, 64 frontier
+/// waypoints and 40 subgoals reached (a prompt over any small context window).
+pub(crate) fn big_world_request() -> PlanRequest {
+    use sfco_shared::msg::{Waypoint, WorldView};
+    let wp = |id: String, step: Option<u32>| Waypoint {
+        id,
+        position_m: [1.0, 2.0, 0.0],
+        step,
+        labels: vec!["refrigerator".into(); 12],
+        edges: vec![],
+        scene: Some("a kitchen with a stove and a window over the sink".into()),
+    };
+    let mut r = prompt_request();
+    r.history = (0..40)
+        .map(|i| format!("chair{}", "s".repeat(i % 2)))
+        .collect();
+    r.world = Some(WorldView {
+        visited: (0..64).map(|i| wp(format!("v{i}"), Some(i))).collect(),
+        frontier: (0..64).map(|i| wp(format!("f{i}"), None)).collect(),
+        at: Some("v63".into()),
+        reached: vec![],
+    });
+    r
+}
