@@ -59,6 +59,34 @@ pub struct Exchange {
     pub provider_usage: Option<ProviderUsage>,
 }
 
+/// What a failed exchange sent and received, for the recording ([`crate::record`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedTrace {
+    /// The prompt of the first call.
+    pub messages: Vec<ChatMessage>,
+    /// Every raw reply received, in order (the first one and the repaired one).
+    pub replies: Vec<String>,
+    /// Tokens and calls spent on the exchange (o200k), and its wall time.
+    pub usage: sfco_shared::msg::Usage,
+    pub provider_usage: Option<ProviderUsage>,
+}
+
+/// A failed exchange: the error, and what was exchanged when a model was asked.
+#[derive(Debug)]
+pub struct Failed {
+    pub error: PlanError,
+    pub trace: Option<Box<FailedTrace>>,
+}
+
+impl From<PlanError> for Failed {
+    fn from(error: PlanError) -> Self {
+        Failed { error, trace: None }
+    }
+}
+
+/// What [`Backend::plan_traced`] returns.
+pub type TracedFuture<'a> = Pin<Box<dyn Future<Output = Result<Exchange, Failed>> + Send + 'a>>;
+
 /// A slow planner as the service sees it.
 pub trait Backend: Send + Sync {
     /// Name for logs and for [`Plan::planner`], e.g. `rules` or `openai:gpt-4o`.
@@ -81,6 +109,18 @@ pub trait Backend: Send + Sync {
             })
         })
     }
+
+    /// [`Backend::plan_exchange`], and on failure what was exchanged with the model
+    /// (planners that talk to one override it; the default has no trace).
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
+        Box::pin(async move { self.plan_exchange(req).await.map_err(Failed::from) })
+    }
+
+    /// The LLM counters this planner updates, if it talks to a model; the service
+    /// serves them with its own ([`crate::metrics::Metrics::with_llm`]).
+    fn llm_metrics(&self) -> Option<crate::metrics::LlmMetrics> {
+        None
+    }
 }
 
 impl<P: Backend + ?Sized> Backend for Box<P> {
@@ -93,6 +133,12 @@ impl<P: Backend + ?Sized> Backend for Box<P> {
     fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
         (**self).plan_exchange(req)
     }
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
+        (**self).plan_traced(req)
+    }
+    fn llm_metrics(&self) -> Option<crate::metrics::LlmMetrics> {
+        (**self).llm_metrics()
+    }
 }
 
 impl<P: Backend + ?Sized> Backend for Arc<P> {
@@ -104,6 +150,12 @@ impl<P: Backend + ?Sized> Backend for Arc<P> {
     }
     fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
         (**self).plan_exchange(req)
+    }
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
+        (**self).plan_traced(req)
+    }
+    fn llm_metrics(&self) -> Option<crate::metrics::LlmMetrics> {
+        (**self).llm_metrics()
     }
 }
 
@@ -140,6 +192,62 @@ impl<P: sfco_planner::Planner> Backend for Local<P> {
 
     fn plan<'a>(&'a self, req: &'a PlanRequest) -> PlanFuture<'a> {
         Box::pin(std::future::ready(self.plan_now(req)))
+    }
+}
+
+/// A model planner whose replies that are not a plan even after the repair re-ask are
+/// planned by the rules planner instead (`[openai] on_invalid = "rules"`): the plan is
+/// named `rules (on invalid NAME)` and carries the tokens the model spent.
+pub struct RulesOnInvalid<P> {
+    inner: P,
+    rules: Arc<dyn Backend>,
+    llm: Option<crate::metrics::LlmMetrics>,
+}
+
+impl<P: Backend> RulesOnInvalid<P> {
+    pub fn new(inner: P, rules: Arc<dyn Backend>) -> Self {
+        let llm = inner.llm_metrics();
+        Self { inner, rules, llm }
+    }
+
+    async fn traced(&self, req: &PlanRequest) -> Result<Exchange, Failed> {
+        let failed = match self.inner.plan_traced(req).await {
+            Ok(ex) => return Ok(ex),
+            Err(f) if f.error.is_invalid_reply() => f,
+            Err(f) => return Err(f),
+        };
+        let t0 = Instant::now();
+        let mut ex = self.rules.plan_exchange(req).await.map_err(Failed::from)?;
+        tracing::warn!(error = %failed.error, "no valid plan from the model; planned by rules");
+        if let Some(m) = &self.llm {
+            m.reply("fallback");
+        }
+        ex.plan.planner = format!("rules (on invalid {})", self.inner.name());
+        if let Some(trace) = failed.trace {
+            let mut usage = trace.usage;
+            usage.latency_ms += t0.elapsed().as_secs_f64() * 1e3;
+            ex.plan.usage = usage;
+            ex.provider_usage = trace.provider_usage;
+        }
+        Ok(ex)
+    }
+}
+
+impl<P: Backend> Backend for RulesOnInvalid<P> {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn plan<'a>(&'a self, req: &'a PlanRequest) -> PlanFuture<'a> {
+        Box::pin(async move { self.traced(req).await.map(|e| e.plan).map_err(|f| f.error) })
+    }
+    fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
+        Box::pin(async move { self.traced(req).await.map_err(|f| f.error) })
+    }
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
+        Box::pin(self.traced(req))
+    }
+    fn llm_metrics(&self) -> Option<crate::metrics::LlmMetrics> {
+        self.llm.clone()
     }
 }
 
@@ -207,6 +315,33 @@ pub enum PlanError {
     /// The pure planner refused (an empty instruction, a bad config, no statistics).
     #[error(transparent)]
     Planner(#[from] sfco_planner::PlanError),
+    /// Every LLM slot is busy and the queue is full: refused at once, so that the edge
+    /// falls back instead of waiting into its timeout.
+    #[error(
+        "the planner is busy: {in_flight} LLM call(s) running and {queued} request(s) \
+         queued, the most it takes"
+    )]
+    Busy { in_flight: usize, queued: usize },
+    /// A newer request of the same robot arrived; this one was dropped.
+    #[error("stale: superseded by a newer plan request of robot {robot}")]
+    Superseded { robot: String },
+    /// The prompt cannot fit the model's context window, even cut.
+    #[error(
+        "the prompt needs about {prompt_tokens} tokens, which leaves no room for a reply in \
+         context_tokens = {context_tokens}"
+    )]
+    ContextTooSmall {
+        prompt_tokens: u32,
+        context_tokens: u32,
+    },
+    /// A failure replayed from a recording: the message and retryability recorded.
+    #[error("{message}")]
+    Recorded {
+        /// [`PlanError::kind`] of the recorded error.
+        kind: String,
+        message: String,
+        retryable: bool,
+    },
 }
 
 impl PlanError {
@@ -226,8 +361,42 @@ impl PlanError {
             | PlanError::MissingApiKey { .. }
             | PlanError::Config(_)
             | PlanError::HttpClient(_)
-            | PlanError::Planner(_) => false,
+            | PlanError::Planner(_)
+            | PlanError::Busy { .. }
+            | PlanError::Superseded { .. }
+            | PlanError::ContextTooSmall { .. } => false,
+            PlanError::Recorded { retryable, .. } => *retryable,
         }
+    }
+
+    /// A fixed name for the kind of error (recordings, logs).
+    pub fn kind(&self) -> &str {
+        match self {
+            PlanError::Transport { .. } => "transport",
+            PlanError::Timeout { .. } => "timeout",
+            PlanError::Http { .. } => "http",
+            PlanError::RetriesExhausted { .. } => "retries_exhausted",
+            PlanError::BadResponse { .. } => "bad_response",
+            PlanError::InvalidReply(_) => "invalid_reply",
+            PlanError::InvalidAfterRepair { .. } => "invalid_after_repair",
+            PlanError::NoReplayEntry { .. } => "no_replay_entry",
+            PlanError::ReplayFile { .. } => "replay_file",
+            PlanError::Record { .. } => "record",
+            PlanError::MissingApiKey { .. } => "missing_api_key",
+            PlanError::Config(_) => "config",
+            PlanError::HttpClient(_) => "http_client",
+            PlanError::Planner(_) => "planner",
+            PlanError::Busy { .. } => "busy",
+            PlanError::Superseded { .. } => "superseded",
+            PlanError::ContextTooSmall { .. } => "context_too_small",
+            PlanError::Recorded { kind, .. } => kind.as_str(),
+        }
+    }
+
+    /// True when the model answered, but not with a plan, even after the repair re-ask
+    /// (also when that was recorded).
+    pub fn is_invalid_reply(&self) -> bool {
+        matches!(self.kind(), "invalid_reply" | "invalid_after_repair")
     }
 
     /// The error as sent back to the edge.

@@ -4,8 +4,9 @@
 //! `SFCO_*` environment variables < command-line flags.
 
 use crate::backend::Backend;
+use crate::backend::RulesOnInvalid;
 use crate::metrics::LlmMetrics;
-use crate::openai::{OpenAiConfig, OpenAiConfigError, OpenAiPlanner};
+use crate::openai::{OnInvalid, OpenAiConfig, OpenAiConfigError, OpenAiPlanner};
 use crate::record::{Recording, ReplayPlanner};
 use crate::service::{ServiceConfig, ServiceConfigError};
 use anyhow::Context;
@@ -150,22 +151,38 @@ impl CloudConfig {
         stats: Option<Arc<ObjectStats>>,
         llm: Option<LlmMetrics>,
     ) -> anyhow::Result<Arc<dyn Backend>> {
+        let rules = |stats: Option<Arc<ObjectStats>>| -> anyhow::Result<Box<dyn Backend>> {
+            let stats = match (stats, &self.stats) {
+                (Some(s), _) => s,
+                (None, Some(path)) => {
+                    Arc::new(ObjectStats::load(path).context("the rules planner's statistics")?)
+                }
+                (None, None) => {
+                    ObjectStats::embedded().context("the embedded planner statistics")?
+                }
+            };
+            Ok(Box::new(crate::rules_backend(stats, self.rules.clone())?))
+        };
+        let openai = self.planner == PlannerKind::Openai;
+        let on_invalid_rules = openai && self.openai.on_invalid == OnInvalid::Rules;
+        let with_fallback = |inner: Arc<dyn Backend>,
+                             stats: Option<Arc<ObjectStats>>|
+         -> anyhow::Result<Arc<dyn Backend>> {
+            Ok(if on_invalid_rules {
+                Arc::new(RulesOnInvalid::new(inner, Arc::from(rules(stats)?)))
+            } else {
+                inner
+            })
+        };
         if let Some(path) = &self.replay {
-            return Ok(Arc::new(ReplayPlanner::load(path)?));
+            let mut replay = ReplayPlanner::load(path)?;
+            if openai {
+                replay = replay.with_openai(self.openai.clone());
+            }
+            return with_fallback(Arc::new(replay), stats);
         }
         let inner: Box<dyn Backend> = match self.planner {
-            PlannerKind::Rules => {
-                let stats = match (stats, &self.stats) {
-                    (Some(s), _) => s,
-                    (None, Some(path)) => {
-                        Arc::new(ObjectStats::load(path).context("the rules planner's statistics")?)
-                    }
-                    (None, None) => {
-                        ObjectStats::embedded().context("the embedded planner statistics")?
-                    }
-                };
-                Box::new(crate::rules_backend(stats, self.rules.clone())?)
-            }
+            PlannerKind::Rules => rules(stats.clone())?,
             PlannerKind::Openai => {
                 let planner = OpenAiPlanner::new(self.openai.clone())?;
                 Box::new(match llm {
@@ -174,10 +191,11 @@ impl CloudConfig {
                 })
             }
         };
-        Ok(match &self.record {
+        let inner: Arc<dyn Backend> = match &self.record {
             Some(path) => Arc::new(Recording::new(inner, path)?),
             None => Arc::from(inner),
-        })
+        };
+        with_fallback(inner, stats)
     }
 }
 

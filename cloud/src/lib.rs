@@ -23,7 +23,10 @@ pub mod service;
 pub mod status;
 pub mod tokens;
 
-pub use backend::{Backend, Exchange, Local, PlanError, PlanFuture, ProviderUsage};
+pub use backend::{
+    Backend, Exchange, Failed, FailedTrace, Local, PlanError, PlanFuture, ProviderUsage,
+    RulesOnInvalid,
+};
 pub use openai::{OpenAiConfig, OpenAiPlanner};
 pub use record::{Recording, ReplayPlanner};
 pub use tokens::O200k;

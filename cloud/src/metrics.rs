@@ -12,6 +12,14 @@
 //! | `sfco_planner_prompt_tokens_total`, `sfco_planner_completion_tokens_total` | counter | tokens of the plans served |
 //! | `sfco_planner_plan_latency_seconds` | histogram | from a request's arrival to its reply, every outcome |
 //! | `sfco_planner_llm_latency_seconds` | histogram | one LLM call (openai backend) |
+//! | `sfco_planner_llm_tokens_total{dir,counter}` | counter | tokens of every LLM call, failed and repaired ones included: `dir` `prompt` or `completion`, `counter` `o200k` (counted here) or `provider` (the server's `usage`) |
+//! | `sfco_planner_llm_replies_total{result}` | counter | LLM exchanges by result: `valid` (a plan at once), `repaired` (after the repair re-ask), `invalid` (not a plan even then), `fallback` (then planned by the rules planner, `[openai] on_invalid`) |
+//! | `sfco_planner_invalid_replies_total{kind}` | counter | replies that were not a plan, by kind ([`sfco_planner::reply::ReplyError::KINDS`]) |
+//! | `sfco_planner_prompt_cuts_total` | counter | prompts cut to fit `[openai] context_tokens` |
+//! | `sfco_planner_llm_busy_total` | counter | requests refused at once: every LLM slot busy and the queue full |
+//! | `sfco_planner_llm_superseded_total` | counter | LLM exchanges dropped for a newer request of the same robot |
+//! | `sfco_planner_llm_queue_wait_seconds` | histogram | wait for an LLM slot (`[openai] max_in_flight`) |
+//! | `sfco_planner_llm_response_format{mode}` | gauge | 1 for the `response_format` the server accepted (`json_schema`, `json_object_schema`, `json_object`, `text`) |
 //! | `sfco_planner_in_flight` | gauge | requests being handled now |
 //! | `sfco_planner_build_info{version}` | gauge | 1 |
 //!
@@ -64,6 +72,47 @@ pub struct ServeStats {
     /// Requests being handled when the snapshot was taken.
     #[serde(default)]
     pub in_flight: i64,
+    /// Tokens of every LLM call, failed and repaired ones included, counted with o200k
+    /// (L-Tok as this repository counts it) ...
+    #[serde(default)]
+    pub llm_prompt_tokens: u64,
+    #[serde(default)]
+    pub llm_completion_tokens: u64,
+    /// ... and as the server reported them (`usage`; 0 when it reports none).
+    #[serde(default)]
+    pub provider_prompt_tokens: u64,
+    #[serde(default)]
+    pub provider_completion_tokens: u64,
+    /// LLM exchanges: a plan at once, after the repair, not a plan even then, and of
+    /// those planned by the rules planner instead (`[openai] on_invalid = "rules"`).
+    #[serde(default)]
+    pub llm_valid: u64,
+    #[serde(default)]
+    pub llm_repaired: u64,
+    #[serde(default)]
+    pub llm_invalid: u64,
+    #[serde(default)]
+    pub llm_fallback: u64,
+    /// Replies that were not a plan, by kind (every kind listed, sorted).
+    #[serde(default)]
+    pub invalid_replies: std::collections::BTreeMap<String, u64>,
+    /// Prompts cut to fit the model's context window.
+    #[serde(default)]
+    pub prompt_cuts: u64,
+    /// Requests refused because every LLM slot was busy and the queue full.
+    #[serde(default)]
+    pub llm_busy: u64,
+    /// LLM exchanges dropped for a newer request of the same robot.
+    #[serde(default)]
+    pub llm_superseded: u64,
+    /// Wait for an LLM slot, milliseconds.
+    #[serde(default)]
+    pub queue_wait_ms_p50: f64,
+    #[serde(default)]
+    pub queue_wait_ms_p99: f64,
+    /// The `response_format` the server accepted (None before the first reply).
+    #[serde(default)]
+    pub response_format: Option<String>,
 }
 
 /// How a request ended; the `outcome` label of `sfco_planner_requests_total`.
@@ -198,25 +247,63 @@ impl EncodeMetric for PlanLatency {
     }
 }
 
-/// The counters the openai planner updates: calls, retries, repairs and call latency.
+/// The counters the openai planner updates: calls, retries, repairs, call latency,
+/// tokens of every call, replies by result and kind, prompt cuts, the LLM queue.
 #[derive(Debug, Clone)]
 pub struct LlmMetrics {
     calls: Counter,
     retries: Counter,
     repairs: Counter,
     latency: Histogram,
+    tokens: Family<[(&'static str, &'static str); 2], Counter>,
+    replies: Family<Labels, Counter>,
+    invalid: Family<Labels, Counter>,
+    cuts: Counter,
+    busy: Counter,
+    superseded: Counter,
+    queue_wait: PlanLatency,
+    format: Family<Labels, Gauge>,
 }
+
+/// The `result` labels of `sfco_planner_llm_replies_total`.
+const REPLY_RESULTS: [&str; 4] = ["valid", "repaired", "invalid", "fallback"];
+
+/// The `mode` labels of `sfco_planner_llm_response_format`.
+pub const FORMAT_MODES: [&str; 4] = ["json_schema", "json_object_schema", "json_object", "text"];
 
 impl Default for LlmMetrics {
     fn default() -> Self {
-        LlmMetrics {
+        let m = LlmMetrics {
             calls: Counter::default(),
             retries: Counter::default(),
             repairs: Counter::default(),
             latency: Histogram::new([
                 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 15.0, 30.0, 60.0, 120.0,
             ]),
+            tokens: Family::default(),
+            replies: Family::default(),
+            invalid: Family::default(),
+            cuts: Counter::default(),
+            busy: Counter::default(),
+            superseded: Counter::default(),
+            queue_wait: PlanLatency::default(),
+            format: Family::default(),
+        };
+        // Every label shows from the start, at 0.
+        for dir in ["prompt", "completion"] {
+            for counter in ["o200k", "provider"] {
+                let _ = m
+                    .tokens
+                    .get_or_create(&[("dir", dir), ("counter", counter)]);
+            }
         }
+        for r in REPLY_RESULTS {
+            let _ = m.replies.get_or_create(&[("result", r)]);
+        }
+        for k in sfco_planner::reply::ReplyError::KINDS {
+            let _ = m.invalid.get_or_create(&[("kind", k)]);
+        }
+        m
     }
 }
 
@@ -231,6 +318,149 @@ impl LlmMetrics {
     }
     pub fn repair(&self) {
         self.repairs.inc();
+    }
+    /// Tokens of one call: `dir` is `prompt` or `completion`, `counter` `o200k` or
+    /// `provider`.
+    pub fn tokens(&self, dir: &'static str, counter: &'static str, n: u64) {
+        self.tokens
+            .get_or_create(&[("dir", dir), ("counter", counter)])
+            .inc_by(n);
+    }
+    /// An exchange ended with `result`: `valid`, `repaired`, `invalid` or `fallback`.
+    pub fn reply(&self, result: &'static str) {
+        self.replies.get_or_create(&[("result", result)]).inc();
+    }
+    /// A reply that was not a plan, of `kind` ([`sfco_planner::reply::ReplyError::kind`]).
+    pub fn invalid(&self, kind: &'static str) {
+        self.invalid.get_or_create(&[("kind", kind)]).inc();
+    }
+    pub fn prompt_cut(&self) {
+        self.cuts.inc();
+    }
+    pub fn busy(&self) {
+        self.busy.inc();
+    }
+    pub fn superseded(&self) {
+        self.superseded.inc();
+    }
+    /// A wait for an LLM slot.
+    pub fn queue_wait(&self, waited: Duration) {
+        self.queue_wait.observe(waited);
+    }
+    /// The server accepted `mode` (one of [`FORMAT_MODES`]).
+    pub fn response_format(&self, mode: &'static str) {
+        for m in FORMAT_MODES {
+            self.format
+                .get_or_create(&[("mode", m)])
+                .set(i64::from(m == mode));
+        }
+    }
+
+    fn token_count(&self, dir: &'static str, counter: &'static str) -> u64 {
+        self.tokens
+            .get_or_create(&[("dir", dir), ("counter", counter)])
+            .get()
+    }
+
+    fn count(family: &Family<Labels, Counter>, key: &'static str, value: &'static str) -> u64 {
+        family.get_or_create(&[(key, value)]).get()
+    }
+
+    /// Fills the LLM fields of a snapshot.
+    fn fill(&self, s: &mut ServeStats) {
+        s.llm_calls = self.calls.get();
+        s.llm_retries = self.retries.get();
+        s.llm_repairs = self.repairs.get();
+        s.llm_prompt_tokens = self.token_count("prompt", "o200k");
+        s.llm_completion_tokens = self.token_count("completion", "o200k");
+        s.provider_prompt_tokens = self.token_count("prompt", "provider");
+        s.provider_completion_tokens = self.token_count("completion", "provider");
+        s.llm_valid = Self::count(&self.replies, "result", "valid");
+        s.llm_repaired = Self::count(&self.replies, "result", "repaired");
+        s.llm_invalid = Self::count(&self.replies, "result", "invalid");
+        s.llm_fallback = Self::count(&self.replies, "result", "fallback");
+        s.invalid_replies = sfco_planner::reply::ReplyError::KINDS
+            .iter()
+            .map(|&k| (k.to_owned(), Self::count(&self.invalid, "kind", k)))
+            .collect();
+        s.prompt_cuts = self.cuts.get();
+        s.llm_busy = self.busy.get();
+        s.llm_superseded = self.superseded.get();
+        {
+            let t = self.queue_wait.lock();
+            s.queue_wait_ms_p50 = t.hist.percentile_ms(50.0);
+            s.queue_wait_ms_p99 = t.hist.percentile_ms(99.0);
+        }
+        s.response_format = FORMAT_MODES
+            .into_iter()
+            .find(|&m| self.format.get_or_create(&[("mode", m)]).get() == 1)
+            .map(str::to_owned);
+    }
+
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "llm_calls",
+            "Calls to the LLM endpoint, retries and repairs included",
+            self.calls.clone(),
+        );
+        registry.register(
+            "llm_retries",
+            "LLM calls that were retries",
+            self.retries.clone(),
+        );
+        registry.register(
+            "llm_repairs",
+            "Repair re-asks after an LLM reply that was not a plan",
+            self.repairs.clone(),
+        );
+        registry.register_with_unit(
+            "llm_latency",
+            "Time of one LLM call",
+            Unit::Seconds,
+            self.latency.clone(),
+        );
+        registry.register(
+            "llm_tokens",
+            "Tokens of every LLM call (failed and repaired ones too), by direction and counter \
+             (o200k, or the provider's usage)",
+            self.tokens.clone(),
+        );
+        registry.register(
+            "llm_replies",
+            "LLM exchanges by result (valid, repaired, invalid, fallback)",
+            self.replies.clone(),
+        );
+        registry.register(
+            "invalid_replies",
+            "LLM replies that were not a plan, by kind",
+            self.invalid.clone(),
+        );
+        registry.register(
+            "prompt_cuts",
+            "Prompts cut to fit the model's context window",
+            self.cuts.clone(),
+        );
+        registry.register(
+            "llm_busy",
+            "Requests refused at once: every LLM slot busy and the queue full",
+            self.busy.clone(),
+        );
+        registry.register(
+            "llm_superseded",
+            "LLM exchanges dropped for a newer request of the same robot",
+            self.superseded.clone(),
+        );
+        registry.register_with_unit(
+            "llm_queue_wait",
+            "Wait for an LLM slot",
+            Unit::Seconds,
+            self.queue_wait.clone(),
+        );
+        registry.register(
+            "llm_response_format",
+            "1 for the response_format the LLM server accepted",
+            self.format.clone(),
+        );
     }
 }
 
@@ -286,21 +516,7 @@ impl Metrics {
         let completion_tokens = Counter::default();
         let plan_latency = PlanLatency::default();
         let in_flight = Gauge::default();
-        registry.register(
-            "llm_calls",
-            "Calls to the LLM endpoint, retries and repairs included",
-            llm.calls.clone(),
-        );
-        registry.register(
-            "llm_retries",
-            "LLM calls that were retries",
-            llm.retries.clone(),
-        );
-        registry.register(
-            "llm_repairs",
-            "Repair re-asks after an LLM reply that was not a plan",
-            llm.repairs.clone(),
-        );
+        llm.register(&mut registry);
         registry.register(
             "prompt_tokens",
             "Prompt tokens of the plans served",
@@ -316,12 +532,6 @@ impl Metrics {
             "Time from a plan request's arrival to its reply, every outcome",
             Unit::Seconds,
             plan_latency.clone(),
-        );
-        registry.register_with_unit(
-            "llm_latency",
-            "Time of one LLM call",
-            Unit::Seconds,
-            llm.latency.clone(),
         );
         registry.register(
             "in_flight",
@@ -383,7 +593,7 @@ impl Metrics {
             (t.hist.percentile_ms(50.0), t.hist.percentile_ms(99.0))
         };
         let n = |o| self.requests(o);
-        ServeStats {
+        let mut s = ServeStats {
             replica: self.replica.clone(),
             planner: self.planner.clone(),
             served: n(Outcome::Ok),
@@ -394,11 +604,11 @@ impl Metrics {
             completion_tokens: self.completion_tokens.get(),
             latency_ms_p50: p50,
             latency_ms_p99: p99,
-            llm_calls: self.llm.calls.get(),
-            llm_retries: self.llm.retries.get(),
-            llm_repairs: self.llm.repairs.get(),
             in_flight: self.in_flight.get(),
-        }
+            ..ServeStats::default()
+        };
+        self.llm.fill(&mut s);
+        s
     }
 }
 

@@ -8,8 +8,21 @@
 //! [`sfco_planner::reply`] and returns the recorded usage and planner name, so a replayed run
 //! gives exactly the plans of the recorded one. The same prompt recorded several times is
 //! answered in recorded order (the last answer repeats once they are used up).
+//!
+//! Failed exchanges that reached a model are recorded too, in the same file: the prompt,
+//! every raw reply (`replies`: the first and the repaired one), the tokens spent and
+//! `error` (`kind`, e.g. `invalid_after_repair` or `timeout`, the message and whether it
+//! was retryable). Replaying such a line gives the same error (message and
+//! retryability) again, in its turn among the answers to that prompt. Requests that
+//! never reached a model (busy, superseded, over the context window) are not recorded.
+//!
+//! The hash is over the prompt that was sent: for a prompt the `openai` planner cut to
+//! its `context_tokens`, [`ReplayPlanner::with_openai`] looks the cut prompt up too.
 
-use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
+use crate::backend::{
+    Backend, BoxFuture, Exchange, Failed, PlanError, PlanFuture, ProviderUsage, TracedFuture,
+};
+use crate::openai::{OpenAiConfig, OpenAiPlanner};
 use serde::{Deserialize, Serialize};
 use sfco_planner::prompt::{build_messages, request_hash, ChatMessage};
 use sfco_planner::reply::parse_reply_for;
@@ -33,6 +46,40 @@ pub struct RecordLine {
     pub planner: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provider_usage: Option<ProviderUsage>,
+    /// Every raw reply of a failed exchange, in order (`reply` is the last one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub replies: Vec<String>,
+    /// Why the exchange failed; None for a plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<RecordedError>,
+}
+
+/// The error of a failed exchange, as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedError {
+    /// [`PlanError::kind`].
+    pub kind: String,
+    pub message: String,
+    pub retryable: bool,
+}
+
+impl RecordedError {
+    fn of(e: &PlanError) -> Self {
+        RecordedError {
+            kind: e.kind().to_owned(),
+            message: e.to_string(),
+            retryable: e.retryable(),
+        }
+    }
+
+    /// The error it stands for.
+    pub fn to_error(&self) -> PlanError {
+        PlanError::Recorded {
+            kind: self.kind.clone(),
+            message: self.message.clone(),
+            retryable: self.retryable,
+        }
+    }
 }
 
 /// A planner wrapper that records every exchange.
@@ -71,7 +118,7 @@ impl<P: Backend> Recording<P> {
     }
 
     fn append(&self, ex: &Exchange) -> Result<(), PlanError> {
-        let line = RecordLine {
+        self.write(&RecordLine {
             request_hash: request_hash(&ex.messages),
             prompt: ex.messages.clone(),
             reply: ex.reply.clone(),
@@ -79,8 +126,31 @@ impl<P: Backend> Recording<P> {
             latency_ms: ex.plan.usage.latency_ms,
             planner: ex.plan.planner.clone(),
             provider_usage: ex.provider_usage,
+            replies: Vec::new(),
+            error: None,
+        })
+    }
+
+    /// Appends a failed exchange, when it reached a model.
+    fn append_failed(&self, failed: &Failed) -> Result<(), PlanError> {
+        let Some(trace) = &failed.trace else {
+            return Ok(());
         };
-        let mut text = serde_json::to_string(&line).map_err(|e| PlanError::Record {
+        self.write(&RecordLine {
+            request_hash: request_hash(&trace.messages),
+            prompt: trace.messages.clone(),
+            reply: trace.replies.last().cloned().unwrap_or_default(),
+            usage: trace.usage,
+            latency_ms: trace.usage.latency_ms,
+            planner: self.inner.name(),
+            provider_usage: trace.provider_usage,
+            replies: trace.replies.clone(),
+            error: Some(RecordedError::of(&failed.error)),
+        })
+    }
+
+    fn write(&self, line: &RecordLine) -> Result<(), PlanError> {
+        let mut text = serde_json::to_string(line).map_err(|e| PlanError::Record {
             path: self.path.clone(),
             source: std::io::Error::other(e),
         })?;
@@ -108,11 +178,30 @@ impl<P: Backend> Backend for Recording<P> {
     }
 
     fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
+        Box::pin(async move { self.plan_traced(req).await.map_err(|f| f.error) })
+    }
+
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
         Box::pin(async move {
-            let ex = self.inner.plan_exchange(req).await?;
-            self.append(&ex)?;
-            Ok(ex)
+            match self.inner.plan_traced(req).await {
+                Ok(ex) => {
+                    self.append(&ex)?;
+                    Ok(ex)
+                }
+                Err(failed) => {
+                    // The planner's error is the answer; a recording that cannot be
+                    // written is logged.
+                    if let Err(e) = self.append_failed(&failed) {
+                        tracing::warn!(%e, "failed exchange not recorded");
+                    }
+                    Err(failed)
+                }
+            }
         })
+    }
+
+    fn llm_metrics(&self) -> Option<crate::metrics::LlmMetrics> {
+        self.inner.llm_metrics()
     }
 }
 
@@ -128,6 +217,8 @@ struct Entry {
 pub struct ReplayPlanner {
     path: PathBuf,
     entries: Mutex<HashMap<String, Entry>>,
+    /// The openai settings the recording was made with, for prompts cut to fit them.
+    openai: Option<OpenAiConfig>,
 }
 
 impl ReplayPlanner {
@@ -171,7 +262,15 @@ impl ReplayPlanner {
         Ok(Self {
             path,
             entries: Mutex::new(entries),
+            openai: None,
         })
+    }
+
+    /// Also answers prompts as the `openai` planner with `cfg` sent them (cut to fit its
+    /// `context_tokens`).
+    pub fn with_openai(mut self, cfg: OpenAiConfig) -> Self {
+        self.openai = Some(cfg);
+        self
     }
 
     /// Number of distinct prompts recorded.
@@ -207,8 +306,22 @@ impl ReplayPlanner {
     }
 
     fn replay(&self, req: &PlanRequest) -> Result<Exchange, PlanError> {
-        let messages = build_messages(req);
+        let mut messages = build_messages(req);
+        if let Some(cfg) = &self.openai {
+            let fitted = OpenAiPlanner::fit_prompt(cfg, req);
+            let known = |m: &[sfco_planner::prompt::ChatMessage]| {
+                self.entries
+                    .lock()
+                    .is_ok_and(|e| e.contains_key(&request_hash(m)))
+            };
+            if fitted.cut && !known(&messages) && known(&fitted.messages) {
+                messages = fitted.messages;
+            }
+        }
         let line = self.next_line(&request_hash(&messages))?;
+        if let Some(error) = &line.error {
+            return Err(error.to_error());
+        }
         let body = parse_reply_for(&line.reply, req)?;
         Ok(Exchange {
             plan: body.into_plan(line.usage, line.planner),

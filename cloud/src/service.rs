@@ -309,7 +309,8 @@ pub async fn serve_routed(
     rec: Option<RecordingFor>,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<ServeStats> {
-    let metrics = Arc::new(Metrics::new(&cfg.replica, &planner.name()));
+    let llm = planner.llm_metrics().unwrap_or_default();
+    let metrics = Arc::new(Metrics::with_llm(&cfg.replica, &planner.name(), llm));
     serve_metered(session, cfg, planner, rec, metrics, shutdown).await
 }
 

@@ -216,6 +216,21 @@ async fn metrics_count_every_request_by_outcome() {
     assert!(value("sfco_planner_prompt_tokens_total", &[]) > 0.0);
     assert_eq!(value("sfco_planner_in_flight", &[]), 0.0);
     assert_eq!(value("sfco_planner_llm_calls_total", &[]), 0.0);
+    // The LLM counters show, at 0, with a rules backend too.
+    assert_eq!(
+        value(
+            "sfco_planner_invalid_replies_total",
+            &[("kind", "unknown_skill")]
+        ),
+        0.0
+    );
+    assert_eq!(
+        value(
+            "sfco_planner_llm_tokens_total",
+            &[("dir", "prompt"), ("counter", "provider")]
+        ),
+        0.0
+    );
     assert_eq!(
         value(
             "sfco_planner_build_info",
@@ -229,7 +244,11 @@ async fn metrics_count_every_request_by_outcome() {
         assert_eq!(labels.get("backend").map(String::as_str), Some("rules"));
         for k in labels.keys() {
             assert!(
-                ["replica", "backend", "outcome", "le", "version"].contains(&k.as_str()),
+                [
+                    "replica", "backend", "outcome", "le", "version", "dir", "counter", "result",
+                    "kind", "mode"
+                ]
+                .contains(&k.as_str()),
                 "{name} has the label {k}"
             );
         }

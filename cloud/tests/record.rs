@@ -146,6 +146,8 @@ async fn repeated_prompts_are_answered_in_recorded_order() {
         latency_ms: 1.5,
         planner: "openai:m".into(),
         provider_usage: None,
+        replies: Vec::new(),
+        error: None,
     };
     let text = [line("sofa", 1), line("bed", 2)]
         .iter()
@@ -177,6 +179,8 @@ fn corrupt_or_tampered_files_are_rejected_with_the_line() {
         latency_ms: 0.0,
         planner: "x".into(),
         provider_usage: None,
+        replies: Vec::new(),
+        error: None,
     };
     std::fs::write(&path, format!("\n{}\n", serde_json::to_string(&l).unwrap())).unwrap();
     let e = ReplayPlanner::load(&path).unwrap_err();

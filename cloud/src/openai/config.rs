@@ -26,6 +26,51 @@ pub struct OpenAiConfig {
     pub temperature: f32,
     /// Largest response body read, bytes; a longer one is refused unread.
     pub max_response_bytes: usize,
+    /// How the reply is held to the plan's JSON ([`ResponseFormat`]).
+    pub response_format: ResponseFormat,
+    /// The model's context window, tokens: the prompt is cut to leave room for the
+    /// reply, and `max_tokens` is capped to what is left.
+    pub context_tokens: u32,
+    /// LLM HTTP calls at once (the model server's slots).
+    pub max_in_flight: usize,
+    /// Exchanges waiting for a slot at most; one more is refused at once ("busy").
+    pub max_queued: usize,
+    /// Retry a call that timed out. Off: on a server with one slot the timed-out call
+    /// may still run there, and a resent one would only queue behind it.
+    pub retry_timeouts: bool,
+    /// What a reply that is not a plan even after the repair re-ask gives.
+    pub on_invalid: OnInvalid,
+}
+
+/// How the reply is held to the plan's JSON: the `response_format` sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResponseFormat {
+    /// The first of the modes below the server accepts: a server that refuses one
+    /// (HTTP 4xx/5xx naming the response format) is asked with the next, and the
+    /// planner keeps the one accepted for its later calls.
+    #[default]
+    Auto,
+    /// `{"type": "json_schema", "json_schema": {"name": "plan", "schema": ...}}`, the
+    /// plan schema (OpenAI structured outputs; llama.cpp's llama-server, vLLM).
+    JsonSchema,
+    /// `{"type": "json_object", "schema": ...}` (llama-cpp-python's server).
+    JsonObjectSchema,
+    /// `{"type": "json_object"}`: JSON, any shape.
+    JsonObject,
+    /// No `response_format`; the JSON object is taken out of the text.
+    Text,
+}
+
+/// What a reply that is not a plan even after the repair re-ask gives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnInvalid {
+    /// A non-retryable error: the edge falls back to its local planner.
+    #[default]
+    Error,
+    /// A plan of the cloud's rules planner, named `rules (on invalid openai:MODEL)`.
+    Rules,
 }
 
 impl Default for OpenAiConfig {
@@ -34,13 +79,19 @@ impl Default for OpenAiConfig {
             base_url: "https://api.openai.com/v1".into(),
             model: "gpt-4o".into(),
             api_key_env: "OPENAI_API_KEY".into(),
-            timeout_ms: 60_000,
+            timeout_ms: 20_000,
             max_retries: 3,
             backoff_ms: 500,
             backoff_max_ms: 8_000,
             max_tokens: 1024,
             temperature: 0.0,
             max_response_bytes: 1 << 20,
+            response_format: ResponseFormat::Auto,
+            context_tokens: 8192,
+            max_in_flight: 1,
+            max_queued: 4,
+            retry_timeouts: false,
+            on_invalid: OnInvalid::Error,
         }
     }
 }
@@ -64,6 +115,13 @@ pub enum OpenAiConfigError {
     ZeroMaxTokens,
     #[error("temperature = {0} is not in [0, 2]")]
     Temperature(f32),
+    #[error("max_in_flight must be positive")]
+    NoSlots,
+    #[error(
+        "context_tokens = {context} leaves no room: it must be at least 512 and above \
+         max_tokens = {max_tokens}"
+    )]
+    Context { context: u32, max_tokens: u32 },
 }
 
 impl OpenAiConfig {
@@ -95,6 +153,15 @@ impl OpenAiConfig {
         }
         if !self.temperature.is_finite() || !(0.0..=2.0).contains(&self.temperature) {
             return Err(OpenAiConfigError::Temperature(self.temperature));
+        }
+        if self.max_in_flight == 0 {
+            return Err(OpenAiConfigError::NoSlots);
+        }
+        if self.context_tokens < 512 || self.context_tokens <= self.max_tokens {
+            return Err(OpenAiConfigError::Context {
+                context: self.context_tokens,
+                max_tokens: self.max_tokens,
+            });
         }
         Ok(())
     }

@@ -1,37 +1,73 @@
 //! The `openai` planner: any OpenAI-compatible chat-completions endpoint (OpenAI,
-//! DeepSeek, vLLM, Ollama, llama.cpp server), through reqwest. A thin async shell around
-//! the pure [`sfco_planner::prompt`] and [`sfco_planner::reply`].
+//! DeepSeek, vLLM, Ollama, llama.cpp's llama-server), through reqwest. A thin async shell
+//! around the pure [`sfco_planner::prompt`] and [`sfco_planner::reply`].
 //!
-//! - POST `{base_url}/chat/completions` with `response_format: {"type": "json_object"}`,
-//!   `temperature` and `max_tokens` from the config, and `Authorization: Bearer <key>`
-//!   when a key is configured. The key is read from the environment variable named by
+//! - POST `{base_url}/chat/completions` with the messages, `temperature`, `max_tokens`,
+//!   a `response_format` ([`ResponseFormat`]) and `Authorization: Bearer <key>` when a
+//!   key is configured. The key is read from the environment variable named by
 //!   `api_key_env` (an empty name means no key, for local servers), is never logged and
 //!   is redacted from `Debug` and from every error.
-//! - Each call has its own timeout (`timeout_ms`). 429, 5xx, timeouts and broken
-//!   connections are retried up to `max_retries` times with exponential backoff
-//!   (`backoff_ms * 2^n`, capped at `backoff_max_ms`); a `Retry-After` header (seconds)
-//!   replaces the computed delay, under the same cap. Other 4xx fail at once.
-//! - A reply that is not a valid plan gets exactly one repair re-ask (the bad reply and
-//!   the validation error are sent back); if that is invalid too, the error names both
-//!   problems.
+//! - Structured output: `response_format = "auto"` first sends the plan schema
+//!   (`json_schema`); a server that refuses it (HTTP 4xx/5xx whose body names the
+//!   response format) is asked again at once with `{"type": "json_object", "schema"}`,
+//!   then `{"type": "json_object"}`, then without one (the JSON object is taken out of
+//!   the text). The mode accepted is kept for the planner's later calls and logged once.
+//! - Context window: the prompt gets `context_tokens` less the room kept for the reply
+//!   (`max_tokens`, at most half the window), in the server's tokens as estimated from
+//!   o200k ([`PROVIDER_TOKENS_PER_O200K`]); a longer prompt is cut by the map's rules
+//!   ([`sfco_planner::prompt::fit_messages`]) and counted; `max_tokens` is capped to
+//!   what the prompt leaves.
+//! - One model server is shared: at most `max_in_flight` exchanges call it at once, at
+//!   most `max_queued` wait for a slot (each at most `timeout_ms`), one more is refused at
+//!   once ([`PlanError::Busy`]). A newer request of the same robot drops the robot's
+//!   older exchange, queued or running (its HTTP call is aborted, which closes the
+//!   connection), and that request is answered [`PlanError::Superseded`].
+//! - Each call has its own timeout (`timeout_ms`). 429, 5xx and broken connections are
+//!   retried up to `max_retries` times with exponential backoff (`backoff_ms * 2^n`,
+//!   capped at `backoff_max_ms`); a `Retry-After` header (seconds) replaces the computed
+//!   delay, under the same cap. A timeout is retried only with `retry_timeouts` (the
+//!   timed-out call may still run on the server). Other 4xx fail at once. Retries and the
+//!   repair run in the exchange's slot, so they never run beside their own first call.
+//! - A reply that is not a valid plan (not JSON, cut at `max_tokens`, a field missing,
+//!   an unknown skill, an object named neither in the instruction nor on the robot's
+//!   map or in its view, a return to a waypoint not on the map, a field too long) gets
+//!   exactly one repair re-ask (the bad reply and the error are sent back); if that is
+//!   invalid too, the error names both problems. Each mistake is counted by kind.
 //! - L-Tok: prompt tokens of every call that reached the server (a response or a
 //!   timeout; connection failures are not counted) plus completion tokens of every reply
-//!   received, counted with [`crate::tokens`]. The provider's own `usage` is summed and
-//!   kept in [`Exchange::provider_usage`] (and in recordings).
+//!   received, counted with [`crate::tokens`]; the provider's own `usage` is summed
+//!   beside them. Both are counted into [`LlmMetrics`] for every call, failed ones too;
+//!   a plan's [`Usage`] holds those of its exchange.
 
 pub mod config;
 
-pub use config::{OpenAiConfig, OpenAiConfigError};
+pub use config::{OnInvalid, OpenAiConfig, OpenAiConfigError, ResponseFormat};
 
-use crate::backend::{Backend, BoxFuture, Exchange, PlanError, PlanFuture, ProviderUsage};
-use crate::metrics::LlmMetrics;
+use crate::backend::{
+    Backend, BoxFuture, Exchange, Failed, FailedTrace, PlanError, PlanFuture, ProviderUsage,
+    TracedFuture,
+};
+use crate::metrics::{LlmMetrics, FORMAT_MODES};
 use crate::tokens::O200k;
 use serde_json::{json, Value};
-use sfco_planner::prompt::{build_messages, repair_messages, ChatMessage};
-use sfco_planner::reply::parse_reply_for;
+use sfco_planner::prompt::{fit_messages, repair_messages, ChatMessage, Fitted};
+use sfco_planner::reply::{check_grounded, parse_reply_for, PlanBody, ReplyError, PLAN_SCHEMA};
 use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
+use tokio::sync::{oneshot, Semaphore};
+
+/// Server tokens per o200k token assumed when fitting a prompt into `context_tokens`:
+/// small open models have smaller vocabularies than GPT-4o's, so the same text is more
+/// of their tokens.
+pub const PROVIDER_TOKENS_PER_O200K: f64 = 1.3;
+/// Tokens a chat template adds around the messages, assumed on top.
+const TEMPLATE_TOKENS: u32 = 32;
+/// The least room for a reply: below it the prompt does not fit.
+pub const MIN_REPLY_TOKENS: u32 = 64;
 
 /// An API key; never printed.
 #[derive(Clone)]
@@ -50,11 +86,13 @@ struct Tally {
     prompt_tokens: u32,
     completion_tokens: u32,
     provider: Option<ProviderUsage>,
+    replies: Vec<String>,
 }
 
 /// One successful completion.
 struct Completion {
     content: String,
+    finish_reason: Option<String>,
     usage: Option<ProviderUsage>,
 }
 
@@ -65,14 +103,110 @@ struct Failure {
     retry_after: Option<Duration>,
 }
 
-/// The `openai` planner.
+/// The `response_format` modes, in the order `auto` tries them (index = the atomic).
+const JSON_SCHEMA: u8 = 0;
+const TEXT: u8 = 3;
+
+/// The plan schema as sent (without the `$schema` and `$id` keywords).
+fn plan_schema() -> &'static Value {
+    static SCHEMA: OnceLock<Value> = OnceLock::new();
+    SCHEMA.get_or_init(|| {
+        let mut v: Value = serde_json::from_str(PLAN_SCHEMA).unwrap_or(Value::Null);
+        if let Value::Object(o) = &mut v {
+            o.remove("$schema");
+            o.remove("$id");
+        }
+        v
+    })
+}
+
+/// The `response_format` of a mode (None: send none).
+fn response_format(mode: u8) -> Option<Value> {
+    match mode {
+        JSON_SCHEMA => Some(json!({
+            "type": "json_schema",
+            "json_schema": {"name": "plan", "schema": plan_schema()},
+        })),
+        1 => Some(json!({"type": "json_object", "schema": plan_schema()})),
+        2 => Some(json!({"type": "json_object"})),
+        _ => None,
+    }
+}
+
+/// True for an HTTP error that refuses the `response_format` sent (llama-cpp-python
+/// answers 500 "Input should be 'text' or 'json_object'", others 400 or 422 naming it).
+fn refuses_format(e: &PlanError) -> bool {
+    let PlanError::Http { status, body, .. } = e else {
+        return false;
+    };
+    if matches!(status, 401 | 403 | 404 | 408 | 429) || *status < 400 {
+        return false;
+    }
+    let body = body.to_lowercase();
+    [
+        "response_format",
+        "json_schema",
+        "json_object",
+        "schema",
+        "grammar",
+    ]
+    .iter()
+    .any(|m| body.contains(m))
+}
+
+/// The robot whose exchange runs now, and how to drop it.
+#[derive(Debug)]
+struct Current {
+    ticket: u64,
+    cancel: oneshot::Sender<()>,
+}
+
+/// What the clones of one planner share: the mode the server accepted, the slots and
+/// the queue, and each robot's current exchange.
+#[derive(Debug)]
+struct Shared {
+    format: AtomicU8,
+    settled: AtomicBool,
+    slots: Semaphore,
+    queued: AtomicUsize,
+    tickets: AtomicU64,
+    robots: Mutex<HashMap<String, Current>>,
+}
+
+/// Removes a robot's entry when its exchange ends, unless a newer one replaced it.
+struct Registered<'a> {
+    shared: &'a Shared,
+    robot: &'a str,
+    ticket: u64,
+}
+
+impl Drop for Registered<'_> {
+    fn drop(&mut self) {
+        let mut robots = self.shared.robots.lock().unwrap_or_else(|p| p.into_inner());
+        if robots.get(self.robot).map(|c| c.ticket) == Some(self.ticket) {
+            robots.remove(self.robot);
+        }
+    }
+}
+
+/// Counts an exchange waiting for a slot while it waits.
+struct Queued<'a>(&'a AtomicUsize);
+
+impl Drop for Queued<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// The `openai` planner. Clones share the slots, the queue and the accepted mode.
 #[derive(Debug, Clone)]
 pub struct OpenAiPlanner {
     cfg: OpenAiConfig,
     url: String,
     client: reqwest::Client,
     api_key: Option<ApiKey>,
-    metrics: Option<LlmMetrics>,
+    metrics: LlmMetrics,
+    shared: Arc<Shared>,
 }
 
 impl OpenAiPlanner {
@@ -98,23 +232,76 @@ impl OpenAiPlanner {
             .connect_timeout(Duration::from_millis(cfg.timeout_ms))
             .build()
             .map_err(PlanError::HttpClient)?;
+        let format = match cfg.response_format {
+            ResponseFormat::Auto | ResponseFormat::JsonSchema => JSON_SCHEMA,
+            ResponseFormat::JsonObjectSchema => 1,
+            ResponseFormat::JsonObject => 2,
+            ResponseFormat::Text => TEXT,
+        };
         Ok(Self {
             url: cfg.url(),
+            shared: Arc::new(Shared {
+                format: AtomicU8::new(format),
+                settled: AtomicBool::new(false),
+                slots: Semaphore::new(cfg.max_in_flight),
+                queued: AtomicUsize::new(0),
+                tickets: AtomicU64::new(0),
+                robots: Mutex::new(HashMap::new()),
+            }),
             cfg,
             client,
             api_key: api_key.filter(|k| !k.is_empty()).map(ApiKey),
-            metrics: None,
+            metrics: LlmMetrics::default(),
         })
     }
 
-    /// Counts every call, retry, repair and call latency into `metrics`.
+    /// Counts every call, retry, repair and call latency into `metrics` (instead of the
+    /// planner's own counters).
     pub fn with_metrics(mut self, metrics: LlmMetrics) -> Self {
-        self.metrics = Some(metrics);
+        self.metrics = metrics;
         self
     }
 
     pub fn config(&self) -> &OpenAiConfig {
         &self.cfg
+    }
+
+    /// The `response_format` mode in use now ([`FORMAT_MODES`]).
+    pub fn response_format_mode(&self) -> &'static str {
+        let mode = usize::from(self.shared.format.load(Ordering::SeqCst));
+        FORMAT_MODES.get(mode).copied().unwrap_or("text")
+    }
+
+    /// The prompt `cfg` sends for `req`: the full prompt, or one cut to fit
+    /// `context_tokens` (pure; [`crate::record::ReplayPlanner`] builds the same).
+    pub fn fit_prompt(cfg: &OpenAiConfig, req: &PlanRequest) -> Fitted {
+        let reply = cfg.max_tokens.min(cfg.context_tokens / 2);
+        let room = cfg
+            .context_tokens
+            .saturating_sub(reply)
+            .saturating_sub(TEMPLATE_TOKENS);
+        let o200k = (f64::from(room) / PROVIDER_TOKENS_PER_O200K).floor() as u32;
+        fit_messages(req, o200k, &O200k)
+    }
+
+    /// The server's tokens of a prompt of `o200k` tokens, as estimated.
+    fn server_tokens(o200k: u32) -> u32 {
+        ((f64::from(o200k) * PROVIDER_TOKENS_PER_O200K).ceil() as u32)
+            .saturating_add(TEMPLATE_TOKENS)
+    }
+
+    /// `max_tokens` for a prompt of `o200k` tokens: what the window leaves, at most the
+    /// configured one; an error when that is less than [`MIN_REPLY_TOKENS`].
+    fn reply_room(&self, o200k: u32) -> Result<u32, PlanError> {
+        let prompt = Self::server_tokens(o200k);
+        let room = self.cfg.context_tokens.saturating_sub(prompt);
+        if room < MIN_REPLY_TOKENS.min(self.cfg.max_tokens) {
+            return Err(PlanError::ContextTooSmall {
+                prompt_tokens: prompt,
+                context_tokens: self.cfg.context_tokens,
+            });
+        }
+        Ok(room.min(self.cfg.max_tokens))
     }
 
     /// Removes the key from a text that may echo it.
@@ -154,14 +341,17 @@ impl OpenAiPlanner {
         }
     }
 
-    fn body(&self, messages: &[ChatMessage]) -> Value {
-        json!({
+    fn body(&self, messages: &[ChatMessage], max_tokens: u32, mode: u8) -> Value {
+        let mut body = json!({
             "model": self.cfg.model,
             "messages": messages,
             "temperature": self.cfg.temperature,
-            "max_tokens": self.cfg.max_tokens,
-            "response_format": {"type": "json_object"},
-        })
+            "max_tokens": max_tokens,
+        });
+        if let (Some(rf), Value::Object(o)) = (response_format(mode), &mut body) {
+            o.insert("response_format".into(), rf);
+        }
+        body
     }
 
     /// One HTTP call.
@@ -210,11 +400,16 @@ impl OpenAiPlanner {
             .pointer("/choices/0/message/content")
             .and_then(Value::as_str)
             .ok_or_else(|| bad("no string at choices[0].message.content".into()))?;
+        let finish_reason = value
+            .pointer("/choices/0/finish_reason")
+            .and_then(Value::as_str)
+            .map(str::to_owned);
         let usage = value
             .get("usage")
             .and_then(|u| serde_json::from_value::<ProviderUsage>(u.clone()).ok());
         Ok(Completion {
             content: content.to_owned(),
+            finish_reason,
             usage,
         })
     }
@@ -251,41 +446,90 @@ impl OpenAiPlanner {
         retry_after.unwrap_or(computed).min(cap)
     }
 
-    /// One completion, with retries.
+    /// The server accepted `mode`: logged the first time.
+    fn settle(&self, mode: u8) {
+        if !self.shared.settled.swap(true, Ordering::SeqCst) {
+            let name = FORMAT_MODES
+                .get(usize::from(mode))
+                .copied()
+                .unwrap_or("text");
+            tracing::info!(
+                response_format = name,
+                url = %self.url,
+                "the LLM server accepts this response_format"
+            );
+            self.metrics.response_format(name);
+        }
+    }
+
+    /// One completion, with retries (and, in `auto` mode, the next response format when
+    /// the server refuses one).
     async fn complete(
         &self,
         messages: &[ChatMessage],
+        max_tokens: u32,
         tally: &mut Tally,
-    ) -> Result<String, PlanError> {
-        let body = self.body(messages);
+    ) -> Result<Completion, PlanError> {
         let prompt_tokens = O200k.count_messages(messages);
         let mut retry = 0u32;
         loop {
+            let mode = self.shared.format.load(Ordering::SeqCst);
+            let body = self.body(messages, max_tokens, mode);
             tally.calls += 1;
             let t0 = Instant::now();
             let attempt = self.attempt(&body).await;
-            if let Some(m) = &self.metrics {
-                m.call(t0.elapsed());
-            }
+            self.metrics.call(t0.elapsed());
             match attempt {
                 Ok(c) => {
+                    let completion = O200k.count_text(&c.content);
                     tally.prompt_tokens = tally.prompt_tokens.saturating_add(prompt_tokens);
-                    tally.completion_tokens = tally
-                        .completion_tokens
-                        .saturating_add(O200k.count_text(&c.content));
+                    tally.completion_tokens = tally.completion_tokens.saturating_add(completion);
+                    self.metrics
+                        .tokens("prompt", "o200k", u64::from(prompt_tokens));
+                    self.metrics
+                        .tokens("completion", "o200k", u64::from(completion));
                     if let Some(u) = c.usage {
+                        self.metrics.tokens("prompt", "provider", u.prompt_tokens);
+                        self.metrics
+                            .tokens("completion", "provider", u.completion_tokens);
                         tally
                             .provider
                             .get_or_insert_with(ProviderUsage::default)
                             .add(u);
                     }
-                    return Ok(c.content);
+                    tally.replies.push(c.content.clone());
+                    self.settle(mode);
+                    return Ok(c);
                 }
                 Err(f) => {
                     if f.sent {
                         tally.prompt_tokens = tally.prompt_tokens.saturating_add(prompt_tokens);
+                        self.metrics
+                            .tokens("prompt", "o200k", u64::from(prompt_tokens));
                     }
-                    if !f.error.retryable() {
+                    if self.cfg.response_format == ResponseFormat::Auto
+                        && mode < TEXT
+                        && refuses_format(&f.error)
+                    {
+                        let next = mode + 1;
+                        if self
+                            .shared
+                            .format
+                            .compare_exchange(mode, next, Ordering::SeqCst, Ordering::SeqCst)
+                            .is_ok()
+                        {
+                            self.shared.settled.store(false, Ordering::SeqCst);
+                            tracing::warn!(
+                                error = %f.error,
+                                refused = FORMAT_MODES[usize::from(mode)],
+                                next = FORMAT_MODES[usize::from(next)],
+                                "the LLM server refuses this response_format; trying the next"
+                            );
+                        }
+                        continue;
+                    }
+                    let timeout = matches!(f.error, PlanError::Timeout { .. });
+                    if !f.error.retryable() || (timeout && !self.cfg.retry_timeouts) {
                         return Err(f.error);
                     }
                     if retry >= self.cfg.max_retries {
@@ -307,51 +551,206 @@ impl OpenAiPlanner {
                     );
                     tokio::time::sleep(delay).await;
                     retry += 1;
-                    if let Some(m) = &self.metrics {
-                        m.retry();
-                    }
+                    self.metrics.retry();
                 }
             }
         }
     }
 
-    async fn exchange(&self, req: &PlanRequest) -> Result<Exchange, PlanError> {
-        let t0 = Instant::now();
-        let messages = build_messages(req);
-        let mut tally = Tally::default();
-        let first = self.complete(&messages, &mut tally).await?;
-        let (body, reply) = match parse_reply_for(&first, req) {
-            Ok(body) => (body, first),
-            Err(e1) => {
-                tracing::warn!(error = %e1, "invalid plan reply; asking once for a repair");
-                if let Some(m) = &self.metrics {
-                    m.repair();
+    /// Parses and checks one reply for `req`; a reply cut at `max_tokens` that is not a
+    /// plan is [`ReplyError::Truncated`].
+    fn check(
+        &self,
+        c: &Completion,
+        req: &PlanRequest,
+        max_tokens: u32,
+    ) -> Result<PlanBody, ReplyError> {
+        let checked = parse_reply_for(&c.content, req).and_then(|body| {
+            check_grounded(&body, req)?;
+            Ok(body)
+        });
+        let checked = match checked {
+            Err(_) if c.finish_reason.as_deref() == Some("length") => {
+                Err(ReplyError::Truncated { max_tokens })
+            }
+            other => other,
+        };
+        if let Err(e) = &checked {
+            self.metrics.invalid(e.kind());
+        }
+        checked
+    }
+
+    /// The repair prompt within the context window: the bad reply is shortened until
+    /// the prompt leaves room for a reply. Returns it with its `max_tokens`.
+    fn repair_prompt(
+        &self,
+        base: &[ChatMessage],
+        bad: &str,
+        error: &ReplyError,
+    ) -> Result<(Vec<ChatMessage>, u32), PlanError> {
+        let mut keep = bad.chars().count();
+        loop {
+            let shown: String = bad.chars().take(keep).collect();
+            let msgs = repair_messages(base, &shown, error);
+            match self.reply_room(O200k.count_messages(&msgs)) {
+                Ok(room) if room >= self.cfg.max_tokens.min(4 * MIN_REPLY_TOKENS) || keep == 0 => {
+                    return Ok((msgs, room))
                 }
-                let repair = repair_messages(&messages, &first, &e1);
-                let second = self.complete(&repair, &mut tally).await?;
-                match parse_reply_for(&second, req) {
-                    Ok(body) => (body, second),
-                    Err(e2) => {
-                        return Err(PlanError::InvalidAfterRepair {
-                            first: e1,
-                            second: e2,
-                        })
+                Err(e) if keep == 0 => return Err(e),
+                _ => keep = if keep > 64 { keep / 2 } else { 0 },
+            }
+        }
+    }
+
+    /// The exchange, once it holds a slot: the first call, and the repair when needed.
+    async fn run(
+        &self,
+        req: &PlanRequest,
+        messages: &[ChatMessage],
+        max_tokens: u32,
+        tally: &mut Tally,
+    ) -> Result<(PlanBody, String), PlanError> {
+        let first = self.complete(messages, max_tokens, tally).await?;
+        let e1 = match self.check(&first, req, max_tokens) {
+            Ok(body) => {
+                self.metrics.reply("valid");
+                return Ok((body, first.content));
+            }
+            Err(e1) => e1,
+        };
+        tracing::warn!(error = %e1, kind = e1.kind(), "invalid plan reply; asking once for a repair");
+        self.metrics.repair();
+        let (repair, max_tokens) = self.repair_prompt(messages, &first.content, &e1)?;
+        let second = self.complete(&repair, max_tokens, tally).await?;
+        match self.check(&second, req, max_tokens) {
+            Ok(body) => {
+                self.metrics.reply("repaired");
+                Ok((body, second.content))
+            }
+            Err(e2) => {
+                self.metrics.reply("invalid");
+                Err(PlanError::InvalidAfterRepair {
+                    first: e1,
+                    second: e2,
+                })
+            }
+        }
+    }
+
+    /// Waits for an LLM slot, or refuses when the queue is full (or the wait outlasts
+    /// `timeout_ms`).
+    async fn slot(&self) -> Result<tokio::sync::SemaphorePermit<'_>, PlanError> {
+        let t0 = Instant::now();
+        let busy = || PlanError::Busy {
+            in_flight: self.cfg.max_in_flight,
+            queued: self.shared.queued.load(Ordering::SeqCst),
+        };
+        let permit = match self.shared.slots.try_acquire() {
+            Ok(p) => p,
+            Err(_) => {
+                let ahead = self.shared.queued.fetch_add(1, Ordering::SeqCst);
+                let _queued = Queued(&self.shared.queued);
+                if ahead >= self.cfg.max_queued {
+                    self.metrics.busy();
+                    return Err(busy());
+                }
+                let wait = Duration::from_millis(self.cfg.timeout_ms);
+                match tokio::time::timeout(wait, self.shared.slots.acquire()).await {
+                    Ok(Ok(p)) => p,
+                    _ => {
+                        self.metrics.busy();
+                        return Err(busy());
                     }
                 }
             }
         };
+        self.metrics.queue_wait(t0.elapsed());
+        Ok(permit)
+    }
+
+    /// Makes `robot`'s exchange the current one, dropping its older one; the receiver
+    /// fires when a newer one drops this one.
+    fn register(&self, robot: &str) -> (u64, oneshot::Receiver<()>) {
+        let (tx, rx) = oneshot::channel();
+        let ticket = self.shared.tickets.fetch_add(1, Ordering::SeqCst);
+        let older = {
+            let mut robots = self.shared.robots.lock().unwrap_or_else(|p| p.into_inner());
+            robots.insert(robot.to_owned(), Current { ticket, cancel: tx })
+        };
+        if let Some(older) = older {
+            // The older exchange may have ended already: nothing to drop then.
+            let _ = older.cancel.send(());
+        }
+        (ticket, rx)
+    }
+
+    async fn exchange(&self, req: &PlanRequest) -> Result<Exchange, Failed> {
+        let (ticket, superseded) = self.register(&req.robot);
+        let _registered = Registered {
+            shared: &self.shared,
+            robot: &req.robot,
+            ticket,
+        };
+        let superseded = async {
+            if superseded.await.is_err() {
+                // The sender went without a word: this exchange is not dropped.
+                std::future::pending::<()>().await;
+            }
+        };
+        tokio::select! {
+            biased;
+            done = self.exchange_in_slot(req) => done,
+            () = superseded => {
+                tracing::info!("dropped: a newer request of this robot arrived");
+                self.metrics.superseded();
+                Err(Failed::from(PlanError::Superseded { robot: req.robot.clone() }))
+            }
+        }
+    }
+
+    async fn exchange_in_slot(&self, req: &PlanRequest) -> Result<Exchange, Failed> {
+        let t0 = Instant::now();
+        let fitted = Self::fit_prompt(&self.cfg, req);
+        if fitted.cut {
+            self.metrics.prompt_cut();
+            tracing::info!(
+                o200k_tokens = fitted.tokens,
+                context_tokens = self.cfg.context_tokens,
+                map_chars = fitted.budget.map_chars,
+                "prompt cut to fit the context window"
+            );
+        }
+        let max_tokens = self.reply_room(fitted.tokens)?;
+        let _slot = self.slot().await?;
+        let messages = fitted.messages;
+        let mut tally = Tally::default();
+        let result = self.run(req, &messages, max_tokens, &mut tally).await;
         let usage = Usage {
             prompt_tokens: tally.prompt_tokens,
             completion_tokens: tally.completion_tokens,
             latency_ms: t0.elapsed().as_secs_f64() * 1e3,
             calls: tally.calls,
         };
-        Ok(Exchange {
-            plan: body.into_plan(usage, self.name()),
-            messages,
-            reply,
-            provider_usage: tally.provider,
-        })
+        match result {
+            Ok((body, reply)) => Ok(Exchange {
+                plan: body.into_plan(usage, self.name()),
+                messages,
+                reply,
+                provider_usage: tally.provider,
+            }),
+            Err(error) => {
+                let trace = (tally.calls > 0).then(|| {
+                    Box::new(FailedTrace {
+                        messages,
+                        replies: tally.replies,
+                        usage,
+                        provider_usage: tally.provider,
+                    })
+                });
+                Err(Failed { error, trace })
+            }
+        }
     }
 }
 
@@ -361,11 +760,24 @@ impl Backend for OpenAiPlanner {
     }
 
     fn plan<'a>(&'a self, req: &'a PlanRequest) -> PlanFuture<'a> {
-        Box::pin(async move { self.exchange(req).await.map(|e| e.plan) })
+        Box::pin(async move {
+            self.exchange(req)
+                .await
+                .map(|e| e.plan)
+                .map_err(|f| f.error)
+        })
     }
 
     fn plan_exchange<'a>(&'a self, req: &'a PlanRequest) -> BoxFuture<'a, Exchange> {
+        Box::pin(async move { self.exchange(req).await.map_err(|f| f.error) })
+    }
+
+    fn plan_traced<'a>(&'a self, req: &'a PlanRequest) -> TracedFuture<'a> {
         Box::pin(self.exchange(req))
+    }
+
+    fn llm_metrics(&self) -> Option<LlmMetrics> {
+        Some(self.metrics.clone())
     }
 }
 
