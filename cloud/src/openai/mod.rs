@@ -51,12 +51,12 @@ use crate::metrics::{LlmMetrics, FORMAT_MODES};
 use crate::tokens::O200k;
 use serde_json::{json, Value};
 use sfco_planner::prompt::{fit_messages, repair_messages, ChatMessage, Fitted};
-use sfco_planner::reply::{check_grounded, parse_reply_for, PlanBody, ReplyError, PLAN_SCHEMA};
+use sfco_planner::reply::{check_grounded, parse_reply_for, PlanBody, ReplyError};
 use sfco_planner::TokenCounter;
 use sfco_shared::msg::{PlanRequest, Usage};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, Semaphore};
 
@@ -107,28 +107,24 @@ struct Failure {
 const JSON_SCHEMA: u8 = 0;
 const TEXT: u8 = 3;
 
-/// The plan schema as sent (without the `$schema` and `$id` keywords).
-fn plan_schema() -> &'static Value {
-    static SCHEMA: OnceLock<Value> = OnceLock::new();
-    SCHEMA.get_or_init(|| {
-        let mut v: Value = serde_json::from_str(PLAN_SCHEMA).unwrap_or(Value::Null);
-        if let Value::Object(o) = &mut v {
-            o.remove("$schema");
-            o.remove("$id");
-        }
-        v
-    })
-}
+/// The schema sent to a server that holds its output to one: `planner/plan.schema.json`
+/// with the properties in the order a reply should think in (goal, reasoning, then the
+/// chain; a grammar-constrained server writes them in the order given, and a JSON map
+/// would sort them), and tighter bounds than the validator's, so that a small model held
+/// to it cannot run a reply on past `max_tokens` (a test checks it against the file).
+pub const SENT_SCHEMA: &str = r#"{"type":"object","required":["goal","reasoning","chain"],"properties":{"goal":{"type":"string","minLength":1,"maxLength":64},"reasoning":{"type":"string","minLength":1,"maxLength":400},"chain":{"type":"array","minItems":1,"maxItems":8,"items":{"type":"object","required":["object","skill","imagined"],"properties":{"object":{"type":"string","minLength":1,"maxLength":64},"skill":{"type":"string","enum":["approach","through","up","down","turn_left","turn_right","forward","stop","turn_around","return","stop_here"]},"imagined":{"type":"array","maxItems":6,"items":{"type":"string","minLength":1,"maxLength":64}}}}},"route_m":{"type":["number","null"],"exclusiveMinimum":0,"maximum":1000}}}"#;
 
-/// The `response_format` of a mode (None: send none).
-fn response_format(mode: u8) -> Option<Value> {
+/// The `response_format` of a mode, as JSON text in [`SENT_SCHEMA`]'s order (None: send
+/// none).
+fn response_format(mode: u8) -> Option<String> {
     match mode {
-        JSON_SCHEMA => Some(json!({
-            "type": "json_schema",
-            "json_schema": {"name": "plan", "schema": plan_schema()},
-        })),
-        1 => Some(json!({"type": "json_object", "schema": plan_schema()})),
-        2 => Some(json!({"type": "json_object"})),
+        JSON_SCHEMA => Some(format!(
+            r#"{{"type":"json_schema","json_schema":{{"name":"plan","schema":{SENT_SCHEMA}}}}}"#
+        )),
+        1 => Some(format!(
+            r#"{{"type":"json_object","schema":{SENT_SCHEMA}}}"#
+        )),
+        2 => Some(r#"{"type":"json_object"}"#.to_owned()),
         _ => None,
     }
 }
@@ -341,26 +337,30 @@ impl OpenAiPlanner {
         }
     }
 
-    fn body(&self, messages: &[ChatMessage], max_tokens: u32, mode: u8) -> Value {
-        let mut body = json!({
+    /// The request body as JSON text (the response format is spliced in as text, to
+    /// keep its schema's order).
+    fn body(&self, messages: &[ChatMessage], max_tokens: u32, mode: u8) -> String {
+        let body = json!({
             "model": self.cfg.model,
             "messages": messages,
             "temperature": self.cfg.temperature,
             "max_tokens": max_tokens,
-        });
-        if let (Some(rf), Value::Object(o)) = (response_format(mode), &mut body) {
-            o.insert("response_format".into(), rf);
+        })
+        .to_string();
+        match (response_format(mode), body.strip_suffix('}')) {
+            (Some(rf), Some(open)) => format!(r#"{open},"response_format":{rf}}}"#),
+            _ => body,
         }
-        body
     }
 
     /// One HTTP call.
-    async fn attempt(&self, body: &Value) -> Result<Completion, Failure> {
+    async fn attempt(&self, body: &str) -> Result<Completion, Failure> {
         let mut rb = self
             .client
             .post(&self.url)
             .timeout(Duration::from_millis(self.cfg.timeout_ms))
-            .json(body);
+            .header(reqwest::header::CONTENT_TYPE, "application/json")
+            .body(body.to_owned());
         if let Some(ApiKey(k)) = &self.api_key {
             rb = rb.bearer_auth(k);
         }
@@ -822,6 +822,52 @@ mod tests {
         ] {
             assert!(bad.validate().is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn the_sent_schema_is_the_plan_schema_in_order_and_tighter() {
+        let sent: Value = serde_json::from_str(SENT_SCHEMA).unwrap();
+        let file: Value = serde_json::from_str(sfco_planner::reply::PLAN_SCHEMA).unwrap();
+        assert_eq!(sent["required"], file["required"]);
+        let (s, f) = (&sent["properties"], &file["properties"]);
+        let keys = |v: &Value| -> Vec<String> {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(keys(s), keys(f));
+        let (si, fi) = (&s["chain"]["items"], &f["chain"]["items"]);
+        assert_eq!(si["required"], fi["required"]);
+        assert_eq!(si["properties"]["skill"], fi["properties"]["skill"]);
+        assert_eq!(s["route_m"]["type"], f["route_m"]["type"]);
+        for (a, b) in [
+            (&s["goal"]["maxLength"], &f["goal"]["maxLength"]),
+            (&s["reasoning"]["maxLength"], &f["reasoning"]["maxLength"]),
+            (&s["chain"]["maxItems"], &f["chain"]["maxItems"]),
+            (
+                &si["properties"]["imagined"]["maxItems"],
+                &fi["properties"]["imagined"]["maxItems"],
+            ),
+            (
+                &si["properties"]["object"]["maxLength"],
+                &fi["properties"]["object"]["maxLength"],
+            ),
+        ] {
+            assert!(a.as_u64().unwrap() <= b.as_u64().unwrap(), "{a} > {b}");
+        }
+        // In the text, goal and reasoning come before the chain.
+        let at = |k: &str| SENT_SCHEMA.find(&format!("\"{k}\":{{")).unwrap();
+        assert!(at("goal") < at("reasoning") && at("reasoning") < at("chain"));
+        assert!(at("object") < at("skill") && at("skill") < at("imagined"));
+        // The body carries it as is.
+        let p = OpenAiPlanner::with_api_key(OpenAiConfig::default(), None).unwrap();
+        let body = p.body(&[ChatMessage::user("hi")], 9, JSON_SCHEMA);
+        assert!(body.contains(SENT_SCHEMA), "{body}");
+        let v: Value = serde_json::from_str(&body).unwrap();
+        assert_eq!(v["max_tokens"], 9);
+        assert_eq!(v["response_format"]["json_schema"]["schema"], sent);
+        let v: Value = serde_json::from_str(&p.body(&[], 9, TEXT)).unwrap();
+        assert!(v.get("response_format").is_none());
     }
 
     #[test]
