@@ -862,7 +862,7 @@ async fn a_newer_request_of_the_robot_drops_the_older_call() {
         first_tx.send(()).ok();
         tokio::spawn(async move {
             // Drain until EOF: the client dropped the call.
-            while first.read(&mut buf).await.map_or(false, |n| n > 0) {}
+            while first.read(&mut buf).await.is_ok_and(|n| n > 0) {}
             closed_tx.send(()).ok();
         });
         loop {
