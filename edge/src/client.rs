@@ -56,7 +56,7 @@ pub struct ClientConfig {
 impl Default for ClientConfig {
     fn default() -> Self {
         ClientConfig {
-            timeout_ms: 10_000,
+            timeout_ms: 30_000,
             retries: 2,
             backoff_ms: 50,
             backoff_max_ms: 1_000,

@@ -873,7 +873,10 @@ mod tests {
             r.provenance.oracle.moves = 2;
         }
         let md = markdown(&info(), &results);
-        assert!(md.contains("**Analysis run, oracle: first 2 moves led"), "{md}");
+        assert!(
+            md.contains("**Analysis run, oracle: first 2 moves led"),
+            "{md}"
+        );
         // Every row of every table that names a setting carries the mark.
         let rows: Vec<&str> = md
             .lines()
@@ -881,7 +884,10 @@ mod tests {
             .collect();
         assert!(rows.len() >= 3 + 2 + 2, "{md}");
         for row in rows {
-            assert!(row.contains("[oracle: first 2 moves led]"), "unmarked: {row}");
+            assert!(
+                row.contains("[oracle: first 2 moves led]"),
+                "unmarked: {row}"
+            );
         }
     }
 

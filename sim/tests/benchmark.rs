@@ -237,11 +237,9 @@ fn the_detector_reports_the_boxes_and_is_deterministic_by_default() {
     assert!(scan.sightings[goal]
         .iter()
         .filter(|s| !scan.objects[&s.object_id].label.is_empty())
-        .all(|s| da
-            .objects
-            .iter()
-            .any(|d| (d.track_id.as_deref()).and_then(|t| a.object_of_track(t))
-                == Some(s.object_id.as_str()))));
+        .all(|s| da.objects.iter().any(|d| (d.track_id.as_deref())
+            .and_then(|t| a.object_of_track(t))
+            == Some(s.object_id.as_str()))));
     for d in &da.objects {
         let (x, y) = (f64::from(d.position_m[0]), f64::from(d.position_m[1]));
         assert!((y.atan2(x) - f64::from(d.bearing_rad)).abs() < 1e-3);

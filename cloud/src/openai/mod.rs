@@ -154,6 +154,8 @@ fn refuses_format(e: &PlanError) -> bool {
 #[derive(Debug)]
 struct Current {
     ticket: u64,
+    /// The plan request this exchange answers: a retry of it is not newer.
+    request_id: u64,
     cancel: oneshot::Sender<()>,
 }
 
@@ -671,12 +673,22 @@ impl OpenAiPlanner {
 
     /// Makes `robot`'s exchange the current one, dropping its older one; the receiver
     /// fires when a newer one drops this one.
-    fn register(&self, robot: &str) -> (u64, oneshot::Receiver<()>) {
+    /// A retry of the same request (the edge asked again after its own timeout) does not
+    /// drop the exchange still running for it: that one answers first.
+    fn register(&self, robot: &str, request_id: u64) -> (u64, oneshot::Receiver<()>) {
         let (tx, rx) = oneshot::channel();
         let ticket = self.shared.tickets.fetch_add(1, Ordering::SeqCst);
+        let current = Current {
+            ticket,
+            request_id,
+            cancel: tx,
+        };
         let older = {
             let mut robots = self.shared.robots.lock().unwrap_or_else(|p| p.into_inner());
-            robots.insert(robot.to_owned(), Current { ticket, cancel: tx })
+            match robots.get(robot) {
+                Some(c) if c.request_id == request_id => None,
+                _ => robots.insert(robot.to_owned(), current),
+            }
         };
         if let Some(older) = older {
             // The older exchange may have ended already: nothing to drop then.
@@ -686,7 +698,7 @@ impl OpenAiPlanner {
     }
 
     async fn exchange(&self, req: &PlanRequest) -> Result<Exchange, Failed> {
-        let (ticket, superseded) = self.register(&req.robot);
+        let (ticket, superseded) = self.register(&req.robot, req.request_id);
         let _registered = Registered {
             shared: &self.shared,
             robot: &req.robot,
