@@ -76,6 +76,6 @@ async fn reverie_sr_holds_on_val_seen() {
 
 /// 3 points under what these episodes measure with the default config (the figures are
 /// in the README, "Testing").
-const SR_FLOOR_R2R_TRAIN: f64 = 26.6;
-const SPL_FLOOR_R2R_TRAIN: f64 = 24.0;
+const SR_FLOOR_R2R_TRAIN: f64 = 27.5;
+const SPL_FLOOR_R2R_TRAIN: f64 = 24.8;
 const SR_FLOOR_REVERIE: f64 = 18.7;
