@@ -438,16 +438,7 @@ fn sweep_command(
         build: sweep::build_profile(),
     };
     let started = Instant::now();
-    let results = sweep::run_settings(
-        world,
-        episodes,
-        &base,
-        &settings,
-        &context,
-        cfg,
-        cfg.eval.progress,
-        &args.out,
-    )?;
+    let results = sweep::run_settings(world, episodes, &base, &settings, &context, cfg, &args.out)?;
     info.wall_s = started.elapsed().as_secs_f64();
     let paths = report::write_all(&args.out, &info, &results)?;
     println!(

@@ -370,7 +370,7 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
             };
             let _ = writeln!(
                 md,
-                "| `{}`{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
+                "| `{}`{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} (line of sight: {}) | {:.2} | {:.2} | {} | {} | {:.2} | {psr} | {ptok} |",
                 r.setting.name(),
                 oracle_mark(r),
                 mark(c),
@@ -389,7 +389,8 @@ pub fn markdown(info: &SweepInfo, results: &[SettingResult]) -> String {
                 mark(world),
                 f.trigger,
                 mark(f.captions),
-                format!("{} (line of sight: {})", f.detector, f.line_of_sight),
+                f.detector,
+                f.line_of_sight,
                 s.sr,
                 s.spl,
                 tok(s.u_tok),

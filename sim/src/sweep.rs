@@ -457,7 +457,6 @@ pub fn run_settings(
     settings: &[Setting],
     context: &RunContext,
     sim: &crate::config::SimConfig,
-    progress: bool,
     out: &Path,
 ) -> Result<Vec<SettingResult>> {
     let mut results = Vec::with_capacity(settings.len());
@@ -465,7 +464,7 @@ pub fn run_settings(
         let cfg = setting.apply(base);
         let name = setting.name();
         tracing::info!(setting = name, k = k + 1, of = settings.len(), "setting");
-        let bar = episode_bar(episodes.len(), progress);
+        let bar = episode_bar(episodes.len(), sim.eval.progress);
         bar.set_message(format!("{name} ({}/{})", k + 1, settings.len()));
         let tick = bar.clone();
         let run_started = Instant::now();
