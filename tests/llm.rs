@@ -69,12 +69,12 @@ impl Server {
             .output();
     }
 
-    /// Chat completions the server has answered so far (its log's request lines).
+    /// Generations the server has ended so far (its log's slot releases).
     fn completions(&self) -> usize {
         std::fs::read_to_string(&self.log)
             .unwrap_or_default()
             .lines()
-            .filter(|l| l.contains("POST /v1/chat/completions") && l.contains(" 200"))
+            .filter(|l| l.contains("stop processing"))
             .count()
     }
 }
