@@ -18,6 +18,9 @@ use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+/// Every put heard: its key and payload.
+type Heard = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
+
 /// The rules planner, keeping every request it is asked.
 struct Keeping {
     inner: Arc<dyn Backend>,
@@ -53,7 +56,7 @@ async fn what_the_edge_and_the_cloud_receive_names_no_dataset_id() {
     let hub = zenoh::open(net::loopback(Some(hub_port), &[]).unwrap())
         .await
         .unwrap();
-    let heard: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+    let heard: Heard = Arc::default();
     let h = heard.clone();
     let _sub = hub
         .declare_subscriber("sfco/robot/**")
