@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 64] = [
+const SUMMARY_KEYS: [&str; 66] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -37,6 +37,8 @@ const SUMMARY_KEYS: [&str; 64] = [
     "episodes_per_s",
     "timed_out",
     "invalid_actions",
+    "line_of_sight",
+    "provenance",
     "edge_step_us_p50",
     "edge_step_us_p99",
     "edge_decide_us_p50",
