@@ -146,6 +146,14 @@ fn choose(
     (pooled, fits)
 }
 
+/// The pacing fit reads none of the other learned files: its runs take the progress
+/// trigger and the hand-set first move, so that the fits form a chain (pacing, then the
+/// trigger, then the first move) that one pass in that order settles.
+fn reads_no_learned_file(core: &mut sfco_edge::episode::CoreConfig) {
+    core.bridge.trigger = sfco_edge::episode::TriggerKind::Progress;
+    core.navigator.first_move_model = false;
+}
+
 /// `sfco-sim fit-pacing`.
 pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
     anyhow::ensure!(!args.budgets.is_empty(), "--budgets: give at least one");
@@ -166,11 +174,13 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
     );
     let planner = data.planner("fit-pacing")?;
 
+    let mut first_core = run_cfg.core.clone();
+    reads_no_learned_file(&mut first_core);
     let bar = crate::progress::episode_bar(fit.len(), cfg.eval.progress);
     bar.set_message("first plans");
     let mut groups = Vec::with_capacity(fit.len());
     for ep in &fit {
-        let first = first_plan(world, cfg, &run_cfg.core, planner.as_ref(), ep)?;
+        let first = first_plan(world, cfg, &first_core, planner.as_ref(), ep)?;
         groups.push(subgoals_before_stop(first.plan.chain.len()));
         bar.inc(1);
     }
@@ -182,6 +192,7 @@ pub fn fit_pacing_command(cfg: &SimConfig, args: &FitPacingArgs) -> Result<()> {
         let mut paced = run_cfg.clone();
         paced.core.navigator.pace_moves = budget;
         paced.core.navigator.pace_prior = false;
+        reads_no_learned_file(&mut paced.core);
         let by_id = successes(cfg, paced, world, &fit, format!("budget {budget} moves"))?;
         success.push(
             (fit.iter())

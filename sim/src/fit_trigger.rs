@@ -126,6 +126,9 @@ fn run(
 ) -> Result<Vec<(Sample, f64)>> {
     let mut core_cfg = fit.run_cfg.core.clone();
     core_cfg.bridge.trigger = TriggerKind::Progress;
+    // The hand-set first move: this fit reads the pacing prior only, and the first-move
+    // fit, which reads this file, does not feed back into it.
+    core_cfg.navigator.first_move_model = false;
     let mut detector = fit.run_cfg.detector.clone();
     detector.captions = captions;
     let max_steps = fit.run_cfg.drive.max_steps;
