@@ -66,6 +66,7 @@ fn config(robots: usize, planner: Arc<dyn Backend>) -> RunConfig {
             ..DriveConfig::default()
         },
         detector: DetectorConfig::default(),
+        robot: sfco_sim::robot::RobotModel::preset(sfco_sim::robot::Preset::Ideal),
         seed: 7,
         oracle_moves: 0,
         first_moves: None,

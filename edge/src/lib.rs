@@ -25,8 +25,10 @@ pub mod first_move;
 #[cfg(test)]
 mod fixtures;
 pub mod learned;
+pub mod motion;
 pub mod navigator;
 pub mod pacing;
+pub mod places;
 pub mod ros2;
 pub mod scene;
 pub mod topo;

@@ -186,6 +186,13 @@ impl TopoMap {
         }
     }
 
+    /// The robot's pose from its odometry (the closed loop, [`crate::motion`]): replaces
+    /// the dead reckoning of [`Self::moved`] before the next observation.
+    pub fn set_pose(&mut self, position_m: [f32; 3], yaw_rad: f32) {
+        self.position_m = position_m;
+        self.yaw_rad = wrap_angle(yaw_rad);
+    }
+
     /// The robot moves to `c` (a candidate of the last observation).
     pub fn moved(&mut self, c: &Candidate) {
         self.position_m = self.to_odom(c.position_m);

@@ -57,6 +57,18 @@ pub fn detections(robot: &str) -> Result<String, KeyError> {
 pub fn candidates(robot: &str) -> Result<String, KeyError> {
     robot_key(robot, "candidates")
 }
+/// The robot's odometry (robot protocol 7).
+pub fn odom(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "odom")
+}
+/// The outcome of each move (robot protocol 7).
+pub fn outcome(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "outcome")
+}
+/// Move cancels, edge to robot (robot protocol 7).
+pub fn cancel(robot: &str) -> Result<String, KeyError> {
+    robot_key(robot, "cancel")
+}
 pub fn action(robot: &str) -> Result<String, KeyError> {
     robot_key(robot, "action")
 }

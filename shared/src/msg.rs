@@ -26,7 +26,7 @@ pub const CLOUD_PROTOCOL_VERSION: u16 = 7;
 /// Version of the robot protocol (the messages a robot and its operator exchange with the
 /// edge); bumped when one of them gains a field. What each version changed is listed in
 /// `docs/robot.md` ("Versions").
-pub const ROBOT_PROTOCOL_VERSION: u16 = 6;
+pub const ROBOT_PROTOCOL_VERSION: u16 = 7;
 
 /// Longest scene text accepted ([`Detections::scene`], [`Candidate::scene`]), bytes of
 /// UTF-8: a caption of a view is a sentence. A message with a longer one is refused.
@@ -142,6 +142,9 @@ message! {
     Robot: Task => "Task",
     Action => "Action",
     Telemetry => "Telemetry",
+    Odometry => "Odometry",
+    MoveOutcome => "MoveOutcome",
+    Cancel => "Cancel",
 }
 
 message! {
@@ -286,8 +289,62 @@ impl Candidates {
     }
 }
 
+/// The robot's pose from its odometry (or from tf, `odom -> base_link`): where the base
+/// is in the `odom` frame (REP-105: continuous, drifting, never jumping). Robot protocol
+/// 7. A robot that publishes it gets the edge's closed loop: its pose comes from here,
+/// not from dead reckoning over the moves.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Odometry {
+    pub robot: String,
+    /// When the pose held, nanoseconds on the robot's clock (the clock its detections
+    /// and candidates are stamped with).
+    pub stamp_ns: u64,
+    /// Base position in the `odom` frame, metres.
+    pub position_m: [f32; 3],
+    /// Base yaw in the `odom` frame, radians, left positive.
+    pub yaw_rad: f32,
+}
+
+/// How a move ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MoveStatus {
+    /// The robot reached the goal, within its controller's tolerance.
+    Arrived,
+    /// The motion stack gave up (no path, an obstacle, a stop short of the goal); the
+    /// robot is wherever it stopped.
+    Aborted,
+    /// The move was cancelled (a [`Cancel`], a new task).
+    Cancelled,
+}
+
+/// The outcome of the move an [`Action`] asked for (Nav2's goal status, in short).
+/// Robot protocol 7: a robot that sends it gets the edge's closed loop, which waits for
+/// it before the next step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MoveOutcome {
+    pub robot: String,
+    pub episode: String,
+    /// The step of the action the move carried out.
+    pub step: u32,
+    pub status: MoveStatus,
+    /// When the move ended, nanoseconds on the robot's clock: the next step is made of
+    /// detections and candidates stamped at or after it.
+    pub stamp_ns: u64,
+}
+
 // ---------------------------------------------------------------------------------------
 // edge_to_robot
+
+/// Stops the move of `step`, when it still runs (a new task, a stop, a move that took
+/// too long). Robot protocol 7; sent only to a robot that has sent a [`MoveOutcome`] or
+/// [`Odometry`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cancel {
+    pub robot: String,
+    pub episode: String,
+    pub step: u32,
+}
 
 /// What the robot should do next.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -646,6 +703,25 @@ pub struct EpisodeReport {
     /// Per step the bridge looked at, in order (at most [`MAX_TRACE`]): its confidence
     /// and whether a low-confidence request went out at that step.
     pub trace: Vec<StepMark>,
+    /// How the moves ended, with the closed loop (robot protocol 7; all 0 without it).
+    #[serde(default)]
+    pub moves: MoveCounts,
+}
+
+/// The moves of an episode by outcome, and what the edge did about the failed ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MoveCounts {
+    /// Moves whose outcome was [`MoveStatus::Arrived`].
+    pub arrived: u32,
+    /// Moves the robot aborted.
+    pub aborted: u32,
+    /// Moves with no outcome in `[core.motion] move_timeout_s` (cancelled, then handled
+    /// as aborted).
+    pub timed_out: u32,
+    /// Failed moves sent again as they were.
+    pub retried: u32,
+    /// Failed moves after which the next step chose without their goal.
+    pub rechosen: u32,
 }
 
 /// Steps an [`EpisodeReport::trace`] holds at most (the first ones).

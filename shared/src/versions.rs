@@ -11,8 +11,9 @@
 //! |---|---|
 //! | `Detections` | 1-5: no `scene`; 6: today's |
 //! | `Candidates` | 1-4: no `free_m`; 5: no `scene`; 6: today's |
-//! | `EpisodeReport` | 1; 2: `input_wait_us`, `rejected_candidates`, `stale_replies`; 3 on: today's (`trace`) |
+//! | `EpisodeReport` | 1; 2: `input_wait_us`, `rejected_candidates`, `stale_replies`; 3-6: `trace`; 7: today's (`moves`) |
 //! | `Task`, `Action`, `Telemetry` | one layout in every version |
+//! | `Odometry`, `MoveOutcome`, `Cancel` | new in 7 |
 //!
 //! To add an optional field to a robot message: add it with `#[serde(default)]` (and
 //! `Default` on the struct), bump [`ROBOT_PROTOCOL_VERSION`], freeze the layout it had
@@ -92,6 +93,7 @@ layouts!(Candidates {
 layouts!(EpisodeReport {
     1 => v1::EpisodeReport,
     2 => v2::EpisodeReport,
+    3..=6 => v6::EpisodeReport,
 });
 
 /// `Candidates` with the `Candidate` layout `C` of an older version (the message around
@@ -179,6 +181,19 @@ mod v2 {
         planner_calls: u32, fallbacks: u32, l_tok: u64, v_tok: u64, l_time_s: f64, v_time_s: f64,
         step_us: Vec<u32>, input_wait_us: Vec<u32>, trigger_rtt_ms: Vec<f32>,
         rejected_detections: u32, rejected_candidates: u32, stale_replies: u32,
+    });
+}
+
+/// Robot protocol 3 to 6 (`EpisodeReport` before its move counts).
+mod v6 {
+    use super::*;
+
+    frozen!(EpisodeReport {
+        robot: String, episode: String, steps: u32, stop: Option<StopReason>,
+        planner_calls: u32, fallbacks: u32, l_tok: u64, v_tok: u64, l_time_s: f64, v_time_s: f64,
+        step_us: Vec<u32>, input_wait_us: Vec<u32>, trigger_rtt_ms: Vec<f32>,
+        rejected_detections: u32, rejected_candidates: u32, stale_replies: u32,
+        trace: Vec<msg::StepMark>,
     });
 }
 

@@ -200,6 +200,14 @@ pub struct EvalArgs {
     /// Detector position noise (standard deviation), metres
     #[arg(long)]
     pub noise_m: Option<f64>,
+    /// The simulated robot: ideal (arrives exactly, knows its pose, sees once per step)
+    /// or realistic (a Nav2 robot: goal tolerances, aborted moves, drifting odometry, a
+    /// perception stream) [default: from the config, ideal]
+    #[arg(long, value_enum)]
+    pub robot: Option<crate::robot::Preset>,
+    /// Probability that a move aborts [default: the robot preset's]
+    #[arg(long, value_name = "P")]
+    pub abort_p: Option<f64>,
     /// Hide the progress bar
     #[arg(long)]
     pub no_progress: bool,
@@ -211,7 +219,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "TAUS")]
     pub sweep: Option<String>,
     /// [sfco] Ablations at the base tau: chain, object-skill, chain+object-skill,
-    /// bound-psi, memory, object-goal, pacing, clutter, free, first-move, world, progress, captions, detr, line-of-sight (own viewpoint's boxes only), line-of-sight-seen, line-of-sight-all (comma-separated); writes DIR/<no-chain|...>/ and the report
+    /// bound-psi, memory, object-goal, pacing, clutter, free, first-move, world, progress, captions, detr, line-of-sight (own viewpoint's boxes only), line-of-sight-seen, line-of-sight-all, closed-loop (the edge's loop with the motion stack; with --robot realistic) (comma-separated); writes DIR/<no-chain|...>/ and the report
     #[arg(long, value_name = "LIST")]
     pub ablate: Option<String>,
     #[command(flatten)]
@@ -260,6 +268,8 @@ pub fn apply_overrides(cfg: &mut SimConfig, args: &EvalArgs) -> Result<()> {
     d.line_of_sight = args.line_of_sight.unwrap_or(d.line_of_sight);
     d.dropout = args.dropout.unwrap_or(d.dropout);
     d.position_noise_m = args.noise_m.unwrap_or(d.position_noise_m);
+    cfg.robot.preset = args.robot.unwrap_or(cfg.robot.preset);
+    cfg.robot.abort_p = args.abort_p.or(cfg.robot.abort_p);
     let e = &mut cfg.eval;
     if let Some(seed) = args.seed {
         e.seed = seed;

@@ -358,6 +358,8 @@ pub struct SimConfig {
     pub data: Option<PathBuf>,
     pub world: WorldConfig,
     pub detector: DetectorConfig,
+    /// The simulated robot's body ([`crate::robot`]).
+    pub robot: crate::robot::RobotConfig,
     pub eval: EvalConfig,
     /// The file these settings were read from (None: the built-in defaults).
     #[serde(skip)]
@@ -369,6 +371,7 @@ impl SimConfig {
     pub fn validate(&self) -> Result<(), SimError> {
         self.world.validate()?;
         self.detector.validate()?;
+        self.robot.validate()?;
         self.eval.validate()
     }
 

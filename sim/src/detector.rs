@@ -248,7 +248,7 @@ pub fn detr(scan: &Scan, at: usize, cfg: &DetectorConfig) -> Vec<SimDetection> {
 }
 
 /// A standard normal sample (Box-Muller).
-fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+pub(crate) fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     let u1: f64 = rng.gen::<f64>().max(f64::MIN_POSITIVE);
     let u2: f64 = rng.gen();
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()

@@ -5,12 +5,13 @@ use crate::detector;
 use crate::episodes::Episode;
 use crate::error::SimError;
 use crate::geom::{self, agent_from_world, bearing_from_heading, heading_of};
+use crate::robot::{Body, MoveEnd, RobotModel};
 use crate::scan::{NavCandidate, Scan};
 use crate::world::World;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sfco_benchdata::captions;
-use sfco_shared::msg::{ActionKind, Candidate, Candidates, Detection, Detections};
+use sfco_shared::msg::{ActionKind, Candidate, Candidates, Detection, Detections, Odometry};
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
@@ -74,6 +75,10 @@ pub struct EpisodeSim {
     /// detection is its object's place here, so it is stable within the episode and says
     /// nothing across episodes or about the dataset's object ids.
     tracks: Vec<String>,
+    /// The robot's body when it is not the ideal robot ([`crate::robot`]).
+    body: Option<Body>,
+    /// How the latest move ended (None before the first, and for the ideal robot's).
+    last_move: Option<MoveEnd>,
 }
 
 impl EpisodeSim {
@@ -107,8 +112,60 @@ impl EpisodeSim {
             lead: Vec::new(),
             agent_episode: agent_episode_id(seed, &episode.instr_id),
             tracks: Vec::new(),
+            body: None,
+            last_move: None,
             scan,
         })
+    }
+
+    /// Plays the robot of `model` (the ideal robot leaves the episode as it is), its
+    /// clock starting at `start_ns`. Its own random stream: the ideal robot's draws, and
+    /// so its runs, do not change.
+    pub fn with_robot(
+        mut self,
+        model: &RobotModel,
+        seed: u64,
+        instr_id: &str,
+        start_ns: u64,
+    ) -> Self {
+        if *model == RobotModel::preset(crate::robot::Preset::Ideal) {
+            return self;
+        }
+        let mix = seed ^ 0x6a09_e667_f3bc_c908;
+        let rng = ChaCha8Rng::seed_from_u64(episode_seed(mix, instr_id));
+        self.body = Some(Body::new(*model, rng, self.heading_rad, start_ns));
+        self
+    }
+
+    /// The robot's body, when it is not the ideal robot.
+    pub fn body(&self) -> Option<&Body> {
+        self.body.as_ref()
+    }
+
+    pub fn body_mut(&mut self) -> Option<&mut Body> {
+        self.body.as_mut()
+    }
+
+    /// How the latest move ended.
+    pub fn last_move(&self) -> Option<MoveEnd> {
+        self.last_move
+    }
+
+    /// The robot's odometry now (None for the ideal robot, which has none).
+    pub fn odometry(&self, robot: &str) -> Option<Odometry> {
+        let b = self.body.as_ref()?;
+        Some(Odometry {
+            robot: robot.to_owned(),
+            stamp_ns: b.clock_ns,
+            position_m: b.odom_m.map(|v| v as f32),
+            yaw_rad: b.odom_yaw(self.heading_rad) as f32,
+        })
+    }
+
+    /// Where the robot truly is minus its viewpoint's position, metres (0 for the ideal
+    /// robot).
+    fn offset_m(&self) -> [f64; 3] {
+        self.body.as_ref().map_or([0.0; 3], |b| b.offset_m)
     }
 
     /// Same, taking the scan from a [`World`].
@@ -234,10 +291,14 @@ impl EpisodeSim {
 
     /// What the agent perceives now, as the shared messages (agent frame, REP-103).
     pub fn observe(&mut self, robot: &str, step: u32) -> (Detections, Candidates) {
-        let stamp_ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
+        let stamp_ns = match &self.body {
+            Some(b) => b.next_frame_ns(),
+            None => SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0),
+        };
+        let offset = self.offset_m();
         let started = Instant::now();
         let seen = detector::detect(
             &self.scan,
@@ -249,14 +310,25 @@ impl EpisodeSim {
         let objects = seen
             .into_iter()
             .map(|d| {
-                let local = agent_from_world(d.delta_m, self.heading_rad);
                 let track_id = self.track_of(&d.object_id);
+                // From where the robot truly is (the viewpoint, for the ideal robot).
+                let (local, dist_m, bearing_rad) = match self.body.is_some() {
+                    false => (
+                        agent_from_world(d.delta_m, self.heading_rad),
+                        d.dist_m,
+                        bearing_from_heading(d.heading_rad, self.heading_rad),
+                    ),
+                    true => {
+                        let l = agent_from_world(geom::sub(d.delta_m, offset), self.heading_rad);
+                        (l, geom::norm(l), l[1].atan2(l[0]))
+                    }
+                };
                 Detection {
                     label: d.label,
                     score: d.score,
                     position_m: local.map(|v| v as f32),
-                    dist_m: d.dist_m as f32,
-                    bearing_rad: bearing_from_heading(d.heading_rad, self.heading_rad) as f32,
+                    dist_m: dist_m as f32,
+                    bearing_rad: bearing_rad as f32,
                     elevation_rad: d.elevation_rad as f32,
                     track_id: Some(track_id),
                 }
@@ -271,18 +343,45 @@ impl EpisodeSim {
         detect_s += self.modelled_s(seen.captions);
         self.v_time_s += detect_s;
         self.detector_calls += 1;
+        let heading = self.heading_rad;
         let candidates = (nav.into_iter().zip(seen.towards))
-            .map(|(c, scene)| Candidate {
-                id: self.scan.viewpoints[c.vp].clone(),
-                position_m: agent_from_world(c.delta_m, self.heading_rad).map(|v| v as f32),
-                dist_m: c.dist_m as f32,
-                bearing_rad: bearing_from_heading(c.heading_rad, self.heading_rad) as f32,
-                elevation_rad: c.elevation_rad as f32,
-                view_labels: Vec::new(),
-                free_m: c.free_m as f32,
-                scene,
+            .map(|(c, scene)| match self.body.as_mut() {
+                None => Candidate {
+                    id: self.scan.viewpoints[c.vp].clone(),
+                    position_m: agent_from_world(c.delta_m, heading).map(|v| v as f32),
+                    dist_m: c.dist_m as f32,
+                    bearing_rad: bearing_from_heading(c.heading_rad, heading) as f32,
+                    elevation_rad: c.elevation_rad as f32,
+                    view_labels: Vec::new(),
+                    free_m: c.free_m as f32,
+                    scene,
+                },
+                Some(b) => {
+                    // A waypoint generator's: from the true pose, jittered, named anew.
+                    let j = b.jitter();
+                    let delta = geom::sub(c.delta_m, offset);
+                    let l = agent_from_world([delta[0] + j[0], delta[1] + j[1], delta[2]], heading);
+                    let id = match b.model.fresh_ids {
+                        true => b.name(c.vp),
+                        false => self.scan.viewpoints[c.vp].clone(),
+                    };
+                    Candidate {
+                        id,
+                        position_m: l.map(|v| v as f32),
+                        dist_m: geom::norm(l) as f32,
+                        bearing_rad: l[1].atan2(l[0]) as f32,
+                        elevation_rad: c.elevation_rad as f32,
+                        view_labels: Vec::new(),
+                        free_m: c.free_m as f32,
+                        scene,
+                    }
+                }
             })
             .collect();
+        let at = match self.body.as_mut() {
+            Some(b) if b.model.fresh_ids => b.name(self.at),
+            _ => self.viewpoint().to_owned(),
+        };
         (
             Detections {
                 robot: robot.to_owned(),
@@ -297,7 +396,7 @@ impl EpisodeSim {
                 robot: robot.to_owned(),
                 step,
                 stamp_ns,
-                at: self.viewpoint().to_owned(),
+                at,
                 candidates,
             },
         )
@@ -360,14 +459,35 @@ impl EpisodeSim {
                 Ok(true)
             }
             ActionKind::MoveTo { candidate, .. } => {
-                let to = self
-                    .scan
-                    .index_of(candidate)
+                let named = match self.body.as_ref() {
+                    Some(b) if b.model.fresh_ids => b.named(candidate),
+                    _ => self.scan.index_of(candidate),
+                };
+                let to = named
                     .filter(|&to| self.scan.is_neighbour(self.at, to))
                     .ok_or_else(|| SimError::NotANeighbour {
                         from: self.viewpoint().to_owned(),
                         to: candidate.clone(),
                     })?;
+                if let Some(b) = self.body.as_mut() {
+                    let here = self.scan.positions_m[self.at];
+                    let from = [here[0] + b.offset_m[0], here[1] + b.offset_m[1], here[2]];
+                    let (end, offset, heading) = b.drive(from, self.scan.positions_m[to]);
+                    self.last_move = Some(end);
+                    if end == MoveEnd::Aborted {
+                        return Ok(false);
+                    }
+                    b.offset_m = offset;
+                    self.heading_rad = heading.rem_euclid(std::f64::consts::TAU);
+                    self.elevation_rad = 0.0;
+                    self.at = to;
+                    self.trajectory.push((
+                        self.scan.viewpoints[to].clone(),
+                        self.heading_rad,
+                        self.elevation_rad,
+                    ));
+                    return Ok(false);
+                }
                 let delta = geom::sub(self.scan.positions_m[to], self.scan.positions_m[self.at]);
                 self.heading_rad = heading_of(delta).rem_euclid(std::f64::consts::TAU);
                 self.elevation_rad = 0.0;

@@ -54,6 +54,7 @@ pub mod progress;
 pub mod provenance;
 pub mod record_world;
 pub mod report;
+pub mod robot;
 pub mod route;
 pub mod scan;
 pub mod serve;

@@ -16,15 +16,12 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
-/// The simulated robot: `ideal` arrives exactly at the waypoint it was sent to, facing the
-/// bearing of its move, knows its pose and perceives once per step.
-pub const ROBOT: &str = "ideal";
-
 /// What a run was made with (the `provenance` field of `summary.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Provenance {
-    /// The simulated robot ([`ROBOT`]).
-    pub robot: &'static str,
+    /// The simulated robot's body: its preset and every figure of it
+    /// ([`crate::robot`]).
+    pub robot: crate::robot::RobotModel,
     pub detector: DetectorConfig,
     pub world: WorldConfig,
     pub max_steps: u32,
@@ -180,7 +177,7 @@ impl Provenance {
             }
         });
         Provenance {
-            robot: ROBOT,
+            robot: run.map_or_else(|| sim.robot.model(), |r| r.robot),
             detector: run.map_or(&sim.detector, |r| &r.detector).clone(),
             world: sim.world.clone(),
             max_steps: sim.eval.max_steps,
@@ -219,15 +216,21 @@ mod tests {
     }
 
     #[test]
-    fn a_different_detector_or_limit_gives_a_different_provenance() {
+    fn a_different_detector_robot_or_limit_gives_a_different_provenance() {
         let base = SimConfig::default();
         let p = Provenance::of(&base, None);
-        assert_eq!(p.robot, "ideal");
+        assert_eq!(p.robot.preset, crate::robot::Preset::Ideal);
         let mut other = base.clone();
         other.detector.line_of_sight = crate::config::LineOfSight::Off;
         assert_ne!(Provenance::of(&other, None), p);
         let mut other = base.clone();
         other.eval.max_steps += 1;
+        assert_ne!(Provenance::of(&other, None), p);
+        let mut other = base.clone();
+        other.robot.preset = crate::robot::Preset::Realistic;
+        assert_ne!(Provenance::of(&other, None), p);
+        let mut other = base.clone();
+        other.robot.abort_p = Some(0.1);
         assert_ne!(Provenance::of(&other, None), p);
         let a = serde_json::to_value(&p).unwrap();
         assert!(a["detector"].is_object() && a.get("sfco").is_none());

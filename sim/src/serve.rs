@@ -46,6 +46,10 @@ pub struct ServeArgs {
     /// Seconds to wait for the edge's liveliness token
     #[arg(long, default_value_t = 30)]
     pub wait_edge_s: u64,
+    /// The simulated robot's body: ideal or realistic (`eval --robot`) [default: from the
+    /// config, ideal]
+    #[arg(long, value_enum)]
+    pub robot_model: Option<crate::robot::Preset>,
     /// Rerun recording of the simulator's side (world/*): --rrd FILE, --rerun ADDR,
     /// --recording-id ID (the edge's id merges both into one recording)
     #[command(flatten)]
@@ -123,10 +127,25 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         sfco_record::Recorder::open(&args.record, &sfco_record::RecorderConfig::default())?;
     let bar = crate::progress::episode_bar(episodes.len(), !args.no_progress && episodes.len() > 1);
     bar.set_message(format!("serve {}", args.robot));
+    let mut robot_cfg = cfg.robot.clone();
+    robot_cfg.preset = args.robot_model.unwrap_or(robot_cfg.preset);
+    let robot = robot_cfg.model();
+    anyhow::ensure!(
+        ros2_robot.is_none() || !robot.closed_loop(),
+        "serve --ros2 plays the ideal robot only: the {:?} robot's closed loop over ROS 2 \
+         (Nav2's goal status, odometry) is not built yet",
+        robot.preset
+    );
     let started = Instant::now();
     let mut driven = Vec::with_capacity(episodes.len());
     for episode in &episodes {
-        let sim = EpisodeSim::from_world(&world, episode, &cfg.detector, cfg.eval.seed)?;
+        let sim = EpisodeSim::from_world(&world, episode, &cfg.detector, cfg.eval.seed)?
+            .with_robot(
+                &robot,
+                cfg.eval.seed,
+                &episode.instr_id,
+                crate::robot::now_ns(),
+            );
         let d = match ros2_robot.as_mut() {
             Some(r) => drive_episode(r, sim, episode, &drive, recorder.as_ref()).await?,
             None => drive_episode(&mut link, sim, episode, &drive, recorder.as_ref()).await?,

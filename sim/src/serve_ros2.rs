@@ -317,6 +317,26 @@ impl RobotPort for Ros2Robot {
         }))
     }
 
+    async fn action_from(
+        &self,
+        _: &str,
+        _: u32,
+        _: Duration,
+    ) -> anyhow::Result<Option<(u32, Answer)>> {
+        Err(anyhow::anyhow!(
+            "the closed loop over ROS 2 (Nav2's goal status, odometry) is not built yet: \
+             serve --ros2 plays the ideal robot only"
+        ))
+    }
+
+    async fn send_odometry(&mut self, _: &sfco_shared::msg::Odometry) -> anyhow::Result<()> {
+        Err(anyhow::anyhow!("serve --ros2 plays the ideal robot only"))
+    }
+
+    async fn send_outcome(&mut self, _: &sfco_shared::msg::MoveOutcome) -> anyhow::Result<()> {
+        Err(anyhow::anyhow!("serve --ros2 plays the ideal robot only"))
+    }
+
     async fn report(&self, episode: &str, wait: Duration) -> anyhow::Result<Option<EpisodeReport>> {
         #[derive(serde::Deserialize)]
         struct Status {

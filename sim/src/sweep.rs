@@ -90,6 +90,10 @@ pub enum Setting {
     /// (`[detector] line_of_sight`): `no-line-of-sight` (its own viewpoint's boxes only),
     /// `line-of-sight-seen`, `line-of-sight-all`.
     LineOfSight(LineOfSight),
+    /// The edge's closed loop off (`[core.motion] closed_loop = "off"`): steps pair by
+    /// step number and the pose is dead reckoning, whatever the robot sends; with
+    /// `--robot realistic`, what the loop buys.
+    OpenLoop,
 }
 
 impl Setting {
@@ -116,6 +120,7 @@ impl Setting {
             Setting::NoDetr => "no-detr".into(),
             Setting::LineOfSight(LineOfSight::Off) => "no-line-of-sight".into(),
             Setting::LineOfSight(l) => format!("line-of-sight-{}", l.name()),
+            Setting::OpenLoop => "open-loop".into(),
         }
     }
 
@@ -199,6 +204,7 @@ impl Setting {
                 core.bridge.trigger = TriggerKind::Progress;
                 core.bridge.progress_scale = 0.0;
             }
+            Setting::OpenLoop => core.motion.closed_loop = sfco_edge::motion::ClosedLoop::Off,
             Setting::NoCaptions | Setting::NoDetr | Setting::LineOfSight(_) => {}
         }
     }
@@ -249,11 +255,12 @@ pub fn parse_ablate(s: &str) -> Result<Vec<Setting>> {
             "line-of-sight" | "no-line-of-sight" => Setting::LineOfSight(LineOfSight::Off),
             "line-of-sight-seen" => Setting::LineOfSight(LineOfSight::Seen),
             "line-of-sight-all" => Setting::LineOfSight(LineOfSight::All),
+            "closed-loop" | "open-loop" => Setting::OpenLoop,
             _ => bail!(
                 "--ablate {s:?}: unknown ablation {part:?}; expected chain, object-skill, \
                  chain+object-skill, bound-psi, memory, object-goal, pacing, pacing-prior, \
                  clutter, free, first-move, world, learned-trigger, progress, captions, detr, \
-                 line-of-sight, line-of-sight-seen or line-of-sight-all"
+                 line-of-sight, line-of-sight-seen, line-of-sight-all or closed-loop"
             ),
         };
         if out.contains(&setting) {
@@ -812,6 +819,7 @@ mod captions_tests {
                 source: DetectorSource::Both,
                 ..DetectorConfig::default()
             },
+            robot: crate::robot::RobotModel::preset(crate::robot::Preset::Ideal),
             seed: 0,
             oracle_moves: 0,
             first_moves: None,

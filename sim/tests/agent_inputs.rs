@@ -106,6 +106,7 @@ async fn what_the_edge_and_the_cloud_receive_names_no_dataset_id() {
         },
         drive: DriveConfig::default(),
         detector: DetectorConfig::default(),
+        robot: sfco_sim::robot::RobotModel::preset(sfco_sim::robot::Preset::Ideal),
         seed: 3,
         oracle_moves: 0,
         first_moves: None,

@@ -37,6 +37,7 @@ fn config(recorder: Option<Recorder>) -> RunConfig {
             ..DriveConfig::default()
         },
         detector: DetectorConfig::default(),
+        robot: sfco_sim::robot::RobotModel::preset(sfco_sim::robot::Preset::Ideal),
         seed: 7,
         oracle_moves: 0,
         first_moves: None,

@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 66] = [
+const SUMMARY_KEYS: [&str; 67] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -50,6 +50,7 @@ const SUMMARY_KEYS: [&str; 66] = [
     "rejected_detections_per_episode",
     "rejected_candidates",
     "stale_replies",
+    "moves",
     "cloud",
     "edge_step_samples",
     "trigger_rtt_samples",

@@ -9,10 +9,14 @@ use super::pairing::{micros, micros_of, Pairing, Recent, MAX_UNPAIRED};
 use super::{EdgeStats, RunParts};
 use crate::client::{Outcome, PlanClient};
 use crate::episode::{CoreConfig, Effects, EpisodeCore};
+use crate::motion::{ClosedLoop, Motion, Next};
+use crate::places::Places;
 use crate::ros2::{EdgeNode, Input};
 use anyhow::{anyhow, Context};
 use sfco_record::Recorder;
-use sfco_shared::msg::{ActionKind, Candidates, Detections, Message, Task};
+use sfco_shared::msg::{
+    Action, ActionKind, Cancel, Candidates, Detections, Message, MoveOutcome, Odometry, Task,
+};
 use sfco_shared::stats::RobotStats;
 use sfco_shared::{keys, wire};
 use std::collections::BTreeMap;
@@ -41,6 +45,12 @@ enum Event {
     Detections(Sample, Instant),
     /// A sample on the candidates key, with its arrival.
     Candidates(Sample, Instant),
+    /// A sample on the odometry key (robot protocol 7).
+    Odometry(Sample),
+    /// A sample on the move-outcome key (robot protocol 7).
+    Outcome(Sample),
+    /// The move under way has had no outcome for `[core.motion] move_timeout_s`.
+    MoveTimeout,
     /// An input from the ROS 2 node.
     Ros2(Input),
     /// The outcome of a plan request.
@@ -127,7 +137,10 @@ struct Ports {
     task: Subscriber<FifoChannelHandler<Sample>>,
     detections: Subscriber<FifoChannelHandler<Sample>>,
     candidates: Subscriber<FifoChannelHandler<Sample>>,
+    odom: Subscriber<FifoChannelHandler<Sample>>,
+    outcome: Subscriber<FifoChannelHandler<Sample>>,
     action: Publisher<'static>,
+    cancel: Publisher<'static>,
     telemetry: Publisher<'static>,
     report: Publisher<'static>,
     /// `sfco/robot/{robot}/stats`: the robot's [`RobotStats`] as JSON.
@@ -146,7 +159,10 @@ impl Ports {
             task: subscriber(keys::task(robot)).await?,
             detections: subscriber(keys::detections(robot)).await?,
             candidates: subscriber(keys::candidates(robot)).await?,
+            odom: subscriber(keys::odom(robot)).await?,
+            outcome: subscriber(keys::outcome(robot)).await?,
             action: publisher(keys::action(robot)).await?,
+            cancel: publisher(keys::cancel(robot)).await?,
             telemetry: publisher(keys::telemetry(robot)).await?,
             report: publisher(keys::report(robot)).await?,
             stats: session
@@ -204,6 +220,52 @@ pub(super) struct EdgeLoop {
     rejected_reported: u64,
     /// Recording only: the step each outstanding request was made at.
     request_steps: BTreeMap<u64, u32>,
+    /// The closed loop with the robot's motion stack ([`crate::motion`]).
+    closed: ClosedState,
+}
+
+/// Most odometry messages kept, newest last.
+const ODOM_KEPT: usize = 64;
+
+/// The closed loop's state: on once the robot speaks it (odometry or a move outcome).
+#[derive(Default)]
+struct ClosedState {
+    /// The robot has sent odometry or a move outcome, and the config allows the loop.
+    on: bool,
+    /// The latest odometry, oldest first.
+    odom: std::collections::VecDeque<Odometry>,
+    /// The episode's loop and places (from its start).
+    motion: Option<Motion>,
+    places: Places,
+    /// The freshest detections and candidates, with their arrival.
+    det: Option<(Detections, Instant)>,
+    cands: Option<(Candidates, Instant)>,
+    /// The steps acted on in the episode: the next step's number.
+    step: u32,
+    /// The place of the move under way, and one that failed (left out of the next step).
+    moving_to: Option<String>,
+    blocked: Option<String>,
+    /// When the move under way times out.
+    deadline: Option<tokio::time::Instant>,
+    /// The latest robot stamp seen, nanoseconds.
+    now_ns: u64,
+}
+
+impl ClosedState {
+    /// The odometry at `stamp_ns`: the latest at or before it, else the oldest kept.
+    fn odom_at(&self, stamp_ns: u64) -> Option<&Odometry> {
+        (self.odom.iter().rev())
+            .find(|o| o.stamp_ns <= stamp_ns)
+            .or(self.odom.front())
+    }
+}
+
+/// Sleeps until `deadline`; never resolves without one.
+async fn until(deadline: Option<tokio::time::Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
 }
 
 impl EdgeLoop {
@@ -254,6 +316,7 @@ impl EdgeLoop {
             episode_started: None,
             rejected_reported: 0,
             request_steps: BTreeMap::new(),
+            closed: ClosedState::default(),
         })
     }
 
@@ -287,6 +350,9 @@ impl EdgeLoop {
                     let handled = self.on_half(CANDIDATES, &sample, arrived);
                     handled.instrument(span).await?;
                 }
+                Event::Odometry(sample) => self.on_odometry(&sample),
+                Event::Outcome(sample) => self.on_outcome(&sample).instrument(span).await?,
+                Event::MoveTimeout => self.on_move_timeout().instrument(span).await?,
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
                 Event::Stats(query) => self.on_stats(&query).await,
                 Event::Diagnostics => self.on_diagnostics().await,
@@ -313,6 +379,10 @@ impl EdgeLoop {
             q = ports.stats.recv_async() => q.map_or(Event::Closed, Event::Stats),
             () = tick(self.diagnostics.as_mut()) => Event::Diagnostics,
             s = ports.task.recv_async() => s.map_or(Event::Closed, Event::Task),
+            // Ahead of the observations: the pose and the outcome they are read with.
+            s = ports.odom.recv_async() => s.map_or(Event::Closed, Event::Odometry),
+            s = ports.outcome.recv_async() => s.map_or(Event::Closed, Event::Outcome),
+            () = until(self.closed.deadline) => Event::MoveTimeout,
             Some(input) = crate::ros2::recv(self.ros2.as_mut()) => Event::Ros2(input),
             s = ports.detections.recv_async() => {
                 s.map_or(Event::Closed, |s| Event::Detections(s, Instant::now()))
@@ -346,6 +416,7 @@ impl EdgeLoop {
     /// Starts the episode of a task (from the native key or from ROS 2), after ending
     /// the one before: its last report goes out before the new episode starts.
     async fn start(&mut self, task: Task) -> anyhow::Result<()> {
+        self.cancel_move().await;
         self.cancel().await?;
         self.episode_started = Some(Instant::now());
         self.span = tracing::info_span!(
@@ -363,6 +434,16 @@ impl EdgeLoop {
     fn begin(&mut self, task: Task) {
         tracing::info!(episode = task.episode, "episode start");
         self.pairing = Pairing::default();
+        let motion = &self.cfg.motion;
+        let on = self.closed.on;
+        self.closed = ClosedState {
+            on,
+            odom: std::mem::take(&mut self.closed.odom),
+            motion: Some(Motion::new(motion)),
+            places: Places::new(motion.places),
+            now_ns: self.closed.now_ns,
+            ..ClosedState::default()
+        };
         if let Some(r) = &self.recorder {
             r.log_task(&task);
         }
@@ -410,7 +491,7 @@ impl EdgeLoop {
 
     /// A sample on the detections or the candidates key: paired with its other half if
     /// it decodes, else counted and logged.
-    async fn on_half<H: Message>(
+    async fn on_half<H: Message + Fresh>(
         &mut self,
         half: Half<H>,
         sample: &Sample,
@@ -419,6 +500,11 @@ impl EdgeLoop {
         match decode::<H>(sample) {
             Ok((h, v)) => {
                 self.out.version = v;
+                if self.closed.on {
+                    self.closed.now_ns = self.closed.now_ns.max(h.stamp());
+                    h.keep(&mut self.closed, arrived);
+                    return self.act_closed().await;
+                }
                 (half.slot)(&mut self.pairing).insert((half.step)(&h), (h, arrived));
             }
             Err(e) if e.is_invalid_content() => {
@@ -434,6 +520,171 @@ impl EdgeLoop {
         }
         self.pairing.trim();
         self.act_if_ready().await
+    }
+
+    /// Odometry from the robot: kept for the steps it was stamped before; the first one
+    /// turns the closed loop on.
+    fn on_odometry(&mut self, sample: &Sample) {
+        let odom: Odometry = match decode(sample) {
+            Ok((o, _)) => o,
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                tracing::warn!(%e, "bad odometry");
+                return;
+            }
+        };
+        let finite = odom.position_m.iter().all(|v| v.is_finite()) && odom.yaw_rad.is_finite();
+        if odom.robot != self.robot || !finite {
+            self.stats.bad_messages += 1;
+            tracing::warn!(robot = odom.robot, finite, "odometry refused");
+            return;
+        }
+        self.closed.on |= self.cfg.motion.closed_loop == ClosedLoop::Auto;
+        self.closed.now_ns = self.closed.now_ns.max(odom.stamp_ns);
+        if self.closed.odom.len() == ODOM_KEPT {
+            self.closed.odom.pop_front();
+        }
+        self.closed.odom.push_back(odom);
+    }
+
+    /// A move's outcome from the robot.
+    async fn on_outcome(&mut self, sample: &Sample) -> anyhow::Result<()> {
+        let outcome: MoveOutcome = match decode(sample) {
+            Ok((o, _)) => o,
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                tracing::warn!(%e, "bad move outcome");
+                return Ok(());
+            }
+        };
+        if outcome.robot != self.robot {
+            self.stats.bad_messages += 1;
+            return Ok(());
+        }
+        self.closed.on |= self.cfg.motion.closed_loop == ClosedLoop::Auto;
+        self.closed.now_ns = self.closed.now_ns.max(outcome.stamp_ns);
+        let Some(m) = self.closed.motion.as_mut() else {
+            return Ok(());
+        };
+        let next = m.on_outcome(&outcome);
+        tracing::debug!(step = outcome.step, status = ?outcome.status, ?next, "move outcome");
+        self.on_next(next).await
+    }
+
+    /// The move under way had no outcome in time: cancelled, then handled as aborted.
+    async fn on_move_timeout(&mut self) -> anyhow::Result<()> {
+        self.closed.deadline = None;
+        tracing::warn!(
+            timeout_s = self.cfg.motion.move_timeout_s,
+            "move timed out; cancelling it"
+        );
+        self.cancel_move().await;
+        let now = self.closed.now_ns;
+        let Some(m) = self.closed.motion.as_mut() else {
+            return Ok(());
+        };
+        let next = m.on_timeout(now);
+        self.on_next(next).await
+    }
+
+    /// Tells the robot to stop the move under way, if any (a failure is logged).
+    async fn cancel_move(&mut self) {
+        let Some(a) = self.closed.motion.as_ref().and_then(Motion::moving) else {
+            return;
+        };
+        let cancel = Cancel {
+            robot: a.robot.clone(),
+            episode: a.episode.clone(),
+            step: a.step,
+        };
+        self.closed.deadline = None;
+        let sent = match encode_out(&cancel, self.out) {
+            Ok(frame) => put(&self.ports.cancel, frame).await,
+            Err(e) => Err(anyhow!(e)),
+        };
+        if let Err(e) = sent {
+            self.stats.failed_publishes += 1;
+            tracing::warn!(%e, "cancel not published");
+        }
+    }
+
+    /// Carries out what the loop said about a move.
+    async fn on_next(&mut self, next: Next) -> anyhow::Result<()> {
+        match next {
+            Next::Ignore => Ok(()),
+            Next::Resend(action) => {
+                tracing::info!(step = action.step, "move failed; sending it again");
+                self.publish_action(&action).await;
+                self.arm_deadline();
+                Ok(())
+            }
+            Next::Step { blocked, .. } => {
+                self.closed.deadline = None;
+                let moving_to = self.closed.moving_to.take();
+                self.closed.blocked = blocked.and(moving_to);
+                self.act_closed().await
+            }
+        }
+    }
+
+    fn arm_deadline(&mut self) {
+        let timeout = std::time::Duration::from_secs_f64(self.cfg.motion.move_timeout_s);
+        self.closed.deadline = Some(tokio::time::Instant::now() + timeout);
+    }
+
+    /// With the closed loop: acts when the robot is ready for a step and the freshest
+    /// detections and candidates are both stamped after it got there.
+    async fn act_closed(&mut self) -> anyhow::Result<()> {
+        let cl = &mut self.closed;
+        let (Some(after), Some(c)) = (
+            cl.motion.as_ref().and_then(Motion::ready_after),
+            self.core.as_mut(),
+        ) else {
+            return Ok(());
+        };
+        let fresh = |stamp: u64| stamp >= after;
+        let ready = cl.det.as_ref().is_some_and(|(d, _)| fresh(d.stamp_ns))
+            && cl.cands.as_ref().is_some_and(|(k, _)| fresh(k.stamp_ns));
+        if !ready {
+            return Ok(());
+        }
+        let (Some((mut det, td)), Some((mut cands, tc))) = (cl.det.take(), cl.cands.take()) else {
+            return Ok(());
+        };
+        det.step = cl.step;
+        cands.step = cl.step;
+        cl.step += 1;
+        if let Some(odom) = cl.odom_at(cands.stamp_ns).cloned() {
+            let pose = cl.places.observe(&odom, &mut cands);
+            c.set_pose(pose);
+        }
+        if let Some(blocked) = cl.blocked.take() {
+            cands.candidates.retain(|k| k.id != blocked);
+        }
+        // Nothing is acted on until this step's move has its outcome.
+        if let Some(m) = cl.motion.as_mut() {
+            m.phase = crate::motion::Phase::Ready { after_ns: u64::MAX };
+        }
+        let decide_start = Instant::now();
+        let fx = c.on_observation(&det, cands);
+        let decide_us = micros(decide_start, Instant::now());
+        if fx.action.is_some() {
+            self.decide_recent.push(decide_us);
+        }
+        self.apply(fx, Some((td.min(tc), td.max(tc)))).await
+    }
+
+    /// Publishes an action; a failure is counted and logged, and the edge keeps running
+    /// (the robot re-sends its observation, or the move times out, and it goes out again).
+    async fn publish_action(&mut self, action: &Action) {
+        let sent = match encode_out(action, self.out) {
+            Ok(frame) => put(&self.ports.action, frame).await,
+            Err(e) => Err(anyhow!(e)),
+        };
+        if let Err(e) = sent {
+            self.stats.failed_publishes += 1;
+            tracing::warn!(%e, step = action.step, "action not published");
+        }
     }
 
     /// After an observation: acts on the latest step whose two inputs are both in.
@@ -560,6 +811,25 @@ impl EdgeLoop {
         self.apply(fx, None).await
     }
 
+    /// With the closed loop: `action` as the robot knows it (its own id for the place),
+    /// and the move under way from now on; else `action` as it is.
+    fn closed_action(&mut self, action: &Action) -> Action {
+        let mut out = action.clone();
+        let cl = &mut self.closed;
+        let Some(m) = cl.motion.as_mut().filter(|_| cl.on) else {
+            return out;
+        };
+        if let ActionKind::MoveTo { candidate, .. } = &mut out.kind {
+            cl.moving_to = Some(candidate.clone());
+            *candidate = cl.places.robot_id(candidate).to_owned();
+        }
+        m.sent(&out);
+        if matches!(out.kind, ActionKind::MoveTo { .. }) {
+            self.arm_deadline();
+        }
+        out
+    }
+
     /// Carries out what the core asked for. `since`: the step's (first, last) input
     /// arrivals, for a fresh action.
     async fn apply(
@@ -585,7 +855,8 @@ impl EdgeLoop {
             tokio::spawn(request.instrument(Span::current()));
         }
         if let Some(action) = &fx.action {
-            put(&self.ports.action, encode_out(action, self.out)?).await?;
+            let action = &self.closed_action(action);
+            self.publish_action(action).await;
             self.last_action = Some(match &action.kind {
                 ActionKind::MoveTo { candidate, .. } => format!("move_to {candidate}"),
                 ActionKind::Stop => "stop".to_owned(),
@@ -596,7 +867,10 @@ impl EdgeLoop {
                 self.step_recent.push(step_us);
             }
             if let Some(n) = self.ros2.as_mut() {
-                n.on_action(action).await?;
+                if let Err(e) = n.on_action(action).await {
+                    self.stats.failed_publishes += 1;
+                    tracing::warn!(%e, "ROS 2 goal not published");
+                }
             }
         }
         if let Some(tel) = &fx.telemetry {
@@ -604,12 +878,26 @@ impl EdgeLoop {
                 let (graph, subgoal) = (c.last_graph(), c.current_subgoal());
                 r.log_step(tel, self.cfg.tau, graph, subgoal, c.last_trace());
             }
-            put(&self.ports.telemetry, encode_out(tel, self.out)?).await?;
-            if let Some(n) = self.ros2.as_mut() {
-                n.on_telemetry(tel).await?;
+            let sent = match encode_out(tel, self.out) {
+                Ok(frame) => put(&self.ports.telemetry, frame).await,
+                Err(e) => Err(anyhow!(e)),
+            };
+            let ros2 = match self.ros2.as_mut() {
+                Some(n) => n.on_telemetry(tel).await,
+                None => Ok(()),
+            };
+            for e in [sent.err(), ros2.err().map(anyhow::Error::from)]
+                .into_iter()
+                .flatten()
+            {
+                self.stats.failed_publishes += 1;
+                tracing::warn!(%e, "telemetry not published");
             }
         }
-        if let Some(report) = fx.report {
+        if let Some(mut report) = fx.report {
+            if let Some(m) = self.closed.motion.as_ref() {
+                report.moves = m.counts;
+            }
             let stats = &mut self.stats;
             stats.episodes += 1;
             stats.steps += report.steps;
@@ -618,6 +906,12 @@ impl EdgeLoop {
             stats.rejected_detections += report.rejected_detections;
             stats.rejected_candidates += report.rejected_candidates;
             stats.stale_replies += report.stale_replies;
+            let (m, t) = (report.moves, &mut stats.moves);
+            t.arrived += m.arrived;
+            t.aborted += m.aborted;
+            t.timed_out += m.timed_out;
+            t.retried += m.retried;
+            t.rechosen += m.rechosen;
             tracing::info!(
                 episode = report.episode,
                 steps = report.steps,
@@ -625,11 +919,58 @@ impl EdgeLoop {
                 stop = ?report.stop,
                 "episode done"
             );
-            put(&self.ports.report, encode_out(&report, self.out)?).await?;
-            if let Some(n) = self.ros2.as_mut() {
-                n.on_report(&report).await?;
+            let sent = match encode_out(&report, self.out) {
+                Ok(frame) => put(&self.ports.report, frame).await,
+                Err(e) => Err(anyhow!(e)),
+            };
+            let ros2 = match self.ros2.as_mut() {
+                Some(n) => n.on_report(&report).await,
+                None => Ok(()),
+            };
+            for e in [sent.err(), ros2.err().map(anyhow::Error::from)]
+                .into_iter()
+                .flatten()
+            {
+                self.stats.failed_publishes += 1;
+                tracing::warn!(%e, "episode report not published");
             }
         }
         Ok(())
+    }
+}
+
+/// What the closed loop keeps of an observation half: the freshest by stamp.
+trait Fresh: Sized {
+    fn stamp(&self) -> u64;
+    fn keep(self, closed: &mut ClosedState, arrived: Instant);
+}
+
+impl Fresh for Detections {
+    fn stamp(&self) -> u64 {
+        self.stamp_ns
+    }
+    fn keep(self, closed: &mut ClosedState, arrived: Instant) {
+        if closed
+            .det
+            .as_ref()
+            .is_none_or(|(d, _)| d.stamp_ns <= self.stamp_ns)
+        {
+            closed.det = Some((self, arrived));
+        }
+    }
+}
+
+impl Fresh for Candidates {
+    fn stamp(&self) -> u64 {
+        self.stamp_ns
+    }
+    fn keep(self, closed: &mut ClosedState, arrived: Instant) {
+        if closed
+            .cands
+            .as_ref()
+            .is_none_or(|(c, _)| c.stamp_ns <= self.stamp_ns)
+        {
+            closed.cands = Some((self, arrived));
+        }
     }
 }

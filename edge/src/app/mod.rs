@@ -32,6 +32,12 @@ pub struct EdgeStats {
     pub rejected_candidates: u32,
     /// Plan replies that answered a request no longer pending.
     pub stale_replies: u32,
+    /// Outputs that could not be published (counted and logged; the edge keeps running).
+    #[serde(default)]
+    pub failed_publishes: u32,
+    /// The moves by outcome over the episodes with the closed loop ([`crate::motion`]).
+    #[serde(default)]
+    pub moves: sfco_shared::msg::MoveCounts,
     /// The edge step (the step's last input in -> action published) over the latest
     /// steps acted on at once (8192 at most), microseconds.
     #[serde(default)]

@@ -18,6 +18,9 @@ pub enum CoreConfigError {
     /// `[core.navigator]` or `[core.object_goal]`.
     #[error(transparent)]
     Navigator(#[from] NavigatorConfigError),
+    /// `[core.motion]`.
+    #[error("{0}")]
+    Motion(String),
 }
 
 /// What the edge does while a plan request is outstanding.
@@ -60,6 +63,8 @@ pub struct CoreConfig {
     /// (`EdgeConfig::load_learned`).
     #[serde(skip)]
     pub learned: Learned,
+    /// The closed loop with the robot's motion stack ([`crate::motion`]).
+    pub motion: crate::motion::MotionConfig,
 }
 
 /// When the bridge's time nodes start over.
@@ -157,6 +162,7 @@ impl Default for CoreConfig {
             object_goal: NavigatorConfig::default().object_goal(),
             bridge: BridgeConfig::default(),
             learned: Learned::embedded(),
+            motion: crate::motion::MotionConfig::default(),
         }
     }
 }
@@ -206,6 +212,7 @@ impl CoreConfig {
             return Err(CoreConfigError::ProgressScale(scale));
         }
         self.navigator.validate()?;
+        self.motion.validate().map_err(CoreConfigError::Motion)?;
         Ok(self.object_goal.validate_in("object_goal")?)
     }
 }

@@ -304,6 +304,13 @@ impl EpisodeCore {
         }
     }
 
+    /// The robot's pose in the `odom` frame (corrected by [`crate::places`]), before the
+    /// observation made there: with the closed loop ([`crate::motion`]) the memory takes
+    /// it instead of dead reckoning over the moves.
+    pub fn set_pose(&mut self, pose: crate::places::Pose) {
+        self.nav.set_pose(pose.position_m, pose.yaw_rad);
+    }
+
     /// One observation (detections and candidates of the same step).
     pub fn on_observation(&mut self, det: &Detections, cands: Candidates) -> Effects {
         let mut fx = Effects::default();

@@ -353,6 +353,12 @@ impl Navigator {
     }
 
     /// Index in the chain of the subgoal being carried out now (None: the chain is done).
+    /// The robot's pose from odometry, before the next observation (the closed loop):
+    /// the memory places what it sees from here rather than by dead reckoning.
+    pub fn set_pose(&mut self, position_m: [f32; 3], yaw_rad: f32) {
+        self.map.set_pose(position_m, yaw_rad);
+    }
+
     /// What the topological memory knows, for a plan request (None without memory).
     pub fn world(&self) -> Option<sfco_shared::msg::WorldView> {
         self.cfg

@@ -12,8 +12,11 @@ pub use native::RobotLink;
 use crate::env::EpisodeSim;
 use crate::episodes::Episode;
 use crate::record_world;
+use crate::robot::MoveEnd;
 use sfco_record::Recorder;
-use sfco_shared::msg::{ActionKind, Candidates, Detections, EpisodeReport};
+use sfco_shared::msg::{
+    ActionKind, Candidates, Detections, EpisodeReport, MoveOutcome, MoveStatus, Odometry,
+};
 use std::future::Future;
 use std::time::{Duration, Instant};
 
@@ -111,6 +114,26 @@ pub trait RobotPort {
         wait: Duration,
     ) -> impl Future<Output = anyhow::Result<Option<Answer>>> + Send;
 
+    /// The closed loop's answer (robot protocol 7): the next action of `episode` whose
+    /// step is at least `min_step` (a failed move may come again under its own step),
+    /// with that step, or None when none came within `wait`.
+    fn action_from(
+        &self,
+        episode: &str,
+        min_step: u32,
+        wait: Duration,
+    ) -> impl Future<Output = anyhow::Result<Option<(u32, Answer)>>> + Send;
+
+    /// Publishes the robot's odometry (robot protocol 7).
+    fn send_odometry(&mut self, odom: &Odometry)
+        -> impl Future<Output = anyhow::Result<()>> + Send;
+
+    /// Publishes a move's outcome (robot protocol 7).
+    fn send_outcome(
+        &mut self,
+        outcome: &MoveOutcome,
+    ) -> impl Future<Output = anyhow::Result<()>> + Send;
+
     /// The edge's report of `episode` (the agent's id), or None when none came within
     /// `wait`.
     fn report(
@@ -164,6 +187,13 @@ pub async fn drive_episode<P: RobotPort>(
     let reference = crate::route::reference_positions(sim.scan(), episode);
     let mut step: u32 = 0;
     let mut stopped = false;
+    // The closed loop (robot protocol 7): odometry before the first observation, and the
+    // step of the action the robot may take next.
+    let closed = sim.body().is_some_and(|b| b.model.closed_loop());
+    let mut min_step = 0u32;
+    if let Some(odom) = sim.odometry(&robot).filter(|_| closed) {
+        port.send_odometry(&odom).await?;
+    }
     while !stopped && !sim.is_done() && step < cfg.max_steps {
         let (det, cands) = sim.observe(&robot, step);
         observed.push(observed_at(&sim, step, &reference));
@@ -173,12 +203,20 @@ pub async fn drive_episode<P: RobotPort>(
         let sent = port.prepare(&det, &cands)?;
         let step_start = Instant::now();
         let mut sends = 0u32;
+        let mut action_step = step;
         let answer = loop {
             sends += 1;
             port.send(&sent).await?;
             let put = Instant::now();
             let wait = Duration::from_millis(cfg.resend_ms);
-            match port.answer(&agent_id, step, &sent, wait).await? {
+            let got = match closed {
+                false => port.answer(&agent_id, step, &sent, wait).await?,
+                true => (port.action_from(&agent_id, min_step, wait).await?).map(|(s, a)| {
+                    action_step = s;
+                    a
+                }),
+            };
+            match got {
                 Some(a) => {
                     if sends == 1 {
                         action_rtt_us.push(micros(put.elapsed()));
@@ -202,6 +240,45 @@ pub async fn drive_episode<P: RobotPort>(
             break;
         };
         match answer {
+            Answer::Act(kind) if closed && matches!(kind, ActionKind::MoveTo { .. }) => {
+                let arrived = match sim.apply(&kind) {
+                    Ok(_) => sim.last_move() == Some(MoveEnd::Arrived),
+                    Err(e) => {
+                        // A goal the motion stack cannot reach: it aborts.
+                        invalid_actions += 1;
+                        tracing::warn!(robot, step, %e, "goal refused");
+                        false
+                    }
+                };
+                let status = match arrived {
+                    true => MoveStatus::Arrived,
+                    false => MoveStatus::Aborted,
+                };
+                let body = sim.body().expect("a closed-loop robot has a body");
+                let (now, frame_ns) = (body.clock_ns, body.next_frame_ns());
+                if let Some(odom) = sim.odometry(&robot) {
+                    port.send_odometry(&odom).await?;
+                }
+                let outcome = MoveOutcome {
+                    robot: robot.clone(),
+                    episode: agent_id.clone(),
+                    step: action_step,
+                    status,
+                    stamp_ns: now,
+                };
+                port.send_outcome(&outcome).await?;
+                // A frame captured on the way, delivered after the outcome: stamped before
+                // it, so the edge must not take it for the next step.
+                if frame_ns > now {
+                    let stale_ns = now.saturating_sub(1);
+                    let (mut d, mut c) = (det.clone(), cands.clone());
+                    (d.stamp_ns, c.stamp_ns) = (stale_ns, stale_ns);
+                    let stale = port.prepare(&d, &c)?;
+                    port.send(&stale).await?;
+                }
+                // After an abort the edge may send the move again, under its own step.
+                min_step = action_step + u32::from(arrived);
+            }
             Answer::Act(kind) => match sim.apply(&kind) {
                 Ok(done) => stopped = done || matches!(kind, ActionKind::Stop),
                 Err(e) => {

@@ -4,7 +4,9 @@
 use super::{Answer, RobotPort};
 use crate::episodes::Episode;
 use anyhow::anyhow;
-use sfco_shared::msg::{Action, Candidates, Detections, EpisodeReport, Message, Task};
+use sfco_shared::msg::{
+    Action, Candidates, Detections, EpisodeReport, Message, MoveOutcome, Odometry, Task,
+};
 use sfco_shared::{keys, wire};
 use std::time::Duration;
 use zenoh::handlers::FifoChannelHandler;
@@ -121,6 +123,28 @@ impl RobotPort for RobotLink {
             (a.episode == episode && a.step == step).then_some(Answer::Act(a.kind))
         })
         .await
+    }
+
+    async fn action_from(
+        &self,
+        episode: &str,
+        min_step: u32,
+        wait: Duration,
+    ) -> anyhow::Result<Option<(u32, Answer)>> {
+        Self::next(&self.actions, "action", wait, |a: Action| {
+            (a.episode == episode && a.step >= min_step).then_some((a.step, Answer::Act(a.kind)))
+        })
+        .await
+    }
+
+    async fn send_odometry(&mut self, odom: &Odometry) -> anyhow::Result<()> {
+        self.put(keys::odom(&self.robot)?, wire::encode(odom)?)
+            .await
+    }
+
+    async fn send_outcome(&mut self, outcome: &MoveOutcome) -> anyhow::Result<()> {
+        self.put(keys::outcome(&self.robot)?, wire::encode(outcome)?)
+            .await
     }
 
     async fn report(&self, episode: &str, wait: Duration) -> anyhow::Result<Option<EpisodeReport>> {

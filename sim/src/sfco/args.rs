@@ -168,6 +168,7 @@ impl SfcoArgs {
                 ..DriveConfig::default()
             },
             detector: sim.detector.clone(),
+            robot: sim.robot.model(),
             seed: sim.eval.seed,
             oracle_moves: self.oracle_moves,
             first_moves: None,

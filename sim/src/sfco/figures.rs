@@ -42,6 +42,9 @@ pub struct RunFigures {
     /// Plan replies dropped because their request was no longer pending, over all
     /// episodes.
     pub stale_replies: u64,
+    /// The moves by outcome over all episodes, as the edges' closed loop counted them
+    /// (all 0 for the ideal robot, which speaks robot protocol 6).
+    pub moves: sfco_shared::msg::MoveCounts,
     /// The embedded cloud's totals (absent with an external cloud).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cloud: Option<ServeStats>,
@@ -98,6 +101,15 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         rejected_detections_per_episode: f64::from(rejected) / n,
         rejected_candidates: total(|r| r.rejected_candidates),
         stale_replies: total(|r| r.stale_replies),
+        moves: out.driven.iter().fold(Default::default(), |mut t, (_, d)| {
+            let m = d.report.moves;
+            t.arrived += m.arrived;
+            t.aborted += m.aborted;
+            t.timed_out += m.timed_out;
+            t.retried += m.retried;
+            t.rechosen += m.rechosen;
+            t
+        }),
         cloud: out.cloud.clone(),
     }
 }

@@ -41,6 +41,8 @@ pub struct RunConfig {
     pub client: ClientConfig,
     pub drive: DriveConfig,
     pub detector: DetectorConfig,
+    /// The simulated robot's body ([`crate::robot`]).
+    pub robot: crate::robot::RobotModel,
     pub seed: u64,
     /// Lead the robot along the first this many moves of the reference path (analysis
     /// only; [`EpisodeSim::lead_along`]).
@@ -198,7 +200,8 @@ pub async fn run(
                 let next = queue.lock().unwrap_or_else(|p| p.into_inner()).pop_front();
                 let Some((i, ep)) = next else { break };
                 let mut sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?
-                    .lead_along(&ep, cfg.oracle_moves);
+                    .lead_along(&ep, cfg.oracle_moves)
+                    .with_robot(&cfg.robot, cfg.seed, &ep.instr_id, crate::robot::now_ns());
                 if let Some(to) = cfg.first_moves.as_ref().and_then(|m| m.get(&ep.instr_id)) {
                     sim = sim.lead_path(vec![ep.start.clone(), to.clone()]);
                 }
