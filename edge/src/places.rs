@@ -8,9 +8,11 @@
 //! metre driven since, up to `max_place_m`. The robot's own ids are hints: a place the
 //! robot names as before is that place when it lies within `max_place_m`.
 //!
-//! A match of where the robot stands is a loop closure: the pose is corrected (in
-//! translation) so that the robot is where that place was first put, which keeps drift
-//! from building up over loops. The rest of the edge (the navigator, its topological
+//! A place is first put where the waypoint generator saw it; the first time the robot
+//! stands on it, it moves to where the odometry puts the robot (the robot's own pose is
+//! better than a waypoint estimate). Standing again on a place stood on before is a loop
+//! closure: the pose is corrected (in translation) so that the robot is where it stood
+//! then, which keeps drift from building up over loops. The rest of the edge (the navigator, its topological
 //! memory, the plan requests) sees the places' ids only, stable over the episode; an
 //! action goes out under the id the robot gave the place last.
 
@@ -85,6 +87,8 @@ impl Pose {
 struct Place {
     id: String,
     position_m: [f32; 3],
+    /// The robot has stood here: `position_m` is its own pose then.
+    stood: bool,
 }
 
 /// The places of one episode.
@@ -151,6 +155,7 @@ impl Places {
         self.places.push(Place {
             id: id.clone(),
             position_m: p,
+            stood: false,
         });
         self.names.insert(id, i);
         self.name(hint, i);
@@ -177,8 +182,8 @@ impl Places {
         }
         let (here, known) = self.place(&cands.at, raw, &[]);
         let mut at = raw;
-        if known {
-            // A loop closure: back where this place was put.
+        if known && self.places[here].stood {
+            // A loop closure: back where the robot stood before.
             let p = self.places[here].position_m;
             for (k, o) in self.offset_m.iter_mut().enumerate() {
                 *o += p[k] - raw[k];
@@ -186,6 +191,9 @@ impl Places {
             at = p;
             self.since_match_m = 0.0;
             self.closures += 1;
+        } else {
+            self.places[here].position_m = raw;
+            self.places[here].stood = true;
         }
         self.last = Some(at);
         let pose = Pose {
@@ -275,10 +283,13 @@ mod tests {
             "an action goes out under the robot's id"
         );
         assert_eq!(places.len(), 2);
-        // The stand-point match corrected the pose by the 10 cm.
+        // The place moved to where the robot stood; back at the start after drifting
+        // 20 cm, the pose is corrected to where the robot stood then.
         let mut c = cands("c0", &[]);
-        let pose = places.observe(&odom(1.9, 0.0, 0.05), &mut c);
-        assert!(planar(pose.position_m, [2.0, 0.0, 0.0]) < 1e-5);
+        let pose = places.observe(&odom(0.2, 0.0, 0.0), &mut c);
+        assert_eq!(c.at, "a0");
+        assert!(planar(pose.position_m, [0.0; 3]) < 1e-5, "{pose:?}");
+        assert_eq!(places.closures, 1);
     }
 
     #[test]

@@ -72,6 +72,8 @@ pub struct TopoMap {
     visits: std::collections::VecDeque<(u32, usize)>,
     /// Observations so far.
     observations: u32,
+    /// The pose comes from odometry ([`Self::set_pose`]), not dead reckoning.
+    posed: bool,
 }
 
 impl TopoMap {
@@ -125,9 +127,13 @@ impl TopoMap {
 
     /// Records one observation made at waypoint `at`.
     pub fn observe(&mut self, at: &str, g: &PerceivedGraph, cands: &[Candidate]) {
-        // Snap to a known waypoint.
-        if let Some(&i) = self.ids.get(at) {
-            self.position_m = self.nodes[i].position_m;
+        match (self.ids.get(at).copied(), self.posed) {
+            // Dead reckoning: snap to a known waypoint.
+            (Some(i), false) => self.position_m = self.nodes[i].position_m,
+            // The pose came from odometry ([`Self::set_pose`]): a waypoint first stood on
+            // moves to it (the robot's pose beats the estimate it was seen at).
+            (Some(i), true) if !self.nodes[i].visited => self.nodes[i].position_m = self.position_m,
+            _ => {}
         }
         let Some(here) = self.node(at, self.position_m) else {
             return;
@@ -189,6 +195,7 @@ impl TopoMap {
     /// The robot's pose from its odometry (the closed loop, [`crate::motion`]): replaces
     /// the dead reckoning of [`Self::moved`] before the next observation.
     pub fn set_pose(&mut self, position_m: [f32; 3], yaw_rad: f32) {
+        self.posed = true;
         self.position_m = position_m;
         self.yaw_rad = wrap_angle(yaw_rad);
     }

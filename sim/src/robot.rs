@@ -43,8 +43,16 @@ pub enum Preset {
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
     pub preset: Preset,
-    /// Probability that a move aborts (the robot stays); unset: the preset's.
+    /// Each figure of [`RobotModel`], when set, replaces the preset's.
     pub abort_p: Option<f64>,
+    pub xy_tolerance_m: Option<f64>,
+    pub yaw_tolerance_rad: Option<f64>,
+    pub speed_mps: Option<f64>,
+    pub odom_scale_sigma: Option<f64>,
+    pub odom_yaw_walk: Option<f64>,
+    pub detect_hz: Option<f64>,
+    pub waypoint_jitter_m: Option<f64>,
+    pub fresh_ids: Option<bool>,
 }
 
 impl Default for RobotConfig {
@@ -52,6 +60,14 @@ impl Default for RobotConfig {
         RobotConfig {
             preset: Preset::Ideal,
             abort_p: None,
+            xy_tolerance_m: None,
+            yaw_tolerance_rad: None,
+            speed_mps: None,
+            odom_scale_sigma: None,
+            odom_yaw_walk: None,
+            detect_hz: None,
+            waypoint_jitter_m: None,
+            fresh_ids: None,
         }
     }
 }
@@ -60,9 +76,16 @@ impl RobotConfig {
     /// The model the settings make.
     pub fn model(&self) -> RobotModel {
         let mut m = RobotModel::preset(self.preset);
-        if let Some(p) = self.abort_p {
-            m.abort_p = p;
-        }
+        let set = |v: &mut f64, o: Option<f64>| *v = o.unwrap_or(*v);
+        set(&mut m.abort_p, self.abort_p);
+        set(&mut m.xy_tolerance_m, self.xy_tolerance_m);
+        set(&mut m.yaw_tolerance_rad, self.yaw_tolerance_rad);
+        set(&mut m.speed_mps, self.speed_mps);
+        set(&mut m.odom_scale_sigma, self.odom_scale_sigma);
+        set(&mut m.odom_yaw_walk, self.odom_yaw_walk);
+        set(&mut m.detect_hz, self.detect_hz);
+        set(&mut m.waypoint_jitter_m, self.waypoint_jitter_m);
+        m.fresh_ids = self.fresh_ids.unwrap_or(m.fresh_ids);
         m
     }
 
@@ -222,6 +245,12 @@ pub fn now_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Where a robot's next episode starts its clock: now, or a second after the last
+/// episode's end when that ran ahead of the wall clock (a robot's clock never goes back).
+pub fn next_clock(last_ns: u64) -> u64 {
+    now_ns().max(last_ns.saturating_add(1_000_000_000))
 }
 
 /// REP-103 yaw of a simulator heading (heading 0 looks along `+y`, clockwise).

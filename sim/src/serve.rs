@@ -138,18 +138,20 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     );
     let started = Instant::now();
     let mut driven = Vec::with_capacity(episodes.len());
+    let mut clock_ns = 0u64;
     for episode in &episodes {
         let sim = EpisodeSim::from_world(&world, episode, &cfg.detector, cfg.eval.seed)?
             .with_robot(
                 &robot,
                 cfg.eval.seed,
                 &episode.instr_id,
-                crate::robot::now_ns(),
+                crate::robot::next_clock(clock_ns),
             );
         let d = match ros2_robot.as_mut() {
             Some(r) => drive_episode(r, sim, episode, &drive, recorder.as_ref()).await?,
             None => drive_episode(&mut link, sim, episode, &drive, recorder.as_ref()).await?,
         };
+        clock_ns = d.clock_ns;
         driven.push((episode.clone(), d));
         bar.inc(1);
     }

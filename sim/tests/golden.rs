@@ -1,6 +1,8 @@
 //! Behaviour is pinned: the whole stack (simulated robots, sfco-edge and sfco-cloud over
 //! Zenoh, offline planner, default config) on the first 50 episodes of each val-seen
-//! split must reproduce `golden/trajectories.txt` line for line.
+//! split must reproduce `golden/trajectories.txt` line for line, and on the realistic
+//! robot (`--robot realistic`: its noise is seeded, and the edge's closed loop decides on
+//! stamps, not on arrival times) `golden/realistic.txt`.
 //!
 //! Each line is one episode: instruction id, moves, planner calls, fallbacks, L-Tok,
 //! success, and a digest of the trajectory (viewpoints and headings). A refactor that
@@ -21,15 +23,18 @@ use std::path::{Path, PathBuf};
 const EPISODES: usize = 50;
 const SPLITS: [&str; 2] = ["r2r_val_seen", "reverie_val_seen"];
 
-fn golden_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/trajectories.txt")
+fn golden_path(file: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(file)
 }
 
-async fn eval(split: &str) -> PathBuf {
-    let out = std::env::temp_dir().join(format!("sfco-golden-{split}-{}", std::process::id()));
+async fn eval(split: &str, extra: &[&str]) -> PathBuf {
+    let tag = extra.join("-");
+    let out = std::env::temp_dir().join(format!("sfco-golden-{split}{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let limit = EPISODES.to_string();
-    let args = [
+    let mut args = vec![
         "sfco-sim",
         "eval",
         "--split",
@@ -42,6 +47,7 @@ async fn eval(split: &str) -> PathBuf {
         "--out",
         out.to_str().expect("utf-8 temp dir"),
     ];
+    args.extend_from_slice(extra);
     let cli = Cli::try_parse_from(args).expect("the flags parse");
     tokio::time::timeout(std::time::Duration::from_secs(300), run(cli))
         .await
@@ -80,16 +86,27 @@ fn digest_lines(split: &str, out: &Path) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn trajectories_match_the_golden_file() {
+    check("trajectories.txt", &[]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_realistic_robots_trajectories_match_their_golden_file() {
+    check("realistic.txt", &["--robot", "realistic"]).await;
+}
+
+/// Runs both splits with `extra` flags and compares with (or, with `SFCO_UPDATE_GOLDEN`,
+/// writes) `golden/FILE`.
+async fn check(file: &str, extra: &[&str]) {
     let mut lines = Vec::new();
     for split in SPLITS {
-        let out = eval(split).await;
+        let out = eval(split, extra).await;
         let got = digest_lines(split, &out);
         assert_eq!(got.len(), EPISODES, "{split}: episodes in the run");
         lines.extend(got);
         let _ = std::fs::remove_dir_all(&out);
     }
     let text = lines.join("\n") + "\n";
-    let path = golden_path();
+    let path = golden_path(file);
     if std::env::var_os("SFCO_UPDATE_GOLDEN").is_some() {
         std::fs::create_dir_all(path.parent().expect("a parent")).expect("golden dir");
         std::fs::write(&path, &text).expect("write the golden file");

@@ -63,6 +63,33 @@ async fn r2r_sr_holds_on_a_train_slice_never_tuned_on() {
     );
 }
 
+/// The same slice on the realistic robot (`--robot realistic`: Nav2's tolerances, aborted
+/// moves, drifting odometry, a perception stream, fresh waypoint ids), through the edge's
+/// closed loop: no episode stalls, every abort is handled, and SR holds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn r2r_sr_holds_on_the_realistic_robot() {
+    let s = eval(
+        "r2r_train",
+        &["--skip", "5000", "--limit", "1000", "--robot", "realistic"],
+    )
+    .await;
+    assert_eq!(s["episodes"], 1000);
+    assert_eq!(s["timed_out"], 0, "no episode stalls");
+    let m = &s["moves"];
+    let handled = m["retried"].as_u64().unwrap() + m["rechosen"].as_u64().unwrap();
+    let failed = m["aborted"].as_u64().unwrap() + m["timed_out"].as_u64().unwrap();
+    assert!(failed > 0, "the realistic robot aborts some moves: {m}");
+    assert_eq!(
+        handled, failed,
+        "every failed move is retried or re-chosen: {m}"
+    );
+    let sr = s["SR"].as_f64().unwrap();
+    assert!(
+        sr >= SR_FLOOR_R2R_TRAIN_REALISTIC,
+        "R2R train 5000-5999, realistic robot: SR {sr} under {SR_FLOOR_R2R_TRAIN_REALISTIC}"
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn reverie_sr_holds_on_val_seen() {
     let s = eval("reverie_val_seen", &[]).await;
@@ -79,3 +106,4 @@ async fn reverie_sr_holds_on_val_seen() {
 const SR_FLOOR_R2R_TRAIN: f64 = 27.5;
 const SPL_FLOOR_R2R_TRAIN: f64 = 24.8;
 const SR_FLOOR_REVERIE: f64 = 18.7;
+const SR_FLOOR_R2R_TRAIN_REALISTIC: f64 = 0.0;

@@ -232,6 +232,8 @@ const ODOM_KEPT: usize = 64;
 struct ClosedState {
     /// The robot has sent odometry or a move outcome, and the config allows the loop.
     on: bool,
+    /// The robot has sent odometry (its steps then wait for the pose).
+    odometry: bool,
     /// The latest odometry, oldest first.
     odom: std::collections::VecDeque<Odometry>,
     /// The episode's loop and places (from its start).
@@ -252,7 +254,8 @@ struct ClosedState {
 }
 
 impl ClosedState {
-    /// The odometry at `stamp_ns`: the latest at or before it, else the oldest kept.
+    /// The odometry at `stamp_ns`: the latest at or before it, else the oldest of the
+    /// episode's.
     fn odom_at(&self, stamp_ns: u64) -> Option<&Odometry> {
         (self.odom.iter().rev())
             .find(|o| o.stamp_ns <= stamp_ns)
@@ -350,7 +353,12 @@ impl EdgeLoop {
                     let handled = self.on_half(CANDIDATES, &sample, arrived);
                     handled.instrument(span).await?;
                 }
-                Event::Odometry(sample) => self.on_odometry(&sample),
+                Event::Odometry(sample) => {
+                    self.on_odometry(&sample);
+                    if self.closed.on {
+                        self.act_closed().instrument(span).await?;
+                    }
+                }
                 Event::Outcome(sample) => self.on_outcome(&sample).instrument(span).await?,
                 Event::MoveTimeout => self.on_move_timeout().instrument(span).await?,
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
@@ -436,9 +444,11 @@ impl EdgeLoop {
         self.pairing = Pairing::default();
         let motion = &self.cfg.motion;
         let on = self.closed.on;
+        // Odometry from before the task is not this episode's: each step waits for one
+        // sent since (a robot of protocol 7 sends one with the task's first frames).
         self.closed = ClosedState {
             on,
-            odom: std::mem::take(&mut self.closed.odom),
+            odometry: self.closed.odometry,
             motion: Some(Motion::new(motion)),
             places: Places::new(motion.places),
             now_ns: self.closed.now_ns,
@@ -540,6 +550,7 @@ impl EdgeLoop {
             return;
         }
         self.closed.on |= self.cfg.motion.closed_loop == ClosedLoop::Auto;
+        self.closed.odometry = true;
         self.closed.now_ns = self.closed.now_ns.max(odom.stamp_ns);
         if self.closed.odom.len() == ODOM_KEPT {
             self.closed.odom.pop_front();
@@ -642,8 +653,13 @@ impl EdgeLoop {
         ) else {
             return Ok(());
         };
+        // A robot that sends odometry: the step waits for the episode's first pose, and
+        // inputs stamped before it are from before the task.
+        let posed = !cl.odometry || !cl.odom.is_empty();
+        let after = after.max(cl.odom.front().map_or(0, |o| o.stamp_ns));
         let fresh = |stamp: u64| stamp >= after;
-        let ready = cl.det.as_ref().is_some_and(|(d, _)| fresh(d.stamp_ns))
+        let ready = posed
+            && cl.det.as_ref().is_some_and(|(d, _)| fresh(d.stamp_ns))
             && cl.cands.as_ref().is_some_and(|(k, _)| fresh(k.stamp_ns));
         if !ready {
             return Ok(());

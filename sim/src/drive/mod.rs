@@ -68,6 +68,10 @@ pub struct Driven {
     /// Per observation sent: its step, the viewpoint it was made at and that viewpoint's
     /// distance from the reference path, metres.
     pub observed: Vec<(u32, String, f64)>,
+    /// The robot's clock when the episode ended (nanoseconds; 0 for the ideal robot):
+    /// the next episode of the same robot starts after it, as a robot's clock never goes
+    /// back.
+    pub clock_ns: u64,
 }
 
 /// What came back for a step.
@@ -322,6 +326,7 @@ pub async fn drive_episode<P: RobotPort>(
         wall_s: start.elapsed().as_secs_f64(),
         action_rtt_us,
         observed,
+        clock_ns: sim.body().map_or(0, |b| b.clock_ns),
     })
 }
 

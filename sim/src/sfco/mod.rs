@@ -196,17 +196,25 @@ pub async fn run(
         let on_done = on_done.clone();
         let cfg = cfg.clone();
         workers.push(tokio::spawn(async move {
+            // This robot's clock, which never goes back from one episode to the next.
+            let mut clock_ns = 0u64;
             loop {
                 let next = queue.lock().unwrap_or_else(|p| p.into_inner()).pop_front();
                 let Some((i, ep)) = next else { break };
                 let mut sim = EpisodeSim::from_world(&world, &ep, &cfg.detector, cfg.seed)?
                     .lead_along(&ep, cfg.oracle_moves)
-                    .with_robot(&cfg.robot, cfg.seed, &ep.instr_id, crate::robot::now_ns());
+                    .with_robot(
+                        &cfg.robot,
+                        cfg.seed,
+                        &ep.instr_id,
+                        crate::robot::next_clock(clock_ns),
+                    );
                 if let Some(to) = cfg.first_moves.as_ref().and_then(|m| m.get(&ep.instr_id)) {
                     sim = sim.lead_path(vec![ep.start.clone(), to.clone()]);
                 }
                 let driven =
                     drive_episode(&mut link, sim, &ep, &cfg.drive, cfg.recorder.as_ref()).await?;
+                clock_ns = driven.clock_ns;
                 on_done(&ep, &driven);
                 results
                     .lock()
