@@ -3,7 +3,9 @@
 //!
 //! Each fitting episode is played by the edge's own episode core, in process, against
 //! the simulator and the embedded cloud's planner with the settings of `sfco-sim eval`,
-//! and with the progress trigger (so the model is not fitted on its own calls); once with
+//! with the progress trigger (so the model is not fitted on its own calls) and the
+//! hand-set first move (so this file does not depend on the first-move model, which is
+//! fitted with it: the fits form a chain, see `sim/tests/embedded_models.rs`); once with
 //! the robot's describer on and once with it off, so that the model knows a robot
 //! without a captioner as well. Every step after the start is a sample: the features the
 //! core made for it ([`EpisodeCore::trigger_features`]), labelled off the route when the

@@ -2,15 +2,15 @@
 //! `config/trigger.json`) are what their fit commands write now, run with their defaults
 //! and the other embedded files in use: a change to the stack, the simulator or the data
 //! that leaves one stale fails here (`config/stats.json` has its own test,
-//! `embedded_stats.rs`). Each fit is a function of the two other files only (the
-//! first-move fit leads the first move itself, the pacing fit runs fixed budgets, the
-//! trigger fit runs the progress trigger), so the three files pass together only at a
-//! fixed point: after a refit, rebuild (they are embedded with `include_str!`) and run
-//! the others again until none changes.
+//! `embedded_stats.rs`). The fits form a chain: `fit-pacing` reads no learned file (the
+//! progress trigger, the hand-set first move), `fit-trigger` reads the pacing prior only
+//! (the hand-set first move), `fit-first-move` reads both. After a change, refit in that
+//! order, rebuilding between them (the files are embedded with `include_str!`), and all
+//! three pass.
 //!
 //! Every fit runs thousands of r2r_train episodes through the whole stack, minutes in a
 //! debug build, so the tests are ignored by default. Run them in release:
-//! `cargo test --release -p sfco-sim --test embedded_models -- --ignored`.
+//! `cargo test --release --workspace --test embedded_models -- --ignored`.
 
 use sfco_edge::learned::LearnedFile;
 use std::path::PathBuf;

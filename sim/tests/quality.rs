@@ -106,4 +106,4 @@ async fn reverie_sr_holds_on_val_seen() {
 const SR_FLOOR_R2R_TRAIN: f64 = 27.5;
 const SPL_FLOOR_R2R_TRAIN: f64 = 24.8;
 const SR_FLOOR_REVERIE: f64 = 18.7;
-const SR_FLOOR_R2R_TRAIN_REALISTIC: f64 = 0.0;
+const SR_FLOOR_R2R_TRAIN_REALISTIC: f64 = 25.8;
