@@ -164,7 +164,7 @@ impl RobotModel {
             self.detect_hz,
             self.waypoint_jitter_m,
         ];
-        if !all.into_iter().all(ok) || !(self.speed_mps.is_finite() && self.speed_mps > 0.0) {
+        if !(all.into_iter().all(ok) && self.speed_mps.is_finite() && self.speed_mps > 0.0) {
             return Err(SimError::Config(format!(
                 "robot: every figure must be finite and >= 0, the speed > 0 ({self:?})"
             )));
