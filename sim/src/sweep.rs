@@ -530,7 +530,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 48] = [
+    const SETTING_FIELDS: [&str; 49] = [
         "agent",
         "bound",
         "build",
@@ -552,6 +552,7 @@ mod tests {
         "invalid_actions",
         "line_of_sight",
         "memory",
+        "moves",
         "no_chain",
         "no_object_skill",
         "object_goal",

@@ -25,7 +25,8 @@ fn summary(out: &Path) -> serde_json::Value {
 }
 
 async fn eval(split: &str, slice: &[&str]) -> serde_json::Value {
-    let out = out_dir(split);
+    // Each test's own folder: two tests of one split run at once.
+    let out = out_dir(&format!("{split}{}", slice.join("-")));
     let mut args = vec![
         "sfco-sim",
         "eval",
