@@ -122,6 +122,57 @@ impl Robot {
     }
 }
 
+/// An edge on its own Zenoh session, a robot session connected to it, and the edge's
+/// liveliness token seen by the robot.
+struct Edge {
+    robot_s: Session,
+    edge_s: Session,
+    stop_tx: tokio::sync::watch::Sender<bool>,
+    edge: tokio::task::JoinHandle<anyhow::Result<sfco_edge::app::EdgeStats>>,
+    client: Arc<PlanClient>,
+}
+
+impl Edge {
+    /// With `fallback`, the edge plans with its local planner (there is no cloud).
+    async fn start(fallback: bool) -> Edge {
+        let port = net::free_port().unwrap();
+        let robot_s = peer(Some(port), &[]).await;
+        let edge_s = peer(None, &[port]).await;
+        let planner =
+            fallback.then(|| sfco_edge::fallback_planner(None, &Default::default()).unwrap());
+        let cfg = ClientConfig {
+            fallback,
+            ..Default::default()
+        };
+        let client = PlanClient::new(edge_s.clone(), cfg, planner);
+        let client = Arc::new(bounded("client", client).await.unwrap());
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+        let edge = tokio::spawn(sfco_edge::app::run(
+            ROBOT.into(),
+            CoreConfig::default(),
+            false,
+            edge_s.clone(),
+            client.clone(),
+            async move {
+                let _ = stop_rx.wait_for(|s| *s).await;
+            },
+        ));
+        let alive = keys::edge_alive(ROBOT).unwrap();
+        let up = net::wait_for_token(&robot_s, &alive, Duration::from_secs(10));
+        assert!(
+            bounded("liveliness", up).await.unwrap(),
+            "edge liveliness token"
+        );
+        Edge {
+            robot_s,
+            edge_s,
+            stop_tx,
+            edge,
+            client,
+        }
+    }
+}
+
 fn target(a: &Action) -> &str {
     match &a.kind {
         ActionKind::MoveTo { candidate, .. } => candidate,
@@ -131,32 +182,13 @@ fn target(a: &Action) -> &str {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_edge_waits_for_each_move_retries_an_abort_rechooses_and_cancels() {
-    let port = net::free_port().unwrap();
-    let robot_s = peer(Some(port), &[]).await;
-    let edge_s = peer(None, &[port]).await;
-    let fallback = sfco_edge::fallback_planner(None, &Default::default()).unwrap();
-    let cfg = ClientConfig {
-        fallback: true,
-        ..Default::default()
-    };
-    let client = bounded(
-        "client",
-        PlanClient::new(edge_s.clone(), cfg, Some(fallback)),
-    )
-    .await
-    .unwrap();
-    let client = Arc::new(client);
-    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-    let edge = tokio::spawn(sfco_edge::app::run(
-        ROBOT.into(),
-        CoreConfig::default(),
-        false,
-        edge_s.clone(),
-        client.clone(),
-        async move {
-            let _ = stop_rx.wait_for(|s| *s).await;
-        },
-    ));
+    let Edge {
+        robot_s,
+        edge_s,
+        stop_tx,
+        edge,
+        client,
+    } = Edge::start(true).await;
     let sub = |k: String| robot_s.declare_subscriber(k);
     let robot = Robot {
         actions: bounded("sub", sub(keys::action(ROBOT).unwrap()))
@@ -170,10 +202,6 @@ async fn the_edge_waits_for_each_move_retries_an_abort_rechooses_and_cancels() {
             .unwrap(),
         session: robot_s.clone(),
     };
-    let alive = keys::edge_alive(ROBOT).unwrap();
-    let up = net::wait_for_token(&robot_s, &alive, Duration::from_secs(10));
-    assert!(bounded("liveliness", up).await.unwrap());
-
     robot.task("e1").await;
     robot.odom(100).await;
     robot.frame(100, "a").await;
@@ -239,29 +267,13 @@ async fn the_edge_waits_for_each_move_retries_an_abort_rechooses_and_cancels() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn odometry_with_a_nan_is_refused_and_counted() {
-    let port = net::free_port().unwrap();
-    let robot_s = peer(Some(port), &[]).await;
-    let edge_s = peer(None, &[port]).await;
-    let client = bounded(
-        "client",
-        PlanClient::new(edge_s.clone(), ClientConfig::default(), None),
-    )
-    .await
-    .unwrap();
-    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-    let edge = tokio::spawn(sfco_edge::app::run(
-        ROBOT.into(),
-        CoreConfig::default(),
-        false,
-        edge_s.clone(),
-        Arc::new(client),
-        async move {
-            let _ = stop_rx.wait_for(|s| *s).await;
-        },
-    ));
-    let alive = keys::edge_alive(ROBOT).unwrap();
-    let up = net::wait_for_token(&robot_s, &alive, Duration::from_secs(10));
-    assert!(bounded("liveliness", up).await.unwrap());
+    let Edge {
+        robot_s,
+        edge_s,
+        stop_tx,
+        edge,
+        client,
+    } = Edge::start(false).await;
     let bad = Odometry {
         robot: ROBOT.into(),
         stamp_ns: 1,
@@ -280,6 +292,7 @@ async fn odometry_with_a_nan_is_refused_and_counted() {
         stats.bad_messages, 2,
         "the NaN odometry and the truncated outcome: {stats:?}"
     );
+    drop(client);
     for s in [robot_s, edge_s] {
         bounded("close", s.close()).await.unwrap();
     }

@@ -469,27 +469,26 @@ impl EpisodeSim {
                         from: self.viewpoint().to_owned(),
                         to: candidate.clone(),
                     })?;
-                if let Some(b) = self.body.as_mut() {
-                    let here = self.scan.positions_m[self.at];
-                    let from = [here[0] + b.offset_m[0], here[1] + b.offset_m[1], here[2]];
-                    let (end, offset, heading) = b.drive(from, self.scan.positions_m[to]);
-                    self.last_move = Some(end);
-                    if end == MoveEnd::Aborted {
-                        return Ok(false);
+                // The heading after the move: the bearing of the move (the ideal robot), or
+                // what the body's goal checker accepted.
+                let heading = match self.body.as_mut() {
+                    Some(b) => {
+                        let here = self.scan.positions_m[self.at];
+                        let from = [here[0] + b.offset_m[0], here[1] + b.offset_m[1], here[2]];
+                        let (end, offset, heading) = b.drive(from, self.scan.positions_m[to]);
+                        self.last_move = Some(end);
+                        if end == MoveEnd::Aborted {
+                            return Ok(false);
+                        }
+                        b.offset_m = offset;
+                        heading
                     }
-                    b.offset_m = offset;
-                    self.heading_rad = heading.rem_euclid(std::f64::consts::TAU);
-                    self.elevation_rad = 0.0;
-                    self.at = to;
-                    self.trajectory.push((
-                        self.scan.viewpoints[to].clone(),
-                        self.heading_rad,
-                        self.elevation_rad,
-                    ));
-                    return Ok(false);
-                }
-                let delta = geom::sub(self.scan.positions_m[to], self.scan.positions_m[self.at]);
-                self.heading_rad = heading_of(delta).rem_euclid(std::f64::consts::TAU);
+                    None => heading_of(geom::sub(
+                        self.scan.positions_m[to],
+                        self.scan.positions_m[self.at],
+                    )),
+                };
+                self.heading_rad = heading.rem_euclid(std::f64::consts::TAU);
                 self.elevation_rad = 0.0;
                 self.at = to;
                 self.trajectory.push((
