@@ -77,6 +77,8 @@ impl MotionConfig {
 pub enum Phase {
     /// The next step may be made of inputs stamped at or after this (robot clock, ns).
     Ready { after_ns: u64 },
+    /// A step was taken; its action (or stop) has not gone out yet.
+    Deciding,
     /// A move is under way.
     Moving {
         action: Action,
@@ -117,6 +119,12 @@ impl Motion {
             phase: Phase::Ready { after_ns: 0 },
             counts: MoveCounts::default(),
         }
+    }
+
+    /// A step was taken from the inputs: none other is until its action has gone out
+    /// and, for a move, its outcome has come.
+    pub fn deciding(&mut self) {
+        self.phase = Phase::Deciding;
     }
 
     /// An action went out.

@@ -39,7 +39,7 @@ pub enum Preset {
 }
 
 /// `[robot]`: a preset, and any of its figures set otherwise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
     pub preset: Preset,
@@ -53,23 +53,6 @@ pub struct RobotConfig {
     pub detect_hz: Option<f64>,
     pub waypoint_jitter_m: Option<f64>,
     pub fresh_ids: Option<bool>,
-}
-
-impl Default for RobotConfig {
-    fn default() -> Self {
-        RobotConfig {
-            preset: Preset::Ideal,
-            abort_p: None,
-            xy_tolerance_m: None,
-            yaw_tolerance_rad: None,
-            speed_mps: None,
-            odom_scale_sigma: None,
-            odom_yaw_walk: None,
-            detect_hz: None,
-            waypoint_jitter_m: None,
-            fresh_ids: None,
-        }
-    }
 }
 
 impl RobotConfig {

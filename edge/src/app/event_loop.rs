@@ -186,6 +186,11 @@ async fn put(publisher: &Publisher<'_>, (bytes, enc): (Vec<u8>, Encoding)) -> an
         .map_err(|e| anyhow!(e))
 }
 
+/// Encodes `msg` as `out` says and publishes it on `publisher`.
+async fn send<M: Message>(publisher: &Publisher<'_>, msg: &M, out: Outputs) -> anyhow::Result<()> {
+    put(publisher, encode_out(msg, out)?).await
+}
+
 /// The state of one robot's event loop, with a handler per [`Event`].
 pub(super) struct EdgeLoop {
     robot: String,
@@ -609,10 +614,7 @@ impl EdgeLoop {
             step: a.step,
         };
         self.closed.deadline = None;
-        let sent = match encode_out(&cancel, self.out) {
-            Ok(frame) => put(&self.ports.cancel, frame).await,
-            Err(e) => Err(anyhow!(e)),
-        };
+        let sent = send(&self.ports.cancel, &cancel, self.out).await;
         if let Err(e) = sent {
             self.stats.failed_publishes += 1;
             tracing::warn!(%e, "cancel not published");
@@ -679,7 +681,7 @@ impl EdgeLoop {
         }
         // Nothing is acted on until this step's move has its outcome.
         if let Some(m) = cl.motion.as_mut() {
-            m.phase = crate::motion::Phase::Ready { after_ns: u64::MAX };
+            m.deciding();
         }
         let decide_start = Instant::now();
         let fx = c.on_observation(&det, cands);
@@ -693,10 +695,7 @@ impl EdgeLoop {
     /// Publishes an action; a failure is counted and logged, and the edge keeps running
     /// (the robot re-sends its observation, or the move times out, and it goes out again).
     async fn publish_action(&mut self, action: &Action) {
-        let sent = match encode_out(action, self.out) {
-            Ok(frame) => put(&self.ports.action, frame).await,
-            Err(e) => Err(anyhow!(e)),
-        };
+        let sent = send(&self.ports.action, action, self.out).await;
         if let Err(e) = sent {
             self.stats.failed_publishes += 1;
             tracing::warn!(%e, step = action.step, "action not published");
@@ -894,10 +893,7 @@ impl EdgeLoop {
                 let (graph, subgoal) = (c.last_graph(), c.current_subgoal());
                 r.log_step(tel, self.cfg.tau, graph, subgoal, c.last_trace());
             }
-            let sent = match encode_out(tel, self.out) {
-                Ok(frame) => put(&self.ports.telemetry, frame).await,
-                Err(e) => Err(anyhow!(e)),
-            };
+            let sent = send(&self.ports.telemetry, tel, self.out).await;
             let ros2 = match self.ros2.as_mut() {
                 Some(n) => n.on_telemetry(tel).await,
                 None => Ok(()),
@@ -935,10 +931,7 @@ impl EdgeLoop {
                 stop = ?report.stop,
                 "episode done"
             );
-            let sent = match encode_out(&report, self.out) {
-                Ok(frame) => put(&self.ports.report, frame).await,
-                Err(e) => Err(anyhow!(e)),
-            };
+            let sent = send(&self.ports.report, &report, self.out).await;
             let ros2 = match self.ros2.as_mut() {
                 Some(n) => n.on_report(&report).await,
                 None => Ok(()),
