@@ -61,6 +61,13 @@ ALL_TYPES = TOP_TYPES + [
     "diagnostic_msgs/msg/DiagnosticArray",
     "diagnostic_msgs/msg/DiagnosticStatus",
     "diagnostic_msgs/msg/KeyValue",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/Twist",
+    "geometry_msgs/msg/TwistWithCovariance",
+    "action_msgs/msg/GoalStatusArray",
+    "action_msgs/msg/GoalStatus",
+    "action_msgs/msg/GoalInfo",
+    "unique_identifier_msgs/msg/UUID",
 ]
 
 

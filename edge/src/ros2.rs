@@ -7,12 +7,16 @@
 
 use sfco_ros2::convert::{Adapter, Rejection};
 use sfco_ros2::msgs::{
-    Detection3DArray, DiagnosticArray, DiagnosticStatus, Header, PoseArray, PoseStamped, StringMsg,
-    Time,
+    CancelGoalResponse, Detection3DArray, DiagnosticArray, DiagnosticStatus, GoalStatusArray,
+    Header, OdometryMsg, PoseArray, PoseStamped, StringMsg, Time, CANCEL_GOAL,
 };
-use sfco_ros2::node::{now_ns, NodeError, RmwNode, RmwPublisher};
+use sfco_ros2::node::{now_ns, NodeError, RmwClient, RmwNode, RmwPublisher};
 use sfco_ros2::{Ros2Config, Ros2Stats};
-use sfco_shared::msg::{Action, Candidates, Detections, EpisodeReport, Task, Telemetry};
+use sfco_shared::msg::{
+    Action, Candidates, Detections, EpisodeReport, MoveOutcome, Odometry, Task, Telemetry,
+};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::Arc;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
@@ -24,6 +28,10 @@ pub enum Input {
     Task(Task),
     Detections(Detections),
     Candidates(Candidates),
+    /// `nav_msgs/Odometry`: the closed loop.
+    Odometry(Odometry),
+    /// A goal's outcome, from Nav2's status topic.
+    Outcome(MoveOutcome),
     /// A message that was dropped (and counted).
     Dropped,
 }
@@ -35,6 +43,12 @@ pub struct EdgeNode {
     detections: Subscriber<FifoChannelHandler<Sample>>,
     waypoints: Subscriber<FifoChannelHandler<Sample>>,
     scene: Subscriber<FifoChannelHandler<Sample>>,
+    odom: Subscriber<FifoChannelHandler<Sample>>,
+    goal_status: Subscriber<FifoChannelHandler<Sample>>,
+    cancel: RmwClient,
+    cancel_timeout: std::time::Duration,
+    /// Cancel requests that got no answer or an error (they run in tasks of their own).
+    failed_cancels: Arc<AtomicU32>,
     goal: RmwPublisher,
     status: RmwPublisher,
     /// `/diagnostics` (`diagnostic_msgs/DiagnosticArray`), absolute as ROS 2 has it.
@@ -61,8 +75,13 @@ impl EdgeNode {
         .await?;
         let task = node.subscriber::<StringMsg>(&topics.task).await?;
         let detections = node
-            .subscriber::<Detection3DArray>(&topics.detections)
+            .subscriber_qos::<Detection3DArray>(&topics.detections, cfg.detections_qos.keyexpr())
             .await?;
+        let odom = node.subscriber::<OdometryMsg>(&topics.odom).await?;
+        let goal_status = node
+            .subscriber::<GoalStatusArray>(&topics.goal_status)
+            .await?;
+        let cancel = node.client(&topics.cancel, CANCEL_GOAL).await?;
         let waypoints = node.subscriber::<PoseArray>(&topics.waypoints).await?;
         let scene = node.subscriber::<StringMsg>(&topics.scene).await?;
         let goal = node.publisher::<PoseStamped>(&topics.goal).await?;
@@ -81,6 +100,11 @@ impl EdgeNode {
             detections,
             waypoints,
             scene,
+            odom,
+            goal_status,
+            cancel,
+            cancel_timeout: std::time::Duration::from_secs_f64(cfg.cancel_timeout_s),
+            failed_cancels: Arc::default(),
             goal,
             status,
             diagnostics,
@@ -88,8 +112,37 @@ impl EdgeNode {
         })
     }
 
-    pub fn stats(&self) -> &Ros2Stats {
-        &self.adapter.stats
+    pub fn stats(&self) -> Ros2Stats {
+        let mut s = self.adapter.stats.clone();
+        s.failed_cancels = self.failed_cancels.load(Ordering::Relaxed);
+        s
+    }
+
+    /// Cancels the goal under way through Nav2's cancel service, without waiting: the
+    /// answer is logged, and a failure counted.
+    pub fn cancel_goal(&mut self) {
+        let Some(request) = self.adapter.cancel_request() else {
+            return;
+        };
+        self.adapter.stats.cancels += 1;
+        let (client, timeout) = (self.cancel.clone(), self.cancel_timeout);
+        let failed = self.failed_cancels.clone();
+        tokio::spawn(async move {
+            match client
+                .call::<_, CancelGoalResponse>(&request, timeout)
+                .await
+            {
+                Ok(r) => tracing::info!(
+                    return_code = r.return_code,
+                    canceling = r.goals_canceling.len(),
+                    "nav2 goal cancel answered"
+                ),
+                Err(e) => {
+                    failed.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(%e, "nav2 goal cancel failed");
+                }
+            }
+        });
     }
 
     fn rejected<T>(r: Result<T, Rejection>, what: &str) -> Option<T> {
@@ -110,10 +163,25 @@ impl EdgeNode {
             let sample = tokio::select! {
                 biased;
                 s = self.task.recv_async() => (0, s.ok()?),
+                // Ahead of the observations: the pose and the outcome they are read with.
+                s = self.odom.recv_async() => (4, s.ok()?),
+                s = self.goal_status.recv_async() => (5, s.ok()?),
                 s = self.scene.recv_async() => (3, s.ok()?),
                 s = self.detections.recv_async() => (1, s.ok()?),
                 s = self.waypoints.recv_async() => (2, s.ok()?),
             };
+            if sample.0 == 5 {
+                let Some(m) = (self.adapter.stats).take::<GoalStatusArray>(&sample.1, "status")
+                else {
+                    return Some(Input::Dropped);
+                };
+                let now = u64::try_from(now_ns()).unwrap_or(0);
+                // A status that ends no goal of the edge's is no input.
+                match self.adapter.goal_status(&m, now) {
+                    Some(o) => return Some(Input::Outcome(o)),
+                    None => continue,
+                }
+            }
             if sample.0 != 3 {
                 break sample;
             }
@@ -132,6 +200,12 @@ impl EdgeNode {
                 .take::<StringMsg>(&s, "task")
                 .and_then(|m| Self::rejected(self.adapter.task(&m), "task"))
                 .map(Input::Task),
+            (4, s) => self
+                .adapter
+                .stats
+                .take::<OdometryMsg>(&s, "odom")
+                .and_then(|m| Self::rejected(self.adapter.odometry(&m), "odom"))
+                .map(Input::Odometry),
             (1, s) => self
                 .adapter
                 .stats
@@ -151,7 +225,10 @@ impl EdgeNode {
     /// Publishes the goal of an action.
     pub async fn on_action(&mut self, action: &Action) -> Result<(), NodeError> {
         match self.adapter.goal(action) {
-            Some(goal) => self.goal.put(&goal).await,
+            Some(goal) => {
+                tracing::debug!(step = action.step, frame = goal.header.frame_id, pose = ?goal.pose.position, "goal");
+                self.goal.put(&goal).await
+            }
             None => {
                 tracing::debug!(step = action.step, "action of no ros2 observation");
                 Ok(())

@@ -32,12 +32,15 @@
 //!   [`MAX_SCENE_BYTES`] refuses the whole message (counted); so does one that is not
 //!   the object.
 
-use crate::msgs::{Detection3DArray, Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
+use crate::msgs::{
+    CancelGoalRequest, Detection3DArray, GoalInfo, GoalState, GoalStatusArray, Header, OdometryMsg,
+    Pose, PoseArray, PoseStamped, StringMsg, Time,
+};
 use crate::{Ros2Config, Ros2Stats};
 use sfco_shared::msg::MAX_SCENE_BYTES;
 use sfco_shared::msg::{
-    Action, ActionKind, Candidate, Candidates, Detection, Detections, EpisodeReport, Task,
-    TaskKind, Telemetry,
+    Action, ActionKind, Candidate, Candidates, Detection, Detections, EpisodeReport, MoveOutcome,
+    MoveStatus, Odometry, Task, TaskKind, Telemetry,
 };
 use std::collections::BTreeMap;
 use thiserror::Error;
@@ -54,10 +57,21 @@ pub struct SceneText {
     /// The caption of the view towards each pose of the step's `PoseArray`, in order.
     #[serde(default)]
     pub waypoints: Vec<Option<String>>,
+    /// Open space beyond each pose, metres, in the same order (`null`: not measured).
+    /// Neither `vision_msgs` nor `geometry_msgs` has a field for a waypoint's
+    /// attributes, so they ride with its captions.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub free_m: Vec<Option<f32>>,
+    /// The labels the robot's detector sees in the view towards each pose, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub view_labels: Vec<Vec<String>>,
 }
 
 /// Steps remembered for pairing and re-sends.
 const MAX_STEPS_KEPT: usize = 16;
+/// Most labels of one waypoint's view, and bytes of one label, in a scene text.
+const MAX_VIEW_LABELS: usize = 64;
+const MAX_LABEL_BYTES: usize = 128;
 /// Waypoints remembered per episode.
 const MAX_WAYPOINTS: usize = 4096;
 
@@ -76,6 +90,8 @@ pub enum Rejection {
     NoTask,
     #[error("scene: {0}")]
     Scene(String),
+    #[error("odometry: {0}")]
+    Odometry(String),
 }
 
 #[derive(Debug, Clone)]
@@ -94,8 +110,9 @@ struct Episode {
     next_step: u32,
     /// Step -> its stamp (for goals).
     stamps: BTreeMap<u32, u64>,
-    /// Step -> the candidates built for it and the poses they came from.
-    offered: BTreeMap<u32, (Candidates, Vec<Pose>)>,
+    /// Step -> the candidates built for it, the poses they came from, and (with the
+    /// closed loop) the robot's odometry pose then.
+    offered: BTreeMap<u32, (Candidates, Vec<Pose>, Option<OdomPose>)>,
     /// Stamp (ns) -> the scene text of a step not played yet.
     scenes: BTreeMap<u64, SceneText>,
     waypoints: Vec<Waypoint>,
@@ -120,8 +137,19 @@ impl Episode {
         }
     }
 
-    fn step_of(&mut self, stamp: Time) -> Result<(u32, u64), Rejection> {
+    fn step_of(&mut self, stamp: Time, closed: bool) -> Result<(u32, u64), Rejection> {
         let ns = stamp.to_ns().ok_or(Rejection::BadStamp(stamp))?;
+        if closed {
+            // The closed loop: every message is its own; the edge takes the freshest
+            // stamped after the robot arrived, so nothing is paired or stale here.
+            let s = self.next_step;
+            self.next_step += 1;
+            self.stamps.insert(s, ns);
+            while self.stamps.len() > MAX_STEPS_KEPT {
+                self.stamps.pop_first();
+            }
+            return Ok((s, ns));
+        }
         if let Some(&s) = self.steps.get(&ns) {
             return Ok((s, ns));
         }
@@ -185,6 +213,42 @@ impl Episode {
     }
 }
 
+/// The robot's pose in the odometry frame, from `nav_msgs/Odometry`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdomPose {
+    pub stamp_ns: u64,
+    pub position_m: [f64; 3],
+    pub yaw_rad: f64,
+}
+
+impl OdomPose {
+    /// A base-frame pose in the odometry frame.
+    fn compose(&self, p: &Pose) -> Pose {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let [x, y, z] = p.position;
+        Pose::from_yaw(
+            [
+                self.position_m[0] + c * x - s * y,
+                self.position_m[1] + s * x + c * y,
+                self.position_m[2] + z,
+            ],
+            self.yaw_rad + p.yaw_rad(),
+        )
+    }
+}
+
+/// The goal the edge sent last, waiting for Nav2 to name it in its status.
+#[derive(Debug, Clone, PartialEq)]
+struct Goal {
+    episode: String,
+    step: u32,
+    /// Nav2's id of it, once a status named a goal not seen before.
+    id: Option<[u8; 16]>,
+}
+
+/// Goal ids remembered (Nav2 keeps finished goals in its status for a while).
+const MAX_GOAL_IDS: usize = 256;
+
 /// Distance, bearing (left positive) and elevation of an agent-frame point.
 fn polar(p: [f64; 3]) -> (f32, f32, f32) {
     let planar = p[0].hypot(p[1]);
@@ -206,8 +270,15 @@ pub struct Adapter {
     robot: String,
     base_frame: String,
     match_m: f64,
+    odom_frame: String,
     episode: Option<Episode>,
     tasks: u32,
+    /// The closed loop is on: odometry has come.
+    closed: bool,
+    odom: Option<OdomPose>,
+    /// Every goal id seen in a status, oldest first.
+    goal_ids: std::collections::VecDeque<[u8; 16]>,
+    goal: Option<Goal>,
     pub stats: Ros2Stats,
 }
 
@@ -217,8 +288,13 @@ impl Adapter {
             robot: robot.to_owned(),
             base_frame: cfg.base_frame.clone(),
             match_m: cfg.waypoint_match_m,
+            odom_frame: cfg.odom_frame.clone(),
             episode: None,
             tasks: 0,
+            closed: false,
+            odom: None,
+            goal_ids: std::collections::VecDeque::new(),
+            goal: None,
             stats: Ros2Stats::default(),
         }
     }
@@ -243,7 +319,8 @@ impl Adapter {
     }
 
     fn step_of(&mut self, stamp: Time) -> Result<(u32, u64), Rejection> {
-        let r = self.episode()?.step_of(stamp);
+        let closed = self.closed;
+        let r = self.episode()?.step_of(stamp, closed);
         if r.is_err() {
             self.stats.stale += 1;
         }
@@ -274,6 +351,7 @@ impl Adapter {
             self.stats.bad_messages += 1;
             return Err(Rejection::Task("empty instruction".into()));
         }
+        // The goal under way stays known: the edge cancels it as the new task starts.
         self.tasks += 1;
         let episode = episode.unwrap_or_else(|| format!("ros2-{}", self.tasks));
         self.episode = Some(Episode::new(episode.clone()));
@@ -301,6 +379,17 @@ impl Adapter {
             return Err(refuse(
                 &mut self.stats,
                 format!("a caption has {longest} bytes, over the limit of {MAX_SCENE_BYTES}"),
+            ));
+        }
+        let labels = text.view_labels.iter().map(Vec::len).max().unwrap_or(0);
+        let label_bytes = (text.view_labels.iter().flatten()).map(String::len).max();
+        if labels > MAX_VIEW_LABELS || label_bytes.unwrap_or(0) > MAX_LABEL_BYTES {
+            return Err(refuse(
+                &mut self.stats,
+                format!(
+                    "view labels over the limits ({MAX_VIEW_LABELS} a view, \
+                     {MAX_LABEL_BYTES} bytes a label)"
+                ),
             ));
         }
         let Some(ns) = text.stamp.to_ns() else {
@@ -384,9 +473,17 @@ impl Adapter {
         let (step, stamp_ns) = self.step_of(msg.header.stamp)?;
         let match_m = self.match_m;
         let robot = self.robot.clone();
-        let scenes = (self.scene_of(stamp_ns)).map_or_else(Vec::new, |t| t.waypoints.clone());
+        let text = self.scene_of(stamp_ns).cloned().unwrap_or_default();
+        let scenes = text.waypoints;
+        let odom = self.odom.filter(|_| self.closed);
         let ep = self.episode()?;
-        if let Some((c, _)) = ep.offered.get(&step) {
+        if let Some(o) = odom {
+            // The pose from odometry, not dead reckoning; the place stood on is the
+            // waypoint seen nearest to it.
+            (ep.position_m, ep.yaw_rad) = (o.position_m, o.yaw_rad);
+            ep.at = ep.waypoint_id(o.position_m, match_m, &[]);
+        }
+        if let Some((c, _, _)) = ep.offered.get(&step) {
             // A re-sent observation: the ids it got the first time.
             return Ok(c.clone());
         }
@@ -409,8 +506,14 @@ impl Adapter {
                 dist_m,
                 bearing_rad,
                 elevation_rad,
-                view_labels: Vec::new(),
-                free_m: 0.0,
+                view_labels: text.view_labels.get(k).cloned().unwrap_or_default(),
+                free_m: text
+                    .free_m
+                    .get(k)
+                    .copied()
+                    .flatten()
+                    .filter(|f| f.is_finite() && *f >= 0.0)
+                    .map_or(0.0, |f| f.min(sfco_shared::candidates::MAX_FREE_M)),
                 scene: scenes.get(k).cloned().flatten().filter(|t| !t.is_empty()),
             });
             poses.push(*pose);
@@ -422,7 +525,7 @@ impl Adapter {
             at: ep.at.clone(),
             candidates: cands,
         };
-        ep.offered.insert(step, (out.clone(), poses));
+        ep.offered.insert(step, (out.clone(), poses, odom));
         while ep.offered.len() > MAX_STEPS_KEPT {
             ep.offered.pop_first();
         }
@@ -430,15 +533,20 @@ impl Adapter {
         Ok(out)
     }
 
-    /// The goal for an action, and the dead-reckoning update a move implies.
+    /// The goal for an action, and the dead-reckoning update a move implies. With the
+    /// closed loop the goal is in the odometry frame: the waypoint's pose composed with
+    /// the robot's odometry when the waypoint was offered (a stop: the pose now).
     pub fn goal(&mut self, action: &Action) -> Option<PoseStamped> {
+        if self.closed {
+            return self.closed_goal(action);
+        }
         let frame = self.base_frame.clone();
         let ep = self.episode.as_mut().filter(|e| e.id == action.episode)?;
         let stamp = Time::from_ns(*ep.stamps.get(&action.step)?);
         let pose = match &action.kind {
             ActionKind::Stop => Pose::IDENTITY,
             ActionKind::MoveTo { candidate, .. } => {
-                let (cands, poses) = ep.offered.get(&action.step)?;
+                let (cands, poses, _) = ep.offered.get(&action.step)?;
                 let i = cands.candidates.iter().position(|c| &c.id == candidate)?;
                 let pose = *poses.get(i)?;
                 if ep.moved_step.is_none_or(|s| action.step > s) {
@@ -460,6 +568,154 @@ impl Adapter {
                 frame_id: frame,
             },
             pose,
+        })
+    }
+
+    fn closed_goal(&mut self, action: &Action) -> Option<PoseStamped> {
+        let now = self.odom?;
+        let ep = self.episode.as_ref().filter(|e| e.id == action.episode)?;
+        let (stamp_ns, pose) = match &action.kind {
+            ActionKind::Stop => (now.stamp_ns, now.compose(&Pose::IDENTITY)),
+            ActionKind::MoveTo { candidate, .. } => {
+                // The newest offer of that waypoint: the edge names a place by the
+                // robot's latest id for it.
+                let (cands, poses, odom) = (ep.offered.values().rev()).find_map(|o| {
+                    o.0.candidates
+                        .iter()
+                        .any(|c| &c.id == candidate)
+                        .then_some(o)
+                })?;
+                let i = cands.candidates.iter().position(|c| &c.id == candidate)?;
+                let at = odom.unwrap_or(now);
+                (cands.stamp_ns, at.compose(poses.get(i)?))
+            }
+        };
+        if matches!(action.kind, ActionKind::MoveTo { .. }) {
+            self.goal = Some(Goal {
+                episode: action.episode.clone(),
+                step: action.step,
+                id: None,
+            });
+        }
+        self.stats.goals += 1;
+        Some(PoseStamped {
+            header: Header {
+                stamp: Time::from_ns(stamp_ns),
+                frame_id: self.odom_frame.clone(),
+            },
+            pose,
+        })
+    }
+
+    /// `nav_msgs/Odometry`: the robot's pose in the odometry frame. The first one turns
+    /// the closed loop on.
+    pub fn odometry(&mut self, msg: &OdometryMsg) -> Result<Odometry, Rejection> {
+        let refuse = |stats: &mut Ros2Stats, why: String| {
+            stats.rejected_odometry += 1;
+            Rejection::Odometry(why)
+        };
+        if msg.header.frame_id != self.odom_frame {
+            return Err(refuse(
+                &mut self.stats,
+                format!(
+                    "frame_id {:?} is not the odometry frame {:?}",
+                    msg.header.frame_id, self.odom_frame
+                ),
+            ));
+        }
+        if !msg.child_frame_id.is_empty() && msg.child_frame_id != self.base_frame {
+            return Err(refuse(
+                &mut self.stats,
+                format!(
+                    "child_frame_id {:?} is not the base frame {:?}",
+                    msg.child_frame_id, self.base_frame
+                ),
+            ));
+        }
+        let p = &msg.pose;
+        if !p
+            .position
+            .iter()
+            .chain(&p.orientation)
+            .all(|v| v.is_finite())
+        {
+            return Err(refuse(&mut self.stats, "a NaN or infinite pose".into()));
+        }
+        let Some(stamp_ns) = msg.header.stamp.to_ns() else {
+            return Err(refuse(
+                &mut self.stats,
+                format!("stamp {:?} is not a valid time", msg.header.stamp),
+            ));
+        };
+        let pose = OdomPose {
+            stamp_ns,
+            position_m: p.position,
+            yaw_rad: p.yaw_rad(),
+        };
+        self.closed = true;
+        self.odom = Some(pose);
+        self.stats.odometry += 1;
+        Ok(Odometry {
+            robot: self.robot.clone(),
+            stamp_ns,
+            position_m: f32s(pose.position_m),
+            yaw_rad: pose.yaw_rad as f32,
+        })
+    }
+
+    /// Nav2's goal status: the outcome of the goal sent last, once it is over. The first
+    /// goal id that appears after a goal went out is that goal's. The outcome is stamped
+    /// with the latest odometry (the robot's clock), else `now_ns`.
+    pub fn goal_status(&mut self, msg: &GoalStatusArray, now_ns: u64) -> Option<MoveOutcome> {
+        let mut outcome = None;
+        for st in &msg.status_list {
+            let id = st.goal_info.goal_id;
+            let new = !self.goal_ids.contains(&id);
+            if new {
+                if self.goal_ids.len() == MAX_GOAL_IDS {
+                    self.goal_ids.pop_front();
+                }
+                self.goal_ids.push_back(id);
+            }
+            let Some(g) = self.goal.as_mut() else {
+                continue;
+            };
+            if g.id.is_none() && new {
+                g.id = Some(id);
+            }
+            if g.id != Some(id) {
+                continue;
+            }
+            let status = match GoalState::of(st.status) {
+                GoalState::Succeeded => MoveStatus::Arrived,
+                GoalState::Aborted => MoveStatus::Aborted,
+                GoalState::Canceled => MoveStatus::Cancelled,
+                _ => continue,
+            };
+            outcome = Some(MoveOutcome {
+                robot: self.robot.clone(),
+                episode: g.episode.clone(),
+                step: g.step,
+                status,
+                stamp_ns: self.odom.map_or(now_ns, |o| o.stamp_ns.max(1)),
+            });
+        }
+        if outcome.is_some() {
+            self.goal = None;
+            self.stats.outcomes += 1;
+        }
+        outcome
+    }
+
+    /// The request that cancels the goal under way: by its id once Nav2 named it, else
+    /// every goal (zero id and stamp). None when no goal is under way.
+    pub fn cancel_request(&mut self) -> Option<CancelGoalRequest> {
+        let g = self.goal.take()?;
+        Some(CancelGoalRequest {
+            goal_info: GoalInfo {
+                goal_id: g.id.unwrap_or([0; 16]),
+                stamp: Time::default(),
+            },
         })
     }
 
@@ -564,6 +820,7 @@ mod tests {
                 stamp: Time { sec, nanosec: 0 },
                 ahead: ahead.map(str::to_owned),
                 waypoints: ways.iter().map(|w| w.map(str::to_owned)).collect(),
+                ..SceneText::default()
             })
             .unwrap(),
         };
@@ -717,6 +974,183 @@ mod tests {
             .unwrap();
         assert_eq!(stop.pose, Pose::IDENTITY);
         assert_eq!(stop.header.frame_id, "base_link");
+    }
+
+    fn odom_msg(sec: i32, p: [f64; 3], yaw: f64) -> OdometryMsg {
+        OdometryMsg {
+            header: Header {
+                stamp: Time { sec, nanosec: 0 },
+                frame_id: "odom".into(),
+            },
+            child_frame_id: "base_link".into(),
+            pose: Pose::from_yaw(p, yaw),
+            ..OdometryMsg::default()
+        }
+    }
+
+    fn status(entries: &[([u8; 16], GoalState)]) -> GoalStatusArray {
+        GoalStatusArray {
+            status_list: entries
+                .iter()
+                .map(|(id, st)| crate::msgs::GoalStatus {
+                    goal_info: GoalInfo {
+                        goal_id: *id,
+                        stamp: Time::default(),
+                    },
+                    status: *st as i8,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn with_odometry_goals_are_in_the_odom_frame_and_nothing_is_stale() {
+        let mut a = adapter();
+        // Nav2 already ran a goal before this edge's first one: never taken for it.
+        assert_eq!(
+            a.goal_status(&status(&[([9; 16], GoalState::Succeeded)]), 1),
+            None
+        );
+        // At (1, 2) facing +y.
+        let o = a
+            .odometry(&odom_msg(10, [1.0, 2.0, 0.0], std::f64::consts::FRAC_PI_2))
+            .unwrap();
+        assert_eq!(o.stamp_ns, 10_000_000_000);
+        assert_eq!(a.stats.odometry, 1);
+        let arr = PoseArray {
+            header: header(11),
+            poses: vec![Pose::from_yaw([2.0, 0.0, 0.0], 0.0)],
+        };
+        let c = a.waypoints(&arr).unwrap();
+        // Each message is its own step: an older stamp is no longer stale.
+        let older = a.detections(&Detection3DArray {
+            header: header(3),
+            detections: vec![],
+        });
+        assert!(older.is_ok(), "{older:?}");
+        assert_eq!(a.stats.stale, 0);
+        let id = c.candidates[0].id.clone();
+        let move_to = |step| Action {
+            robot: "r1".into(),
+            episode: "ros2-1".into(),
+            step,
+            kind: ActionKind::MoveTo {
+                candidate: id.clone(),
+                position_m: [2.0, 0.0, 0.0],
+                bearing_rad: 0.0,
+            },
+        };
+        let g = a.goal(&move_to(0)).unwrap();
+        assert_eq!(g.header.frame_id, "odom");
+        assert_eq!(
+            g.header.stamp,
+            Time {
+                sec: 11,
+                nanosec: 0
+            }
+        );
+        // 2 m ahead of (1, 2) facing +y is (1, 4), still facing +y.
+        let p = g.pose.position;
+        assert!(
+            (p[0] - 1.0).abs() < 1e-9 && (p[1] - 4.0).abs() < 1e-9,
+            "{p:?}"
+        );
+        assert!((g.pose.yaw_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        // The first new goal id after the goal is that goal's; its end is the outcome,
+        // stamped with the latest odometry.
+        let ours = [7u8; 16];
+        let running = status(&[
+            ([9; 16], GoalState::Succeeded),
+            (ours, GoalState::Executing),
+        ]);
+        assert_eq!(a.goal_status(&running, 1), None);
+        a.odometry(&odom_msg(14, [1.0, 3.9, 0.0], 1.6)).unwrap();
+        let done = status(&[([9; 16], GoalState::Succeeded), (ours, GoalState::Aborted)]);
+        let out = a.goal_status(&done, 1).unwrap();
+        assert_eq!((out.step, out.status), (0, MoveStatus::Aborted));
+        assert_eq!(out.stamp_ns, 14_000_000_000);
+        assert_eq!(a.goal_status(&done, 1), None, "an outcome is given once");
+        // Sent again, then a new task: the cancel names Nav2's id once known, else all.
+        a.goal(&move_to(0)).unwrap();
+        assert_eq!(a.cancel_request().unwrap().goal_info.goal_id, [0; 16]);
+        a.goal(&move_to(1)).unwrap();
+        let again = [8u8; 16];
+        a.goal_status(&status(&[(again, GoalState::Executing)]), 1);
+        assert_eq!(a.cancel_request().unwrap().goal_info.goal_id, again);
+        assert_eq!(a.cancel_request(), None, "nothing under way");
+        // A stop is a goal at the robot's own odometry pose.
+        let stop = a
+            .goal(&Action {
+                robot: "r1".into(),
+                episode: "ros2-1".into(),
+                step: 2,
+                kind: ActionKind::Stop,
+            })
+            .unwrap();
+        assert_eq!(stop.pose.position, [1.0, 3.9, 0.0]);
+        assert_eq!(a.cancel_request(), None, "a stop is no move to cancel");
+    }
+
+    #[test]
+    fn bad_odometry_is_refused_and_counted() {
+        let mut a = adapter();
+        let mut wrong = odom_msg(1, [0.0; 3], 0.0);
+        wrong.header.frame_id = "map".into();
+        let mut child = odom_msg(1, [0.0; 3], 0.0);
+        child.child_frame_id = "camera".into();
+        let nan = odom_msg(1, [f64::NAN, 0.0, 0.0], 0.0);
+        let mut stamp = odom_msg(1, [0.0; 3], 0.0);
+        stamp.header.stamp.nanosec = 2_000_000_000;
+        for m in [wrong, child, nan, stamp] {
+            let e = a.odometry(&m).unwrap_err();
+            assert!(matches!(e, Rejection::Odometry(_)), "{e}");
+        }
+        assert_eq!(a.stats.rejected_odometry, 4);
+        assert_eq!(a.stats.odometry, 0);
+        // Without odometry the open loop stays: goals in the base frame.
+        assert!(!a.closed);
+    }
+
+    #[test]
+    fn scene_texts_carry_free_space_and_view_labels() {
+        let mut a = adapter();
+        let text = SceneText {
+            stamp: Time { sec: 5, nanosec: 0 },
+            ahead: None,
+            waypoints: vec![],
+            free_m: vec![Some(3.5), None, Some(f32::INFINITY)],
+            view_labels: vec![
+                vec!["sofa".into()],
+                vec![],
+                vec!["door".into(), "lamp".into()],
+            ],
+        };
+        a.scene(&StringMsg {
+            data: serde_json::to_string(&text).unwrap(),
+        })
+        .unwrap();
+        let arr = PoseArray {
+            header: header(5),
+            poses: (0..3)
+                .map(|k| Pose::from_yaw([1.0, k as f64, 0.0], 0.0))
+                .collect(),
+        };
+        let c = a.waypoints(&arr).unwrap();
+        let free: Vec<f32> = c.candidates.iter().map(|c| c.free_m).collect();
+        // JSON has no infinity: it came as null, like the unmeasured one.
+        assert_eq!(free, [3.5, 0.0, 0.0]);
+        assert_eq!(c.candidates[2].view_labels, ["door", "lamp"]);
+        let many = SceneText {
+            stamp: Time { sec: 9, nanosec: 0 },
+            view_labels: vec![vec!["x".into(); MAX_VIEW_LABELS + 1]],
+            ..SceneText::default()
+        };
+        let e = a
+            .scene(&StringMsg {
+                data: serde_json::to_string(&many).unwrap(),
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("view labels"), "{e}");
     }
 
     #[test]

@@ -37,11 +37,18 @@ const ADMIN_SPACE: &str = "@ros2_lv";
 /// QoS of every edge entity: reliable, volatile, keep-last 10.
 pub const QOS_KEEP_LAST_10: &str = "::,10:,:,:,,";
 
+/// QoS of a sensor stream (`rclcpp::SensorDataQoS`): best effort, volatile, keep-last 5.
+pub const QOS_SENSOR_DATA: &str = "2::,5:,:,:,,";
+
 /// What a liveliness token announces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EntityKind {
     Publisher,
     Subscription,
+    /// A service client (`SC`).
+    Client,
+    /// A service server (`SS`).
+    Server,
 }
 
 impl EntityKind {
@@ -49,6 +56,8 @@ impl EntityKind {
         match self {
             EntityKind::Publisher => "MP",
             EntityKind::Subscription => "MS",
+            EntityKind::Client => "SC",
+            EntityKind::Server => "SS",
         }
     }
 }
@@ -197,7 +206,8 @@ pub fn node_token(n: &NodeId) -> String {
     )
 }
 
-/// The liveliness token of one publisher or subscription of the node.
+/// The liveliness token of one publisher, subscription, service client or server of
+/// the node, with its QoS field (e.g. [`QOS_KEEP_LAST_10`]).
 pub fn entity_token(
     n: &NodeId,
     entity: u32,
@@ -205,9 +215,10 @@ pub fn entity_token(
     fq_topic: &str,
     type_name: &str,
     distro: Distro,
+    qos: &str,
 ) -> Result<String, Ros2Error> {
     Ok(format!(
-        "{ADMIN_SPACE}/{}/{}/{}/{entity}/{}/%/{}/{}/{}/{}/{}/{QOS_KEEP_LAST_10}",
+        "{ADMIN_SPACE}/{}/{}/{}/{entity}/{}/%/{}/{}/{}/{}/{}/{qos}",
         n.domain_id,
         n.session,
         n.node,
@@ -308,6 +319,7 @@ mod tests {
             "/chatter",
             "std_msgs/msg/String",
             Distro::Jazzy,
+            QOS_KEEP_LAST_10,
         )
         .unwrap();
         assert_eq!(

@@ -10,6 +10,24 @@
 //! | `goal_pose` | `geometry_msgs/msg/PoseStamped` | edge -> Nav2 |
 //! | `sfco/status` | `std_msgs/msg/String` (JSON) | edge -> anyone |
 //! | `sfco/scene` | `std_msgs/msg/String` (JSON, [`convert::SceneText`]) | captioner -> edge |
+//! | `odom` | `nav_msgs/msg/Odometry` | robot -> edge (the closed loop) |
+//! | `navigate_to_pose/_action/status` | `action_msgs/msg/GoalStatusArray` | Nav2 -> edge |
+//! | `navigate_to_pose/_action/cancel_goal` | `action_msgs/srv/CancelGoal` (service) | edge -> Nav2 |
+//!
+//! With odometry the edge closes the loop as on the native keys (`docs/robot.md`, "The
+//! closed loop"): goals go out in the odometry frame, each goal's outcome is read from
+//! Nav2's status topic (the first goal id that appears after a goal is sent is that
+//! goal's), and a new task cancels the goal under way through the action's cancel
+//! service. Without odometry the edge plays the open loop of robot protocol 6 (goals in
+//! the base frame, steps paired by stamp).
+//!
+//! The CDR codec and the message structs are this crate's own, not `cdr-encoding` (serde
+//! CDR) or `zenoh-ros-type`: the keys need each type's REP-2011 description for its
+//! RIHS01 hash, which neither crate has, so a serde struct would be a second
+//! description of every type beside [`msgs::TYPES`] that could drift from it; and
+//! `zenoh-ros-type` (0.3) has no `nav_msgs` or `vision_msgs` and brings its own `zenoh`
+//! with the `unstable` feature. The codec is checked byte for byte against Python
+//! `rosbags` (`tests/ros2.rs`), and each hash against rosbags or ROS 2's own files.
 //!
 //! Relative names resolve under `[ros2] namespace`. Modules:
 //! - [`cdr`]: the CDR codec; [`msgs`]: the messages and their RIHS01 type hashes;
@@ -96,6 +114,41 @@ pub struct Ros2Config {
     /// A waypoint this close (metres, in the edge's odometry frame) to one seen before
     /// gets that waypoint's id.
     pub waypoint_match_m: f64,
+    /// `nav_msgs/msg/Odometry` of the base in the odometry frame: the closed loop.
+    pub odom_topic: String,
+    /// REP-105 odometry frame: odometry's `header.frame_id`, and the frame of goals
+    /// with the closed loop.
+    pub odom_frame: String,
+    /// Nav2's `navigate_to_pose` status topic (`action_msgs/msg/GoalStatusArray`).
+    pub goal_status_topic: String,
+    /// Nav2's `navigate_to_pose` cancel service (`action_msgs/srv/CancelGoal`).
+    pub cancel_service: String,
+    /// QoS of the detections subscription: `sensor_data` (best effort, keep-last 5, as
+    /// a camera-rate detector publishes) or `reliable`.
+    pub detections_qos: Qos,
+    /// How long a cancel request waits for Nav2's answer, seconds.
+    pub cancel_timeout_s: f64,
+}
+
+/// A subscription's QoS profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Qos {
+    /// `rclcpp::SensorDataQoS`: best effort, volatile, keep-last 5.
+    #[default]
+    SensorData,
+    /// Reliable, volatile, keep-last 10.
+    Reliable,
+}
+
+impl Qos {
+    /// rmw_zenoh's QoS field of a liveliness token.
+    pub fn keyexpr(self) -> &'static str {
+        match self {
+            Qos::SensorData => keys::QOS_SENSOR_DATA,
+            Qos::Reliable => keys::QOS_KEEP_LAST_10,
+        }
+    }
 }
 
 impl Default for Ros2Config {
@@ -114,6 +167,12 @@ impl Default for Ros2Config {
             status_topic: "sfco/status".into(),
             scene_topic: "sfco/scene".into(),
             waypoint_match_m: 0.25,
+            odom_topic: "odom".into(),
+            odom_frame: "odom".into(),
+            goal_status_topic: "navigate_to_pose/_action/status".into(),
+            cancel_service: "navigate_to_pose/_action/cancel_goal".into(),
+            detections_qos: Qos::SensorData,
+            cancel_timeout_s: 2.0,
         }
     }
 }
@@ -127,6 +186,9 @@ pub struct Topics {
     pub goal: String,
     pub status: String,
     pub scene: String,
+    pub odom: String,
+    pub goal_status: String,
+    pub cancel: String,
 }
 
 impl Ros2Config {
@@ -135,8 +197,16 @@ impl Ros2Config {
         keys::namespace(&self.namespace)?;
         keys::node_name(&self.node_name)?;
         self.topics()?;
-        if self.base_frame.trim().is_empty() {
-            return Err(Ros2Error::Config("base_frame is empty".into()));
+        if self.base_frame.trim().is_empty() || self.odom_frame.trim().is_empty() {
+            return Err(Ros2Error::Config(
+                "base_frame or odom_frame is empty".into(),
+            ));
+        }
+        if !(self.cancel_timeout_s.is_finite() && self.cancel_timeout_s > 0.0) {
+            return Err(Ros2Error::Config(format!(
+                "cancel_timeout_s {} must be a positive number of seconds",
+                self.cancel_timeout_s
+            )));
         }
         // ROS_DOMAIN_ID: 0..=232 is what DDS allows; rmw_zenoh takes any, keep it sane.
         if self.domain_id > 232 {
@@ -163,6 +233,9 @@ impl Ros2Config {
             goal: fq(&self.goal_topic)?,
             status: fq(&self.status_topic)?,
             scene: fq(&self.scene_topic)?,
+            odom: fq(&self.odom_topic)?,
+            goal_status: fq(&self.goal_status_topic)?,
+            cancel: fq(&self.cancel_service)?,
         })
     }
 }
@@ -193,6 +266,15 @@ pub struct Ros2Stats {
     pub bad_attachments: u32,
     pub goals: u32,
     pub statuses: u32,
+    /// Odometry messages taken (the closed loop).
+    pub odometry: u32,
+    /// Odometry refused (another frame, NaN or infinite pose).
+    pub rejected_odometry: u32,
+    /// Goal outcomes read from Nav2's status topic.
+    pub outcomes: u32,
+    /// Cancel requests sent to Nav2, and those that got no answer or an error.
+    pub cancels: u32,
+    pub failed_cancels: u32,
 }
 
 #[cfg(test)]

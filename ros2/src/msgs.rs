@@ -30,8 +30,13 @@ pub enum Ty {
     Array(&'static Ty, u64),
     /// An unbounded sequence.
     Seq(&'static Ty),
+    /// A sequence of at most this many elements.
+    BoundedSeq(&'static Ty, u64),
 }
 
+const INT8: Ty = Ty::Base(2);
+const UINT8: Ty = Ty::Base(3);
+const INT64: Ty = Ty::Base(8);
 const BYTE: Ty = Ty::Base(16);
 const INT32: Ty = Ty::Base(6);
 const UINT32: Ty = Ty::Base(7);
@@ -167,6 +172,111 @@ pub const TYPES: &[TypeDesc] = &[
             ),
         ],
     ),
+    (
+        "geometry_msgs/msg/Twist",
+        &[
+            ("linear", Ty::Nested("geometry_msgs/msg/Vector3")),
+            ("angular", Ty::Nested("geometry_msgs/msg/Vector3")),
+        ],
+    ),
+    (
+        "geometry_msgs/msg/TwistWithCovariance",
+        &[
+            ("twist", Ty::Nested("geometry_msgs/msg/Twist")),
+            ("covariance", Ty::Array(&FLOAT64, 36)),
+        ],
+    ),
+    (
+        "nav_msgs/msg/Odometry",
+        &[
+            ("header", Ty::Nested("std_msgs/msg/Header")),
+            ("child_frame_id", STRING),
+            ("pose", Ty::Nested("geometry_msgs/msg/PoseWithCovariance")),
+            ("twist", Ty::Nested("geometry_msgs/msg/TwistWithCovariance")),
+        ],
+    ),
+    (
+        "unique_identifier_msgs/msg/UUID",
+        &[("uuid", Ty::Array(&UINT8, 16))],
+    ),
+    (
+        "action_msgs/msg/GoalInfo",
+        &[
+            ("goal_id", Ty::Nested("unique_identifier_msgs/msg/UUID")),
+            ("stamp", Ty::Nested("builtin_interfaces/msg/Time")),
+        ],
+    ),
+    (
+        "action_msgs/msg/GoalStatus",
+        &[
+            ("goal_info", Ty::Nested("action_msgs/msg/GoalInfo")),
+            ("status", INT8),
+        ],
+    ),
+    (
+        "action_msgs/msg/GoalStatusArray",
+        &[(
+            "status_list",
+            Ty::Seq(&Ty::Nested("action_msgs/msg/GoalStatus")),
+        )],
+    ),
+    (
+        "service_msgs/msg/ServiceEventInfo",
+        &[
+            ("event_type", UINT8),
+            ("stamp", Ty::Nested("builtin_interfaces/msg/Time")),
+            // `char` in a .msg file is ROS 2's alias of uint8.
+            ("client_gid", Ty::Array(&UINT8, 16)),
+            ("sequence_number", INT64),
+        ],
+    ),
+    (
+        "action_msgs/srv/CancelGoal_Request",
+        &[("goal_info", Ty::Nested("action_msgs/msg/GoalInfo"))],
+    ),
+    (
+        "action_msgs/srv/CancelGoal_Response",
+        &[
+            ("return_code", INT8),
+            (
+                "goals_canceling",
+                Ty::Seq(&Ty::Nested("action_msgs/msg/GoalInfo")),
+            ),
+        ],
+    ),
+    (
+        "action_msgs/srv/CancelGoal_Event",
+        &[
+            ("info", Ty::Nested("service_msgs/msg/ServiceEventInfo")),
+            (
+                "request",
+                Ty::BoundedSeq(&Ty::Nested("action_msgs/srv/CancelGoal_Request"), 1),
+            ),
+            (
+                "response",
+                Ty::BoundedSeq(&Ty::Nested("action_msgs/srv/CancelGoal_Response"), 1),
+            ),
+        ],
+    ),
+    // A service is described as a type of three fields: its request, its response and
+    // its event message (REP-2011); its hash is the one in the service's keys.
+    (
+        "action_msgs/srv/CancelGoal",
+        &[
+            (
+                "request_message",
+                Ty::Nested("action_msgs/srv/CancelGoal_Request"),
+            ),
+            (
+                "response_message",
+                Ty::Nested("action_msgs/srv/CancelGoal_Response"),
+            ),
+            (
+                "event_message",
+                Ty::Nested("action_msgs/srv/CancelGoal_Event"),
+            ),
+        ],
+    ),
 ];
 
 fn fields_of(name: &str) -> Option<&'static [(&'static str, Ty)]> {
@@ -179,13 +289,14 @@ fn type_fields(ty: Ty) -> (u32, u64, &'static str) {
     let (inc, cap, elem) = match ty {
         Ty::Array(e, n) => (48, n, *e),
         Ty::Seq(e) => (144, 0, *e),
+        Ty::BoundedSeq(e, n) => (96, n, *e),
         other => (0, 0, other),
     };
     match elem {
         Ty::Base(id) => (inc + u32::from(id), cap, ""),
         Ty::Nested(n) => (inc + 1, cap, n),
         // Nested arrays do not exist in ROS IDL; describe them as their element.
-        Ty::Array(..) | Ty::Seq(..) => (inc + 1, cap, ""),
+        Ty::Array(..) | Ty::Seq(..) | Ty::BoundedSeq(..) => (inc + 1, cap, ""),
     }
 }
 
@@ -655,6 +766,229 @@ impl RosMessage for Detection3DArray {
     }
 }
 
+/// `nav_msgs/msg/Odometry`: the pose part is read and written in full, the twist as
+/// linear and angular velocity (their covariances are written as zeros and skipped on
+/// read).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OdometryMsg {
+    /// `header.frame_id` is the odometry frame (REP-105 `odom`).
+    pub header: Header,
+    /// The robot's base frame (`base_link`).
+    pub child_frame_id: String,
+    pub pose: Pose,
+    /// Row-major 6x6 covariance of the pose.
+    pub pose_covariance: [f64; 36],
+    pub linear: [f64; 3],
+    pub angular: [f64; 3],
+}
+
+impl Default for OdometryMsg {
+    fn default() -> Self {
+        OdometryMsg {
+            header: Header::default(),
+            child_frame_id: String::new(),
+            pose: Pose::IDENTITY,
+            pose_covariance: [0.0; 36],
+            linear: [0.0; 3],
+            angular: [0.0; 3],
+        }
+    }
+}
+
+impl RosMessage for OdometryMsg {
+    const TYPE: &'static str = "nav_msgs/msg/Odometry";
+    fn write(&self, w: &mut Writer) {
+        self.header.write(w);
+        w.string(&self.child_frame_id);
+        self.pose.write(w);
+        for c in self
+            .pose_covariance
+            .iter()
+            .chain(&self.linear)
+            .chain(&self.angular)
+        {
+            w.f64(*c);
+        }
+        for _ in 0..36 {
+            w.f64(0.0);
+        }
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read(r)?;
+        let child_frame_id = r.string("child_frame_id")?;
+        let pose = Pose::read(r)?;
+        let mut pose_covariance = [0.0; 36];
+        for c in &mut pose_covariance {
+            *c = r.f64("pose.covariance")?;
+        }
+        let mut linear = [0.0; 3];
+        for v in &mut linear {
+            *v = r.f64("twist.twist.linear")?;
+        }
+        let mut angular = [0.0; 3];
+        for v in &mut angular {
+            *v = r.f64("twist.twist.angular")?;
+        }
+        for _ in 0..36 {
+            r.f64("twist.covariance")?;
+        }
+        Ok(OdometryMsg {
+            header,
+            child_frame_id,
+            pose,
+            pose_covariance,
+            linear,
+            angular,
+        })
+    }
+}
+
+/// `action_msgs/msg/GoalInfo`: a goal's UUID and when the server accepted it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct GoalInfo {
+    pub goal_id: [u8; 16],
+    pub stamp: Time,
+}
+
+impl GoalInfo {
+    fn write(&self, w: &mut Writer) {
+        for b in self.goal_id {
+            w.u8(b);
+        }
+        self.stamp.write(w);
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        let mut goal_id = [0u8; 16];
+        for b in &mut goal_id {
+            *b = r.u8("goal_info.goal_id")?;
+        }
+        Ok(GoalInfo {
+            goal_id,
+            stamp: Time::read(r)?,
+        })
+    }
+}
+
+/// Bytes of a goal info on the wire (a UUID and a time).
+const GOAL_INFO_BYTES: usize = 16 + 8;
+
+/// `action_msgs/msg/GoalStatus` codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(i8)]
+pub enum GoalState {
+    Unknown = 0,
+    Accepted = 1,
+    Executing = 2,
+    Canceling = 3,
+    Succeeded = 4,
+    Canceled = 5,
+    Aborted = 6,
+}
+
+impl GoalState {
+    /// The state of a status code; an unknown code is [`GoalState::Unknown`].
+    pub fn of(code: i8) -> GoalState {
+        match code {
+            1 => GoalState::Accepted,
+            2 => GoalState::Executing,
+            3 => GoalState::Canceling,
+            4 => GoalState::Succeeded,
+            5 => GoalState::Canceled,
+            6 => GoalState::Aborted,
+            _ => GoalState::Unknown,
+        }
+    }
+}
+
+/// `action_msgs/msg/GoalStatus`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GoalStatus {
+    pub goal_info: GoalInfo,
+    /// A [`GoalState`] code.
+    pub status: i8,
+}
+
+/// `action_msgs/msg/GoalStatusArray`: an action server's goals (`<action>/_action/status`).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct GoalStatusArray {
+    pub status_list: Vec<GoalStatus>,
+}
+
+impl RosMessage for GoalStatusArray {
+    const TYPE: &'static str = "action_msgs/msg/GoalStatusArray";
+    fn write(&self, w: &mut Writer) {
+        w.seq_len(self.status_list.len());
+        for s in &self.status_list {
+            s.goal_info.write(w);
+            w.u8(s.status as u8);
+        }
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        let n = r.seq_len("status_list", GOAL_INFO_BYTES + 1)?;
+        let mut status_list = Vec::with_capacity(n);
+        for _ in 0..n {
+            let goal_info = GoalInfo::read(r)?;
+            let status = r.u8("status_list.status")? as i8;
+            status_list.push(GoalStatus { goal_info, status });
+        }
+        Ok(GoalStatusArray { status_list })
+    }
+}
+
+/// The request of `action_msgs/srv/CancelGoal`: a zero UUID and a zero stamp cancel
+/// every goal of the server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CancelGoalRequest {
+    pub goal_info: GoalInfo,
+}
+
+impl RosMessage for CancelGoalRequest {
+    const TYPE: &'static str = "action_msgs/srv/CancelGoal_Request";
+    fn write(&self, w: &mut Writer) {
+        self.goal_info.write(w);
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        Ok(CancelGoalRequest {
+            goal_info: GoalInfo::read(r)?,
+        })
+    }
+}
+
+/// The response of `action_msgs/srv/CancelGoal`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct CancelGoalResponse {
+    /// 0 none, 1 rejected, 2 unknown goal id, 3 goal terminated.
+    pub return_code: i8,
+    pub goals_canceling: Vec<GoalInfo>,
+}
+
+impl RosMessage for CancelGoalResponse {
+    const TYPE: &'static str = "action_msgs/srv/CancelGoal_Response";
+    fn write(&self, w: &mut Writer) {
+        w.u8(self.return_code as u8);
+        w.seq_len(self.goals_canceling.len());
+        for g in &self.goals_canceling {
+            g.write(w);
+        }
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        let return_code = r.u8("return_code")? as i8;
+        let n = r.seq_len("goals_canceling", GOAL_INFO_BYTES)?;
+        let mut goals_canceling = Vec::with_capacity(n);
+        for _ in 0..n {
+            goals_canceling.push(GoalInfo::read(r)?);
+        }
+        Ok(CancelGoalResponse {
+            return_code,
+            goals_canceling,
+        })
+    }
+}
+
+/// The service type of [`CancelGoalRequest`] and [`CancelGoalResponse`]: its name and
+/// hash are in the service's keys.
+pub const CANCEL_GOAL: &str = "action_msgs/srv/CancelGoal";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -671,6 +1005,26 @@ mod tests {
         assert_eq!(
             type_hash(DiagnosticArray::TYPE).unwrap(),
             "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
+        );
+    }
+
+    #[test]
+    fn closed_loop_hashes_are_rosbags_and_the_generated_ones() {
+        // rosbags 0.11 (ROS 2 Jazzy store) for the messages.
+        assert_eq!(
+            type_hash(OdometryMsg::TYPE).unwrap(),
+            "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"
+        );
+        assert_eq!(
+            type_hash(GoalStatusArray::TYPE).unwrap(),
+            "RIHS01_6c1684b00f177d37438febe6e709fc4e2b0d4248dca4854946f9ed8b30cda83e"
+        );
+        // rosbags has no services. Jazzy's own description of the service,
+        // `share/action_msgs/srv/CancelGoal.json`, hashes to this (the hash of
+        // `action_msgs::srv::dds_::CancelGoal_` in rmw_zenoh's cancel_goal keys).
+        assert_eq!(
+            type_hash(CANCEL_GOAL).unwrap(),
+            "RIHS01_573d8b0a534451d7bc2ac8c5ffde8ac14b8593b7001175d0cd6516dcbeb8689a"
         );
     }
 

@@ -15,6 +15,7 @@ use thiserror::Error;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
@@ -172,10 +173,19 @@ impl RmwNode {
         kind: EntityKind,
         fq_topic: &str,
         type_name: &str,
+        qos: &str,
     ) -> Result<String, NodeError> {
         let entity = self.next_entity;
         self.next_entity += 1;
-        let token = keys::entity_token(&self.id, entity, kind, fq_topic, type_name, self.distro)?;
+        let token = keys::entity_token(
+            &self.id,
+            entity,
+            kind,
+            fq_topic,
+            type_name,
+            self.distro,
+            qos,
+        )?;
         let t = self
             .session
             .liveliness()
@@ -194,7 +204,12 @@ impl RmwNode {
         let key = keys::topic(self.id.domain_id, fq_topic, M::TYPE, self.distro)?;
         let publisher = self.session.declare_publisher(key).await.map_err(z)?;
         let token = self
-            .announce(EntityKind::Publisher, fq_topic, M::TYPE)
+            .announce(
+                EntityKind::Publisher,
+                fq_topic,
+                M::TYPE,
+                keys::QOS_KEEP_LAST_10,
+            )
             .await?;
         Ok(RmwPublisher {
             publisher,
@@ -203,15 +218,133 @@ impl RmwNode {
         })
     }
 
-    /// A subscription to `M` on the fully qualified topic `fq_topic`.
+    /// A subscription to `M` on the fully qualified topic `fq_topic`, reliable.
     pub async fn subscriber<M: RosMessage>(
         &mut self,
         fq_topic: &str,
     ) -> Result<Subscriber<FifoChannelHandler<Sample>>, NodeError> {
+        self.subscriber_qos::<M>(fq_topic, keys::QOS_KEEP_LAST_10)
+            .await
+    }
+
+    /// A subscription to `M` announced with the QoS field `qos` (e.g.
+    /// [`keys::QOS_SENSOR_DATA`]). rmw_zenoh matches publishers and subscriptions by key
+    /// only, so the QoS is what graph tools (`ros2 topic info -v`) show.
+    pub async fn subscriber_qos<M: RosMessage>(
+        &mut self,
+        fq_topic: &str,
+        qos: &str,
+    ) -> Result<Subscriber<FifoChannelHandler<Sample>>, NodeError> {
         let key = keys::topic(self.id.domain_id, fq_topic, M::TYPE, self.distro)?;
         let sub = self.session.declare_subscriber(key).await.map_err(z)?;
-        self.announce(EntityKind::Subscription, fq_topic, M::TYPE)
+        self.announce(EntityKind::Subscription, fq_topic, M::TYPE, qos)
             .await?;
         Ok(sub)
     }
+
+    /// A client of the service `service` (fully qualified) of type `service_type`
+    /// (e.g. [`crate::msgs::CANCEL_GOAL`]): requests go as queries on its key.
+    pub async fn client(
+        &mut self,
+        service: &str,
+        service_type: &str,
+    ) -> Result<RmwClient, NodeError> {
+        let key = keys::topic(self.id.domain_id, service, service_type, self.distro)?;
+        let token = (self.announce(
+            EntityKind::Client,
+            service,
+            service_type,
+            keys::QOS_KEEP_LAST_10,
+        ))
+        .await?;
+        Ok(RmwClient {
+            session: self.session.clone(),
+            key,
+            gid: keys::gid(&token),
+            sequence: Default::default(),
+        })
+    }
+
+    /// A server of the service `service` (fully qualified) of type `service_type`: a
+    /// queryable on its key.
+    pub async fn server(
+        &mut self,
+        service: &str,
+        service_type: &str,
+    ) -> Result<Queryable<FifoChannelHandler<Query>>, NodeError> {
+        let key = keys::topic(self.id.domain_id, service, service_type, self.distro)?;
+        let q = self
+            .session
+            .declare_queryable(key)
+            .complete(true)
+            .await
+            .map_err(z)?;
+        self.announce(
+            EntityKind::Server,
+            service,
+            service_type,
+            keys::QOS_KEEP_LAST_10,
+        )
+        .await?;
+        Ok(q)
+    }
+}
+
+/// A service client of a node: each request is a query with rmw_zenoh's attachment.
+/// Clones share the sequence counter.
+#[derive(Clone)]
+pub struct RmwClient {
+    session: Session,
+    key: String,
+    gid: [u8; 16],
+    sequence: std::sync::Arc<std::sync::atomic::AtomicI64>,
+}
+
+impl RmwClient {
+    /// Sends `request` and waits up to `timeout` for the first reply, decoded as `R`.
+    pub async fn call<Q: RosMessage, R: RosMessage>(
+        &self,
+        request: &Q,
+        timeout: std::time::Duration,
+    ) -> Result<R, NodeError> {
+        let sequence = 1 + (self.sequence).fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let att = Attachment {
+            sequence,
+            stamp_ns: now_ns(),
+            gid: self.gid,
+        };
+        let replies = (self.session.get(&self.key))
+            .payload(request.to_cdr())
+            .attachment(att.to_bytes().to_vec())
+            .timeout(timeout)
+            .await
+            .map_err(z)?;
+        // The query's own timeout ends the reply channel.
+        let reply = (replies.recv_async().await).map_err(|_| {
+            NodeError::Zenoh(format!("no server answered on {} in {timeout:?}", self.key))
+        })?;
+        match reply.result() {
+            Ok(s) => R::from_cdr(&s.payload().to_bytes())
+                .map_err(|e| NodeError::Zenoh(format!("bad reply on {}: {e}", self.key))),
+            Err(e) => Err(NodeError::Zenoh(format!(
+                "error reply on {}: {}",
+                self.key,
+                e.payload().try_to_string().unwrap_or_default()
+            ))),
+        }
+    }
+
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// Answers a service query with `response`, with the query's attachment sent back (as
+/// rmw_zenoh's servers do, so the client can match the reply to its request).
+pub async fn reply<R: RosMessage>(query: &Query, response: &R) -> Result<(), NodeError> {
+    let mut r = query.reply(query.key_expr().clone(), response.to_cdr());
+    if let Some(a) = query.attachment() {
+        r = r.attachment(a.to_bytes().to_vec());
+    }
+    r.await.map_err(z)
 }

@@ -92,11 +92,22 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     }
     let session = sfco_net::open(&args.net).await.map_err(|e| anyhow!(e))?;
     let ros2 = args.ros2.config()?;
+    let mut robot_cfg = cfg.robot.clone();
+    robot_cfg.preset = args.robot_model.unwrap_or(robot_cfg.preset);
+    let robot = robot_cfg.model();
     let mut ros2_robot = match ros2.enabled {
-        true => Some(crate::serve_ros2::Ros2Robot::new(&session, &ros2).await?),
+        true => {
+            let closed = robot.closed_loop();
+            Some(crate::serve_ros2::Ros2Robot::new(&session, &ros2, closed).await?)
+        }
         false => None,
     };
-    let mut link = RobotLink::new(session.clone(), &args.robot).await?;
+    // The native keys only without --ros2: nothing would read them, and a subscriber's
+    // full queue stalls the session's deliveries.
+    let mut link = match ros2_robot {
+        None => Some(RobotLink::new(session.clone(), &args.robot).await?),
+        Some(_) => None,
+    };
 
     // Wait for the edge (on ROS 2: a node subscribed to the waypoints).
     let alive = match &ros2_robot {
@@ -127,15 +138,6 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
         sfco_record::Recorder::open(&args.record, &sfco_record::RecorderConfig::default())?;
     let bar = crate::progress::episode_bar(episodes.len(), !args.no_progress && episodes.len() > 1);
     bar.set_message(format!("serve {}", args.robot));
-    let mut robot_cfg = cfg.robot.clone();
-    robot_cfg.preset = args.robot_model.unwrap_or(robot_cfg.preset);
-    let robot = robot_cfg.model();
-    anyhow::ensure!(
-        ros2_robot.is_none() || !robot.closed_loop(),
-        "serve --ros2 plays the ideal robot only: the {:?} robot's closed loop over ROS 2 \
-         (Nav2's goal status, odometry) is not built yet",
-        robot.preset
-    );
     let started = Instant::now();
     let mut driven = Vec::with_capacity(episodes.len());
     let mut clock_ns = 0u64;
@@ -147,9 +149,10 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
                 &episode.instr_id,
                 crate::robot::next_clock(clock_ns),
             );
-        let d = match ros2_robot.as_mut() {
-            Some(r) => drive_episode(r, sim, episode, &drive, recorder.as_ref()).await?,
-            None => drive_episode(&mut link, sim, episode, &drive, recorder.as_ref()).await?,
+        let d = match (ros2_robot.as_mut(), link.as_mut()) {
+            (Some(r), _) => drive_episode(r, sim, episode, &drive, recorder.as_ref()).await?,
+            (None, Some(l)) => drive_episode(l, sim, episode, &drive, recorder.as_ref()).await?,
+            (None, None) => return Err(anyhow!("no robot link")),
         };
         clock_ns = d.clock_ns;
         driven.push((episode.clone(), d));
@@ -170,8 +173,9 @@ pub async fn run(cfg: SimConfig, args: ServeArgs) -> anyhow::Result<()> {
     let mut extra = serde_json::Map::new();
     extra.insert("split".into(), args.split.clone().into());
     extra.insert("agent".into(), "sfco-external".into());
-    if ros2.enabled {
+    if let Some(r) = &ros2_robot {
         extra.insert("link".into(), "ros2".into());
+        extra.insert("ros2_cancels".into(), r.cancels_answered().into());
     }
     extra.insert("robot".into(), args.robot.clone().into());
     if let serde_json::Value::Object(figures) = serde_json::to_value(describe(&run))? {

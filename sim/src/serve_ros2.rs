@@ -11,21 +11,31 @@
 //! A waypoint's orientation is the heading the robot has on arrival: the direction of
 //! travel, as the simulator turns the agent.
 //!
-//! With the describer on (`--captions true`), the captions of the step's views go out
-//! first, as a `std_msgs/msg/String` on `sfco/scene` ([`sfco_ros2::convert::SceneText`]:
-//! the stamp, the view ahead, one caption per waypoint in the `PoseArray`'s order).
+//! Before them goes what the robot knows of the step's views, as a `std_msgs/msg/String`
+//! on `sfco/scene` ([`sfco_ros2::convert::SceneText`]: the stamp, the view ahead, and per
+//! waypoint in the `PoseArray`'s order its caption with the describer on, the open space
+//! beyond it and the labels seen towards it).
+//!
+//! The realistic robot (`--robot-model realistic`) plays Nav2 as well: it publishes
+//! `nav_msgs/msg/Odometry` on `odom` (frame `odom`, child `base_link`) and, per goal, a
+//! new goal id on `navigate_to_pose/_action/status` (`action_msgs/msg/GoalStatusArray`,
+//! executing, then succeeded or aborted, the last few goals kept as Nav2 keeps them); it
+//! takes goals in the `odom` frame, and answers `navigate_to_pose/_action/cancel_goal`
+//! (its moves are over when they are answered, so every cancel finds the goal
+//! terminated). Its detections and waypoints carry the robot clock's stamps.
 
 use crate::drive::{Answer, RobotPort};
 use crate::episodes::Episode;
 use anyhow::anyhow;
 use sfco_ros2::keys;
 use sfco_ros2::msgs::{
-    dds_type_name, Detection3D, Detection3DArray, Header, Hypothesis, Pose, PoseArray, PoseStamped,
-    RosMessage, StringMsg, Time,
+    dds_type_name, CancelGoalRequest, CancelGoalResponse, Detection3D, Detection3DArray, GoalInfo,
+    GoalState, GoalStatus, GoalStatusArray, Header, Hypothesis, OdometryMsg, Pose, PoseArray,
+    PoseStamped, RosMessage, StringMsg, Time, CANCEL_GOAL,
 };
 use sfco_ros2::node::{decode_sample, RmwNode, RmwPublisher};
 use sfco_ros2::{Distro, Ros2Config, Ros2Error};
-use sfco_shared::msg::{ActionKind, Candidates, Detections, EpisodeReport};
+use sfco_shared::msg::{ActionKind, Candidates, Detections, EpisodeReport, MoveStatus, Odometry};
 use std::time::Duration;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
@@ -86,8 +96,32 @@ pub struct Ros2Robot {
     goals: Subscriber<FifoChannelHandler<Sample>>,
     status: Subscriber<FifoChannelHandler<Sample>>,
     last_stamp_ns: u64,
+    /// The closed loop: Nav2's side as well (odometry, goal status, cancel).
+    nav2: Option<Nav2>,
     _node: RmwNode,
 }
+
+/// What the simulated robot plays of Nav2.
+struct Nav2 {
+    odom: RmwPublisher,
+    goal_status: RmwPublisher,
+    /// The last goals and their states, newest last.
+    goals: Vec<GoalStatus>,
+    next_goal: u64,
+    /// The odometry last published, and the one the last waypoints were offered at.
+    last_odom: Option<Odometry>,
+    /// The episode's offers, newest last: a goal sent again after an abort names a
+    /// waypoint of an earlier offer.
+    offered: Vec<(Candidates, Option<Odometry>)>,
+    /// Cancel requests answered.
+    cancels: std::sync::Arc<std::sync::atomic::AtomicU32>,
+}
+
+/// Offers kept per episode.
+const OFFERS_KEPT: usize = 128;
+
+/// Goals kept in the status, as Nav2 keeps finished goals for a while.
+const GOALS_KEPT: usize = 8;
 
 fn header(frame: &str, stamp_ns: u64) -> Header {
     Header {
@@ -129,24 +163,57 @@ pub fn to_detection_array(d: &Detections, frame: &str, stamp_ns: u64) -> Detecti
     }
 }
 
-/// The captions of one step's views as the `sfco/scene` message; None when the robot
-/// captioned nothing.
+/// What the robot knows of the step's views as the `sfco/scene` message (captions, open
+/// space, labels in view); None when it knows nothing beyond the poses.
 pub fn to_scene_text(
     d: &Detections,
     c: &Candidates,
     stamp_ns: u64,
 ) -> anyhow::Result<Option<StringMsg>> {
-    if d.scene.is_none() && c.candidates.iter().all(|c| c.scene.is_none()) {
+    let captions = d.scene.is_some() || c.candidates.iter().any(|c| c.scene.is_some());
+    let free = c.candidates.iter().any(|c| c.free_m > 0.0);
+    let labels = c.candidates.iter().any(|c| !c.view_labels.is_empty());
+    if !(captions || free || labels) {
         return Ok(None);
     }
     let text = sfco_ros2::convert::SceneText {
         stamp: Time::from_ns(stamp_ns),
         ahead: d.scene.clone(),
         waypoints: c.candidates.iter().map(|c| c.scene.clone()).collect(),
+        free_m: match free {
+            true => c.candidates.iter().map(|c| Some(c.free_m)).collect(),
+            false => Vec::new(),
+        },
+        view_labels: match labels {
+            true => c.candidates.iter().map(|c| c.view_labels.clone()).collect(),
+            false => Vec::new(),
+        },
     };
     Ok(Some(StringMsg {
         data: serde_json::to_string(&text)?,
     }))
+}
+
+/// The odometry as `nav_msgs/Odometry` in `odom_frame`, of `base_frame`.
+pub fn to_odometry_msg(o: &Odometry, odom_frame: &str, base_frame: &str) -> OdometryMsg {
+    OdometryMsg {
+        header: header(odom_frame, o.stamp_ns),
+        child_frame_id: base_frame.to_owned(),
+        pose: Pose::from_yaw(f64s(o.position_m), f64::from(o.yaw_rad)),
+        ..OdometryMsg::default()
+    }
+}
+
+/// A goal in the odometry frame as a base-frame point, seen from the odometry `at`.
+pub fn goal_in_base(goal: &Pose, at: &Odometry) -> [f64; 3] {
+    let o = f64s(at.position_m);
+    let d = [
+        goal.position[0] - o[0],
+        goal.position[1] - o[1],
+        goal.position[2] - o[2],
+    ];
+    let (s, c) = f64::from(at.yaw_rad).sin_cos();
+    [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]
 }
 
 /// The candidates as a `PoseArray`, each facing the way the robot would move.
@@ -186,7 +253,8 @@ pub fn action_of_goal(goal: &PoseStamped, offered: &Candidates) -> Option<Action
 }
 
 impl Ros2Robot {
-    pub async fn new(session: &Session, cfg: &Ros2Config) -> anyhow::Result<Self> {
+    /// The robot's node; `closed`: it plays Nav2 too (the realistic robot).
+    pub async fn new(session: &Session, cfg: &Ros2Config, closed: bool) -> anyhow::Result<Self> {
         let topics = cfg.topics()?;
         let mut node = RmwNode::new(
             session,
@@ -196,7 +264,42 @@ impl Ros2Robot {
             cfg.distro,
         )
         .await?;
+        let nav2 = match closed {
+            false => None,
+            true => {
+                let cancels = std::sync::Arc::<std::sync::atomic::AtomicU32>::default();
+                let server = node.server(&topics.cancel, CANCEL_GOAL).await?;
+                let answered = cancels.clone();
+                // Every move is over when the edge hears of it: a cancel finds it done.
+                tokio::spawn(async move {
+                    while let Ok(q) = server.recv_async().await {
+                        let request = q.payload().map(|p| p.to_bytes());
+                        let ok = request.is_some_and(|b| CancelGoalRequest::from_cdr(&b).is_ok());
+                        let response = CancelGoalResponse {
+                            return_code: if ok { 3 } else { 1 },
+                            goals_canceling: Vec::new(),
+                        };
+                        answered.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if let Err(e) = sfco_ros2::node::reply(&q, &response).await {
+                            tracing::warn!(%e, "cancel reply failed");
+                        }
+                    }
+                });
+                Some(Nav2 {
+                    odom: node.publisher::<OdometryMsg>(&topics.odom).await?,
+                    goal_status: node
+                        .publisher::<GoalStatusArray>(&topics.goal_status)
+                        .await?,
+                    goals: Vec::new(),
+                    next_goal: 1,
+                    last_odom: None,
+                    offered: Vec::new(),
+                    cancels,
+                })
+            }
+        };
         Ok(Ros2Robot {
+            nav2,
             task: node.publisher::<StringMsg>(&topics.task).await?,
             detections: node
                 .publisher::<Detection3DArray>(&topics.detections)
@@ -223,6 +326,11 @@ impl Ros2Robot {
             dds_type_name(PoseArray::TYPE),
             keys::type_hash(self.cfg.distro, PoseArray::TYPE)?
         ))
+    }
+
+    /// Cancel requests the robot's Nav2 answered (the closed loop).
+    pub fn cancels_answered(&self) -> u32 {
+        (self.nav2.as_ref()).map_or(0, |n| n.cancels.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// A step time after the last one, nanoseconds since the epoch.
@@ -254,6 +362,9 @@ impl RobotPort for Ros2Robot {
     }
 
     async fn begin(&mut self, episode: &Episode, id: &str) -> anyhow::Result<()> {
+        if let Some(nav2) = self.nav2.as_mut() {
+            nav2.offered.clear();
+        }
         while let Ok(Some(_)) = self.status.try_recv() {}
         while let Ok(Some(_)) = self.goals.try_recv() {}
         let task = serde_json::json!({
@@ -270,8 +381,22 @@ impl RobotPort for Ros2Robot {
     }
 
     fn prepare(&mut self, det: &Detections, cands: &Candidates) -> anyhow::Result<Self::Sent> {
+        let frame = &self.cfg.base_frame.clone();
+        if let Some(nav2) = self.nav2.as_mut() {
+            // The robot's clock stamps each stream; the edge takes the freshest.
+            nav2.offered.push((cands.clone(), nav2.last_odom.clone()));
+            if nav2.offered.len() > OFFERS_KEPT {
+                nav2.offered.remove(0);
+            }
+            return Ok(Ros2Observation {
+                scene: to_scene_text(det, cands, cands.stamp_ns)?,
+                detections: to_detection_array(det, frame, det.stamp_ns),
+                waypoints: to_pose_array(cands, frame, cands.stamp_ns),
+                stamp: Time::from_ns(cands.stamp_ns),
+                offered: cands.clone(),
+            });
+        }
         let stamp_ns = self.next_stamp();
-        let frame = &self.cfg.base_frame;
         Ok(Ros2Observation {
             scene: to_scene_text(det, cands, stamp_ns)?,
             detections: to_detection_array(det, frame, stamp_ns),
@@ -319,22 +444,107 @@ impl RobotPort for Ros2Robot {
 
     async fn action_from(
         &self,
-        _: &str,
-        _: u32,
-        _: Duration,
+        _episode: &str,
+        min_step: u32,
+        wait: Duration,
     ) -> anyhow::Result<Option<(u32, Answer)>> {
-        Err(anyhow::anyhow!(
-            "the closed loop over ROS 2 (Nav2's goal status, odometry) is not built yet: \
-             serve --ros2 plays the ideal robot only"
-        ))
+        let nav2 =
+            (self.nav2.as_ref()).ok_or_else(|| anyhow!("the ideal robot has no closed loop"))?;
+        let deadline = tokio::time::Instant::now() + wait;
+        let goal = loop {
+            let s = match tokio::time::timeout_at(deadline, self.goals.recv_async()).await {
+                Err(_) => return Ok(None),
+                Ok(Err(e)) => return Err(anyhow!("goal subscriber closed: {e}")),
+                Ok(Ok(s)) => s,
+            };
+            match decode_sample::<PoseStamped>(&s) {
+                Ok((g, _)) if g.header.frame_id == self.cfg.odom_frame => {
+                    tracing::debug!(goal = ?g.pose.position, stamp = ?g.header.stamp, "goal");
+                    break g;
+                }
+                Ok((g, _)) => {
+                    tracing::warn!(frame = g.header.frame_id, "goal in another frame ignored")
+                }
+                Err(e) => tracing::warn!(%e, "bad goal ignored"),
+            }
+        };
+        let Some(now) = &nav2.last_odom else {
+            let why = "a goal before any odometry".to_owned();
+            return Ok(Some((min_step, Answer::NotOffered(why))));
+        };
+        // A goal at the robot's own pose is a stop.
+        let here = goal_in_base(&goal.pose, now);
+        if here.iter().map(|v| v * v).sum::<f64>().sqrt() < 1e-3 {
+            return Ok(Some((min_step, Answer::Act(ActionKind::Stop))));
+        }
+        // Else one of the waypoints offered, the newest offer first.
+        let found = nav2.offered.iter().rev().find_map(|(offered, at)| {
+            let base = goal_in_base(&goal.pose, at.as_ref().unwrap_or(now));
+            let probe = PoseStamped {
+                header: goal.header.clone(),
+                pose: Pose {
+                    position: base,
+                    ..goal.pose
+                },
+            };
+            action_of_goal(&probe, offered)
+        });
+        Ok(Some((
+            min_step,
+            match found {
+                Some(kind) => Answer::Act(kind),
+                None => Answer::NotOffered(format!("goal at {:?} (odom)", goal.pose.position)),
+            },
+        )))
     }
 
-    async fn send_odometry(&mut self, _: &sfco_shared::msg::Odometry) -> anyhow::Result<()> {
-        Err(anyhow::anyhow!("serve --ros2 plays the ideal robot only"))
+    async fn send_odometry(&mut self, odom: &Odometry) -> anyhow::Result<()> {
+        let (odom_frame, base_frame) = (self.cfg.odom_frame.clone(), self.cfg.base_frame.clone());
+        let nav2 =
+            (self.nav2.as_mut()).ok_or_else(|| anyhow!("the ideal robot has no odometry"))?;
+        nav2.odom
+            .put(&to_odometry_msg(odom, &odom_frame, &base_frame))
+            .await?;
+        nav2.last_odom = Some(odom.clone());
+        Ok(())
     }
 
-    async fn send_outcome(&mut self, _: &sfco_shared::msg::MoveOutcome) -> anyhow::Result<()> {
-        Err(anyhow::anyhow!("serve --ros2 plays the ideal robot only"))
+    async fn send_outcome(
+        &mut self,
+        outcome: &sfco_shared::msg::MoveOutcome,
+    ) -> anyhow::Result<()> {
+        let nav2 =
+            (self.nav2.as_mut()).ok_or_else(|| anyhow!("the ideal robot has no goal status"))?;
+        // A fresh goal id, as Nav2's action server gives every goal: executing, then
+        // its end.
+        let mut goal_id = [0u8; 16];
+        goal_id[..8].copy_from_slice(&nav2.next_goal.to_le_bytes());
+        goal_id[8..].copy_from_slice(b"sfco-sim");
+        nav2.next_goal += 1;
+        let info = GoalInfo {
+            goal_id,
+            stamp: Time::from_ns(outcome.stamp_ns),
+        };
+        let end = match outcome.status {
+            MoveStatus::Arrived => GoalState::Succeeded,
+            MoveStatus::Aborted => GoalState::Aborted,
+            MoveStatus::Cancelled => GoalState::Canceled,
+        };
+        for state in [GoalState::Executing, end] {
+            nav2.goals.retain(|g| g.goal_info.goal_id != goal_id);
+            nav2.goals.push(GoalStatus {
+                goal_info: info,
+                status: state as i8,
+            });
+            if nav2.goals.len() > GOALS_KEPT {
+                nav2.goals.remove(0);
+            }
+            let msg = GoalStatusArray {
+                status_list: nav2.goals.clone(),
+            };
+            nav2.goal_status.put(&msg).await?;
+        }
+        Ok(())
     }
 
     async fn report(&self, episode: &str, wait: Duration) -> anyhow::Result<Option<EpisodeReport>> {

@@ -221,6 +221,8 @@ pub(super) struct EdgeLoop {
     /// When detections last arrived, and when the current episode started.
     last_detections: Option<Instant>,
     episode_started: Option<Instant>,
+    /// When the last move ended (its outcome came).
+    move_ended: Option<Instant>,
     /// [`Self::rejected_inputs`] at the last `/diagnostics` status.
     rejected_reported: u64,
     /// Recording only: the step each outstanding request was made at.
@@ -322,6 +324,7 @@ impl EdgeLoop {
             diagnostics: ros2_clock,
             last_detections: None,
             episode_started: None,
+            move_ended: None,
             rejected_reported: 0,
             request_steps: BTreeMap::new(),
             closed: ClosedState::default(),
@@ -373,7 +376,7 @@ impl EdgeLoop {
         }
         self.cancel().await?;
         let mut stats = self.stats;
-        stats.ros2 = self.ros2.as_ref().map(|n| n.stats().clone());
+        stats.ros2 = self.ros2.as_ref().map(EdgeNode::stats);
         stats.step_us_p50 = self.step_recent.percentile(50.0);
         stats.step_us_p99 = self.step_recent.percentile(99.0);
         stats.decide_us_p50 = self.decide_recent.percentile(50.0);
@@ -489,6 +492,24 @@ impl EdgeLoop {
     async fn on_ros2(&mut self, input: Input) -> anyhow::Result<()> {
         match input {
             Input::Task(task) => return self.start(task).await,
+            Input::Odometry(odom) => {
+                self.accept_odometry(odom);
+                return match self.closed.on {
+                    true => self.act_closed().await,
+                    false => Ok(()),
+                };
+            }
+            Input::Outcome(outcome) => return self.accept_outcome(outcome).await,
+            Input::Detections(d) if self.closed.on => {
+                self.closed.now_ns = self.closed.now_ns.max(d.stamp_ns);
+                d.keep(&mut self.closed, Instant::now());
+                return self.act_closed().await;
+            }
+            Input::Candidates(c) if self.closed.on => {
+                self.closed.now_ns = self.closed.now_ns.max(c.stamp_ns);
+                c.keep(&mut self.closed, Instant::now());
+                return self.act_closed().await;
+            }
             Input::Detections(d) => {
                 self.pairing.det.insert(d.step, (d, Instant::now()));
             }
@@ -540,14 +561,17 @@ impl EdgeLoop {
     /// Odometry from the robot: kept for the steps it was stamped before; the first one
     /// turns the closed loop on.
     fn on_odometry(&mut self, sample: &Sample) {
-        let odom: Odometry = match decode(sample) {
-            Ok((o, _)) => o,
+        match decode(sample) {
+            Ok((o, _)) => self.accept_odometry(o),
             Err(e) => {
                 self.stats.bad_messages += 1;
                 tracing::warn!(%e, "bad odometry");
-                return;
             }
-        };
+        }
+    }
+
+    /// Odometry, native or from ROS 2.
+    fn accept_odometry(&mut self, odom: Odometry) {
         let finite = odom.position_m.iter().all(|v| v.is_finite()) && odom.yaw_rad.is_finite();
         if odom.robot != self.robot || !finite {
             self.stats.bad_messages += 1;
@@ -565,14 +589,19 @@ impl EdgeLoop {
 
     /// A move's outcome from the robot.
     async fn on_outcome(&mut self, sample: &Sample) -> anyhow::Result<()> {
-        let outcome: MoveOutcome = match decode(sample) {
-            Ok((o, _)) => o,
+        match decode(sample) {
+            Ok((o, _)) => self.accept_outcome(o).await,
             Err(e) => {
                 self.stats.bad_messages += 1;
                 tracing::warn!(%e, "bad move outcome");
-                return Ok(());
+                Ok(())
             }
-        };
+        }
+    }
+
+    /// A move's outcome, native or from Nav2's goal status.
+    async fn accept_outcome(&mut self, outcome: MoveOutcome) -> anyhow::Result<()> {
+        self.move_ended = Some(Instant::now());
         if outcome.robot != self.robot {
             self.stats.bad_messages += 1;
             return Ok(());
@@ -618,6 +647,9 @@ impl EdgeLoop {
         if let Err(e) = sent {
             self.stats.failed_publishes += 1;
             tracing::warn!(%e, "cancel not published");
+        }
+        if let Some(n) = self.ros2.as_mut() {
+            n.cancel_goal();
         }
     }
 
@@ -700,6 +732,12 @@ impl EdgeLoop {
             self.stats.failed_publishes += 1;
             tracing::warn!(%e, step = action.step, "action not published");
         }
+        if let Some(n) = self.ros2.as_mut() {
+            if let Err(e) = n.on_action(action).await {
+                self.stats.failed_publishes += 1;
+                tracing::warn!(%e, "ROS 2 goal not published");
+            }
+        }
     }
 
     /// After an observation: acts on the latest step whose two inputs are both in.
@@ -766,7 +804,9 @@ impl EdgeLoop {
     /// period".
     fn rejected_inputs(&self) -> u64 {
         let ros2 = self.ros2.as_ref().map(|n| n.stats());
-        let partial = ros2.map_or(0, |r| r.rejected_detections + r.rejected_waypoints);
+        let partial = ros2.map_or(0, |r| {
+            r.rejected_detections + r.rejected_waypoints + r.rejected_odometry
+        });
         u64::from(self.stats.bad_messages)
             + u64::from(self.stats.rejected_detections + self.stats.rejected_candidates)
             + u64::from(partial)
@@ -776,8 +816,11 @@ impl EdgeLoop {
     async fn on_diagnostics(&mut self) {
         let stats = self.robot_stats();
         let rejected = self.rejected_inputs();
-        let running = self.core.as_ref().is_some_and(|c| !c.is_done());
-        let since = [self.last_detections, self.episode_started]
+        // While the robot drives, a detector may be quiet (or run only when standing):
+        // the clock runs from the end of the last move, and stops during one.
+        let moving = (self.closed.motion.as_ref()).is_some_and(|m| m.moving().is_some());
+        let running = self.core.as_ref().is_some_and(|c| !c.is_done()) && !moving;
+        let since = [self.last_detections, self.episode_started, self.move_ended]
             .into_iter()
             .flatten()
             .max();
@@ -880,12 +923,6 @@ impl EdgeLoop {
                 let step_us = micros(last, Instant::now());
                 c.record_step_latency(step_us, micros(first, last));
                 self.step_recent.push(step_us);
-            }
-            if let Some(n) = self.ros2.as_mut() {
-                if let Err(e) = n.on_action(action).await {
-                    self.stats.failed_publishes += 1;
-                    tracing::warn!(%e, "ROS 2 goal not published");
-                }
             }
         }
         if let Some(tel) = &fx.telemetry {
