@@ -579,12 +579,8 @@ impl Adapter {
             ActionKind::MoveTo { candidate, .. } => {
                 // The newest offer of that waypoint: the edge names a place by the
                 // robot's latest id for it.
-                let (cands, poses, odom) = (ep.offered.values().rev()).find_map(|o| {
-                    o.0.candidates
-                        .iter()
-                        .any(|c| &c.id == candidate)
-                        .then_some(o)
-                })?;
+                let (cands, poses, odom) = (ep.offered.values().rev())
+                    .find(|o| o.0.candidates.iter().any(|c| &c.id == candidate))?;
                 let i = cands.candidates.iter().position(|c| &c.id == candidate)?;
                 let at = odom.unwrap_or(now);
                 (cands.stamp_ns, at.compose(poses.get(i)?))
