@@ -68,6 +68,9 @@ ALL_TYPES = TOP_TYPES + [
     "action_msgs/msg/GoalStatus",
     "action_msgs/msg/GoalInfo",
     "unique_identifier_msgs/msg/UUID",
+    "tf2_msgs/msg/TFMessage",
+    "geometry_msgs/msg/TransformStamped",
+    "geometry_msgs/msg/Transform",
 ]
 
 

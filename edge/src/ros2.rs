@@ -8,10 +8,10 @@
 use sfco_ros2::convert::{Adapter, Rejection};
 use sfco_ros2::msgs::{
     CancelGoalResponse, Detection3DArray, DiagnosticArray, DiagnosticStatus, GoalStatusArray,
-    Header, OdometryMsg, PoseArray, PoseStamped, StringMsg, Time, CANCEL_GOAL,
+    Header, OdometryMsg, PoseArray, PoseStamped, StringMsg, TfMessage, Time, CANCEL_GOAL,
 };
 use sfco_ros2::node::{now_ns, NodeError, RmwClient, RmwNode, RmwPublisher};
-use sfco_ros2::{Ros2Config, Ros2Stats};
+use sfco_ros2::{PoseSource, Ros2Config, Ros2Stats, TF_TOPIC};
 use sfco_shared::msg::{
     Action, Candidates, Detections, EpisodeReport, MoveOutcome, Odometry, Task, Telemetry,
 };
@@ -43,7 +43,9 @@ pub struct EdgeNode {
     detections: Subscriber<FifoChannelHandler<Sample>>,
     waypoints: Subscriber<FifoChannelHandler<Sample>>,
     scene: Subscriber<FifoChannelHandler<Sample>>,
+    /// `nav_msgs/Odometry`, or `/tf` ([`PoseSource`]).
     odom: Subscriber<FifoChannelHandler<Sample>>,
+    pose_source: PoseSource,
     goal_status: Subscriber<FifoChannelHandler<Sample>>,
     cancel: RmwClient,
     cancel_timeout: std::time::Duration,
@@ -77,7 +79,10 @@ impl EdgeNode {
         let detections = node
             .subscriber_qos::<Detection3DArray>(&topics.detections, cfg.detections_qos.keyexpr())
             .await?;
-        let odom = node.subscriber::<OdometryMsg>(&topics.odom).await?;
+        let odom = match cfg.pose_source {
+            PoseSource::Odom => node.subscriber::<OdometryMsg>(&topics.odom).await?,
+            PoseSource::Tf => node.subscriber::<TfMessage>(TF_TOPIC).await?,
+        };
         let goal_status = node
             .subscriber::<GoalStatusArray>(&topics.goal_status)
             .await?;
@@ -101,6 +106,7 @@ impl EdgeNode {
             waypoints,
             scene,
             odom,
+            pose_source: cfg.pose_source,
             goal_status,
             cancel,
             cancel_timeout: std::time::Duration::from_secs_f64(cfg.cancel_timeout_s),
@@ -180,6 +186,20 @@ impl EdgeNode {
                 match self.adapter.goal_status(&m, now) {
                     Some(o) => return Some(Input::Outcome(o)),
                     None => continue,
+                }
+            }
+            if sample.0 == 4 && self.pose_source == PoseSource::Tf {
+                let Some(m) = self.adapter.stats.take::<TfMessage>(&sample.1, "tf") else {
+                    return Some(Input::Dropped);
+                };
+                match self.adapter.tf(&m) {
+                    Ok(Some(o)) => return Some(Input::Odometry(o)),
+                    // Transforms of other frames are no input.
+                    Ok(None) => continue,
+                    Err(e) => {
+                        tracing::warn!(%e, topic = "tf", "ros2 message rejected");
+                        return Some(Input::Dropped);
+                    }
                 }
             }
             if sample.0 != 3 {

@@ -34,7 +34,7 @@
 
 use crate::msgs::{
     CancelGoalRequest, Detection3DArray, GoalInfo, GoalState, GoalStatusArray, Header, OdometryMsg,
-    Pose, PoseArray, PoseStamped, StringMsg, Time,
+    Pose, PoseArray, PoseStamped, StringMsg, TfMessage, Time,
 };
 use crate::{Ros2Config, Ros2Stats};
 use sfco_shared::msg::MAX_SCENE_BYTES;
@@ -603,6 +603,26 @@ impl Adapter {
         })
     }
 
+    /// A `/tf` message: the base's pose in the odometry frame, when it holds the
+    /// `odom_frame -> base_frame` transform (the latest of them); other transforms are
+    /// no pose (`Ok(None)`).
+    pub fn tf(&mut self, msg: &TfMessage) -> Result<Option<Odometry>, Rejection> {
+        let Some(t) = (msg.transforms.iter().rev())
+            .find(|t| t.header.frame_id == self.odom_frame && t.child_frame_id == self.base_frame)
+        else {
+            return Ok(None);
+        };
+        let as_odometry = OdometryMsg {
+            header: t.header.clone(),
+            child_frame_id: t.child_frame_id.clone(),
+            pose: t.transform,
+            ..OdometryMsg::default()
+        };
+        let o = self.odometry(&as_odometry)?;
+        self.stats.tf_poses += 1;
+        Ok(Some(o))
+    }
+
     /// `nav_msgs/Odometry`: the robot's pose in the odometry frame. The first one turns
     /// the closed loop on.
     pub fn odometry(&mut self, msg: &OdometryMsg) -> Result<Odometry, Rejection> {
@@ -1085,6 +1105,33 @@ mod tests {
             .unwrap();
         assert_eq!(stop.pose.position, [1.0, 3.9, 0.0]);
         assert_eq!(a.cancel_request(), None, "a stop is no move to cancel");
+    }
+
+    #[test]
+    fn the_odom_to_base_transform_of_tf_is_the_pose() {
+        use crate::msgs::TransformStamped;
+        let mut a = adapter();
+        let t = |parent: &str, child: &str, x: f64| TransformStamped {
+            header: Header {
+                stamp: Time { sec: 3, nanosec: 0 },
+                frame_id: parent.into(),
+            },
+            child_frame_id: child.into(),
+            transform: Pose::from_yaw([x, 0.0, 0.0], 0.5),
+        };
+        let other = TfMessage {
+            transforms: vec![t("map", "odom", 9.0), t("base_link", "laser", 0.1)],
+        };
+        assert_eq!(a.tf(&other), Ok(None));
+        assert!(!a.closed, "no pose yet");
+        let msg = TfMessage {
+            transforms: vec![t("map", "odom", 9.0), t("odom", "base_link", 1.5)],
+        };
+        let o = a.tf(&msg).unwrap().unwrap();
+        assert_eq!(o.position_m, [1.5, 0.0, 0.0]);
+        assert!((o.yaw_rad - 0.5).abs() < 1e-6);
+        assert!(a.closed);
+        assert_eq!(a.stats.tf_poses, 1);
     }
 
     #[test]

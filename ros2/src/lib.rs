@@ -114,6 +114,9 @@ pub struct Ros2Config {
     /// A waypoint this close (metres, in the edge's odometry frame) to one seen before
     /// gets that waypoint's id.
     pub waypoint_match_m: f64,
+    /// Where the robot's pose comes from: `odom` (`nav_msgs/msg/Odometry` on
+    /// `odom_topic`) or `tf` (`odom_frame -> base_frame` on `/tf`).
+    pub pose_source: PoseSource,
     /// `nav_msgs/msg/Odometry` of the base in the odometry frame: the closed loop.
     pub odom_topic: String,
     /// REP-105 odometry frame: odometry's `header.frame_id`, and the frame of goals
@@ -129,6 +132,20 @@ pub struct Ros2Config {
     /// How long a cancel request waits for Nav2's answer, seconds.
     pub cancel_timeout_s: f64,
 }
+
+/// Where the closed loop's pose comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseSource {
+    /// `nav_msgs/msg/Odometry` on `odom_topic`.
+    #[default]
+    Odom,
+    /// The `odom_frame -> base_frame` transform on `/tf` (`tf2_msgs/msg/TFMessage`).
+    Tf,
+}
+
+/// The topic every tf broadcaster publishes on.
+pub const TF_TOPIC: &str = "/tf";
 
 /// A subscription's QoS profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -167,6 +184,7 @@ impl Default for Ros2Config {
             status_topic: "sfco/status".into(),
             scene_topic: "sfco/scene".into(),
             waypoint_match_m: 0.25,
+            pose_source: PoseSource::Odom,
             odom_topic: "odom".into(),
             odom_frame: "odom".into(),
             goal_status_topic: "navigate_to_pose/_action/status".into(),
@@ -268,6 +286,8 @@ pub struct Ros2Stats {
     pub statuses: u32,
     /// Odometry messages taken (the closed loop).
     pub odometry: u32,
+    /// Transforms of `/tf` that were the base's pose in the odometry frame.
+    pub tf_poses: u32,
     /// Odometry refused (another frame, NaN or infinite pose).
     pub rejected_odometry: u32,
     /// Goal outcomes read from Nav2's status topic.

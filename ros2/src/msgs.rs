@@ -196,6 +196,28 @@ pub const TYPES: &[TypeDesc] = &[
         ],
     ),
     (
+        "geometry_msgs/msg/Transform",
+        &[
+            ("translation", Ty::Nested("geometry_msgs/msg/Vector3")),
+            ("rotation", Ty::Nested("geometry_msgs/msg/Quaternion")),
+        ],
+    ),
+    (
+        "geometry_msgs/msg/TransformStamped",
+        &[
+            ("header", Ty::Nested("std_msgs/msg/Header")),
+            ("child_frame_id", STRING),
+            ("transform", Ty::Nested("geometry_msgs/msg/Transform")),
+        ],
+    ),
+    (
+        "tf2_msgs/msg/TFMessage",
+        &[(
+            "transforms",
+            Ty::Seq(&Ty::Nested("geometry_msgs/msg/TransformStamped")),
+        )],
+    ),
+    (
         "unique_identifier_msgs/msg/UUID",
         &[("uuid", Ty::Array(&UINT8, 16))],
     ),
@@ -843,6 +865,46 @@ impl RosMessage for OdometryMsg {
     }
 }
 
+/// `geometry_msgs/msg/TransformStamped`: `child_frame_id`'s pose in `header.frame_id`
+/// (translation and rotation, as a [`Pose`]).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TransformStamped {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub transform: Pose,
+}
+
+/// `tf2_msgs/msg/TFMessage` (`/tf`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TfMessage {
+    pub transforms: Vec<TransformStamped>,
+}
+
+impl RosMessage for TfMessage {
+    const TYPE: &'static str = "tf2_msgs/msg/TFMessage";
+    fn write(&self, w: &mut Writer) {
+        w.seq_len(self.transforms.len());
+        for t in &self.transforms {
+            t.header.write(w);
+            w.string(&t.child_frame_id);
+            t.transform.write(w);
+        }
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        // A transform is at least a stamp, two empty strings and seven float64.
+        let n = r.seq_len("transforms", 8 + 5 + 5 + POSE_BYTES)?;
+        let mut transforms = Vec::with_capacity(n);
+        for _ in 0..n {
+            transforms.push(TransformStamped {
+                header: Header::read(r)?,
+                child_frame_id: r.string("child_frame_id")?,
+                transform: Pose::read(r)?,
+            });
+        }
+        Ok(TfMessage { transforms })
+    }
+}
+
 /// `action_msgs/msg/GoalInfo`: a goal's UUID and when the server accepted it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub struct GoalInfo {
@@ -1014,6 +1076,10 @@ mod tests {
         assert_eq!(
             type_hash(OdometryMsg::TYPE).unwrap(),
             "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"
+        );
+        assert_eq!(
+            type_hash(TfMessage::TYPE).unwrap(),
+            "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
         );
         assert_eq!(
             type_hash(GoalStatusArray::TYPE).unwrap(),
