@@ -211,6 +211,9 @@ pub(super) struct EdgeLoop {
     stats: EdgeStats,
     out: Outputs,
     step_recent: Recent,
+    /// The same steps split by whether a plan request was in flight.
+    step_in_flight_recent: Recent,
+    step_idle_recent: Recent,
     decide_recent: Recent,
     /// Plan round trips of the answered requests, microseconds.
     plan_rtt_recent: Recent,
@@ -318,6 +321,8 @@ impl EdgeLoop {
                 version: sfco_shared::ROBOT_PROTOCOL_VERSION,
             },
             step_recent: Recent::default(),
+            step_in_flight_recent: Recent::default(),
+            step_idle_recent: Recent::default(),
             decide_recent: Recent::default(),
             plan_rtt_recent: Recent::default(),
             last_action: None,
@@ -379,6 +384,8 @@ impl EdgeLoop {
         stats.ros2 = self.ros2.as_ref().map(EdgeNode::stats);
         stats.step_us_p50 = self.step_recent.percentile(50.0);
         stats.step_us_p99 = self.step_recent.percentile(99.0);
+        stats.step_us_p99_in_flight = self.step_in_flight_recent.percentile(99.0);
+        stats.step_us_p99_idle = self.step_idle_recent.percentile(99.0);
         stats.decide_us_p50 = self.decide_recent.percentile(50.0);
         stats.decide_us_p99 = self.decide_recent.percentile(99.0);
         Ok(stats)
@@ -923,6 +930,13 @@ impl EdgeLoop {
                 let step_us = micros(last, Instant::now());
                 c.record_step_latency(step_us, micros(first, last));
                 self.step_recent.push(step_us);
+                match c.pending().is_some() {
+                    true => {
+                        self.stats.steps_in_flight += 1;
+                        self.step_in_flight_recent.push(step_us);
+                    }
+                    false => self.step_idle_recent.push(step_us),
+                }
             }
         }
         if let Some(tel) = &fx.telemetry {

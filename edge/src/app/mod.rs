@@ -44,6 +44,15 @@ pub struct EdgeStats {
     pub step_us_p50: u32,
     #[serde(default)]
     pub step_us_p99: u32,
+    /// Of the same steps, those acted on while a plan request was in flight (the robot
+    /// kept moving while the slow planner thought), and the edge step's p99 over them
+    /// and over the others, microseconds.
+    #[serde(default)]
+    pub steps_in_flight: u32,
+    #[serde(default)]
+    pub step_us_p99_in_flight: u32,
+    #[serde(default)]
+    pub step_us_p99_idle: u32,
     /// Of the same steps: the decision alone (bridge, trigger rule, navigator), without
     /// decoding, pairing and publishing, microseconds.
     #[serde(default)]

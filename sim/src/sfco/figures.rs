@@ -28,6 +28,12 @@ pub struct RunFigures {
     /// it (the slowest edge's percentile); 0 with an external edge.
     pub edge_decide_us_p50: f64,
     pub edge_decide_us_p99: f64,
+    /// Steps the in-process edges acted on while a plan request was in flight, and the
+    /// edge step's p99 over them and over the others (the slowest edge's), microseconds;
+    /// 0 with an external edge.
+    pub edge_steps_in_flight: u64,
+    pub edge_step_us_p99_in_flight: f64,
+    pub edge_step_us_p99_idle: f64,
     /// The simulator's view of the edge step (its last input published -> the action
     /// received; with the edge in its own process this crosses Zenoh twice),
     /// microseconds; 0 without samples.
@@ -94,6 +100,9 @@ pub fn describe(out: &RunOutput) -> RunFigures {
         edge_input_wait_us_p99: percentile(&waits_us, 99.0),
         edge_decide_us_p50: worst_edge(|e| e.decide_us_p50),
         edge_decide_us_p99: worst_edge(|e| e.decide_us_p99),
+        edge_steps_in_flight: out.edges.iter().map(|e| u64::from(e.steps_in_flight)).sum(),
+        edge_step_us_p99_in_flight: worst_edge(|e| e.step_us_p99_in_flight),
+        edge_step_us_p99_idle: worst_edge(|e| e.step_us_p99_idle),
         sim_action_rtt_us_p50: percentile(&action_rtt_us, 50.0),
         sim_action_rtt_us_p99: percentile(&action_rtt_us, 99.0),
         trigger_rtt_ms_p50: percentile(&rtt_ms, 50.0),
