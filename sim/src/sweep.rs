@@ -530,7 +530,7 @@ mod tests {
 
     /// The fields a setting's `summary.json` had when they were a JSON map of string
     /// keys (besides the [`Summary`]'s); report and scripts read them by these names.
-    const SETTING_FIELDS: [&str; 49] = [
+    const SETTING_FIELDS: [&str; 52] = [
         "agent",
         "bound",
         "build",
@@ -545,6 +545,9 @@ mod tests {
         "edge_step_samples",
         "edge_step_us_p50",
         "edge_step_us_p99",
+        "edge_step_us_p99_idle",
+        "edge_step_us_p99_in_flight",
+        "edge_steps_in_flight",
         "episodes_per_s",
         "first_move",
         "free",
