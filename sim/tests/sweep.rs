@@ -6,7 +6,7 @@ use sfco_sim::cli::{run, Cli};
 use std::path::PathBuf;
 
 /// Every field of a setting's `summary.json` (embedded cloud).
-const SUMMARY_KEYS: [&str; 67] = [
+const SUMMARY_KEYS: [&str; 70] = [
     "AUROC_off_route",
     "off_route_steps",
     "trace_steps",
@@ -41,6 +41,9 @@ const SUMMARY_KEYS: [&str; 67] = [
     "provenance",
     "edge_step_us_p50",
     "edge_step_us_p99",
+    "edge_step_us_p99_idle",
+    "edge_step_us_p99_in_flight",
+    "edge_steps_in_flight",
     "edge_decide_us_p50",
     "edge_decide_us_p99",
     "edge_input_wait_us_p50",
