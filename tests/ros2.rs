@@ -6,7 +6,6 @@
 #[path = "common/ros2_edge.rs"]
 mod ros2_edge;
 
-use sfco_net as net;
 use sfco_ros2::convert::Adapter;
 use sfco_ros2::msgs::{
     self, Detection3DArray, Header, Pose, PoseArray, PoseStamped, RosMessage, StringMsg, Time,
@@ -15,7 +14,6 @@ use sfco_ros2::Ros2Config;
 use sfco_shared::msg::{Action, ActionKind};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::sync::Arc;
 use std::time::Duration;
 
 fn script() -> PathBuf {
@@ -270,50 +268,8 @@ fn what_the_edge_writes_decodes_in_rosbags() {
 async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     // Before any session: a missing Python package fails here, clearly.
     oracle(&["hashes"]);
-    let data = sfco_sim::data::resolve_data_dir(None).expect("benchmark data");
-    let rules = Arc::new(
-        sfco_cloud::rules_backend(
-            sfco_sim::stats::train_stats(&data).expect("statistics"),
-            Default::default(),
-        )
-        .expect("rules"),
-    );
-    let port = net::free_port().unwrap();
-    let edge_s = zenoh::open(net::loopback(Some(port), &[]).unwrap())
-        .await
-        .unwrap();
-    let cloud_s = zenoh::open(net::loopback(None, &[port]).unwrap())
-        .await
-        .unwrap();
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|s| *s).await;
-    };
-    let cloud = tokio::spawn(sfco_cloud::service::serve(
-        cloud_s.clone(),
-        sfco_cloud::service::ServiceConfig {
-            replica: "ros2-test".into(),
-            ..Default::default()
-        },
-        rules,
-        stopped(stop_rx.clone()),
-    ));
-    let client = Arc::new(
-        sfco_edge::client::PlanClient::new(
-            edge_s.clone(),
-            sfco_edge::client::ClientConfig {
-                fallback: false,
-                ..Default::default()
-            },
-            None,
-        )
-        .await
-        .unwrap(),
-    );
-    assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
-    let edge = ros2_edge::spawn(&edge_s, "ros1", client.clone(), stopped(stop_rx.clone())).await;
-
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let rig = ros2_edge::Rig::start("ros1", "ros2-test").await;
+    let endpoint = rig.endpoint();
     let robot = tokio::task::spawn_blocking(move || {
         Command::new("python3")
             .arg(script())
@@ -396,17 +352,7 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     assert!(report["planner_calls"].as_u64().unwrap() >= 1);
     assert!(v["statuses"].as_u64().unwrap() >= 1);
 
-    let _ = stop_tx.send(true);
-    let stats = tokio::time::timeout(Duration::from_secs(10), edge)
-        .await
-        .expect("edge stopped")
-        .unwrap()
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(10), cloud)
-        .await
-        .expect("cloud stopped")
-        .unwrap()
-        .unwrap();
+    let stats = rig.stop().await;
     let r = stats.ros2.expect("ros2 stats");
     // The noise the robot sent: one message that is not CDR, one in the map frame.
     assert_eq!(r.bad_messages, 1, "{r:?}");
@@ -417,10 +363,4 @@ async fn a_python_rmw_zenoh_robot_drives_an_episode() {
     assert_eq!(r.goals as usize, goals.len());
     assert_eq!(stats.episodes, 1);
     assert!(stats.bad_messages >= 2);
-    for s in [edge_s, cloud_s] {
-        tokio::time::timeout(Duration::from_secs(10), s.close())
-            .await
-            .unwrap()
-            .unwrap();
-    }
 }

@@ -9,10 +9,8 @@
 mod ros2_edge;
 
 use sfco_edge::app::EdgeStats;
-use sfco_net as net;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::sync::Arc;
 use std::time::Duration;
 
 /// What the robot printed, and the edge's totals once it stopped.
@@ -25,50 +23,9 @@ struct Run {
 /// Runs the example robot with `args` against a fresh cloud (rules planner) and edge.
 async fn run_robot(args: &[&str], timeout_s: u64) -> Run {
     let data = sfco_sim::data::resolve_data_dir(None).expect("benchmark data");
-    let rules = Arc::new(
-        sfco_cloud::rules_backend(
-            sfco_sim::stats::train_stats(&data).expect("statistics"),
-            Default::default(),
-        )
-        .expect("rules"),
-    );
-    let port = net::free_port().unwrap();
-    let edge_s = zenoh::open(net::loopback(Some(port), &[]).unwrap())
-        .await
-        .unwrap();
-    let cloud_s = zenoh::open(net::loopback(None, &[port]).unwrap())
-        .await
-        .unwrap();
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|s| *s).await;
-    };
-    let cloud = tokio::spawn(sfco_cloud::service::serve(
-        cloud_s.clone(),
-        sfco_cloud::service::ServiceConfig {
-            replica: "nav2-test".into(),
-            ..Default::default()
-        },
-        rules,
-        stopped(stop_rx.clone()),
-    ));
-    let client = Arc::new(
-        sfco_edge::client::PlanClient::new(
-            edge_s.clone(),
-            sfco_edge::client::ClientConfig {
-                fallback: false,
-                ..Default::default()
-            },
-            None,
-        )
-        .await
-        .unwrap(),
-    );
-    assert!(client.wait_for_replicas(1, Duration::from_secs(10)).await);
-    let edge = ros2_edge::spawn(&edge_s, "r1", client.clone(), stopped(stop_rx.clone())).await;
-
+    let rig = ros2_edge::Rig::start("r1", "nav2-test").await;
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/ros2_nav2_robot.py");
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = rig.endpoint();
     let mut cmd = Command::new("python3");
     cmd.arg(script)
         .args(["--connect", &endpoint, "--timeout", &timeout_s.to_string()])
@@ -88,23 +45,7 @@ async fn run_robot(args: &[&str], timeout_s: u64) -> Run {
             String::from_utf8_lossy(&out.stderr)
         )
     });
-    let _ = stop_tx.send(true);
-    let stats = tokio::time::timeout(Duration::from_secs(10), edge)
-        .await
-        .expect("edge stopped")
-        .unwrap()
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(10), cloud)
-        .await
-        .expect("cloud stopped")
-        .unwrap()
-        .unwrap();
-    for s in [edge_s, cloud_s] {
-        tokio::time::timeout(Duration::from_secs(10), s.close())
-            .await
-            .unwrap()
-            .unwrap();
-    }
+    let stats = rig.stop().await;
     Run {
         robot,
         ok: out.status.success(),

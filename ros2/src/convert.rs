@@ -141,13 +141,10 @@ impl Episode {
         let ns = stamp.to_ns().ok_or(Rejection::BadStamp(stamp))?;
         if closed {
             // The closed loop: every message is its own; the edge takes the freshest
-            // stamped after the robot arrived, so nothing is paired or stale here.
+            // stamped after the robot arrived, so nothing is paired or stale here (and
+            // goals name no step's stamp).
             let s = self.next_step;
             self.next_step += 1;
-            self.stamps.insert(s, ns);
-            while self.stamps.len() > MAX_STEPS_KEPT {
-                self.stamps.pop_first();
-            }
             return Ok((s, ns));
         }
         if let Some(&s) = self.steps.get(&ns) {
@@ -174,12 +171,7 @@ impl Episode {
     }
 
     fn to_odom(&self, p: [f64; 3]) -> [f64; 3] {
-        let (s, c) = self.yaw_rad.sin_cos();
-        [
-            self.position_m[0] + c * p[0] - s * p[1],
-            self.position_m[1] + s * p[0] + c * p[1],
-            self.position_m[2] + p[2],
-        ]
+        in_frame(self.position_m, self.yaw_rad, p)
     }
 
     /// The id of a waypoint at `odom_m`, not one of `taken`.
@@ -224,17 +216,19 @@ pub struct OdomPose {
 impl OdomPose {
     /// A base-frame pose in the odometry frame.
     fn compose(&self, p: &Pose) -> Pose {
-        let (s, c) = self.yaw_rad.sin_cos();
-        let [x, y, z] = p.position;
-        Pose::from_yaw(
-            [
-                self.position_m[0] + c * x - s * y,
-                self.position_m[1] + s * x + c * y,
-                self.position_m[2] + z,
-            ],
-            self.yaw_rad + p.yaw_rad(),
-        )
+        let position = in_frame(self.position_m, self.yaw_rad, p.position);
+        Pose::from_yaw(position, self.yaw_rad + p.yaw_rad())
     }
+}
+
+/// A point `p` of a frame at `origin`, turned `yaw` about z, in the outer frame.
+fn in_frame(origin: [f64; 3], yaw: f64, p: [f64; 3]) -> [f64; 3] {
+    let (s, c) = yaw.sin_cos();
+    [
+        origin[0] + c * p[0] - s * p[1],
+        origin[1] + s * p[0] + c * p[1],
+        origin[2] + p[2],
+    ]
 }
 
 /// The goal the edge sent last, waiting for Nav2 to name it in its status.

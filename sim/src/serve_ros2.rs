@@ -328,6 +328,28 @@ impl Ros2Robot {
         ))
     }
 
+    /// The next goal within `wait` that `keep` takes (others are skipped; a goal that
+    /// does not decode is logged and skipped); None when none came.
+    async fn next_goal(
+        &self,
+        wait: Duration,
+        keep: impl Fn(&PoseStamped) -> bool,
+    ) -> anyhow::Result<Option<PoseStamped>> {
+        let deadline = tokio::time::Instant::now() + wait;
+        loop {
+            let s = match tokio::time::timeout_at(deadline, self.goals.recv_async()).await {
+                Err(_) => return Ok(None),
+                Ok(Err(e)) => return Err(anyhow!("goal subscriber closed: {e}")),
+                Ok(Ok(s)) => s,
+            };
+            match decode_sample::<PoseStamped>(&s) {
+                Ok((g, _)) if keep(&g) => return Ok(Some(g)),
+                Ok(_) => {}
+                Err(e) => tracing::warn!(%e, "bad goal ignored"),
+            }
+        }
+    }
+
     /// Cancel requests the robot's Nav2 answered (the closed loop).
     pub fn cancels_answered(&self) -> u32 {
         (self.nav2.as_ref()).map_or(0, |n| n.cancels.load(std::sync::atomic::Ordering::Relaxed))
@@ -423,18 +445,12 @@ impl RobotPort for Ros2Robot {
         sent: &Self::Sent,
         wait: Duration,
     ) -> anyhow::Result<Option<Answer>> {
-        let deadline = tokio::time::Instant::now() + wait;
-        let goal = loop {
-            let s = match tokio::time::timeout_at(deadline, self.goals.recv_async()).await {
-                Err(_) => return Ok(None),
-                Ok(Err(e)) => return Err(anyhow!("goal subscriber closed: {e}")),
-                Ok(Ok(s)) => s,
-            };
-            match decode_sample::<PoseStamped>(&s) {
-                Ok((g, _)) if g.header.stamp == sent.stamp => break g,
-                Ok(_) => {} // an older step's goal
-                Err(e) => tracing::warn!(%e, "bad goal ignored"),
-            }
+        // An older step's goal is skipped.
+        let Some(goal) = self
+            .next_goal(wait, |g| g.header.stamp == sent.stamp)
+            .await?
+        else {
+            return Ok(None);
         };
         Ok(Some(match action_of_goal(&goal, &sent.offered) {
             Some(kind) => Answer::Act(kind),
@@ -450,24 +466,17 @@ impl RobotPort for Ros2Robot {
     ) -> anyhow::Result<Option<(u32, Answer)>> {
         let nav2 =
             (self.nav2.as_ref()).ok_or_else(|| anyhow!("the ideal robot has no closed loop"))?;
-        let deadline = tokio::time::Instant::now() + wait;
-        let goal = loop {
-            let s = match tokio::time::timeout_at(deadline, self.goals.recv_async()).await {
-                Err(_) => return Ok(None),
-                Ok(Err(e)) => return Err(anyhow!("goal subscriber closed: {e}")),
-                Ok(Ok(s)) => s,
-            };
-            match decode_sample::<PoseStamped>(&s) {
-                Ok((g, _)) if g.header.frame_id == self.cfg.odom_frame => {
-                    tracing::debug!(goal = ?g.pose.position, stamp = ?g.header.stamp, "goal");
-                    break g;
-                }
-                Ok((g, _)) => {
-                    tracing::warn!(frame = g.header.frame_id, "goal in another frame ignored")
-                }
-                Err(e) => tracing::warn!(%e, "bad goal ignored"),
+        let in_odom = |g: &PoseStamped| {
+            let ok = g.header.frame_id == self.cfg.odom_frame;
+            if !ok {
+                tracing::warn!(frame = g.header.frame_id, "goal in another frame ignored");
             }
+            ok
         };
+        let Some(goal) = self.next_goal(wait, in_odom).await? else {
+            return Ok(None);
+        };
+        tracing::debug!(goal = ?goal.pose.position, stamp = ?goal.header.stamp, "goal");
         let Some(now) = &nav2.last_odom else {
             let why = "a goal before any odometry".to_owned();
             return Ok(Some((min_step, Answer::NotOffered(why))));

@@ -366,12 +366,7 @@ impl EdgeLoop {
                     let handled = self.on_half(CANDIDATES, &sample, arrived);
                     handled.instrument(span).await?;
                 }
-                Event::Odometry(sample) => {
-                    self.on_odometry(&sample);
-                    if self.closed.on {
-                        self.act_closed().instrument(span).await?;
-                    }
-                }
+                Event::Odometry(sample) => self.on_odometry(&sample).instrument(span).await?,
                 Event::Outcome(sample) => self.on_outcome(&sample).instrument(span).await?,
                 Event::MoveTimeout => self.on_move_timeout().instrument(span).await?,
                 Event::Plan(outcome) => self.on_plan(outcome).instrument(span).await?,
@@ -499,23 +494,13 @@ impl EdgeLoop {
     async fn on_ros2(&mut self, input: Input) -> anyhow::Result<()> {
         match input {
             Input::Task(task) => return self.start(task).await,
-            Input::Odometry(odom) => {
-                self.accept_odometry(odom);
-                return match self.closed.on {
-                    true => self.act_closed().await,
-                    false => Ok(()),
-                };
-            }
+            Input::Odometry(odom) => return self.accept_odometry(odom).await,
             Input::Outcome(outcome) => return self.accept_outcome(outcome).await,
             Input::Detections(d) if self.closed.on => {
-                self.closed.now_ns = self.closed.now_ns.max(d.stamp_ns);
-                d.keep(&mut self.closed, Instant::now());
-                return self.act_closed().await;
+                return self.keep_closed(d, Instant::now()).await
             }
             Input::Candidates(c) if self.closed.on => {
-                self.closed.now_ns = self.closed.now_ns.max(c.stamp_ns);
-                c.keep(&mut self.closed, Instant::now());
-                return self.act_closed().await;
+                return self.keep_closed(c, Instant::now()).await
             }
             Input::Detections(d) => {
                 self.pairing.det.insert(d.step, (d, Instant::now()));
@@ -544,9 +529,7 @@ impl EdgeLoop {
             Ok((h, v)) => {
                 self.out.version = v;
                 if self.closed.on {
-                    self.closed.now_ns = self.closed.now_ns.max(h.stamp());
-                    h.keep(&mut self.closed, arrived);
-                    return self.act_closed().await;
+                    return self.keep_closed(h, arrived).await;
                 }
                 (half.slot)(&mut self.pairing).insert((half.step)(&h), (h, arrived));
             }
@@ -567,23 +550,32 @@ impl EdgeLoop {
 
     /// Odometry from the robot: kept for the steps it was stamped before; the first one
     /// turns the closed loop on.
-    fn on_odometry(&mut self, sample: &Sample) {
+    async fn on_odometry(&mut self, sample: &Sample) -> anyhow::Result<()> {
         match decode(sample) {
-            Ok((o, _)) => self.accept_odometry(o),
+            Ok((o, _)) => self.accept_odometry(o).await,
             Err(e) => {
                 self.stats.bad_messages += 1;
                 tracing::warn!(%e, "bad odometry");
+                Ok(())
             }
         }
     }
 
-    /// Odometry, native or from ROS 2.
-    fn accept_odometry(&mut self, odom: Odometry) {
+    /// With the closed loop: keeps the freshest of an observation half, then acts if
+    /// the step is ready.
+    async fn keep_closed<H: Fresh>(&mut self, h: H, arrived: Instant) -> anyhow::Result<()> {
+        self.closed.now_ns = self.closed.now_ns.max(h.stamp());
+        h.keep(&mut self.closed, arrived);
+        self.act_closed().await
+    }
+
+    /// Odometry, native or from ROS 2: kept, then a step made if one is ready.
+    async fn accept_odometry(&mut self, odom: Odometry) -> anyhow::Result<()> {
         let finite = odom.position_m.iter().all(|v| v.is_finite()) && odom.yaw_rad.is_finite();
         if odom.robot != self.robot || !finite {
             self.stats.bad_messages += 1;
             tracing::warn!(robot = odom.robot, finite, "odometry refused");
-            return;
+            return Ok(());
         }
         self.closed.on |= self.cfg.motion.closed_loop == ClosedLoop::Auto;
         self.closed.odometry = true;
@@ -592,6 +584,10 @@ impl EdgeLoop {
             self.closed.odom.pop_front();
         }
         self.closed.odom.push_back(odom);
+        match self.closed.on {
+            true => self.act_closed().await,
+            false => Ok(()),
+        }
     }
 
     /// A move's outcome from the robot.
